@@ -3,7 +3,7 @@
 A risk map is an 8-bit image with six levels (CONVENTIONS): 0 accessible, 51 common,
 102 careful, 153 warning, 204 dangerous, 255 avoid.  Pixel (row i, column j) has its
 centre at world point x = j·res, y = i·res (mm).  Everything outside the image counts
-as ``avoid``.
+as ``avoid`` (and is dilated like it), so a probe cannot leave the map.
 
 The configuration space dilates ``avoid`` by a disc of radius diameter/2 and derives
 two fields on the pixel grid:
@@ -139,16 +139,21 @@ class ConfigurationSpace:
         self.avoid = levels == AVOID
         if self.avoid.all():
             raise InputError("map: expected some free space, got a map that is all 'avoid'")
+        # everything outside the image is avoid: dilate and measure on a padded grid
         radius_px = 0.5 * dia / res
+        avoid_p = np.pad(self.avoid, PAD, constant_values=True)
         if radius_px >= 0.5:
-            self.obstacle = cv2.dilate(self.avoid.astype(np.uint8), _disc(radius_px)).astype(bool)
+            obst_p = cv2.dilate(avoid_p.astype(np.uint8), _disc(radius_px)).astype(bool)
         else:
-            self.obstacle = self.avoid.copy()
+            obst_p = avoid_p
+        crop = (slice(PAD, -PAD), slice(PAD, -PAD))
+        self.obstacle = obst_p[crop].copy()
         if self.obstacle.all():
             raise InputError(
                 f"map: expected free space for a probe of diameter {dia:g} mm, got none after dilation"
             )
-        self.clearance = _signed_clearance(self.obstacle, res)
+        self._padded_clearance = _signed_clearance(obst_p, res)
+        self.clearance = self._padded_clearance[crop].copy()
         self.risk = levels.astype(float) / 5.0
         self.risk_smooth = ndimage.gaussian_filter(self.risk, RISK_SIGMA_MM / res, mode="constant", cval=1.0)
         for a in (self.levels, self.avoid, self.obstacle, self.clearance, self.risk, self.risk_smooth):
@@ -271,11 +276,6 @@ class ConfigurationSpace:
         return val - np.hypot(dr, dc) * self.resolution
 
     # ------------------------------------------------------------------ fields for NLPs
-    @cached_property
-    def _padded_clearance(self) -> np.ndarray:
-        obst = np.pad(self.obstacle, PAD, constant_values=True)
-        return _signed_clearance(obst, self.resolution)
-
     @cached_property
     def _padded_risk(self) -> np.ndarray:
         risk = np.pad(self.risk, PAD, constant_values=1.0)

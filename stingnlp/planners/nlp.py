@@ -1,0 +1,561 @@
+"""The risk-optimising NLP planner.
+
+Transcription
+-------------
+Arc length s ∈ [0, L] with L a decision variable, on a uniform mesh of N intervals
+(h = L/N).  The curvature rate κ' = u_i is piecewise constant, so on each interval
+
+    κ(σ) = κ_i + u_i σ,    θ(σ) = θ_i + κ_i σ + u_i σ²/2      (exact),
+
+κ is continuous and piecewise linear, and the bounds |κ_i| ≤ κmax, |u_i| ≤ κ'max hold
+*everywhere* between mesh points, not only at them.  Positions are collocated by
+multiple shooting with an exact quadrature: x_{i+1} = x_i + ∫₀ʰ cos θ(σ) dσ with
+:data:`GAUSS_POINTS`-point Gauss–Legendre (θ is an exact quadratic, so with
+h ≤ 3 mm and |Δθ| ≤ 0.1 rad per interval the defect error is below 1e-9 mm).  We chose
+this over Legendre/Radau collocation of (x, y, θ, κ): θ and κ are exact polynomials
+here, so collocating them would only add variables; the measured solve times are in
+``benchmarks/nlp.py``.
+
+Constraints: start pose fixed (entry curvature κ(0) = ``entry_curvature``, default 0:
+the probe leaves a straight introducer at the burr hole; ``None`` frees it); target
+position fixed; target heading free, fixed or in a range; x, y inside the map box;
+clearance(x, y) ≥ c_min ≥ margin from the smooth signed-distance B-spline at every
+mesh node and interval midpoint past the entry length (the first ``diameter`` mm,
+CONVENTIONS).  After the solve the validator checks the densely sampled path; where
+it fails the margin grows and the mesh is refined, and the NLP is solved again,
+warm-started from the previous primal and dual solution.
+
+Cost (weights ``(α, β, γ)``, each term made dimensionless by the straight-line
+distance D = |target − start| or the clearance cap C so that the defaults behave the
+same on maps of any size or resolution)::
+
+    J = α · L / D                       (length)
+      − β · c_min / C                   (clearance: the thesis' Cobstacle, capped at C)
+      + γ · ∫ risk(x, y) ds / D         (mean risk along the path, smoothed map)
+      + ε · ∫ (κ' / κ'max)² ds / D      (small regulariser)
+
+Solvers are built once per (map, probe, N) with start, target, weights and the entry
+mask as NLP parameters and cached, so a second query or :meth:`NLPPlanner.replan`
+does not rebuild anything.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import weakref
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from ..errors import InputError
+from ..geometry import Pose, Target, as_pose, wrap_angle
+from ..path import Path
+from ..result import PlanResult, Status
+from ._common import Stopwatch, as_rng, check_inputs, finish, result
+
+GAUSS_POINTS = 3
+#: Default weights (α length, β clearance, γ risk); they sum to 1 as in the thesis.
+DEFAULT_WEIGHTS = (0.3, 0.1, 0.6)
+
+
+@dataclass(frozen=True)
+class NLPOptions:
+    """Settings of the NLP planner."""
+
+    #: target mesh spacing (mm); N = clip(ceil(L_guess / spacing), n_min, n_max), rounded up to a bucket
+    spacing: float = 2.0
+    #: smallest and largest N
+    n_min: int = 24
+    n_max: int = 192
+    #: hard clearance margin (mm) from the smooth signed distance at mesh points
+    margin: float = 0.3
+    #: clearance above which the β term stops rewarding more (mm)
+    clearance_cap: float = 8.0
+    #: weight of the ∫(κ'/κ'max)² ds regulariser
+    regulariser: float = 1e-3
+    #: how many refinements (margin × 2 and N × 2) after a dense-check failure
+    refinements: int = 2
+    #: IPOPT iteration limit and tolerance
+    max_iter: int = 400
+    tol: float = 1e-6
+    #: number of warm-start guesses tried (globally smooth seeds, then RG-RRT)
+    n_guesses: int = 3
+    #: stop after this many valid solutions
+    n_solutions: int = 2
+
+
+def _gauss(n):
+    x, w = np.polynomial.legendre.leggauss(n)
+    return 0.5 * (x + 1.0), 0.5 * w
+
+
+class _Transcription:
+    """One CasADi NLP and IPOPT solver for a fixed N."""
+
+    def __init__(self, cspace, probe, n: int, opts: NLPOptions):
+        self.n = n
+        N = n
+        kmax, rmax = probe.kappa_max, probe.kappa_rate_max
+        L = ca.MX.sym("L")
+        cmin = ca.MX.sym("cmin")
+        X = ca.MX.sym("X", N + 1)
+        Y = ca.MX.sym("Y", N + 1)
+        T = ca.MX.sym("T", N + 1)
+        K = ca.MX.sym("K", N + 1)
+        U = ca.MX.sym("U", N)
+        w = ca.vertcat(L, cmin, X, Y, T, K, U)
+        self.sizes = dict(L=1, cmin=1, X=N + 1, Y=N + 1, T=N + 1, K=N + 1, U=N)
+
+        # parameters: start (3), target (2), weights (3), D, waive mask (2N+1)
+        P = ca.MX.sym("P", 9 + 2 * N + 1)
+        x0, y0, t0, xT, yT, a, b, c, D = (P[i] for i in range(9))
+        waive = P[9:]
+
+        h = L / N
+        tau, wq = _gauss(GAUSS_POINTS)
+        Ti, Ki, Ui = T[:-1], K[:-1], U
+        g_dyn = []
+        # positions at interval ends and midpoints by Gauss–Legendre on the exact θ(σ)
+        def advance(frac):
+            sx = 0
+            sy = 0
+            for tj, wj in zip(tau, wq):
+                sig = frac * h * tj
+                th = Ti + Ki * sig + 0.5 * Ui * sig * sig
+                sx = sx + wj * ca.cos(th)
+                sy = sy + wj * ca.sin(th)
+            return X[:-1] + frac * h * sx, Y[:-1] + frac * h * sy
+
+        xe, ye = advance(1.0)
+        xm, ym = advance(0.5)
+        g_dyn += [X[1:] - xe, Y[1:] - ye, T[1:] - (Ti + Ki * h + 0.5 * Ui * h * h), K[1:] - (Ki + Ui * h)]
+        g_bnd = [X[0] - x0, Y[0] - y0, T[0] - t0, X[N] - xT, Y[N] - yT]
+
+        # field evaluation points: nodes 0..N, then midpoints 0..N-1 (waive mask order)
+        px = ca.vertcat(X, xm)
+        py = ca.vertcat(Y, ym)
+        pts = ca.horzcat(px, py).T
+        m = 2 * N + 1
+        clear = cspace.clearance_function.map(m)(pts).T
+        risk = cspace.risk_function.map(m)(pts).T
+        g_clear = clear + 1e3 * waive - cmin
+
+        rn, rm = risk[: N + 1], risk[N + 1 :]
+        risk_int = ca.sum1(h / 6.0 * (rn[:-1] + 4 * rm + rn[1:]))
+        reg = ca.sumsqr(U / rmax) * h
+        J = a * L / D - b * cmin / opts.clearance_cap + c * risk_int / D + opts.regulariser * reg / D
+
+        g = ca.vertcat(*g_dyn, *g_bnd, g_clear)
+        self.ng_eq = 4 * N + 5
+        self.ng = self.ng_eq + m
+        self.nlp = {"x": w, "p": P, "f": J, "g": g}
+        self.f_terms = ca.Function("terms", [w, P], [L, cmin, risk_int, reg])
+        ipopt = {
+            "print_level": 0,
+            "max_iter": opts.max_iter,
+            "tol": opts.tol,
+            "acceptable_tol": 1e-4,
+            "acceptable_iter": 10,
+            "mu_strategy": "adaptive",
+            "sb": "yes",
+        }
+        t0_ = time.perf_counter()
+        self.solver = ca.nlpsol("stingnlp_nlp", "ipopt", self.nlp, {"ipopt": ipopt, "print_time": False})
+        self.solver_warm = ca.nlpsol(
+            "stingnlp_nlp_warm", "ipopt", self.nlp,
+            {"ipopt": dict(ipopt, warm_start_init_point="yes", warm_start_bound_push=1e-6,
+                           warm_start_mult_bound_push=1e-6, mu_init=1e-4),
+             "print_time": False},
+        )
+        self.build_time = time.perf_counter() - t0_
+
+        # box bounds
+        xmin, xmax, ymin, ymax = cspace.extent
+        Lmax = probe.max_length if probe.max_length is not None else 1e4
+        self.lbx = np.concatenate([[1e-3], [opts.margin], np.full(N + 1, xmin), np.full(N + 1, ymin),
+                                   np.full(N + 1, -np.inf), np.full(N + 1, -kmax), np.full(N, -rmax)])
+        self.ubx = np.concatenate([[Lmax], [opts.clearance_cap], np.full(N + 1, xmax), np.full(N + 1, ymax),
+                                   np.full(N + 1, np.inf), np.full(N + 1, kmax), np.full(N, rmax)])
+        self.idx = {}
+        o = 0
+        for k, v in self.sizes.items():
+            self.idx[k] = slice(o, o + v)
+            o += v
+
+    def unpack(self, wv):
+        wv = np.asarray(wv).ravel()
+        return {k: wv[s] for k, s in self.idx.items()}
+
+
+@dataclass
+class _Solution:
+    w: np.ndarray
+    lam_x: np.ndarray
+    lam_g: np.ndarray
+    n: int
+    margin: float
+    ipopt_status: str
+    iterations: int
+    solve_time: float
+
+
+def _path_samples(sol: dict, n: int, per_interval: int = 8):
+    """Dense (s, x, y, θ, κ) samples of a solution, integrating the exact θ(σ)."""
+    L = float(sol["L"][0])
+    h = L / n
+    X, Y, T, K, U = sol["X"], sol["Y"], sol["T"], sol["K"], sol["U"]
+    frac = np.arange(per_interval) / per_interval
+    tau, wq = _gauss(6)
+    ss, xs, ys, ts, ks = [], [], [], [], []
+    for i in range(n):
+        sig = frac * h
+        th = T[i] + K[i] * sig + 0.5 * U[i] * sig ** 2
+        # positions from the node by quadrature over [0, σ]
+        q = sig[:, None] * tau[None, :]
+        thq = T[i] + K[i] * q + 0.5 * U[i] * q ** 2
+        xs.append(X[i] + sig * (np.cos(thq) @ wq))
+        ys.append(Y[i] + sig * (np.sin(thq) @ wq))
+        ss.append(i * h + sig)
+        ts.append(th)
+        ks.append(K[i] + U[i] * sig)
+    ss.append([L]); xs.append([X[n]]); ys.append([Y[n]]); ts.append([T[n]]); ks.append([K[n]])
+    return tuple(np.concatenate(a) for a in (ss, xs, ys, ts, ks))
+
+
+def guess_from_path(path: Path, n: int, probe) -> np.ndarray:
+    """Resample a path onto an N-interval mesh as a consistent initial point.
+
+    κ is smoothed over the length a rate-limited probe needs to change curvature
+    (so that the piecewise-constant u = Δκ/h respects κ'max where possible), then
+    clipped; θ and (x, y) are taken from the path.
+    """
+    L = path.length
+    s = np.linspace(0.0, L, n + 1)
+    x = np.interp(s, path.s, path.x)
+    y = np.interp(s, path.s, path.y)
+    th = np.interp(s, path.s, np.unwrap(path.theta))
+    # smooth κ with a moving average of the ramp length 2κmax/κ'max
+    sd = np.linspace(0.0, L, max(2, int(L / 0.25)) + 1)
+    kd = np.interp(sd, path.s, path.kappa)
+    win = max(1, int(round(min(2 * probe.kappa_max / probe.kappa_rate_max, 0.5 * L) / (sd[1] - sd[0]))))
+    kd = np.convolve(np.pad(kd, win, mode="edge"), np.ones(2 * win + 1) / (2 * win + 1), mode="same")[win:-win]
+    k = np.clip(np.interp(s, sd, kd), -probe.kappa_max, probe.kappa_max)
+    h = L / n
+    u = np.clip(np.diff(k) / h, -probe.kappa_rate_max, probe.kappa_rate_max)
+    cl = 0.0
+    return np.concatenate([[L], [cl], x, y, th, k, u])
+
+
+class NLPPlanner:
+    """The NLP planner for one map and one probe, with its solvers cached by N.
+
+    Parameters
+    ----------
+    cspace : ConfigurationSpace
+    probe : Probe
+    weights : (α, β, γ)
+        Length, clearance and risk weights (non-negative, summing to 1).
+    options : NLPOptions
+    """
+
+    def __init__(self, cspace, probe, *, weights=DEFAULT_WEIGHTS, options: NLPOptions | None = None):
+        if abs(probe.diameter - cspace.probe_diameter) > 1e-9:
+            raise InputError(
+                f"probe: expected the configuration space's diameter {cspace.probe_diameter:g} mm, "
+                f"got {probe.diameter:g} mm"
+            )
+        self.cspace = cspace
+        self.probe = probe
+        self.weights = _check_weights(weights)
+        self.options = options or NLPOptions()
+        self._solvers: dict[int, _Transcription] = {}
+
+    # ------------------------------------------------------------------ internals
+    def _n_for(self, length: float) -> int:
+        o = self.options
+        n = int(math.ceil(length / o.spacing))
+        n = int(np.clip(n, o.n_min, o.n_max))
+        return int(8 * math.ceil(n / 8))  # buckets of 8 so that nearby queries share a solver
+
+    def transcription(self, n: int) -> _Transcription:
+        if n not in self._solvers:
+            self._solvers[n] = _Transcription(self.cspace, self.probe, n, self.options)
+        return self._solvers[n]
+
+    def _params(self, tr, start, target, weights, waive_len, L):
+        n = tr.n
+        D = max(math.hypot(target.x - start.x, target.y - start.y), 1.0)
+        s_nodes = np.arange(n + 1) * L / n
+        s_mid = (np.arange(n) + 0.5) * L / n
+        waive = (np.concatenate([s_nodes, s_mid]) < waive_len).astype(float)
+        return np.concatenate([[start.x, start.y, start.theta, target.x, target.y], weights, [D], waive])
+
+    def _bounds(self, tr, target, kappa0, theta_end_guess):
+        lbx, ubx = tr.lbx.copy(), tr.ubx.copy()
+        iK = tr.idx["K"].start
+        iT = tr.idx["T"].start + tr.n
+        if kappa0 is not None:
+            lbx[iK] = ubx[iK] = kappa0
+        if target.heading is not None:
+            th = theta_end_guess + float(wrap_angle(target.heading - theta_end_guess))
+            lbx[iT] = ubx[iT] = th
+        elif target.heading_range is not None:
+            lo, hi = target.heading_range
+            mid = 0.5 * (lo + hi)
+            shift = theta_end_guess + float(wrap_angle(mid - theta_end_guess)) - mid
+            lbx[iT], ubx[iT] = lo + shift, hi + shift
+        lbg = np.zeros(tr.ng)
+        ubg = np.zeros(tr.ng)
+        ubg[tr.ng_eq :] = np.inf
+        return lbx, ubx, lbg, ubg
+
+    def _solve(self, tr, w0, p, bounds, lam=None):
+        lbx, ubx, lbg, ubg = bounds
+        w0 = np.clip(w0, lbx, ubx)
+        args = dict(x0=w0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+        solver = tr.solver
+        if lam is not None:
+            args.update(lam_x0=lam[0], lam_g0=lam[1])
+            solver = tr.solver_warm
+        t0 = time.perf_counter()
+        out = solver(**args)
+        dt = time.perf_counter() - t0
+        st = solver.stats()
+        return (np.asarray(out["x"]).ravel(), np.asarray(out["lam_x"]).ravel(), np.asarray(out["lam_g"]).ravel(),
+                st.get("return_status", "?"), int(st.get("iter_count", -1)), dt, bool(st.get("success", False)))
+
+    def _resize(self, w, n_old, n_new):
+        """Interpolate a solution vector onto another mesh size."""
+        sol = self.transcription(n_old).unpack(w)
+        so = np.linspace(0, 1, n_old + 1)
+        sn = np.linspace(0, 1, n_new + 1)
+        L = sol["L"][0]
+        out = [sol["L"], sol["cmin"]]
+        for k in ("X", "Y", "T", "K"):
+            out.append(np.interp(sn, so, sol[k]))
+        k = out[-1]
+        out.append(np.clip(np.diff(k) / (L / n_new), -self.probe.kappa_rate_max, self.probe.kappa_rate_max))
+        return np.concatenate(out)
+
+    def _optimise(self, start, target, w0, n, weights, kappa0, waive_len, ds, sw, lam=None):
+        """Solve from w0, then refine until the dense path passes the validator."""
+        margin_extra = 0.0
+        opts = self.options
+        last = None
+        for attempt in range(opts.refinements + 1):
+            with sw("build"):
+                tr = self.transcription(n)
+            L0 = float(w0[0])
+            p = self._params(tr, start, target, weights, waive_len, L0)
+            bounds = self._bounds(tr, target, kappa0, float(w0[tr.idx["T"]][-1]))
+            bounds[0][tr.idx["cmin"].start] = opts.margin + margin_extra
+            with sw("solve"):
+                w, lx, lg, status, iters, dt, ok = self._solve(tr, w0, p, bounds, lam)
+            sol = tr.unpack(w)
+            info = {"ipopt_status": status, "iterations": iters, "n_intervals": n,
+                    "margin": opts.margin + margin_extra, "solve_time": dt}
+            if not ok:
+                return None, None, info, (w, lx, lg)
+            with sw("validate"):
+                path, report = finish(_path_samples(sol, n), self.cspace, self.probe, start, target,
+                                      ds=ds, method="nlp")
+            last = (path, report, info, (w, lx, lg))
+            if report.ok:
+                return path, report, info, (w, lx, lg)
+            # refine: larger margin where collision, finer mesh otherwise
+            kinds = report.kinds()
+            if "collision" in kinds:
+                margin_extra = 2 * margin_extra + 0.3
+            if kinds - {"collision"} or attempt >= 1:
+                n_new = min(2 * n, self.options.n_max * 2)
+                w = self._resize(w, n, n_new)
+                n = n_new
+                lam = None
+            else:
+                lam = (lx, lg)
+            w0 = w
+        return last
+
+    # ------------------------------------------------------------------ public
+    def plan(self, start, target, *, initial=None, rng=None, ds: float = 0.5, weights=None,
+             entry_curvature: float | None = 0.0) -> PlanResult:
+        """Plan from ``start`` to ``target``.
+
+        Parameters
+        ----------
+        initial : PlanResult, Path or list of them, optional
+            Warm starts.  Without one, the globally smooth planner (seeds from ``rng``)
+            and then RG-RRT provide up to ``options.n_guesses`` guesses.
+        weights : (α, β, γ), optional
+            Overrides the planner's weights for this query.
+        entry_curvature : float or None
+            κ(0); ``None`` leaves it free within ±κmax.
+        """
+        sw = Stopwatch()
+        start, target = check_inputs(self.cspace, self.probe, start, target)
+        weights = self.weights if weights is None else _check_weights(weights)
+        if entry_curvature is not None and abs(entry_curvature) > self.probe.kappa_max:
+            raise InputError(f"entry_curvature: expected |κ0| <= {self.probe.kappa_max:g}, got {entry_curvature!r}")
+        rng = as_rng(rng)
+        guesses = _as_paths(initial)
+        provided = bool(guesses)
+        return self._run(start, target, guesses, provided, rng, ds, weights, entry_curvature,
+                         waive_len=self.probe.diameter, sw=sw)
+
+    def replan(self, previous: PlanResult, new_start, *, ds: float | None = None,
+               entry_curvature: float | None = None) -> PlanResult:
+        """Replan from a new tip pose during insertion, warm-started from ``previous``.
+
+        The previous solution's remaining part (from the point nearest the new tip)
+        is the initial guess, with its duals; the solver is reused.  The tip is
+        already inside the tissue, so the entry waiver does not apply; κ(0) is free
+        unless ``entry_curvature`` is given (e.g. the tip's measured curvature).
+        """
+        sw = Stopwatch()
+        if previous.path is None:
+            raise InputError("previous: expected a result with a path to replan from, got none")
+        start, target = check_inputs(self.cspace, self.probe, new_start, previous.target)
+        ds = previous.path.ds if ds is None else ds
+        sol_prev = previous.info.get("_solution")
+        p = previous.path
+        i = int(np.argmin(np.hypot(p.x - start.x, p.y - start.y)))
+        s0 = p.s[i]
+        rest = p.s >= s0
+        dx, dy, dth = start.x - p.x[i], start.y - p.y[i], start.theta - p.theta[i]
+        # shift the remainder so it starts at the tip, blending the offset out along s
+        sr = p.s[rest] - s0
+        fade = np.clip(1 - sr / max(sr[-1], 1e-9), 0, 1)
+        guess_path = Path(sr, np.column_stack([p.x[rest] + dx * fade, p.y[rest] + dy * fade,
+                                               p.theta[rest] + dth * fade, p.kappa[rest]]), "replan-guess")
+        lam = None
+        n = None
+        if sol_prev is not None:
+            n = sol_prev["n"]
+        weights = previous.info.get("weights", self.weights)
+        return self._run(start, target, [guess_path], True, None, ds, weights, entry_curvature,
+                         waive_len=0.0, sw=sw, n_fixed=n)
+
+    def _run(self, start, target, guesses, provided, rng, ds, weights, kappa0, waive_len, sw, n_fixed=None):
+        opts = self.options
+        tried = []
+        best = None
+        fallback = None
+        infeasible = 0
+
+        def candidates():
+            yield from guesses
+            if provided:
+                return
+            from .bezier import plan_globally_smooth
+            from .rgrrt import plan_rgrrt
+
+            for k in range(opts.n_guesses):
+                seed = int(rng.integers(2**31))
+                with sw("warm_start"):
+                    g = plan_globally_smooth(self.cspace, self.probe, start, target, rng=seed, ds=ds)
+                if g.path is None:
+                    with sw("warm_start"):
+                        g = plan_rgrrt(self.cspace, self.probe, start, target, rng=seed, ds=ds)
+                tried.append(g.status.value)
+                if g.path is not None:
+                    yield g
+
+        n_valid = 0
+        for g in candidates():
+            gpath = g.path if isinstance(g, PlanResult) else g
+            if isinstance(g, PlanResult) and g.ok and (g.report is not None and not g.report.waived):
+                if fallback is None or _score(g.path, weights) < _score(fallback[0], weights):
+                    fallback = (g.path, g.report, g.method)
+            n = n_fixed or self._n_for(gpath.length)
+            w0 = guess_from_path(gpath, n, self.probe)
+            out = self._optimise(start, target, w0, n, weights, kappa0, waive_len, ds, sw)
+            path, report, info, wl = out
+            if path is None:
+                if "Infeasible" in info["ipopt_status"]:
+                    infeasible += 1
+                tried.append(info["ipopt_status"])
+                continue
+            tried.append(info["ipopt_status"])
+            if report.ok:
+                n_valid += 1
+                if best is None or path.costs and _objective(path, weights) < _objective(best[0], weights):
+                    best = (path, report, info, wl)
+                if n_valid >= opts.n_solutions:
+                    break
+        base_info = {"attempts": tried, "weights": tuple(weights)}
+        if best is not None:
+            path, report, info, wl = best
+            info = dict(base_info, **info, _solution={"w": wl[0], "lam_x": wl[1], "lam_g": wl[2],
+                                                      "n": info["n_intervals"]})
+            return result(Status.SOLVED, path, report, "nlp", start, target, sw, info,
+                          f"IPOPT {info['ipopt_status']} in {info['iterations']} iterations")
+        if fallback is not None:
+            path, report, method = fallback
+            return result(Status.SOLVER_FAILURE, path, report, "nlp", start, target, sw, base_info,
+                          f"IPOPT found no valid solution ({', '.join(tried)}); returning the valid "
+                          f"{method} warm start as a fallback", fallback=True)
+        msg = "no warm start found and no feasible solution" if not guesses and not tried else \
+            f"no valid path: attempts {', '.join(tried) or 'none'}"
+        return result(Status.NO_PATH, None, None, "nlp", start, target, sw, base_info, msg)
+
+
+def _objective(path, weights):
+    a, b, c = weights
+    return a * path.costs["length"] - b * path.costs["min_clearance"] + c * path.costs["risk"]
+
+
+_score = _objective
+
+
+def _as_paths(initial):
+    if initial is None:
+        return []
+    items = initial if isinstance(initial, (list, tuple)) else [initial]
+    out = []
+    for g in items:
+        if isinstance(g, PlanResult):
+            if g.path is not None:
+                out.append(g)
+        elif isinstance(g, Path):
+            out.append(g)
+        else:
+            raise InputError(f"initial: expected a PlanResult or Path (or a list of them), got {type(g).__name__}")
+    return out
+
+
+def _check_weights(weights):
+    try:
+        a, b, c = (float(v) for v in weights)
+    except (TypeError, ValueError):
+        raise InputError(f"weights: expected (alpha, beta, gamma), got {weights!r}") from None
+    if min(a, b, c) < 0 or not all(map(math.isfinite, (a, b, c))) or abs(a + b + c - 1) > 1e-6:
+        raise InputError(f"weights: expected non-negative (alpha, beta, gamma) summing to 1, got {weights!r}")
+    return (a, b, c)
+
+
+_PLANNERS: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
+
+
+def planner_for(cspace, probe, options: NLPOptions | None = None) -> NLPPlanner:
+    """The cached :class:`NLPPlanner` of a map and probe (solvers built once)."""
+    per_map = _PLANNERS.setdefault(cspace, {})
+    key = (probe, options)
+    if key not in per_map:
+        per_map[key] = NLPPlanner(cspace, probe, options=options)
+    return per_map[key]
+
+
+def plan_nlp(cspace, probe, start, target, *, initial=None, rng=None, ds: float = 0.5,
+             weights=DEFAULT_WEIGHTS, entry_curvature: float | None = 0.0,
+             options: NLPOptions | None = None) -> PlanResult:
+    """Plan a risk-optimised, curvature- and curvature-rate-bounded path (see module doc).
+
+    The solvers are cached per (cspace, probe, options), so repeated calls on one map
+    reuse them.  Returns SOLVED with a validated path, SOLVER_FAILURE with a valid
+    warm start as ``fallback`` when IPOPT found nothing valid, or NO_PATH.
+    """
+    check_inputs(cspace, probe, start, target)
+    return planner_for(cspace, probe, options).plan(start, target, initial=initial, rng=rng, ds=ds,
+                                                    weights=weights, entry_curvature=entry_curvature)
