@@ -16,8 +16,8 @@ two fields on the pixel grid:
 * ``risk_smooth`` — the raw risk (level/5, in 0..1) blurred with a Gaussian, for the
   NLP planners' smooth cost.  Reported costs (``Crisk``) use the raw risk.
 
-The CasADi B-spline interpolants of both fields (``clearance_function``,
-``risk_function``) are built lazily on first use and cached.  They are built on a grid
+The CasADi cubic B-spline interpolants of both fields (``clearance_function``,
+``risk_function``) are built lazily on first use (a few milliseconds) and cached.  They are built on a grid
 padded by :data:`PAD` pixels of obstacle (clearance keeps decreasing outward, risk is
 1), because CasADi's ``bspline`` returns 0 outside its grid, which would make leaving
 the map look free and risk-less; planners also bound x, y to the map box.
@@ -281,25 +281,37 @@ class ConfigurationSpace:
         risk = np.pad(self.risk, PAD, constant_values=1.0)
         return ndimage.gaussian_filter(risk, RISK_SIGMA_MM / self.resolution, mode="nearest")
 
-    def _grid_axes(self):
-        h, w = self.shape
-        r = self.resolution
-        xs = (np.arange(w + 2 * PAD) - PAD) * r
-        ys = (np.arange(h + 2 * PAD) - PAD) * r
-        return xs, ys
-
     def _interpolant(self, name: str, field: np.ndarray):
+        """A cubic B-spline through ``field`` on the padded grid, as a CasADi Function.
+
+        The interpolating coefficients come from ``scipy.ndimage.spline_filter`` (a
+        recursive filter, milliseconds) and go straight into ``casadi.Function.bspline``;
+        ``casadi.interpolant(..., "bspline")`` solves the same fit as a sparse linear
+        system and takes about 0.5 s on a 170×190 grid.
+        """
         import casadi as ca
 
-        xs, ys = self._grid_axes()
-        # CasADi wants values with the first grid axis (x = column) varying fastest,
-        # which is the C-order ravel of the (row, col) array.
-        return ca.interpolant(name, "bspline", [xs, ys], np.ascontiguousarray(field).ravel(order="C"))
+        fields = field if field.ndim == 3 else field[..., None]
+        coef = np.stack([np.pad(ndimage.spline_filter(f, order=3, mode="mirror"), 1, mode="reflect")
+                         for f in np.moveaxis(fields, -1, 0)], axis=-1)
+        h, w = field.shape[:2]
+        r = self.resolution
+        # basis j (j = -1..n) is centred on grid node j: knots at (j - 2)·r - PAD·r
+        kx = ((np.arange(-3, w + 3) - PAD) * r).tolist()
+        ky = ((np.arange(-3, h + 3) - PAD) * r).tolist()
+        # CasADi wants the first grid axis (x = column) varying fastest: C-order ravel
+        return ca.Function.bspline(name, [kx, ky], coef.ravel(order="C").tolist(), [3, 3], coef.shape[-1], {})
 
     @cached_property
     def clearance_function(self):
         """CasADi cubic B-spline ``f([x, y]) -> clearance`` in mm (cached)."""
         return self._interpolant("clearance", self._padded_clearance)
+
+    @cached_property
+    def fields_function(self):
+        """CasADi cubic B-spline ``f([x, y]) -> [clearance, smoothed risk]`` (cached);
+        one evaluation of both fields for the NLPs."""
+        return self._interpolant("fields", np.stack([self._padded_clearance, self._padded_risk], axis=-1))
 
     @cached_property
     def risk_function(self):

@@ -98,48 +98,52 @@ class _Transcription:
         self.n = n
         N = n
         kmax, rmax = probe.kappa_max, probe.kappa_rate_max
-        L = ca.MX.sym("L")
-        cmin = ca.MX.sym("cmin")
-        X = ca.MX.sym("X", N + 1)
-        Y = ca.MX.sym("Y", N + 1)
-        T = ca.MX.sym("T", N + 1)
-        K = ca.MX.sym("K", N + 1)
-        U = ca.MX.sym("U", N)
-        w = ca.vertcat(L, cmin, X, Y, T, K, U)
-        self.sizes = dict(L=1, cmin=1, X=N + 1, Y=N + 1, T=N + 1, K=N + 1, U=N)
-
-        # parameters: start (3), target (2), weights (3), D, waive mask (2N+1)
-        P = ca.MX.sym("P", 9 + 2 * N + 1)
-        x0, y0, t0, xT, yT, a, b, c, D = (P[i] for i in range(9))
-        waive = P[9:]
-
-        h = L / N
+        # kinematics in SX (fast derivatives), called from the MX graph that holds
+        # the B-spline fields
+        ws = ca.SX.sym("w", 5 * N + 6)
+        Ls, Xs, Ys, Ts, Ks, Us = (ws[0], ws[2 : N + 3], ws[N + 3 : 2 * N + 4], ws[2 * N + 4 : 3 * N + 5],
+                                  ws[3 * N + 5 : 4 * N + 6], ws[4 * N + 6 :])
+        hs = Ls / N
         tau, wq = _gauss(GAUSS_POINTS)
-        Ti, Ki, Ui = T[:-1], K[:-1], U
-        g_dyn = []
+        Ti, Ki, Ui = Ts[:-1], Ks[:-1], Us
+
         # positions at interval ends and midpoints by Gauss–Legendre on the exact θ(σ)
         def advance(frac):
             sx = 0
             sy = 0
             for tj, wj in zip(tau, wq):
-                sig = frac * h * tj
+                sig = frac * hs * tj
                 th = Ti + Ki * sig + 0.5 * Ui * sig * sig
                 sx = sx + wj * ca.cos(th)
                 sy = sy + wj * ca.sin(th)
-            return X[:-1] + frac * h * sx, Y[:-1] + frac * h * sy
+            return Xs[:-1] + frac * hs * sx, Ys[:-1] + frac * hs * sy
 
         xe, ye = advance(1.0)
         xm, ym = advance(0.5)
-        g_dyn += [X[1:] - xe, Y[1:] - ye, T[1:] - (Ti + Ki * h + 0.5 * Ui * h * h), K[1:] - (Ki + Ui * h)]
-        g_bnd = [X[0] - x0, Y[0] - y0, T[0] - t0, X[N] - xT, Y[N] - yT]
-
+        g_dyn_s = ca.vertcat(Xs[1:] - xe, Ys[1:] - ye, Ts[1:] - (Ti + Ki * hs + 0.5 * Ui * hs * hs),
+                             Ks[1:] - (Ki + Ui * hs))
         # field evaluation points: nodes 0..N, then midpoints 0..N-1 (waive mask order)
-        px = ca.vertcat(X, xm)
-        py = ca.vertcat(Y, ym)
-        pts = ca.horzcat(px, py).T
+        pts_s = ca.horzcat(ca.vertcat(Xs, xm), ca.vertcat(Ys, ym)).T
+        kin = ca.Function("kinematics", [ws], [g_dyn_s, pts_s])
+
+        w = ca.MX.sym("w", 5 * N + 6)
+        self.sizes = dict(L=1, cmin=1, X=N + 1, Y=N + 1, T=N + 1, K=N + 1, U=N)
+        L, cmin = w[0], w[1]
+        X, Y = w[2 : N + 3], w[N + 3 : 2 * N + 4]
+        U = w[4 * N + 6 :]
+        h = L / N
+
+        # parameters: start (3), target (2), weights (3), D, waive mask (2N+1)
+        P = ca.MX.sym("P", 9 + 2 * N + 1)
+        x0, y0, t0, xT, yT, a, b, c, D = (P[i] for i in range(9))
+        waive = P[9:]
+        T = w[2 * N + 4 : 3 * N + 5]
+        g_dyn, pts = kin(w)
+        g_bnd = [X[0] - x0, Y[0] - y0, T[0] - t0, X[N] - xT, Y[N] - yT]
         m = 2 * N + 1
-        clear = cspace.clearance_function.map(m)(pts).T
-        risk = cspace.risk_function.map(m)(pts).T
+        fields = cspace.fields_function.map(m)(pts)
+        clear = fields[0, :].T
+        risk = fields[1, :].T
         g_clear = clear + 1e3 * waive - cmin
 
         rn, rm = risk[: N + 1], risk[N + 1 :]
@@ -147,7 +151,7 @@ class _Transcription:
         reg = ca.sumsqr(U / rmax) * h
         J = a * L / D - b * cmin / opts.clearance_cap + c * risk_int / D + opts.regulariser * reg / D
 
-        g = ca.vertcat(*g_dyn, *g_bnd, g_clear)
+        g = ca.vertcat(g_dyn, *g_bnd, g_clear)
         self.ng_eq = 4 * N + 5
         self.ng = self.ng_eq + m
         self.nlp = {"x": w, "p": P, "f": J, "g": g}
