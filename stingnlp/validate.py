@@ -24,7 +24,8 @@ KAPPA_RATE_RTOL = 1e-2
 #: Start position / heading tolerance (mm, rad): the first sample *is* the start pose.
 START_TOL = 1e-6
 #: Stored θ against the chord directions (rad); chord direction equals the mean of the
-#: end tangents on arcs, and differs by O(κ'·ds²) otherwise.
+#: end tangents on arcs, and differs by O(κ'·ds²) otherwise — or by up to |Δκ|·ds/4
+#: where the curvature jumps inside a step (arcs, Dubins), which is added to it.
 THETA_TOL = 2e-3
 #: Stored κ against the chord-turning estimate, as a fraction of κmax, on top of the
 #: stored κ's own change over one step.
@@ -186,7 +187,7 @@ def validate(path, cspace, probe, start, target, *, ds: float | None = None, che
     # -- stored θ and κ consistent with the geometry
     phi = np.arctan2(np.diff(y), np.diff(x))
     dth = np.abs(wrap_angle(phi - 0.5 * (th[1:] + th[:-1])))
-    _report_runs(out, "theta_consistency", s[:-1], dth, THETA_TOL, dth > THETA_TOL)
+    _report_runs(out, "theta_consistency", s[:-1], dth, THETA_TOL, dth > THETA_TOL + 0.25 * np.abs(np.diff(k)) * h)
     if len(kg):
         local = np.maximum(np.abs(k[1:-1] - k[:-2]), np.abs(k[2:] - k[1:-1]))
         dk = np.abs(kg - k[1:-1])
