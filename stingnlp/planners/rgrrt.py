@@ -1,0 +1,188 @@
+"""RG-RRT with circular-arc edges (thesis 2.3.4 and 3.2).
+
+SOLVE PARAMETERS (eq. 2.23) joins a node pose to a point by the one circular arc that
+leaves the pose tangentially; the path is the concatenation of the arcs along the tree
+branch.  Curvature is piecewise constant with |κ| ≤ 1/rmin (REACHABLE guarantees it),
+so κ jumps at the junctions and the |κ'| bound cannot hold there: these paths are
+validated with the κ' check *waived* (``check_kappa_rate=False``).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from ..result import Status
+from ..validate import HEADING_TOL
+from ._common import Stopwatch, as_rng, check_inputs, finish, result
+from .rrt import Edge, EdgeChecker, chain_samples, grow, reachable, to_local
+from .rrt import shortcut as prune_branch
+
+METHOD = "rgrrt"
+
+#: Spacing (mm) of the dense samples handed to :func:`finish` (exact arc points).
+DENSE_STEP = 0.05
+
+
+def solve_arc(pose, point):
+    """SOLVE PARAMETERS (eq. 2.23): the arc from ``pose`` through ``point``.
+
+    In the local frame, p = (px, py), d = |p|: the arc tangent to the heading through p
+    has signed curvature κ = 2·py/d², turns by φ = 2·atan2(py, px) (β = asin(px/d),
+    φ = π − 2β for the left turn) and has length l = r·|φ| = d / sinc(φ/2).
+
+    Parameters
+    ----------
+    pose : array_like (3,)
+        ``(x, y, θ)``.
+    point : array_like (2,)
+
+    Returns
+    -------
+    kappa, phi, length : float
+        Curvature (1/mm, signed as dθ/ds), heading change (rad; new heading θ + φ) and
+        arc length (mm).
+    """
+    px, py = to_local(pose, point)
+    d2 = float(px * px + py * py)
+    phi = 2.0 * math.atan2(float(py), float(px))
+    kappa = 2.0 * float(py) / d2
+    length = math.sqrt(d2) / float(np.sinc(phi / (2.0 * math.pi)))
+    return kappa, phi, length
+
+
+def arc_sampler(pose, kappa: float):
+    """``sampler(s) -> (m, 5)`` rows ``(s, x, y, θ, κ)`` along an arc of curvature κ
+    from ``pose`` (exact; stable as κ → 0)."""
+    x0, y0, th0 = (float(v) for v in pose)
+
+    def sampler(s):
+        s = np.asarray(s, float)
+        half = 0.5 * kappa * s
+        chord = s * np.sinc(half / math.pi)        # 2 sin(κs/2)/κ
+        mid = th0 + half
+        return np.column_stack([s, x0 + chord * np.cos(mid), y0 + chord * np.sin(mid),
+                                th0 + kappa * s, np.full_like(s, kappa)])
+
+    return sampler
+
+
+def arc_edge(pose, kappa: float, length: float) -> Edge:
+    """The arc of curvature ``kappa`` and ``length`` from ``pose``."""
+    sampler = arc_sampler(pose, kappa)
+    end = sampler(np.array([length]))[0]
+    return Edge(tuple(float(v) for v in pose), (float(end[1]), float(end[2]), float(end[3])), float(length),
+                sampler, "arc", {"kappa": kappa, "phi": kappa * length})
+
+
+def arc_steer(pose, point, max_length=None):
+    """Steer by one circular arc (eq. 2.23), stopping after ``max_length`` mm if given.
+
+    Truncating the arc (rather than pulling the point towards the node along the
+    chord) keeps the radius, so the edge stays within the curvature bound."""
+    kappa, phi, length = solve_arc(pose, point)
+    if not length > 1e-9 or not math.isfinite(length):
+        return None
+    if max_length is not None and length > max_length:
+        length = float(max_length)
+    return arc_edge(pose, kappa, length)
+
+
+def plan_rgrrt(cspace, probe, start, target, *, initial=None, rng=None, ds: float = 0.5, max_iter: int = 3000,
+               time_limit: float = 2.0, goal_bias: float = 0.1, max_step: float | None = 20.0,
+               shortcut: bool = True, max_tries: int = 3):
+    """Plan with a reachability-guided RRT of circular arcs (thesis Algorithm 2).
+
+    The path is a chain of circular arcs, each with |κ| ≤ 1/rmin, ending exactly at the
+    target.  Its curvature is piecewise constant, so the |dκ/ds| bound *cannot* hold at
+    the arc junctions: the path is validated with ``check_kappa_rate=False`` and the
+    report lists ``kappa_rate`` as waived.  It is meant as a baseline and as a warm
+    start, not as a path the probe can follow as is.
+
+    Parameters
+    ----------
+    cspace : ConfigurationSpace
+    probe : Probe
+    start : Pose or (x, y, θ)
+    target : Target or (x, y)
+    initial : ignored
+        Accepted for the common call shape.
+    rng : numpy.random.Generator | int | None
+    ds : float
+        Output spacing bound (mm).
+    max_iter : int
+        Points drawn per tree.
+    time_limit : float
+        Seconds for all tries together.
+    goal_bias : float
+        Probability of drawing the target.
+    max_step : float or None
+        Longest arc towards a drawn point (mm); ``None`` for no limit.
+    shortcut : bool
+        Greedily prune the branch: from each kept node, one arc to the furthest later
+        node (or the target) that is reachable and collision free.  Gives shorter paths
+        with fewer junctions.
+    max_tries : int
+        Trees grown until one gives a valid path.
+
+    Returns
+    -------
+    PlanResult
+        ``info``: ``tree`` (``poses`` (n, 3), ``parents`` (n,), ``edges`` polylines),
+        ``tree_path`` (node indices root → target), ``arcs`` (list of (κ, length)),
+        ``tries``, ``iterations``, ``tree_nodes``.
+    """
+    sw = Stopwatch()
+    start, target = check_inputs(cspace, probe, start, target)
+    gen = as_rng(rng)
+    checker = EdgeChecker(cspace, probe)
+    rmin = probe.rmin
+
+    def reach(poses, point, max_length=None):
+        return reachable(poses, point, rmin)
+
+    def heading_ok(th):
+        return target.heading_ok(th, HEADING_TOL)
+
+    info = {"tries": 0, "iterations": 0}
+    report = None
+    t_start = time.perf_counter()
+    for attempt in range(max(1, int(max_tries))):
+        left = time_limit - (time.perf_counter() - t_start)
+        if left <= 0:
+            break
+        info["tries"] = attempt + 1
+        with sw("tree"):
+            res = grow(cspace, probe, start, target, arc_steer, rng=gen, goal_bias=goal_bias, max_iter=max_iter,
+                       time_limit=left, max_step=max_step, checker=checker)
+        info["iterations"] += res.iterations
+        info["tree"] = res.tree.as_info()
+        info["tree_nodes"] = res.tree.n
+        if res.goal is None:
+            info["stopped"] = res.stopped
+            continue
+        nodes = res.nodes
+        edges = res.edges
+        info["tree_path"] = nodes
+        if shortcut and len(edges) > 1:
+            with sw("shortcut"):
+                pts = res.tree.poses[nodes[1:], :2]
+                pruned = prune_branch(pts, res.tree.poses[0], arc_steer, checker, reach,
+                                               heading_ok=heading_ok if (target.heading is not None or
+                                                                         target.heading_range is not None) else None)
+            if pruned is not None and sum(e.length for e in pruned) <= sum(e.length for e in edges) + 1e-9:
+                edges = pruned
+        with sw("validate"):
+            path, report = finish(chain_samples(edges, DENSE_STEP), cspace, probe, start, target, ds=ds,
+                                  method=METHOD, check_kappa_rate=False)
+        info["arcs"] = [(e.params["kappa"], e.length) for e in edges]
+        if report.ok:
+            return result(Status.SOLVED, path, report, METHOD, start, target, sw, info,
+                          f"{len(edges)} circular arc(s), {path.length:.1f} mm; κ' bound waived (κ jumps at arc junctions)")
+    if report is None:
+        msg = f"no tree branch reached the target ({info.get('stopped', 'budget')}, {info['iterations']} iterations)"
+    else:
+        msg = f"arc path failed validation: {', '.join(sorted(report.kinds()))}"
+    return result(Status.NO_PATH, None, report, METHOD, start, target, sw, info, msg)
