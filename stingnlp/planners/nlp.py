@@ -64,6 +64,10 @@ DEFAULT_WEIGHTS = (0.3, 0.1, 0.6)
 class NLPOptions:
     """Settings of the NLP planner."""
 
+    def __post_init__(self):
+        if self.warm_start not in ("rgrrt", "globally-smooth", "both"):
+            raise InputError(f"warm_start: expected 'rgrrt', 'globally-smooth' or 'both', got {self.warm_start!r}")
+
     #: target mesh spacing (mm); N = clip(ceil(L_guess / spacing), n_min, n_max), rounded up to a bucket
     spacing: float = 2.0
     #: smallest and largest N
@@ -80,10 +84,15 @@ class NLPOptions:
     #: IPOPT iteration limit and tolerance
     max_iter: int = 400
     tol: float = 1e-6
-    #: number of warm-start guesses tried (globally smooth seeds, then RG-RRT)
+    #: which planner makes the warm starts when none is given: "rgrrt",
+    #: "globally-smooth", or "both" (alternating, RG-RRT first)
+    warm_start: str = "rgrrt"
+    #: number of warm-start guesses tried
     n_guesses: int = 3
     #: stop after this many valid solutions
     n_solutions: int = 2
+    #: warm-start :meth:`NLPPlanner.replan` with the previous solution's multipliers too
+    replan_duals: bool = True
 
 
 def _gauss(n):
@@ -433,15 +442,16 @@ class NLPPlanner:
         fade = np.clip(1 - sr / max(sr[-1], 1e-9), 0, 1)
         guess_path = Path(sr, np.column_stack([p.x[rest] + dx * fade, p.y[rest] + dy * fade,
                                                p.theta[rest] + dth * fade, p.kappa[rest]]), "replan-guess")
-        lam = None
-        n = None
-        if sol_prev is not None:
+        lam = n = None
+        if sol_prev is not None and self.options.replan_duals:
             n = sol_prev["n"]
+            lam = (sol_prev["lam_x"], sol_prev["lam_g"])
         weights = previous.info.get("weights", self.weights)
         return self._run(start, target, [guess_path], True, None, ds, weights, entry_curvature,
-                         waive_len=0.0, sw=sw, n_fixed=n)
+                         waive_len=0.0, sw=sw, n_fixed=n, lam=lam)
 
-    def _run(self, start, target, guesses, provided, rng, ds, weights, kappa0, waive_len, sw, n_fixed=None):
+    def _run(self, start, target, guesses, provided, rng, ds, weights, kappa0, waive_len, sw, n_fixed=None,
+             lam=None):
         opts = self.options
         tried = []
         best = None
@@ -455,14 +465,13 @@ class NLPPlanner:
             from .bezier import plan_globally_smooth
             from .rgrrt import plan_rgrrt
 
+            order = {"rgrrt": [plan_rgrrt], "globally-smooth": [plan_globally_smooth],
+                     "both": [plan_rgrrt, plan_globally_smooth]}[opts.warm_start]
             for k in range(opts.n_guesses):
                 seed = int(rng.integers(2**31))
                 with sw("warm_start"):
-                    g = plan_globally_smooth(self.cspace, self.probe, start, target, rng=seed, ds=ds)
-                if g.path is None:
-                    with sw("warm_start"):
-                        g = plan_rgrrt(self.cspace, self.probe, start, target, rng=seed, ds=ds)
-                tried.append(g.status.value)
+                    g = order[k % len(order)](self.cspace, self.probe, start, target, rng=seed, ds=ds)
+                tried.append(f"{g.method}:{g.status.value}")
                 if g.path is not None:
                     yield g
 
@@ -474,7 +483,7 @@ class NLPPlanner:
                     fallback = (g.path, g.report, g.method)
             n = n_fixed or self._n_for(gpath.length)
             w0 = guess_from_path(gpath, n, self.probe)
-            out = self._optimise(start, target, w0, n, weights, kappa0, waive_len, ds, sw)
+            out = self._optimise(start, target, w0, n, weights, kappa0, waive_len, ds, sw, lam)
             path, report, info, wl = out
             if path is None:
                 if "Infeasible" in info["ipopt_status"]:
