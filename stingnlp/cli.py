@@ -1,0 +1,305 @@
+"""The ``stingnlp`` command line (CONVENTIONS, "Command line")::
+
+    stingnlp plan MAP [--start X,Y,THETA --target X,Y] [--target-heading THETA]
+                  [--case NAME | --default-case]
+                  [--rmin 35] [--probe-diameter 2] [--kappa-rate-max K] [--resolution R]
+                  [--method M] [--seed 0] [--ds 0.5] --out PATH.json [--csv PATH.csv] [--plot PATH.png]
+
+Without ``--start``/``--target`` the query is the map sidecar's ``default_case``
+(``MAP`` with ``.json`` for its extension); ``--case NAME`` picks another of its
+``cases``.  A case also supplies ``rmin``, the probe diameter and ``kappa_rate_max``;
+flags given explicitly win.
+
+Exit status: 0 a valid path was written; 2 bad input (one line on stderr); 3 no valid
+path was found (one line on stderr, nothing written at ``--out``); 1 an internal error
+(a bug: one line on stderr, the traceback with ``STINGNLP_DEBUG=1``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+import time
+import uuid
+
+from .cspace import ConfigurationSpace, read_sidecar
+from .errors import InputError
+from .geometry import Pose, Target
+from .planners import registry
+from .probe import DEFAULT_KAPPA_RATE_MAX, Probe
+from .result import Status
+from .validate import validate
+
+PROG = "stingnlp"
+EXIT_OK, EXIT_INTERNAL, EXIT_BAD_INPUT, EXIT_NO_PATH = 0, 1, 2, 3
+
+#: Built-in defaults, used when neither a flag nor the chosen case gives a value.
+DEFAULT_RMIN = 35.0
+DEFAULT_DIAMETER = 2.0
+
+
+class _UsageError(Exception):
+    """An argparse error, turned into one line on stderr and exit 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line, no usage block, no SystemExit
+        raise _UsageError(message)
+
+
+def _numbers(text: str, n: int, what: str, flag: str) -> list[float]:
+    parts = text.split(",")
+    try:
+        vals = [float(p) for p in parts]
+    except ValueError:
+        vals = None
+    if vals is None or len(vals) != n:
+        raise InputError(f"{flag}: expected {what} ({n} numbers separated by commas), got {text!r}")
+    return vals
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog=PROG, description="Plan paths for a steerable neurosurgical probe on 2-D risk maps.")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+    methods = registry.methods()
+    pl = sub.add_parser(
+        "plan", help="plan one path", description="Plan one path on a risk map and write it as stingnlp.path/1 JSON.",
+        epilog="Without --start/--target the map sidecar's default_case is used. Coordinates in mm (x right, "
+               "y down, pixel (i, j) at x = j*res, y = i*res), angles in rad. A negative first number needs "
+               "the = form: --start=-5,3,0. Exit status: 0 path written, 2 bad input, 3 no valid path.")
+    pl.add_argument("map", metavar="MAP", help="8-bit grayscale risk map (PNG); a MAP.json sidecar is read if present")
+    q = pl.add_argument_group("query")
+    q.add_argument("--start", metavar="X,Y,THETA", help="entry pose: position in mm, heading in rad")
+    q.add_argument("--target", metavar="X,Y", help="target position in mm")
+    q.add_argument("--target-heading", metavar="THETA", type=float, help="required arrival heading in rad")
+    q.add_argument("--case", metavar="NAME",
+                   help="take the query (and rmin, diameter, kappa_rate_max) from the sidecar case NAME "
+                        "('default' = its default_case)")
+    q.add_argument("--default-case", action="store_true", help="same as --case default")
+    pr = pl.add_argument_group("probe and map")
+    pr.add_argument("--rmin", type=float, metavar="MM", help=f"minimum radius of curvature (default: case, else {DEFAULT_RMIN:g})")
+    pr.add_argument("--probe-diameter", type=float, metavar="MM",
+                    help=f"probe diameter (default: case, else {DEFAULT_DIAMETER:g})")
+    pr.add_argument("--kappa-rate-max", type=float, metavar="K",
+                    help=f"bound on |dκ/ds| in 1/mm² (default: case, else {DEFAULT_KAPPA_RATE_MAX:g})")
+    pr.add_argument("--resolution", type=float, metavar="MM_PER_PX", help="map resolution (default: sidecar's, else 1.0)")
+    pn = pl.add_argument_group("planner")
+    pn.add_argument("--method", choices=methods, default=None,
+                    help="planner (default: nlp if available, else globally-smooth)")
+    pn.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    pn.add_argument("--ds", type=float, default=0.5, metavar="MM", help="upper bound on the sample spacing (default 0.5)")
+    o = pl.add_argument_group("output")
+    o.add_argument("--out", required=True, metavar="PATH.json", help="path file to write (stingnlp.path/1)")
+    o.add_argument("--csv", metavar="PATH.csv", help="also write s,x,y,theta,kappa rows")
+    o.add_argument("--plot", metavar="PATH.png", help="also write a 3-panel figure (map, κ(s), κ'(s))")
+    return p
+
+
+def _resolve_case(args, meta: dict):
+    """The case dict the query comes from, and its name (``None`` if none is used)."""
+    name = "default" if args.default_case else args.case
+    if args.default_case and args.case not in (None, "default"):
+        raise InputError(f"--case: expected either --case or --default-case, got both ({args.case!r})")
+    if name is None:
+        if args.start is not None and args.target is not None:
+            return None, None
+        if args.start is not None or args.target is not None:
+            raise InputError("--start/--target: expected both (or neither, to use the map's default_case), got one")
+        name = "default"
+    if not meta:
+        raise InputError(f"map: expected a sidecar {os.path.splitext(args.map)[0] + '.json'!r} with a default_case "
+                         f"(or give --start and --target), got none")
+    if name == "default":
+        case = meta.get("default_case")
+        if not isinstance(case, dict):
+            raise InputError(f"map: expected a sidecar with a default_case next to {args.map!r} "
+                             "(or give --start and --target), got none")
+        return case, "default"
+    for c in meta.get("cases") or ():
+        if isinstance(c, dict) and c.get("name") == name:
+            return c, name
+    names = [c.get("name") for c in meta.get("cases") or () if isinstance(c, dict)]
+    raise InputError(f"--case: expected one of {', '.join(['default'] + names)}, got {name!r}")
+
+
+def _joined(values) -> str:
+    try:
+        return ",".join(map(str, values))
+    except TypeError:
+        return repr(values)
+
+
+def _pick(flag_value, case, key, default):
+    if flag_value is not None:
+        return flag_value
+    if case is not None and case.get(key) is not None:
+        return case[key]
+    return default
+
+
+def _check_writable(file: str, flag: str) -> None:
+    d = os.path.dirname(os.path.abspath(file))
+    if not os.path.isdir(d):
+        raise InputError(f"{flag}: expected a file in an existing directory, got {file!r}")
+    if os.path.isdir(file):
+        raise InputError(f"{flag}: expected a file name, got a directory {file!r}")
+
+
+def _check_plot_format(file: str) -> None:
+    from .plot import supported_formats
+
+    ext = os.path.splitext(file)[1].lower().lstrip(".")
+    ok = supported_formats()
+    if ext not in ok:
+        raise InputError(f"--plot: expected a file ending in one of .{', .'.join(sorted(ok))}, got {file!r}")
+
+
+def _write_atomic(file: str, write) -> None:
+    """``write(name)`` to a temporary name in the same directory, then rename it over
+    ``file``, so a reader never sees a half-written file (permissions follow the umask)."""
+    d = os.path.dirname(os.path.abspath(file))
+    tmp = os.path.join(d, f".stingnlp-{os.getpid()}-{uuid.uuid4().hex[:8]}{os.path.splitext(file)[1]}")
+    try:
+        write(tmp)
+        os.replace(tmp, file)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def _fmt(v, spec="{:.4g}"):
+    return "n/a" if v is None else spec.format(v)
+
+
+def _summary(result, method, case_name, total_time, out=None):
+    c = result.costs
+    lines = [f"method:        {method}" + (f" (case {case_name})" if case_name else ""),
+             f"status:        {result.status.value}" + (f"  {result.message}" if result.message and not result.ok else "")]
+    if result.path is not None and result.ok:
+        lines += [
+            f"length:        {_fmt(c.get('length'), '{:.2f}')} mm",
+            f"min clearance: {_fmt(c.get('min_clearance'), '{:.3f}')} mm",
+            f"risk:          {_fmt(c.get('risk'), '{:.3f}')} mm (∫ risk ds)",
+            f"max |κ|:       {_fmt(c.get('max_kappa'), '{:.5f}')} 1/mm",
+            f"max |κ'|:      {_fmt(c.get('max_kappa_rate'), '{:.3g}')} 1/mm²",
+        ]
+    lines.append(f"time:          {result.time:.2f} s planning, {total_time:.2f} s total")
+    print("\n".join(lines), file=out or sys.stdout)
+
+
+def _cmd_plan(args) -> int:
+    t0 = time.perf_counter()
+    # -- inputs (any InputError here is exit 2)
+    if not os.path.isfile(args.map):
+        raise InputError(f"map: expected an image file, got {args.map!r} (no such file)")
+    meta = read_sidecar(args.map)
+    case, case_name = _resolve_case(args, meta)
+    if args.start is not None:
+        sx, sy, st = _numbers(args.start, 3, "X,Y,THETA", "--start")
+    else:
+        sx, sy, st = _numbers(_joined(case.get("start")), 3, "X,Y,THETA", f"case {case_name!r} start")
+    if args.target is not None:
+        tx, ty = _numbers(args.target, 2, "X,Y", "--target")
+    else:
+        tx, ty = _numbers(_joined(case.get("target")), 2, "X,Y", f"case {case_name!r} target")
+    heading = _pick(args.target_heading, case if args.target is None else None, "target_heading", None)
+    probe = Probe(rmin=_pick(args.rmin, case, "rmin", DEFAULT_RMIN),
+                  diameter=_pick(args.probe_diameter, case, "probe_diameter", DEFAULT_DIAMETER),
+                  kappa_rate_max=_pick(args.kappa_rate_max, case, "kappa_rate_max", DEFAULT_KAPPA_RATE_MAX))
+    start = Pose(sx, sy, st)
+    target = Target(tx, ty, heading=heading)
+    if not (math.isfinite(args.ds) and args.ds > 0):
+        raise InputError(f"--ds: expected a finite spacing > 0 mm, got {args.ds!r}")
+    if args.resolution is not None and not (math.isfinite(args.resolution) and args.resolution > 0):
+        raise InputError(f"--resolution: expected a finite number > 0 mm/px, got {args.resolution!r}")
+    for file, flag in ((args.out, "--out"), (args.csv, "--csv"), (args.plot, "--plot")):
+        if file is not None:
+            _check_writable(file, flag)
+    if args.plot is not None:
+        _check_plot_format(args.plot)
+    cs = ConfigurationSpace.from_image(args.map, resolution=args.resolution, probe_diameter=probe.diameter)
+    method = args.method or registry.default_method()
+    spec = registry.spec(method)
+    cs.check_query(start, target, probe)
+
+    # -- plan
+    result = registry.plan(cs, probe, start, target, method=method, rng=args.seed, ds=args.ds)
+    if result.status is Status.BAD_INPUT:
+        raise InputError(result.message or "bad input")
+    total = time.perf_counter() - t0
+    if not result.ok or result.path is None:
+        _summary(result, method, case_name, total)
+        why = f": {result.message}" if result.message else ""
+        if result.fallback and result.path is not None:
+            why += f" (its valid fallback, a {result.path.method or 'warm start'} path, is not written)"
+        _err(f"no valid path found by {method} ({result.status.value}){why}; nothing written to {args.out}")
+        return EXIT_NO_PATH
+
+    # -- never write an invalid path as a success: validate again, independently
+    waived = sorted(set(spec.waives) | set(getattr(result.report, "waived", ()) or ()))
+    report = validate(result.path, cs, probe, start, target, ds=args.ds, check_kappa_rate="kappa_rate" not in waived)
+    if not report.ok:
+        _summary(result, method, case_name, total)
+        first = str(report.violations[0]) if report.violations else "?"
+        _err(f"{method} returned a path that fails the validator ({first}); nothing written to {args.out}")
+        return EXIT_NO_PATH
+    if waived:
+        _warn(f"method {method}: validator check(s) waived: {', '.join(waived)} "
+              "(its paths' curvature jumps; use globally-smooth or nlp for a continuous-curvature path)")
+
+    extra = {"status": result.status.value, "waived": waived, "map": args.map,
+             "seed": args.seed, "resolution": cs.resolution, "measured": dict(report.measured),
+             "timings": {k: float(v) for k, v in result.timings.items()}}
+    if case_name:
+        extra["case"] = case_name
+    _write_atomic(args.out, lambda f: result.path.save_json(f, start=start, target=target, probe=probe,
+                                                            valid=True, extra=extra))
+    if args.csv:
+        _write_atomic(args.csv, result.path.save_csv)
+    if args.plot:
+        from . import plot
+
+        _write_atomic(args.plot, lambda f: plot.save_figure(result, cs, probe, f))
+    _summary(result, method, case_name, time.perf_counter() - t0)
+    print(f"wrote:         {', '.join(f for f in (args.out, args.csv, args.plot) if f)}")
+    return EXIT_OK
+
+
+def _err(msg: str) -> None:
+    print(f"{PROG}: error: {' '.join(str(msg).split())}", file=sys.stderr)
+
+
+def _warn(msg: str) -> None:
+    print(f"{PROG}: warning: {' '.join(str(msg).split())}", file=sys.stderr)
+
+
+def main(argv=None) -> int:
+    """Run the command line; return the exit status (0, 2, 3; 1 for an internal error)."""
+    try:
+        args = build_parser().parse_args(argv)
+    except _UsageError as exc:
+        _err(f"{exc} (see '{PROG} plan --help')")
+        return EXIT_BAD_INPUT
+    try:
+        if args.command == "plan":
+            return _cmd_plan(args)
+        raise _UsageError(f"unknown command {args.command!r}")
+    except (InputError, ValueError, _UsageError) as exc:
+        _err(exc)
+        return EXIT_BAD_INPUT
+    except OSError as exc:
+        _err(f"cannot read or write a file: {exc}")
+        return EXIT_BAD_INPUT
+    except Exception as exc:  # a bug, not bad input: say so on one line (traceback on request)
+        if os.environ.get("STINGNLP_DEBUG"):
+            raise
+        _err(f"internal error: {type(exc).__name__}: {exc} (set STINGNLP_DEBUG=1 for the traceback)")
+        return EXIT_INTERNAL
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

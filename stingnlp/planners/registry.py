@@ -1,0 +1,185 @@
+"""Method names → planner functions, and the :func:`plan` front door.
+
+Planner modules are imported lazily, on first use of their method, so a planner that is
+missing (or fails to import) only makes its own method unavailable::
+
+    from stingnlp.planners.registry import plan, available_methods
+    available_methods()                 # e.g. ['rgrrt', 'globally-smooth', 'nlp']
+    result = plan(cspace, probe, start, target, method="globally-smooth", rng=0)
+
+:func:`plan` never raises for a malformed query: it returns a :class:`PlanResult` with
+``Status.BAD_INPUT`` and the error's message (the ``plan_*`` functions raise
+:class:`InputError` instead).
+"""
+
+from __future__ import annotations
+
+import importlib
+from dataclasses import dataclass
+
+from ..errors import InputError
+from ..result import PlanResult, Status
+
+
+@dataclass(frozen=True)
+class MethodSpec:
+    """Where a method's planner lives.
+
+    Attributes
+    ----------
+    name : str
+        The method name (``--method`` on the command line).
+    modules : tuple of str
+        Candidate modules under ``stingnlp.planners``, tried in order; the first one that
+        imports and defines ``function`` wins.
+    function : str
+        Name of the planner function.
+    description : str
+        One line for ``--help`` and the README.
+    waives : tuple of str
+        Validator checks this method's paths are not held to (``"kappa_rate"`` for
+        circular-arc paths, whose curvature jumps).
+    """
+
+    name: str
+    modules: tuple
+    function: str
+    description: str = ""
+    waives: tuple = ()
+
+
+_METHODS: dict[str, MethodSpec] = {}
+
+#: Methods tried, in order, for the default: the first available one is used.
+DEFAULT_PREFERENCE = ("nlp", "globally-smooth")
+
+
+def register(name, modules, function, description="", waives=()) -> MethodSpec:
+    """Add (or replace) a method.  ``modules`` is a module name or a sequence of them,
+    relative to ``stingnlp.planners`` (``"rrt"``) or absolute (``"mypkg.planner"``)."""
+    if isinstance(modules, str):
+        modules = (modules,)
+    spec = MethodSpec(name, tuple(modules), function, description, tuple(waives))
+    _METHODS[name] = spec
+    return spec
+
+
+register("rgrrt", ("rgrrt",), "plan_rgrrt",
+         "RG-RRT of circular arcs (thesis 3.2); κ jumps at the arc junctions, so the κ' check is waived",
+         waives=("kappa_rate",))
+register("locally-smooth", ("locally_smooth",), "plan_locally_smooth",
+         "RG-RRT whose edges are cubic spirals (thesis 3.3)")
+register("globally-smooth", ("bezier",), "plan_globally_smooth",
+         "RG-RRT of line segments smoothed by one Bézier curve (thesis 3.4)")
+register("cubic", ("gradient",), "plan_cubic",
+         "one cubic curvature spiral from start to target, no obstacle term (thesis 3.1)")
+register("quartic", ("gradient",), "plan_quartic",
+         "quartic spiral with an obstacle cost, initialised by the cubic (thesis 3.1)")
+register("nlp", ("nlp",), "plan_nlp",
+         "CasADi/IPOPT nonlinear program warm-started by the globally smooth path")
+
+
+def methods() -> list[str]:
+    """All registered method names (available or not), in registration order."""
+    return list(_METHODS)
+
+
+def spec(method: str) -> MethodSpec:
+    try:
+        return _METHODS[method]
+    except KeyError:
+        raise InputError(f"method: expected one of {', '.join(_METHODS)}, got {method!r}") from None
+
+
+def _import(module: str):
+    name = module if "." in module else f"{__package__}.{module}"
+    return importlib.import_module(name)
+
+
+def get(method: str):
+    """The planner function of ``method``.
+
+    Raises
+    ------
+    InputError
+        Unknown method, or its planner module is missing / does not import.
+    """
+    sp = spec(method)
+    errors = []
+    for mod in sp.modules:
+        try:
+            m = _import(mod)
+        except ModuleNotFoundError as exc:
+            missing = exc.name or ""
+            if missing.split(".")[-1] == mod.split(".")[-1]:
+                continue            # the candidate module simply is not there
+            errors.append(f"{mod}: {exc}")
+            continue
+        except Exception as exc:    # a broken planner module must not break the others
+            errors.append(f"{mod}: {type(exc).__name__}: {exc}")
+            continue
+        fn = getattr(m, sp.function, None)
+        if callable(fn):
+            return fn
+    why = "; ".join(errors) if errors else f"no module {' or '.join(sp.modules)} defines {sp.function}"
+    raise InputError(f"method: {method!r} is not available ({why})")
+
+
+def is_available(method: str) -> bool:
+    """Whether ``method`` is registered and its planner imports."""
+    try:
+        get(method)
+    except InputError:
+        return False
+    return True
+
+
+def available_methods() -> list[str]:
+    """Registered methods whose planners import."""
+    return [m for m in _METHODS if is_available(m)]
+
+
+def default_method() -> str:
+    """The first available method of :data:`DEFAULT_PREFERENCE` (``nlp`` once it imports).
+
+    Raises
+    ------
+    InputError
+        None of them is available (the message says why).
+    """
+    for m in DEFAULT_PREFERENCE:
+        if is_available(m):
+            return m
+    try:
+        get(DEFAULT_PREFERENCE[-1])
+    except InputError as exc:
+        raise InputError(f"method: expected one of {', '.join(DEFAULT_PREFERENCE)} to be available for the "
+                         f"default, got none ({exc}); choose one of {', '.join(available_methods())}") from None
+    raise AssertionError("unreachable")
+
+
+def plan(cspace, probe, start, target, method: str | None = None, **kw) -> PlanResult:
+    """Plan with a method by name.
+
+    Parameters
+    ----------
+    cspace, probe, start, target
+        As for every ``plan_*`` function.
+    method : str, optional
+        A name from :func:`methods`; default :func:`default_method`.
+    **kw
+        Passed on to the planner (``rng=``, ``ds=``, ``initial=``, options).
+
+    Returns
+    -------
+    PlanResult
+        The planner's result, or ``Status.BAD_INPUT`` with the message of the
+        :class:`InputError` that a malformed query (or an unavailable method) raised.
+    """
+    name = method if method is not None else None
+    try:
+        name = method if method is not None else default_method()
+        fn = get(name)
+        return fn(cspace, probe, start, target, **kw)
+    except InputError as exc:
+        return PlanResult(Status.BAD_INPUT, None, None, name or "", message=str(exc))

@@ -1,0 +1,334 @@
+"""Pictures of maps, trees and paths (the only module that imports matplotlib).
+
+Every function draws on ``ax`` (a new figure's axes when ``ax=None``) and returns the
+axes.  World coordinates in mm are on the map axes, y downwards as in the image
+(``origin="upper"``), so ``ax.plot(x, y)`` of any path lands where it belongs.
+pyplot is imported only when a function has to make a new figure; :func:`save_figure`
+uses matplotlib's object-oriented API with the Agg canvas and works headless.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+#: Grey of each risk level 0..5 on the map (0 white … 4 mid grey, 5 'avoid' black).
+LEVEL_GREYS = (1.0, 0.88, 0.76, 0.64, 0.52, 0.0)
+#: RGBA of the dilated margin of 'avoid' (configuration-space obstacle minus 'avoid').
+MARGIN_RGBA = (0.85, 0.15, 0.1, 0.55)
+
+PATH_STYLE = {"color": "tab:blue", "lw": 2.0}
+TREE_STYLE = {"color": "tab:green", "lw": 0.5, "alpha": 0.6}
+CONTROL_STYLE = {"color": "tab:orange", "marker": "o", "ms": 3.0, "lw": 0.8, "ls": "--"}
+
+
+def _axes(ax):
+    if ax is not None:
+        return ax
+    import matplotlib.pyplot as plt
+
+    _, ax = plt.subplots()
+    return ax
+
+
+# ---------------------------------------------------------------------- map
+def cspace(cs, ax=None, *, margin: bool = True, colorbar: bool = False):
+    """The risk map in grey with the dilated obstacle margin overlaid.
+
+    Parameters
+    ----------
+    cs : ConfigurationSpace
+    margin : bool
+        Overlay the configuration-space obstacle's margin (dilated minus raw 'avoid').
+    colorbar : bool
+        Add a colour bar labelled with the level names.
+    """
+    from matplotlib.colors import BoundaryNorm, ListedColormap
+
+    from .cspace import LEVEL_NAMES
+
+    ax = _axes(ax)
+    xmin, xmax, ymin, ymax = cs.extent
+    extent = (xmin, xmax, ymax, ymin)          # origin="upper": row 0 (y = 0) at the top
+    cmap = ListedColormap([(g, g, g) for g in LEVEL_GREYS])
+    norm = BoundaryNorm(np.arange(-0.5, 6.0, 1.0), cmap.N)
+    im = ax.imshow(np.asarray(cs.levels), cmap=cmap, norm=norm, origin="upper", extent=extent,
+                   interpolation="nearest")
+    if margin:
+        over = np.zeros(cs.shape + (4,))
+        over[np.asarray(cs.obstacle) & ~np.asarray(cs.avoid)] = MARGIN_RGBA
+        ax.imshow(over, origin="upper", extent=extent, interpolation="nearest")
+    if colorbar:
+        cb = ax.figure.colorbar(im, ax=ax, ticks=range(6), fraction=0.046, pad=0.04)
+        cb.ax.set_yticklabels(LEVEL_NAMES)
+    ax.set_xlim(xmin, xmax)
+    ax.set_ylim(ymax, ymin)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [mm]")
+    ax.set_ylabel("y [mm]")
+    return ax
+
+
+# ---------------------------------------------------------------------- curves on the map
+def path(p, ax=None, **style):
+    """The path's centre line; ``style`` goes to ``ax.plot`` (default blue, 2 pt)."""
+    ax = _axes(ax)
+    kw = dict(PATH_STYLE, label=p.method or "path")
+    kw.update(style)
+    ax.plot(p.x, p.y, **kw)
+    return ax
+
+
+def _as_xy(a):
+    a = np.asarray(a, float)
+    if a.ndim == 1 and a.size >= 2:
+        a = a[None, :]
+    if a.ndim != 2 or a.shape[1] < 2:
+        return None
+    return a[:, :2]
+
+
+def _node_xy(n):
+    """(x, y) of a tree node given as a Pose-like object, a mapping or a sequence."""
+    if isinstance(n, dict):
+        if "x" in n and "y" in n:
+            return float(n["x"]), float(n["y"])
+        for k in ("pose", "xy", "point", "state"):
+            if k in n:
+                return _node_xy(n[k])
+    if hasattr(n, "x") and hasattr(n, "y"):
+        return float(n.x), float(n.y)
+    if hasattr(n, "pose"):
+        return _node_xy(n.pose)
+    a = np.asarray(n, float).ravel()
+    return float(a[0]), float(a[1])
+
+
+def _tree_segments(tree) -> list:
+    """Normalise a planner's tree to a list of (M, 2) polylines.
+
+    Accepts, defensively: a mapping (or object) with ``edges`` / ``segments`` (polylines
+    or point pairs) or with ``nodes`` / ``poses`` plus ``parents`` / ``parent`` indices
+    (negative or ``None`` for the root); an array of shape (E, 2, ≥2) of edges; or a
+    sequence of polylines.  Anything else gives no segments.
+    """
+    if tree is None:
+        return []
+    get = (lambda k: tree.get(k)) if isinstance(tree, dict) else (lambda k: getattr(tree, k, None))
+    for k in ("edges", "segments", "curves", "polylines"):
+        e = get(k)
+        if e is not None:
+            return _tree_segments(list(e) if not isinstance(e, np.ndarray) else e)
+    nodes = next((get(k) for k in ("nodes", "poses", "vertices", "states", "points") if get(k) is not None), None)
+    parents = next((get(k) for k in ("parents", "parent") if get(k) is not None), None)
+    if nodes is not None and parents is not None:
+        xy = [_node_xy(n) for n in nodes]
+        segs = []
+        for i, par in enumerate(parents):
+            if par is None or int(par) < 0 or int(par) == i or int(par) >= len(xy):
+                continue
+            segs.append(np.array([xy[int(par)], xy[i]]))
+        return segs
+    if isinstance(tree, dict):
+        return []
+    if isinstance(tree, np.ndarray) and tree.ndim == 3 and tree.shape[-1] >= 2:
+        return [t[:, :2] for t in tree]
+    segs = []
+    try:
+        items = list(tree)
+    except TypeError:
+        return []
+    for item in items:
+        try:
+            xy = _as_xy(item)
+        except (TypeError, ValueError):
+            xy = None
+            try:                     # (parent_node, child_node) pairs of objects
+                xy = np.array([_node_xy(n) for n in item])
+            except (TypeError, ValueError, IndexError):
+                xy = None
+        if xy is not None and len(xy) >= 2:
+            segs.append(xy)
+    return segs
+
+
+def tree(info_tree, ax=None, **style):
+    """The edges of a planner's search tree (``result.info["tree"]``), thin green."""
+    from matplotlib.collections import LineCollection
+
+    ax = _axes(ax)
+    segs = _tree_segments(info_tree)
+    if segs:
+        kw = dict(TREE_STYLE)
+        kw.update(style)
+        ax.add_collection(LineCollection(segs, **{k: v for k, v in kw.items() if k != "lw"},
+                                         linewidths=kw.get("lw", 0.5), label="tree"))
+    return ax
+
+
+def control_points(pts, ax=None, **style):
+    """Control polygons: an (K, 2) array, or a sequence of them (one per curve)."""
+    ax = _axes(ax)
+    if pts is None:
+        return ax
+    kw = dict(CONTROL_STYLE)
+    kw.update(style)
+    arr = None
+    try:
+        arr = _as_xy(pts)
+    except (TypeError, ValueError):
+        arr = None
+    polys = [arr] if arr is not None else [p for p in (_as_xy(q) for q in pts) if p is not None]
+    for i, poly in enumerate(polys):
+        ax.plot(poly[:, 0], poly[:, 1], **dict(kw, label="control points" if i == 0 else None))
+    return ax
+
+
+def _pose_arrow(ax, pose, length, **kw):
+    ax.annotate("", xy=(pose.x + length * math.cos(pose.theta), pose.y + length * math.sin(pose.theta)),
+                xytext=(pose.x, pose.y), arrowprops=dict(arrowstyle="->", lw=1.5, **kw))
+
+
+def query(start, target, ax=None, *, arrow: float = 8.0):
+    """Start pose (dot and heading arrow) and target (cross; arrow if a heading is set)."""
+    from .geometry import as_pose, as_target
+
+    ax = _axes(ax)
+    if start is not None:
+        start = as_pose(start)
+        ax.plot([start.x], [start.y], "o", color="tab:red", ms=5, label="start")
+        _pose_arrow(ax, start, arrow, color="tab:red")
+    if target is not None:
+        target = as_target(target)
+        ax.plot([target.x], [target.y], "x", color="tab:purple", ms=8, mew=2, label="target")
+        if target.heading is not None:
+            from .geometry import Pose
+
+            _pose_arrow(ax, Pose(target.x, target.y, target.heading), arrow, color="tab:purple")
+    return ax
+
+
+def plan(result, cs, ax=None, *, initial=None, legend: bool = True):
+    """Map + tree + control points + path + start pose arrow + target of a PlanResult.
+
+    ``initial`` (a PlanResult or Path, e.g. the warm start of an NLP) is drawn dashed
+    with its tree and control points; by default ``result.info["initial"]`` if present.
+    """
+    ax = cspace(cs, ax)
+    info = result.info or {}
+    if initial is None:
+        initial = info.get("initial")
+    init_info = getattr(initial, "info", None) or {}
+    init_path = getattr(initial, "path", initial)
+    for src in (init_info, info):
+        if src.get("tree") is not None:
+            tree(src["tree"], ax)
+        if src.get("control_points") is not None:
+            control_points(src["control_points"], ax)
+    if init_path is not None and hasattr(init_path, "x"):
+        path(init_path, ax, color="0.35", lw=1.2, ls="--",
+             label=f"initial ({getattr(initial, 'method', '') or init_path.method or 'warm start'})")
+    if result.path is not None:
+        path(result.path, ax)
+    query(result.start, result.target, ax)
+    title = f"{result.method}: {result.status.value}"
+    if result.path is not None:
+        title += f", L = {result.path.length:.1f} mm"
+    ax.set_title(title)
+    if legend:
+        ax.legend(loc="best", fontsize="small")
+    return ax
+
+
+# ---------------------------------------------------------------------- profiles along s
+def _bound_lines(ax, bound, label):
+    ax.axhline(bound, color="tab:red", ls="--", lw=1, label=label)
+    ax.axhline(-bound, color="tab:red", ls="--", lw=1)
+
+
+def curvature(p, probe, ax=None, **style):
+    """κ(s) in 1/mm with the ±κmax = ±1/rmin lines."""
+    ax = _axes(ax)
+    ax.plot(p.s, p.kappa, **dict(PATH_STYLE, **style))
+    _bound_lines(ax, probe.kappa_max, r"$\pm\kappa_{max}$")
+    ax.set_xlabel("s [mm]")
+    ax.set_ylabel(r"$\kappa$ [1/mm]")
+    return ax
+
+
+def curvature_rate(p, probe, ax=None, *, geometric: bool = False, **style):
+    """κ'(s) in 1/mm² with the ±kappa_rate_max lines.
+
+    The stored κ differenced along s by default; ``geometric=True`` plots the
+    validator's estimate from the positions alone instead.
+    """
+    ax = _axes(ax)
+    if geometric:
+        from .validate import geometric_curvature
+
+        _, _, s, rate = geometric_curvature(p)
+    else:
+        s, rate = 0.5 * (p.s[1:] + p.s[:-1]), p.kappa_rate
+    ax.plot(s, rate, **dict(PATH_STYLE, **style))
+    _bound_lines(ax, probe.kappa_rate_max, r"$\pm\kappa'_{max}$")
+    ax.set_xlabel("s [mm]")
+    ax.set_ylabel(r"$\kappa'$ [1/mm$^2$]")
+    return ax
+
+
+def risk_along(p, cs, ax=None, **style):
+    """Raw risk (level/5) of the map under the path against s, levels named on the axis."""
+    from .cspace import LEVEL_NAMES
+
+    ax = _axes(ax)
+    ax.step(p.s, cs.risk_at(p.x, p.y), where="mid", **dict(PATH_STYLE, **style))
+    ax.set_yticks([i / 5 for i in range(6)])
+    ax.set_yticklabels(LEVEL_NAMES)
+    ax.set_ylim(-0.05, 1.05)
+    ax.set_xlabel("s [mm]")
+    ax.set_ylabel("risk")
+    return ax
+
+
+# ---------------------------------------------------------------------- whole figures
+def _fill(fig, result, cs, probe, initial=None):
+    gs = fig.add_gridspec(2, 2, width_ratios=(1.2, 1.0))
+    ax_map = fig.add_subplot(gs[:, 0])
+    ax_k = fig.add_subplot(gs[0, 1])
+    ax_r = fig.add_subplot(gs[1, 1], sharex=ax_k)
+    plan(result, cs, ax_map, initial=initial)
+    if result.path is not None:
+        curvature(result.path, probe, ax_k)
+        curvature_rate(result.path, probe, ax_r)
+    ax_k.set_title("curvature")
+    ax_r.set_title("curvature rate")
+    return fig
+
+
+def figure(result, cs, probe, fig=None, *, initial=None):
+    """A 3-panel figure like the thesis' Figures 4.4/4.7: configuration space with tree
+    and path (left), κ(s) (top right) and κ'(s) (bottom right).  Returns the figure."""
+    if fig is None:
+        import matplotlib.pyplot as plt
+
+        fig = plt.figure(figsize=(11, 5.5), layout="constrained")
+    return _fill(fig, result, cs, probe, initial)
+
+
+def supported_formats() -> list[str]:
+    """File extensions :func:`save_figure` can write (``png``, ``pdf``, ``svg``, ...)."""
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    return sorted(FigureCanvasBase.get_supported_filetypes())
+
+
+def save_figure(result, cs, probe, file, *, initial=None, dpi: int = 120) -> None:
+    """Write :func:`figure` to ``file`` (format by extension) without pyplot."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(11, 5.5), layout="constrained")
+    FigureCanvasAgg(fig)
+    _fill(fig, result, cs, probe, initial)
+    fig.savefig(file, dpi=dpi)

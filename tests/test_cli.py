@@ -1,0 +1,276 @@
+"""The command line end to end, in subprocesses (CONVENTIONS: flags, files, exit codes).
+
+Synthetic maps from ``conftest.skull_map`` are written to ``tmp_path`` as PNGs: a
+150 × 150 px head at 1 mm/px; the start pose (6, 75, 0) lies just inside the skull on
+the left, heading +x into the brain.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path as FsPath
+
+import cv2
+import numpy as np
+import pytest
+
+import stingnlp as sn
+from stingnlp.planners import registry
+
+from conftest import MAPS, skull_map
+
+#: Seconds any single CLI run may take here (the planners' own budgets are ~2 s).
+TIMEOUT = 120
+START = "6,75,0"
+TARGET = "110,75"
+
+
+def run(*args, cwd=None):
+    env = dict(os.environ, MPLBACKEND="Agg")
+    env.pop("STINGNLP_DEBUG", None)
+    return subprocess.run([sys.executable, "-m", "stingnlp", *map(str, args)], capture_output=True, text=True,
+                          timeout=TIMEOUT, env=env, cwd=cwd)
+
+
+def write_map(tmp_path, name="head.png", **kw) -> FsPath:
+    f = tmp_path / name
+    assert cv2.imwrite(str(f), skull_map(**kw))
+    return f
+
+
+@pytest.fixture
+def head(tmp_path):
+    return write_map(tmp_path, blob=(75.0, 40.0, 8.0))
+
+
+def assert_one_error_line(proc, code, *fragments):
+    assert proc.returncode == code, (proc.returncode, proc.stdout, proc.stderr)
+    err = [ln for ln in proc.stderr.splitlines() if ln.strip()]
+    assert len(err) == 1, proc.stderr
+    assert err[0].startswith("stingnlp: error: "), err[0]
+    assert "Traceback" not in proc.stderr
+    for f in fragments:
+        assert f in err[0], err[0]
+
+
+def load_and_validate(out, cs, *, ds=0.5, check_kappa_rate=True):
+    d = json.loads(FsPath(out).read_text())
+    path = sn.Path.load(out)
+    probe = sn.Probe(**d["probe"])
+    target = sn.Target(*d["target"], heading=d.get("target_heading"))
+    rep = sn.validate(path, cs, probe, d["start"], target, ds=ds, check_kappa_rate=check_kappa_rate)
+    return d, path, rep
+
+
+# ---------------------------------------------------------------------- exit 0
+def test_plan_writes_a_valid_path(head, tmp_path):
+    out, csv_out, png = tmp_path / "p.json", tmp_path / "p.csv", tmp_path / "p.png"
+    proc = run("plan", head, "--start", START, "--target", TARGET, "--out", out, "--csv", csv_out, "--plot", png)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stderr == ""
+    for word in ("method:", "status:", "solved", "length:", "min clearance:", "risk:", "max |κ|:", "max |κ'|:", "time:"):
+        assert word in proc.stdout
+    cs = sn.ConfigurationSpace.from_image(head)
+    d, path, rep = load_and_validate(out, cs)
+    assert rep.ok, str(rep)
+    assert d["format"] == "stingnlp.path/1" and d["units"] == "mm" and d["valid"] is True
+    assert d["method"] == registry.default_method() and d["waived"] == []
+    assert d["start"] == [6.0, 75.0, 0.0] and d["target"] == [110.0, 75.0]
+    assert d["probe"] == {"rmin": 35.0, "diameter": 2.0, "kappa_rate_max": sn.DEFAULT_KAPPA_RATE_MAX}
+    assert set(d["costs"]) >= {"length", "min_clearance", "risk", "Ca", "Ca_prime"}
+    assert len(d["points"][0]) == 4 and path.ds <= 0.5 * (1 + 1e-9)
+    # CSV: header and the same samples at full precision
+    with open(csv_out) as fh:
+        rows = list(csv.reader(fh))
+    assert rows[0] == ["s", "x", "y", "theta", "kappa"]
+    back = sn.Path.load(csv_out)
+    np.testing.assert_array_equal(back.points, path.points)
+    np.testing.assert_array_equal(back.s, path.s)
+    assert png.stat().st_size > 1000
+    assert not list(tmp_path.glob(".stingnlp-*"))          # no temporary files left behind
+
+
+def test_json_round_trip_is_exact(head, tmp_path):
+    out = tmp_path / "p.json"
+    assert run("plan", head, "--start", START, "--target", TARGET, "--out", out, "--ds", 0.37).returncode == 0
+    path = sn.Path.load(out)
+    again = tmp_path / "again.json"
+    path.save_json(again)
+    assert json.loads(again.read_text())["points"] == json.loads(out.read_text())["points"]
+    assert path.ds <= 0.37 * (1 + 1e-9)
+
+
+def test_target_heading_and_options(head, tmp_path):
+    out = tmp_path / "p.json"
+    proc = run("plan", head, "--start", START, "--target", TARGET, "--target-heading", 0.0, "--rmin", 40,
+               "--kappa-rate-max", 0.003, "--seed", 3, "--out", out)
+    assert proc.returncode == 0, proc.stderr
+    d = json.loads(out.read_text())
+    assert d["target_heading"] == 0.0 and d["seed"] == 3
+    assert d["probe"]["rmin"] == 40.0 and d["probe"]["kappa_rate_max"] == 0.003
+    assert abs(d["points"][-1][2]) < 1e-3
+
+
+def test_rgrrt_waives_kappa_rate_and_says_so(head, tmp_path):
+    out = tmp_path / "p.json"
+    proc = run("plan", head, "--start", START, "--target", "100,40", "--method", "rgrrt", "--out", out)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stderr.startswith("stingnlp: warning:") and "kappa_rate" in proc.stderr
+    cs = sn.ConfigurationSpace.from_image(head)
+    d, _, rep = load_and_validate(out, cs, check_kappa_rate=False)
+    assert rep.ok and d["waived"] == ["kappa_rate"] and d["method"] == "rgrrt"
+
+
+def test_default_case_of_the_bundled_map(tmp_path):
+    png = MAPS / "coronal.png"
+    if not png.is_file():
+        pytest.skip("maps/coronal.png not built yet (python maps/build_maps.py)")
+    case = sn.ConfigurationSpace.from_image(png).meta["default_case"]
+    out, fig = tmp_path / "path.json", tmp_path / "path.png"
+    proc = run("plan", png, "--out", out, "--plot", fig)       # no --start/--target: default_case
+    assert proc.returncode == 0, proc.stderr
+    assert "case default" in proc.stdout
+    cs = sn.ConfigurationSpace.from_image(png, probe_diameter=case.get("probe_diameter", 2.0))
+    d, _, rep = load_and_validate(out, cs)
+    assert rep.ok, str(rep)
+    assert d["start"] == pytest.approx(case["start"]) and d["target"] == pytest.approx(case["target"])
+    assert d["probe"]["rmin"] == case["rmin"] and d["case"] == "default"
+    assert fig.stat().st_size > 1000
+
+
+def test_console_script_and_help():
+    exe = FsPath(sys.executable).with_name("stingnlp")
+    if not exe.exists():
+        pytest.skip("stingnlp console script not installed next to this interpreter")
+    proc = subprocess.run([str(exe), "plan", "--help"], capture_output=True, text=True, timeout=TIMEOUT)
+    assert proc.returncode == 0
+    for flag in ("--start", "--target", "--target-heading", "--rmin", "--probe-diameter", "--kappa-rate-max",
+                 "--resolution", "--method", "--seed", "--ds", "--out", "--csv", "--plot", "--default-case"):
+        assert flag in proc.stdout
+
+
+# ---------------------------------------------------------------------- exit 2
+def test_missing_map_file(tmp_path):
+    out = tmp_path / "p.json"
+    proc = run("plan", tmp_path / "nope.png", "--start", START, "--target", TARGET, "--out", out)
+    assert_one_error_line(proc, 2, "no such file")
+    assert not out.exists()
+
+
+#: Bad queries the brief names explicitly run in a subprocess; the rest in-process below.
+SUBPROCESS_BAD = [
+    (["--start", "nan,75,0", "--target", TARGET], "finite"),
+    (["--start", "6,75", "--target", TARGET], "--start: expected X,Y,THETA"),
+    (["--start", "2,75,0", "--target", TARGET], "start: expected a point outside 'avoid'"),
+    (["--start", START, "--target", "75,40"], "inside 'avoid'"),
+    (["--start", START, "--target", TARGET, "--rmin", "0"], "rmin"),
+]
+IN_PROCESS_BAD = [
+    (["--start", "6,75,inf", "--target", TARGET], "finite"),
+    (["--start", "6;75;0", "--target", TARGET], "--start: expected X,Y,THETA"),
+    (["--start", "a,b,c", "--target", TARGET], "--start: expected X,Y,THETA"),
+    (["--start", START, "--target", "110,75,0"], "--target: expected X,Y"),
+    (["--start", f"6,75,{math.pi}", "--target", TARGET], "heading into the brain"),
+    (["--start", START, "--target", "84,40"], "dilated margin"),
+    (["--start", START, "--target", "500,75"], "inside the map"),
+    (["--start", START, "--target", TARGET, "--rmin", "-3"], "rmin"),
+    (["--start", START, "--target", TARGET, "--probe-diameter", "-1"], "diameter"),
+    (["--start", START, "--target", TARGET, "--kappa-rate-max", "0"], "kappa_rate_max"),
+    (["--start", START, "--target", TARGET, "--ds", "0"], "--ds"),
+    (["--start", START, "--target", TARGET, "--resolution", "-1"], "--resolution"),
+    (["--start", START, "--target", TARGET, "--method", "nope"], "invalid choice"),
+    (["--start", START, "--target", TARGET, "--rmin", "big"], "--rmin"),
+    (["--start", START], "expected both"),
+    ([], "sidecar"),
+    (["--case", "nope"], "sidecar"),
+]
+
+
+@pytest.mark.parametrize("args, fragment", SUBPROCESS_BAD)
+def test_bad_input_exits_2(head, tmp_path, args, fragment):
+    out = tmp_path / "p.json"
+    proc = run("plan", head, *args, "--out", out)
+    assert_one_error_line(proc, 2, fragment)
+    assert not out.exists()
+    assert proc.stdout == ""
+
+
+@pytest.mark.parametrize("args, fragment", IN_PROCESS_BAD)
+def test_bad_input_exits_2_in_process(head, tmp_path, capsys, args, fragment):
+    from stingnlp.cli import main
+
+    out = tmp_path / "p.json"
+    code = main(["plan", str(head), *args, "--out", str(out)])
+    cap = capsys.readouterr()
+    assert_one_error_line(subprocess.CompletedProcess([], code, cap.out, cap.err), 2, fragment)
+    assert not out.exists()
+    assert cap.out == ""
+
+
+def test_missing_out_and_bad_output_places(head, tmp_path):
+    assert_one_error_line(run("plan", head, "--start", START, "--target", TARGET), 2, "--out")
+    proc = run("plan", head, "--start", START, "--target", TARGET, "--out", tmp_path / "no" / "dir" / "p.json")
+    assert_one_error_line(proc, 2, "existing directory")
+    proc = run("plan", head, "--start", START, "--target", TARGET, "--out", tmp_path / "p.json",
+               "--plot", tmp_path / "p.notanimage")
+    assert_one_error_line(proc, 2, "--plot")
+    assert not (tmp_path / "p.json").exists()
+
+
+def test_unreadable_and_3d_maps(tmp_path):
+    bad = tmp_path / "bad.png"
+    bad.write_bytes(b"not an image")
+    assert_one_error_line(run("plan", bad, "--start", START, "--target", TARGET, "--out", tmp_path / "p.json"), 2,
+                          "unreadable")
+    colour = tmp_path / "colour.png"
+    img = np.zeros((20, 20, 3), np.uint8)
+    img[..., 1] = 100
+    cv2.imwrite(str(colour), img)
+    assert_one_error_line(run("plan", colour, "--start", "5,5,0", "--target", "9,9", "--out", tmp_path / "p.json"),
+                          2, "grayscale")
+
+
+def test_case_from_the_sidecar(tmp_path):
+    png = write_map(tmp_path, "cased.png", blob=(75.0, 40.0, 8.0))
+    side = {"resolution": 1.0,
+            "default_case": {"start": [6.0, 75.0, 0.0], "target": [110.0, 75.0], "rmin": 45.0},
+            "cases": [{"name": "bad", "start": [2.0, 75.0, 0.0], "target": [110.0, 75.0], "rmin": 35.0}]}
+    png.with_suffix(".json").write_text(json.dumps(side))
+    out = tmp_path / "p.json"
+    proc = run("plan", png, "--default-case", "--out", out)
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads(out.read_text())["probe"]["rmin"] == 45.0
+    proc = run("plan", png, "--default-case", "--rmin", 50, "--out", out)   # a flag beats the case
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads(out.read_text())["probe"]["rmin"] == 50.0
+    assert_one_error_line(run("plan", png, "--case", "bad", "--out", tmp_path / "q.json"), 2, "outside 'avoid'")
+    assert_one_error_line(run("plan", png, "--case", "nope", "--out", tmp_path / "q.json"), 2,
+                          "--case: expected one of default, bad")
+    assert not (tmp_path / "q.json").exists()
+
+
+# ---------------------------------------------------------------------- exit 3
+@pytest.mark.parametrize("method", [None, "rgrrt"])
+def test_no_path_through_a_wall_exits_3(tmp_path, method):
+    wall = write_map(tmp_path, "wall.png", wall=(70, 78))
+    out = tmp_path / "p.json"
+    extra = ["--method", method] if method else []
+    proc = run("plan", wall, "--start", START, "--target", TARGET, *extra, "--out", out, "--csv", tmp_path / "p.csv",
+               "--plot", tmp_path / "p.png")
+    assert_one_error_line(proc, 3, "no valid path")
+    assert not out.exists() and not (tmp_path / "p.csv").exists() and not (tmp_path / "p.png").exists()
+    assert "status:" in proc.stdout
+
+
+def test_stale_output_is_left_alone_on_failure(tmp_path):
+    wall = write_map(tmp_path, "wall.png", wall=(70, 78))
+    out = tmp_path / "p.json"
+    out.write_text("old")
+    proc = run("plan", wall, "--start", START, "--target", TARGET, "--method", "rgrrt", "--out", out)
+    assert proc.returncode == 3
+    assert out.read_text() == "old"      # not overwritten with a failed path

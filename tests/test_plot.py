@@ -1,0 +1,153 @@
+"""The plot functions draw something on the axes they return (Agg, no display)."""
+
+from __future__ import annotations
+
+import math
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+import stingnlp as sn  # noqa: E402
+from stingnlp import plot  # noqa: E402
+from stingnlp.planners import registry  # noqa: E402
+from stingnlp.planners._common import Stopwatch, finish, result  # noqa: E402
+
+from conftest import skull_map  # noqa: E402
+
+START = sn.Pose(6.0, 75.0, 0.0)
+TARGET = sn.Target(110.0, 75.0)
+PROBE = sn.Probe(rmin=35.0, diameter=2.0)
+
+
+@pytest.fixture(scope="module")
+def cs():
+    return sn.ConfigurationSpace.from_array(skull_map(blob=(75.0, 40.0, 8.0)), 1.0, 2.0)
+
+
+@pytest.fixture(scope="module")
+def straight(cs):
+    """A hand-made SOLVED result: the straight line from START to TARGET."""
+    L = TARGET.x - START.x
+    s = np.linspace(0.0, L, 200)
+    samples = (s, START.x + s, np.full_like(s, START.y), np.zeros_like(s), np.zeros_like(s))
+    path, report = finish(samples, cs, PROBE, START, TARGET, ds=0.5, method="straight")
+    assert report.ok
+    info = {"tree": {"poses": np.array([[6.0, 75.0, 0.0], [50.0, 75.0, 0.0], [40.0, 60.0, -0.5]]),
+                     "parents": np.array([-1, 0, 0])},
+            "control_points": [np.array([[6.0, 75.0], [30.0, 75.0], [60.0, 75.0]]),
+                               np.array([[60.0, 75.0], [90.0, 75.0], [110.0, 75.0]])]}
+    return result(sn.Status.SOLVED, path, report, "straight", START, TARGET, Stopwatch(), info)
+
+
+@pytest.fixture(autouse=True)
+def _close():
+    yield
+    plt.close("all")
+
+
+def test_cspace_puts_world_mm_on_the_axes(cs):
+    ax = plot.cspace(cs)
+    assert len(ax.images) == 2                      # levels + dilated-margin overlay
+    xmin, xmax, ymin, ymax = cs.extent
+    assert ax.get_xlim() == pytest.approx((xmin, xmax))
+    assert ax.get_ylim() == pytest.approx((ymax, ymin))  # y grows downwards
+    assert ax.images[0].get_extent() == pytest.approx([xmin, xmax, ymax, ymin])
+
+
+def test_cspace_on_given_axes_and_colorbar(cs):
+    fig, ax = plt.subplots()
+    assert plot.cspace(cs, ax=ax, colorbar=True, margin=False) is ax
+    assert len(ax.images) == 1 and len(fig.axes) == 2
+
+
+def test_path_and_profiles(cs, straight):
+    p = straight.path
+    ax = plot.path(p, color="k")
+    assert len(ax.lines) == 1
+    np.testing.assert_allclose(ax.lines[0].get_xdata(), p.x)
+    for fn in (plot.curvature, plot.curvature_rate):
+        ax = fn(p, PROBE)
+        assert len(ax.lines) == 3                   # profile and the ± bound lines
+    ax = plot.curvature(p, PROBE)
+    assert ax.lines[1].get_ydata()[0] == pytest.approx(PROBE.kappa_max)
+    ax = plot.curvature_rate(p, PROBE, geometric=True)
+    assert ax.lines[1].get_ydata()[0] == pytest.approx(PROBE.kappa_rate_max)
+    ax = plot.risk_along(p, cs)
+    assert len(ax.lines) == 1
+
+
+@pytest.mark.parametrize("tree, n", [
+    ({"poses": np.array([[0, 0, 0], [1, 1, 0], [2, 0, 0]]), "parents": np.array([-1, 0, 1])}, 2),
+    ({"nodes": [(0, 0), (1, 1)], "parent": [None, 0]}, 1),
+    ({"edges": [np.array([[0, 0], [1, 1], [2, 1]]), np.array([[1, 1], [1, 2]])]}, 2),
+    (np.zeros((3, 2, 2)), 3),
+    ([[(0, 0), (1, 0)], [(1, 0), (1, 1)]], 2),
+    ([(sn.Pose(0, 0, 0), sn.Pose(1, 1, 0))], 1),
+    (None, 0),
+    ({"unrelated": 1}, 0),
+])
+def test_tree_accepts_several_shapes(tree, n):
+    assert len(plot._tree_segments(tree)) == n
+    ax = plot.tree(tree)
+    assert len(ax.collections) == (1 if n else 0)
+
+
+def test_control_points(straight):
+    ax = plot.control_points(straight.info["control_points"])
+    assert len(ax.lines) == 2
+    ax = plot.control_points(np.array([[0, 0], [1, 1], [2, 0]]))
+    assert len(ax.lines) == 1
+
+
+def test_plan_shows_everything(cs, straight):
+    ax = plot.plan(straight, cs)
+    assert len(ax.images) == 2
+    assert len(ax.collections) == 1                 # the tree
+    labels = {ln.get_label() for ln in ax.lines}
+    assert {"straight", "start", "target", "control points"} <= labels
+    assert "solved" in ax.get_title()
+
+
+def test_plan_with_a_real_rgrrt_tree(cs):
+    res = registry.get("rgrrt")(cs, PROBE, START, sn.Target(100.0, 40.0), rng=0)
+    assert res.ok
+    ax = plot.plan(res, cs)
+    assert len(ax.collections) == 1 and len(ax.collections[0].get_segments()) >= 1
+
+
+def test_plan_without_a_path(cs):
+    res = sn.PlanResult(sn.Status.NO_PATH, None, None, "none", START, TARGET)
+    ax = plot.plan(res, cs)
+    assert "no_path" in ax.get_title()
+
+
+def test_figure_has_three_panels(cs, straight, tmp_path):
+    fig = plot.figure(straight, cs, PROBE)
+    assert len(fig.axes) == 3
+    assert all(ax.has_data() for ax in fig.axes)
+    out = tmp_path / "fig.png"
+    plot.save_figure(straight, cs, PROBE, out)
+    assert out.stat().st_size > 1000
+
+
+def test_pose_arrow_direction():
+    ax = plot.query(sn.Pose(10, 10, math.pi / 2), sn.Target(20, 20, heading=0.0))
+    arrows = [t for t in ax.texts]
+    assert len(arrows) == 2
+    # the start arrow points along +y (down in the picture)
+    assert arrows[0].xy == pytest.approx((10.0, 18.0))
+
+
+def test_plan_draws_the_warm_start(cs, straight):
+    res = sn.PlanResult(sn.Status.SOLVED, straight.path, straight.report, "nlp", START, TARGET)
+    ax = plot.plan(res, cs, initial=straight)
+    labels = [ln.get_label() for ln in ax.lines]
+    assert "initial (straight)" in labels and "straight" in labels
+    assert len(ax.collections) == 1                 # the warm start's tree
+    ax = plot.plan(res, cs, initial=straight.path)  # a bare Path works too
+    assert any(lbl.startswith("initial") for lbl in (ln.get_label() for ln in ax.lines))
