@@ -1,0 +1,176 @@
+"""Choosing among candidate paths (thesis 3.5) and running a randomised planner n times.
+
+Each candidate gets the five costs of 3.5 — Cpath (length, mm), Cobstacle (smallest
+clearance, mm), Crisk (∫ risk ds, mm), Ca and Ca' — from :func:`stingnlp.path_costs`.
+Each cost is normalised relative to the set ("relative normalisation … over all five
+paths"): divided by the largest absolute value of that cost over the candidates, so the
+candidate with the largest value scores 1 (a cost that is 0 for all stays 0).  The
+total of eq. 3.12,
+
+    C_total = α·Cpath^n + β·(1 − Cobstacle^n) + γ·Crisk^n,   α + β + γ = 1,
+
+is lowest for the best path: (1, 0, 0) picks the shortest, (0, 1, 0) the one furthest
+from obstacles, (0, 0, 1) the least risky.  Ties keep the input order.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from dataclasses import dataclass, field
+
+from .errors import InputError
+from .path import Path, path_costs
+from .result import PlanResult
+
+#: Cost keys of :func:`stingnlp.path_costs` for the thesis' five costs.
+COSTS = {"Cpath": "length", "Cobstacle": "min_clearance", "Crisk": "risk", "Ca": "Ca", "Ca_prime": "Ca_prime"}
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """One candidate: ``index`` in the input, its ``path`` (and ``result`` if a PlanResult
+    was given), the raw ``costs`` and the ``normalised`` ones (keys of :data:`COSTS`),
+    and ``total`` (eq. 3.12)."""
+
+    index: int
+    path: Path
+    result: PlanResult | None
+    costs: dict
+    normalised: dict
+    total: float
+
+
+@dataclass(frozen=True)
+class Selection:
+    """Outcome of :func:`select_paths`.
+
+    ``candidates`` in input order (only those with a path), ``ranking`` their input
+    indices best first, ``skipped`` the input indices without a path (failed results).
+    """
+
+    candidates: tuple
+    ranking: tuple
+    weights: tuple
+    skipped: tuple = ()
+    normalisers: dict = field(default_factory=dict)
+
+    @property
+    def best(self) -> Candidate | None:
+        if not self.ranking:
+            return None
+        return next(c for c in self.candidates if c.index == self.ranking[0])
+
+    def table(self) -> str:
+        """A plain-text table, best first."""
+        rows = [f"{'rank':>4} {'#':>3} {'C_total':>8} {'Cpath':>8} {'Cobst':>7} {'Crisk':>8} {'Ca':>10} {'Ca_prime':>10}"]
+        by = {c.index: c for c in self.candidates}
+        for r, i in enumerate(self.ranking, 1):
+            c = by[i]
+            k = c.costs
+            rows.append(f"{r:>4} {i:>3} {c.total:8.4f} {k['Cpath']:8.2f} {k['Cobstacle']:7.2f} {k['Crisk']:8.2f} "
+                        f"{k['Ca']:10.3g} {k['Ca_prime']:10.3g}")
+        return "\n".join(rows)
+
+
+def check_weights(weights) -> tuple:
+    """``(α, β, γ)``: three finite non-negative numbers summing to 1 (within 1e-9)."""
+    try:
+        w = tuple(float(v) for v in weights)
+    except (TypeError, ValueError):
+        raise InputError(f"weights: expected three numbers (alpha, beta, gamma), got {weights!r}") from None
+    if len(w) != 3:
+        raise InputError(f"weights: expected three numbers (alpha, beta, gamma), got {len(w)}")
+    if not all(math.isfinite(v) and v >= 0 for v in w):
+        raise InputError(f"weights: expected non-negative finite numbers, got {w!r}")
+    if abs(sum(w) - 1.0) > 1e-9:
+        raise InputError(f"weights: expected alpha + beta + gamma = 1, got {w!r} (sum {sum(w):g})")
+    return w
+
+
+def select_paths(results_or_paths, weights=(1.0, 0.0, 0.0), *, cspace=None, probe=None) -> Selection:
+    """Rank candidate paths by the thesis' total cost (eq. 3.12).
+
+    Parameters
+    ----------
+    results_or_paths : sequence of PlanResult or Path
+        Results without a path (failures) are skipped and listed in ``skipped``.
+    weights : (α, β, γ)
+        Non-negative, summing to 1 (else :class:`InputError`).
+    cspace, probe : optional
+        Needed only for paths without stored costs (e.g. hand-made ones).
+
+    Returns
+    -------
+    Selection
+    """
+    w = check_weights(weights)
+    items = list(results_or_paths)
+    raw, skipped = [], []
+    for i, it in enumerate(items):
+        res = it if isinstance(it, PlanResult) else None
+        path = it.path if res is not None else it
+        if path is None:
+            skipped.append(i)
+            continue
+        if not isinstance(path, Path):
+            raise InputError(f"results_or_paths[{i}]: expected a PlanResult or a Path, got {type(it).__name__}")
+        costs = path.costs
+        if not all(k in costs for k in COSTS.values()):
+            if cspace is None or probe is None:
+                raise InputError(f"results_or_paths[{i}]: the path has no costs; pass cspace= and probe=")
+            costs = path_costs(path, cspace, probe)
+        raw.append((i, path, res, {name: float(costs[key]) for name, key in COSTS.items()}))
+    norms = {name: max((abs(c[name]) for *_, c in raw), default=0.0) for name in COSTS}
+    cands = []
+    for i, path, res, c in raw:
+        n = {name: (c[name] / norms[name] if norms[name] > 0 else 0.0) for name in COSTS}
+        total = w[0] * n["Cpath"] + w[1] * (1.0 - n["Cobstacle"]) + w[2] * n["Crisk"]
+        cands.append(Candidate(i, path, res, c, n, float(total)))
+    ranking = tuple(c.index for c in sorted(cands, key=lambda c: (c.total, c.index)))
+    return Selection(tuple(cands), ranking, w, tuple(skipped), norms)
+
+
+def _bar(done, n, ok, stream, width=30):
+    fill = int(round(width * done / n)) if n else width
+    stream.write(f"\r[{'#' * fill}{'.' * (width - fill)}] {done}/{n} runs, {ok} solved")
+    if done == n:
+        stream.write("\n")
+    stream.flush()
+
+
+def run_many(planner, cspace, probe, start, target, n: int = 5, seed: int = 0, progress=None, **options) -> list:
+    """Run a randomised planner ``n`` times with seeds ``seed … seed + n − 1``.
+
+    Parameters
+    ----------
+    planner : callable
+        A planner with the common call shape; called as
+        ``planner(cspace, probe, start, target, rng=seed_k, **options)``.
+    progress : bool or None
+        Draw a text progress bar on stderr; ``None`` (default) draws it only when
+        stderr is a terminal.
+
+    Returns
+    -------
+    list of PlanResult, in seed order (failures included; :func:`select_paths` skips them).
+    """
+    try:
+        n = int(n)
+        seed = int(seed)
+    except (TypeError, ValueError):
+        raise InputError(f"n, seed: expected integers, got {n!r}, {seed!r}") from None
+    if n < 1:
+        raise InputError(f"n: expected at least 1 run, got {n}")
+    stream = sys.stderr
+    if progress is None:
+        progress = bool(getattr(stream, "isatty", lambda: False)())
+    out = []
+    for k in range(n):
+        out.append(planner(cspace, probe, start, target, rng=seed + k, **options))
+        if progress:
+            _bar(k + 1, n, sum(r.ok for r in out), stream)
+    return out
+
+
+__all__ = ["select_paths", "run_many", "check_weights", "Selection", "Candidate", "COSTS"]
