@@ -49,11 +49,7 @@ def make_skull_map():
 def coronal():
     """``(cspace, probe, start, target)`` of ``maps/coronal.png``'s ``default_case``."""
     png = MAPS / "coronal.png"
-    if not png.is_file():
-        pytest.skip("maps/coronal.png not built yet (python maps/build_maps.py)")
-    case = sn.ConfigurationSpace.from_image(png).meta.get("default_case")
-    if not case:
-        pytest.skip("maps/coronal.json has no default_case")
+    case = sn.ConfigurationSpace.from_image(png).meta["default_case"]
     dia = float(case.get("probe_diameter", 2.0))
     cspace = sn.ConfigurationSpace.from_image(png, probe_diameter=dia)
     probe = sn.Probe(rmin=float(case["rmin"]), diameter=dia,

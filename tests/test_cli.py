@@ -128,8 +128,6 @@ def test_rgrrt_waives_kappa_rate_and_says_so(head, tmp_path):
 
 def test_default_case_of_the_bundled_map(tmp_path):
     png = MAPS / "coronal.png"
-    if not png.is_file():
-        pytest.skip("maps/coronal.png not built yet (python maps/build_maps.py)")
     case = sn.ConfigurationSpace.from_image(png).meta["default_case"]
     out, fig = tmp_path / "path.json", tmp_path / "path.png"
     proc = run("plan", png, "--out", out, "--plot", fig)       # no --start/--target: default_case

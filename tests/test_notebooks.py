@@ -80,9 +80,6 @@ def test_notebook_is_stripped_and_matches_its_source(ipynb):
 def test_notebook_runs(ipynb, monkeypatch):
     import nbformat
     from nbclient import NotebookClient
-
-    if not (NOTEBOOKS.parent / "maps" / "coronal.png").is_file():
-        pytest.skip("maps/coronal.png not built yet (python maps/build_maps.py)")
     # Look for kernelspecs in this environment first, so "python3" is the ipykernel of
     # the venv running the tests (its spec says "python", which jupyter_client replaces
     # by sys.executable), not some user-wide kernel.

@@ -16,8 +16,9 @@ this over Legendre/Radau collocation of (x, y, θ, κ): θ and κ are exact poly
 here, so collocating them would only add variables; the measured solve times are in
 ``benchmarks/nlp.py``.
 
-Constraints: start pose fixed (entry curvature κ(0) = ``entry_curvature``, default 0:
-the probe leaves a straight introducer at the burr hole; ``None`` frees it); target
+Constraints: start pose fixed (entry curvature κ(0) = ``entry_curvature``; the default
+``None`` leaves it free within ±κmax, like every other planner here and the validator —
+pass 0.0 for a probe that leaves a straight introducer at the burr hole); target
 position fixed; target heading free, fixed or in a range; x, y inside the map box;
 clearance(x, y) ≥ c_min ≥ margin from the smooth signed-distance B-spline at every
 mesh node and interval midpoint past the entry length (the first ``diameter`` mm,
@@ -47,6 +48,7 @@ import weakref
 from dataclasses import dataclass
 
 import casadi as ca
+import cv2
 import numpy as np
 
 from ..errors import InputError
@@ -393,7 +395,7 @@ class NLPPlanner:
 
     # ------------------------------------------------------------------ public
     def plan(self, start, target, *, initial=None, rng=None, ds: float = 0.5, weights=None,
-             entry_curvature: float | None = 0.0) -> PlanResult:
+             entry_curvature: float | None = None) -> PlanResult:
         """Plan from ``start`` to ``target``.
 
         Parameters
@@ -452,74 +454,100 @@ class NLPPlanner:
 
     def _run(self, start, target, guesses, provided, rng, ds, weights, kappa0, waive_len, sw, n_fixed=None,
              lam=None):
+        """Optimise from each guess in turn; keep the best valid solution.
+
+        A generated guess in the same homotopy class as a solution already found (no
+        obstacle pixel between the two curves) is skipped: IPOPT would only find the
+        same local optimum again.
+        """
         opts = self.options
-        tried = []
-        best = None
+        attempts = []
+        solutions = []          # (objective, path, report, info, (w, lam_x, lam_g))
         fallback = None
-        infeasible = 0
+        failures = set()
 
-        def candidates():
-            yield from guesses
-            if provided:
-                return
-            from .bezier import plan_globally_smooth
-            from .rgrrt import plan_rgrrt
-
-            order = {"rgrrt": [plan_rgrrt], "globally-smooth": [plan_globally_smooth],
-                     "both": [plan_rgrrt, plan_globally_smooth]}[opts.warm_start]
-            for k in range(opts.n_guesses):
-                seed = int(rng.integers(2**31))
-                with sw("warm_start"):
-                    g = order[k % len(order)](self.cspace, self.probe, start, target, rng=seed, ds=ds)
-                tried.append(f"{g.method}:{g.status.value}")
-                if g.path is not None:
-                    yield g
-
-        n_valid = 0
-        for g in candidates():
+        for g in self._candidates(guesses, provided, rng, start, target, ds, sw, attempts):
             gpath = g.path if isinstance(g, PlanResult) else g
-            if isinstance(g, PlanResult) and g.ok and (g.report is not None and not g.report.waived):
-                if fallback is None or _score(g.path, weights) < _score(fallback[0], weights):
-                    fallback = (g.path, g.report, g.method)
+            if isinstance(g, PlanResult) and g.ok and not g.report.waived and target.heading_ok(g.path.theta[-1]):
+                if fallback is None or self._objective(g.path, weights, start, target) < fallback[0]:
+                    fallback = (self._objective(g.path, weights, start, target), g)
+            if not provided and any(same_homotopy(self.cspace, gpath, s[1]) for s in solutions):
+                attempts.append("skipped: same homotopy class as a solution")
+                continue
             n = n_fixed or self._n_for(gpath.length)
             w0 = guess_from_path(gpath, n, self.probe)
-            out = self._optimise(start, target, w0, n, weights, kappa0, waive_len, ds, sw, lam)
-            path, report, info, wl = out
-            if path is None:
-                if "Infeasible" in info["ipopt_status"]:
-                    infeasible += 1
-                tried.append(info["ipopt_status"])
+            path, report, info, wl = self._optimise(start, target, w0, n, weights, kappa0, waive_len, ds, sw, lam)
+            attempts.append(info["ipopt_status"] if path is None or report.ok
+                            else f"{info['ipopt_status']} but invalid ({', '.join(sorted(report.kinds()))})")
+            if path is None or not report.ok:
+                failures.add("infeasible" if "Infeasible" in info["ipopt_status"] else "failed")
                 continue
-            tried.append(info["ipopt_status"])
-            if report.ok:
-                n_valid += 1
-                if best is None or path.costs and _objective(path, weights) < _objective(best[0], weights):
-                    best = (path, report, info, wl)
-                if n_valid >= opts.n_solutions:
-                    break
-        base_info = {"attempts": tried, "weights": tuple(weights)}
-        if best is not None:
-            path, report, info, wl = best
-            info = dict(base_info, **info, _solution={"w": wl[0], "lam_x": wl[1], "lam_g": wl[2],
-                                                      "n": info["n_intervals"]})
+            solutions.append((self._objective(path, weights, start, target), path, report,
+                              dict(info, initial=g), wl))
+            if len(solutions) >= opts.n_solutions:
+                break
+        base_info = {"attempts": attempts, "weights": tuple(weights)}
+        if solutions:
+            _, path, report, info, wl = min(solutions, key=lambda s: s[0])
+            info = dict(base_info, **info, solutions=len(solutions),
+                        _solution={"w": wl[0], "lam_x": wl[1], "lam_g": wl[2], "n": info["n_intervals"]})
             return result(Status.SOLVED, path, report, "nlp", start, target, sw, info,
                           f"IPOPT {info['ipopt_status']} in {info['iterations']} iterations")
         if fallback is not None:
-            path, report, method = fallback
-            return result(Status.SOLVER_FAILURE, path, report, "nlp", start, target, sw, base_info,
-                          f"IPOPT found no valid solution ({', '.join(tried)}); returning the valid "
-                          f"{method} warm start as a fallback", fallback=True)
-        msg = "no warm start found and no feasible solution" if not guesses and not tried else \
-            f"no valid path: attempts {', '.join(tried) or 'none'}"
-        return result(Status.NO_PATH, None, None, "nlp", start, target, sw, base_info, msg)
+            g = fallback[1]
+            return result(Status.SOLVER_FAILURE, g.path, g.report, "nlp", start, target, sw, base_info,
+                          f"IPOPT found no valid solution ({'; '.join(attempts)}); returning the valid "
+                          f"{g.method} warm start as a fallback", fallback=True)
+        if failures == {"failed"}:
+            return result(Status.SOLVER_FAILURE, None, None, "nlp", start, target, sw, base_info,
+                          f"IPOPT failed from every warm start ({'; '.join(attempts)}) and no valid fallback exists")
+        what = "no warm start was found" if not failures else "IPOPT found the problem locally infeasible"
+        return result(Status.NO_PATH, None, None, "nlp", start, target, sw, base_info,
+                      f"no valid path: {what} ({'; '.join(attempts) or 'no attempts'})")
+
+    def _candidates(self, guesses, provided, rng, start, target, ds, sw, attempts):
+        yield from guesses
+        if provided:
+            return
+        from .bezier import plan_globally_smooth
+        from .rgrrt import plan_rgrrt
+
+        order = {"rgrrt": [plan_rgrrt], "globally-smooth": [plan_globally_smooth],
+                 "both": [plan_rgrrt, plan_globally_smooth]}[self.options.warm_start]
+        # the guesses need not meet a target heading: the NLP imposes it
+        free = Target(target.x, target.y, tolerance=target.tolerance)
+        for k in range(self.options.n_guesses):
+            seed = int(rng.integers(2**31))
+            with sw("warm_start"):
+                g = order[k % len(order)](self.cspace, self.probe, start, free, rng=seed, ds=ds)
+            attempts.append(f"{g.method}:{g.status.value}")
+            if g.path is not None:
+                yield g
+
+    def _objective(self, path, weights, start, target):
+        """The NLP's cost terms evaluated on a path's reported costs (for ranking)."""
+        a, b, c = weights
+        D = max(math.hypot(target.x - start.x, target.y - start.y), 1.0)
+        cap = self.options.clearance_cap
+        k = path.costs
+        return a * k["length"] / D - b * min(k["min_clearance"], cap) / cap + c * k["risk"] / D
 
 
-def _objective(path, weights):
-    a, b, c = weights
-    return a * path.costs["length"] - b * path.costs["min_clearance"] + c * path.costs["risk"]
+def same_homotopy(cspace, a: Path, b: Path) -> bool:
+    """Whether two paths with the same end points enclose no obstacle between them.
 
+    The closed curve a + reversed(b) is filled (even–odd) on the pixel grid; if no pixel
+    of the dilated obstacle lies inside, the paths can be deformed into each other in
+    free space (for the simple loops that arise here).
+    """
+    poly = np.concatenate([np.column_stack([a.x, a.y]), np.column_stack([b.x, b.y])[::-1]])
+    row, col = cspace.world_to_pixel(poly[:, 0], poly[:, 1])
+    mask = np.zeros(cspace.shape, np.uint8)
+    pts = np.round(np.column_stack([col, row]) * 16).astype(np.int32)
 
-_score = _objective
+    cv2.fillPoly(mask, [pts], 1, lineType=cv2.LINE_8, shift=4)
+    inner = cv2.erode(mask, np.ones((3, 3), np.uint8))  # ignore the curves' own pixels
+    return not bool(np.any(inner.astype(bool) & cspace.obstacle))
 
 
 def _as_paths(initial):
@@ -561,7 +589,7 @@ def planner_for(cspace, probe, options: NLPOptions | None = None) -> NLPPlanner:
 
 
 def plan_nlp(cspace, probe, start, target, *, initial=None, rng=None, ds: float = 0.5,
-             weights=DEFAULT_WEIGHTS, entry_curvature: float | None = 0.0,
+             weights=DEFAULT_WEIGHTS, entry_curvature: float | None = None,
              options: NLPOptions | None = None) -> PlanResult:
     """Plan a risk-optimised, curvature- and curvature-rate-bounded path (see module doc).
 

@@ -76,7 +76,7 @@ register("cubic", ("gradient",), "plan_cubic",
 register("quartic", ("gradient",), "plan_quartic",
          "quartic spiral with an obstacle cost, initialised by the cubic (thesis 3.1)")
 register("nlp", ("nlp",), "plan_nlp",
-         "CasADi/IPOPT nonlinear program warm-started by the globally smooth path")
+         "CasADi/IPOPT risk-optimising NLP with hard κ and κ' bounds, warm-started by RG-RRT")
 
 
 def methods() -> list[str]:

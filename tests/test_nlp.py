@@ -1,0 +1,201 @@
+"""The NLP planner: regression cases on the bundled maps, optimisation, infeasibility,
+solver reuse, replanning and its outcomes."""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import pytest
+
+import stingnlp as sn
+from stingnlp.planners.bezier import plan_globally_smooth
+from stingnlp.planners.nlp import NLPOptions, NLPPlanner, plan_nlp, planner_for, same_homotopy
+
+from conftest import MAPS
+
+#: Regression tolerances.  IPOPT stops at tol 1e-6 on a smooth problem, so the optimum
+#: is reproducible far better than this; the slack covers BLAS / platform differences
+#: and a different warm start reaching the same local optimum.
+LENGTH_RTOL = 0.01
+RISK_RTOL = 0.03
+
+# name: (map, start, target, rmin, target heading, stored length, stored risk)
+CASES = {
+    # the sidecar default: straight line crosses the sylvian fissure
+    "coronal-default": ("coronal", (12.0, 52.0, 0.412486), (48.0, 94.0), 35.0, None, 60.761, 16.684),
+    "coronal-straight": ("coronal", (65.0, 12.0, 1.797066), (51.5, 70.5), 50.0, None, 60.603, 8.147),
+    "coronal-curved-r50": ("coronal", (58.0, 11.0, 1.548969), (72.0, 61.0), 50.0, None, 53.786, 13.795),
+    # superior entry; the straight line crosses the left lateral ventricle: an S-curve around it
+    "coronal-around-ventricle": ("coronal", (57.0, 10.0, 1.5838147965867306), (60.0, 83.0), 35.0, None,
+                                 75.481, 4.299),
+    "coronal-fixed-heading": ("coronal", (12.0, 52.0, 0.412486), (48.0, 94.0), 35.0, 1.479, 60.073, None),
+    "axial-csf": ("axial", (32.0, 23.0, 0.660226), (62.0, 70.0), 35.0, None, 57.120, 18.129),
+    "axial-r80": ("axial", (132.0, 146.0, -2.586265), (81.0, 130.0), 80.0, None, 54.407, 19.567),
+}
+
+
+@pytest.fixture(scope="module")
+def maps():
+    return {m: sn.ConfigurationSpace.from_image(MAPS / f"{m}.png") for m in ("coronal", "axial")}
+
+
+@pytest.fixture(scope="module")
+def solved(maps):
+    """Every regression case planned once (seed 0)."""
+    out = {}
+    for name, (m, start, target, rmin, heading, *_ ) in CASES.items():
+        probe = sn.Probe(rmin=rmin)
+        tgt = sn.Target(*target, heading=heading)
+        out[name] = (maps[m], probe, sn.Pose(*start), tgt, plan_nlp(maps[m], probe, start, tgt, rng=0))
+    return out
+
+
+@pytest.mark.parametrize("name", CASES)
+def test_regression_case(solved, name):
+    cs, probe, start, target, res = solved[name]
+    *_, length, risk = CASES[name]
+    assert res.status is sn.Status.SOLVED, res.message
+    rep = sn.validate(res.path, cs, probe, start, target, ds=0.5)
+    assert rep.ok, rep
+    assert res.costs["length"] == pytest.approx(length, rel=LENGTH_RTOL)
+    if risk is not None:
+        assert res.costs["risk"] == pytest.approx(risk, rel=RISK_RTOL)
+    if target.heading is not None:
+        assert abs(res.path.theta[-1] - target.heading) < 1e-3
+    assert res.info["ipopt_status"] in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+    assert res.info["iterations"] > 0 and res.timings["solve"] > 0
+
+
+@pytest.mark.parametrize("name", CASES)
+def test_nlp_lowers_the_risk_of_its_warm_start(solved, name):
+    cs, probe, start, target, res = solved[name]
+    guess = res.info["initial"]
+    assert res.costs["risk"] < guess.costs["risk"]
+    # the warm start (circular arcs) jumps in curvature; the NLP respects the κ' bound
+    assert res.report.measured["max_kappa_rate"] <= probe.kappa_rate_max * 1.01
+
+
+def test_warm_starts_break_the_rate_bound_that_the_nlp_keeps(solved):
+    broken = 0
+    for cs, probe, start, target, res in solved.values():
+        g = res.info["initial"]
+        full = sn.validate(g.path, cs, probe, start, sn.Target(target.x, target.y))
+        broken += "kappa_rate" in full.kinds()
+    assert broken >= len(CASES) - 2
+
+
+def test_target_heading_impossible_within_rmin_is_no_path(maps):
+    cs = maps["coronal"]
+    t0 = time.perf_counter()
+    res = plan_nlp(cs, sn.Probe(rmin=35.0), (12.0, 52.0, 0.412486), sn.Target(48.0, 94.0, heading=1.68 + math.pi),
+                   rng=0)
+    assert res.status is sn.Status.NO_PATH and res.path is None
+    assert time.perf_counter() - t0 < 30.0  # a hang guard, not a timing claim
+
+
+def test_target_behind_a_wall_is_no_path(make_skull_map):
+    cs = make_skull_map(wall=(70, 76))
+    res = plan_nlp(cs, sn.Probe(rmin=35.0), (20.0, 75.0, 0.0), (110.0, 75.0), rng=0)
+    assert res.status is sn.Status.NO_PATH and res.path is None
+    assert "no warm start" in res.message
+
+
+def test_sidecar_infeasible_cases_are_no_path(maps):
+    for m in ("coronal", "axial"):
+        for case in maps[m].meta["cases"]:
+            if case["feasible"]:
+                continue
+            res = plan_nlp(maps[m], sn.Probe(rmin=case["rmin"]), case["start"], case["target"], rng=0)
+            assert res.status is sn.Status.NO_PATH, (m, case["name"], res.message)
+
+
+def test_second_query_reuses_the_solver(maps):
+    cs = maps["coronal"]
+    probe = sn.Probe(rmin=35.0)
+    planner = planner_for(cs, probe)
+    assert planner_for(cs, probe) is planner
+    plan_nlp(cs, probe, (12.0, 52.0, 0.412486), (48.0, 94.0), rng=1)
+    built = dict(planner._solvers)
+    res = plan_nlp(cs, probe, (12.0, 52.0, 0.412486), (47.0, 95.0), rng=2)
+    assert res.ok
+    assert planner._solvers.keys() == built.keys()
+    assert all(planner._solvers[k] is built[k] for k in built)
+    assert res.timings["build"] < 0.01
+
+
+def test_replan_from_a_perturbed_tip(solved):
+    cs, probe, start, target, res = solved["coronal-default"]
+    planner = planner_for(cs, probe)
+    p = res.path
+    i = int(np.searchsorted(p.s, 5.0))
+    normal = p.theta[i] + math.pi / 2
+    tip = sn.Pose(p.x[i] + math.cos(normal), p.y[i] + math.sin(normal), p.theta[i] + 0.05)
+    again = planner.replan(res, tip)
+    assert again.ok, again.message
+    assert sn.validate(again.path, cs, probe, tip, target).ok
+    assert again.timings.get("warm_start", 0.0) == 0.0  # no tree: the previous solution is the guess
+
+
+def test_solver_failure_returns_the_valid_warm_start_as_fallback(maps):
+    cs = maps["coronal"]
+    probe = sn.Probe(rmin=35.0)
+    start, target = (12.0, 52.0, 0.412486), (48.0, 94.0)
+    guess = plan_globally_smooth(cs, probe, start, target, rng=0)
+    assert guess.ok
+    starved = NLPPlanner(cs, probe, options=NLPOptions(max_iter=1, refinements=0))
+    res = starved.plan(start, target, initial=guess)
+    assert res.status is sn.Status.SOLVER_FAILURE
+    assert res.fallback and res.path is guess.path
+    assert sn.validate(res.path, cs, probe, start, target).ok
+    assert "fallback" in res.message
+
+
+def test_weights_trade_length_for_risk(maps):
+    cs = maps["coronal"]
+    probe = sn.Probe(rmin=35.0)
+    start, target = (57.0, 10.0, 1.5838147965867306), (60.0, 83.0)
+    short = plan_nlp(cs, probe, start, target, rng=0, weights=(0.9, 0.0, 0.1))
+    safe = plan_nlp(cs, probe, start, target, rng=0, weights=(0.1, 0.0, 0.9))
+    assert short.ok and safe.ok
+    assert short.costs["length"] < safe.costs["length"]
+    assert safe.costs["risk"] < short.costs["risk"]
+
+
+def test_entry_curvature_fixed_to_zero(maps):
+    cs = maps["coronal"]
+    res = plan_nlp(cs, sn.Probe(rmin=50.0), (65.0, 12.0, 1.797066), (51.5, 70.5), rng=0, entry_curvature=0.0)
+    assert res.ok
+    assert abs(res.path.kappa[0]) < 1e-9
+
+
+def test_same_homotopy_tells_the_sides_of_an_obstacle_apart(make_skull_map):
+    cs = make_skull_map(blob=(75, 75, 10))
+    s = np.linspace(0, 1, 201)
+
+    def bow(side):
+        x = 30 + 90 * s
+        y = 75 + side * 30 * np.sin(np.pi * s)
+        th = np.arctan2(np.gradient(y), np.gradient(x))
+        return sn.Path(np.concatenate([[0], np.cumsum(np.hypot(np.diff(x), np.diff(y)))]),
+                       np.column_stack([x, y, th, np.zeros_like(s)]))
+
+    assert same_homotopy(cs, bow(1), bow(1.3))
+    assert not same_homotopy(cs, bow(1), bow(-1))
+
+
+@pytest.mark.parametrize("kw, fragment", [
+    (dict(weights=(0.5, 0.5, 0.5)), "summing to 1"),
+    (dict(weights=(1.2, -0.1, -0.1)), "non-negative"),
+    (dict(entry_curvature=0.5), "entry_curvature"),
+    (dict(initial="a path"), "initial"),
+])
+def test_bad_nlp_input(maps, kw, fragment):
+    with pytest.raises(sn.InputError, match=fragment):
+        plan_nlp(maps["coronal"], sn.Probe(rmin=35.0), (12.0, 52.0, 0.412486), (48.0, 94.0), **kw)
+
+
+def test_bad_warm_start_option():
+    with pytest.raises(sn.InputError, match="warm_start"):
+        NLPOptions(warm_start="dubins")
