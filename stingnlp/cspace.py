@@ -319,13 +319,15 @@ class ConfigurationSpace:
         return self._interpolant("risk", self._padded_risk)
 
     # ------------------------------------------------------------------ query checks
-    def check_query(self, start, target, probe=None) -> tuple[Pose, Target]:
+    def check_query(self, start, target, probe=None, *, entry: bool = True) -> tuple[Pose, Target]:
         """Check a start pose and a target against this map; raise :class:`InputError`.
 
-        The start must lie on a pixel that is not ``avoid`` and its heading must
-        point into the brain: the straight entry over the first ``diameter`` mm stays
-        out of ``avoid`` (the dilated margin is waived there, CONVENTIONS).  The target
-        must be in free space of the dilated configuration space.
+        The start must lie on a pixel that is not ``avoid``; for an entry (``entry=True``)
+        its heading must also point into the brain: the straight entry over the first
+        ``diameter`` mm stays out of ``avoid`` (the dilated margin is waived there,
+        CONVENTIONS).  ``entry=False`` is for a tip already inside the tissue
+        (replanning).  The target must be in free space of the dilated configuration
+        space.
         """
         start = as_pose(start)
         target = as_target(target)
@@ -347,7 +349,7 @@ class ConfigurationSpace:
         s = np.linspace(0.0, step, 9)
         ex = start.x + s * math.cos(start.theta)
         ey = start.y + s * math.sin(start.theta)
-        if not np.all(self.is_free(ex, ey, dilated=False)):
+        if entry and not np.all(self.is_free(ex, ey, dilated=False)):
             raise InputError(
                 f"start: expected a heading into the brain, got θ={start.theta:g} rad, which leaves "
                 f"through 'avoid' within {step:g} mm"

@@ -3,8 +3,10 @@ solver reuse, replanning and its outcomes."""
 
 from __future__ import annotations
 
+import json
 import math
 import time
+from pathlib import Path as FsPath
 
 import numpy as np
 import pytest
@@ -21,19 +23,9 @@ from conftest import MAPS
 LENGTH_RTOL = 0.01
 RISK_RTOL = 0.03
 
-# name: (map, start, target, rmin, target heading, stored length, stored risk)
-CASES = {
-    # the sidecar default: straight line crosses the sylvian fissure
-    "coronal-default": ("coronal", (12.0, 52.0, 0.412486), (48.0, 94.0), 35.0, None, 60.761, 16.684),
-    "coronal-straight": ("coronal", (65.0, 12.0, 1.797066), (51.5, 70.5), 50.0, None, 60.603, 8.147),
-    "coronal-curved-r50": ("coronal", (58.0, 11.0, 1.548969), (72.0, 61.0), 50.0, None, 53.786, 13.795),
-    # superior entry; the straight line crosses the left lateral ventricle: an S-curve around it
-    "coronal-around-ventricle": ("coronal", (57.0, 10.0, 1.5838147965867306), (60.0, 83.0), 35.0, None,
-                                 75.481, 4.299),
-    "coronal-fixed-heading": ("coronal", (12.0, 52.0, 0.412486), (48.0, 94.0), 35.0, 1.479, 60.073, None),
-    "axial-csf": ("axial", (32.0, 23.0, 0.660226), (62.0, 70.0), 35.0, None, 57.120, 18.129),
-    "axial-r80": ("axial", (132.0, 146.0, -2.586265), (81.0, 130.0), 80.0, None, 54.407, 19.567),
-}
+#: name -> case (map, start, target, rmin, target_heading, stored length and risk),
+#: shared with benchmarks/nlp.py
+CASES = {c["name"]: c for c in json.loads((FsPath(__file__).parent / "data" / "nlp_regression.json").read_text())["cases"]}
 
 
 @pytest.fixture(scope="module")
@@ -45,17 +37,18 @@ def maps():
 def solved(maps):
     """Every regression case planned once (seed 0)."""
     out = {}
-    for name, (m, start, target, rmin, heading, *_ ) in CASES.items():
-        probe = sn.Probe(rmin=rmin)
-        tgt = sn.Target(*target, heading=heading)
-        out[name] = (maps[m], probe, sn.Pose(*start), tgt, plan_nlp(maps[m], probe, start, tgt, rng=0))
+    for name, c in CASES.items():
+        probe = sn.Probe(rmin=c["rmin"])
+        tgt = sn.Target(*c["target"], heading=c["target_heading"])
+        cs = maps[c["map"]]
+        out[name] = (cs, probe, sn.Pose(*c["start"]), tgt, plan_nlp(cs, probe, c["start"], tgt, rng=0))
     return out
 
 
 @pytest.mark.parametrize("name", CASES)
 def test_regression_case(solved, name):
     cs, probe, start, target, res = solved[name]
-    *_, length, risk = CASES[name]
+    length, risk = CASES[name]["length"], CASES[name]["risk"]
     assert res.status is sn.Status.SOLVED, res.message
     rep = sn.validate(res.path, cs, probe, start, target, ds=0.5)
     assert rep.ok, rep

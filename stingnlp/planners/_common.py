@@ -13,11 +13,11 @@ from ..result import PlanResult, Status
 from ..validate import validate
 
 
-def check_inputs(cspace, probe, start, target):
-    """Validate a query; return ``(start, target)`` as Pose, Target."""
+def check_inputs(cspace, probe, start, target, *, entry=True):
+    """Validate a query; return ``(start, target)`` as Pose, Target (see ``check_query``)."""
     if not isinstance(probe, Probe):
         raise InputError(f"probe: expected a stingnlp.Probe, got {type(probe).__name__}")
-    return cspace.check_query(start, target, probe)
+    return cspace.check_query(start, target, probe, entry=entry)
 
 
 def as_rng(rng) -> np.random.Generator:

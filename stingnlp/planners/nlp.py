@@ -45,7 +45,7 @@ from __future__ import annotations
 import math
 import time
 import weakref
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import casadi as ca
 import cv2
@@ -95,6 +95,8 @@ class NLPOptions:
     n_solutions: int = 2
     #: warm-start :meth:`NLPPlanner.replan` with the previous solution's multipliers too
     replan_duals: bool = True
+    #: when the warm replan fails, plan again from new warm-start trees
+    replan_fresh: bool = True
 
 
 def _gauss(n):
@@ -178,12 +180,11 @@ class _Transcription:
         }
         t0_ = time.perf_counter()
         self.solver = ca.nlpsol("stingnlp_nlp", "ipopt", self.nlp, {"ipopt": ipopt, "print_time": False})
-        self.solver_warm = ca.nlpsol(
-            "stingnlp_nlp_warm", "ipopt", self.nlp,
-            {"ipopt": dict(ipopt, warm_start_init_point="yes", warm_start_bound_push=1e-6,
-                           warm_start_mult_bound_push=1e-6, mu_init=1e-4),
-             "print_time": False},
-        )
+        # the same NLP started from primal and dual values (refinements, replanning);
+        # built now so that a replanning call never builds anything
+        warm = dict(ipopt, warm_start_init_point="yes", warm_start_bound_push=1e-6,
+                    warm_start_mult_bound_push=1e-6, mu_init=1e-4)
+        self.solver_warm = ca.nlpsol("stingnlp_nlp_warm", "ipopt", self.nlp, {"ipopt": warm, "print_time": False})
         self.build_time = time.perf_counter() - t0_
 
         # box bounds
@@ -425,13 +426,15 @@ class NLPPlanner:
 
         The previous solution's remaining part (from the point nearest the new tip)
         is the initial guess, with its duals; the solver is reused.  The tip is
-        already inside the tissue, so the entry waiver does not apply; κ(0) is free
-        unless ``entry_curvature`` is given (e.g. the tip's measured curvature).
+        already inside the tissue, so its heading is not checked as an entry; the
+        first ``diameter`` mm keep the entry rule (a perturbed tip may sit in the
+        dilated margin), and κ(0) is free unless ``entry_curvature`` is given (e.g.
+        the tip's measured curvature).
         """
         sw = Stopwatch()
         if previous.path is None:
             raise InputError("previous: expected a result with a path to replan from, got none")
-        start, target = check_inputs(self.cspace, self.probe, new_start, previous.target)
+        start, target = check_inputs(self.cspace, self.probe, new_start, previous.target, entry=False)
         ds = previous.path.ds if ds is None else ds
         sol_prev = previous.info.get("_solution")
         p = previous.path
@@ -449,8 +452,17 @@ class NLPPlanner:
             n = sol_prev["n"]
             lam = (sol_prev["lam_x"], sol_prev["lam_g"])
         weights = previous.info.get("weights", self.weights)
-        return self._run(start, target, [guess_path], True, None, ds, weights, entry_curvature,
-                         waive_len=0.0, sw=sw, n_fixed=n, lam=lam)
+        res = self._run(start, target, [guess_path], True, None, ds, weights, entry_curvature,
+                        waive_len=self.probe.diameter, sw=sw, n_fixed=n, lam=lam)
+        if res.ok or not self.options.replan_fresh:
+            return res
+        # the previous solution led nowhere from this tip: start over from new trees
+        fresh = self._run(start, target, [], False, as_rng(0), ds, weights, entry_curvature,
+                          waive_len=self.probe.diameter, sw=sw)
+        if fresh.status is Status.NO_PATH and res.status is not Status.NO_PATH:
+            fresh = res
+        info = dict(fresh.info, attempts=res.info["attempts"] + fresh.info["attempts"])
+        return replace(fresh, info=info, timings=dict(sw.timings))
 
     def _run(self, start, target, guesses, provided, rng, ds, weights, kappa0, waive_len, sw, n_fixed=None,
              lam=None):
@@ -518,8 +530,12 @@ class NLPPlanner:
         free = Target(target.x, target.y, tolerance=target.tolerance)
         for k in range(self.options.n_guesses):
             seed = int(rng.integers(2**31))
-            with sw("warm_start"):
-                g = order[k % len(order)](self.cspace, self.probe, start, free, rng=seed, ds=ds)
+            try:
+                with sw("warm_start"):
+                    g = order[k % len(order)](self.cspace, self.probe, start, free, rng=seed, ds=ds)
+            except InputError as exc:  # a replanning tip that the tree planners reject as an entry
+                attempts.append(f"no warm start: {exc}")
+                return
             attempts.append(f"{g.method}:{g.status.value}")
             if g.path is not None:
                 yield g
