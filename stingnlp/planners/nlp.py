@@ -89,10 +89,14 @@ class NLPOptions:
     #: which planner makes the warm starts when none is given: "rgrrt",
     #: "globally-smooth", or "both" (alternating, RG-RRT first)
     warm_start: str = "rgrrt"
-    #: number of warm-start guesses tried
+    #: warm-start guesses (seeds) tried at most: guesses are drawn one at a time and a
+    #: further one is only drawn while fewer than ``n_solutions`` valid solutions exist
     n_guesses: int = 3
-    #: stop after this many valid solutions
-    n_solutions: int = 2
+    #: valid solutions to collect before keeping the best.  1 (the default) returns the
+    #: first valid optimum, which is what every extra guess in the same homotopy class
+    #: converges to anyway (measured on the regression cases); raise it for a
+    #: best-of-k over guesses that find other classes (other sides of an obstacle)
+    n_solutions: int = 1
     #: warm-start :meth:`NLPPlanner.replan` with the previous solution's multipliers too
     replan_duals: bool = True
     #: when the warm replan fails, plan again from new warm-start trees

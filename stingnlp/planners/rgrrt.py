@@ -49,7 +49,8 @@ def solve_arc(pose, point):
     d2 = float(px * px + py * py)
     phi = 2.0 * math.atan2(float(py), float(px))
     kappa = 2.0 * float(py) / d2
-    length = math.sqrt(d2) / float(np.sinc(phi / (2.0 * math.pi)))
+    half = 0.5 * phi
+    length = math.sqrt(d2) * (half / math.sin(half) if abs(half) > 1e-12 else 1.0)  # d / sinc(φ/2)
     return kappa, phi, length
 
 
