@@ -20,9 +20,10 @@ Constraints: start pose fixed (entry curvature κ(0) = ``entry_curvature``; the 
 ``None`` leaves it free within ±κmax, like every other planner here and the validator —
 pass 0.0 for a probe that leaves a straight introducer at the burr hole); target
 position fixed; target heading free, fixed or in a range; x, y inside the map box;
-clearance(x, y) ≥ c_min ≥ margin from the smooth signed-distance B-spline at every
-mesh node and interval midpoint past the entry length (the first ``diameter`` mm,
-CONVENTIONS).  After the solve the validator checks the densely sampled path; where
+clearance(x, y) ≥ margin from the smooth signed-distance B-spline at every mesh node
+and interval midpoint past the entry length (the first ``diameter`` mm, CONVENTIONS),
+and c_min ≤ clearance(x, y) at those past ``clearance_from`` (the epigraph of the
+clearance reward).  After the solve the validator checks the densely sampled path; where
 it fails the margin grows and the mesh is refined, and the NLP is solved again,
 warm-started from the previous primal and dual solution.
 
@@ -31,7 +32,8 @@ distance D = |target − start| or the clearance cap C so that the defaults beha
 same on maps of any size or resolution)::
 
     J = α · L / D                       (length)
-      − β · c_min / C                   (clearance: the thesis' Cobstacle, capped at C)
+      − β · c_min / C                   (clearance: the thesis' Cobstacle, capped at C,
+                                         over s ≥ clearance_from)
       + γ · ∫ risk(x, y) ds / D         (mean risk along the path, smoothed map)
       + ε · ∫ (κ' / κ'max)² ds / D      (small regulariser)
 
@@ -59,7 +61,10 @@ from ._common import Stopwatch, as_rng, check_inputs, finish, result
 
 GAUSS_POINTS = 3
 #: Default weights (α length, β clearance, γ risk); they sum to 1 as in the thesis.
-DEFAULT_WEIGHTS = (0.3, 0.1, 0.6)
+#: Risk first, then length; the hard margin already keeps the probe off `avoid`, so
+#: clearance beyond it gets a small weight (with β = 0.1 the ventricle regression case
+#: took half as much risk again, 4.3 → 6.6, for about 1 mm more clearance).
+DEFAULT_WEIGHTS = (0.25, 0.02, 0.73)
 
 
 @dataclass(frozen=True)
@@ -79,6 +84,10 @@ class NLPOptions:
     margin: float = 0.3
     #: clearance above which the β term stops rewarding more (mm)
     clearance_cap: float = 8.0
+    #: the β term rewards the smallest clearance over s ≥ clearance_from (mm): the
+    #: entry region is fixed by the start pose (and the end by the target) and would
+    #: otherwise pin c_min whatever the path does in between
+    clearance_from: float = 10.0
     #: weight of the ∫(κ'/κ'max)² ds regulariser
     regulariser: float = 1e-3
     #: how many refinements (margin × 2 and N × 2) after a dense-check failure
@@ -150,27 +159,31 @@ class _Transcription:
         U = w[4 * N + 6 :]
         h = L / N
 
-        # parameters: start (3), target (2), weights (3), D, waive mask (2N+1)
-        P = ca.MX.sym("P", 9 + 2 * N + 1)
+        # parameters: start (3), target (2), weights (3), D, then per field point
+        # (2N+1 each) the entry waiver of the hard margin and the mask of the points
+        # that the clearance reward c_min looks at
+        m = 2 * N + 1
+        P = ca.MX.sym("P", 9 + 2 * m)
         x0, y0, t0, xT, yT, a, b, c, D = (P[i] for i in range(9))
-        waive = P[9:]
+        waive = P[9 : 9 + m]
+        unrewarded = P[9 + m :]
         T = w[2 * N + 4 : 3 * N + 5]
         g_dyn, pts = kin(w)
         g_bnd = [X[0] - x0, Y[0] - y0, T[0] - t0, X[N] - xT, Y[N] - yT]
-        m = 2 * N + 1
         fields = cspace.fields_function.map(m)(pts)
         clear = fields[0, :].T
         risk = fields[1, :].T
-        g_clear = clear + 1e3 * waive - cmin
+        g_margin = clear + 1e3 * waive            # >= margin (hard, lbg set per solve)
+        g_reward = clear + 1e3 * unrewarded - cmin  # >= 0: c_min is the smallest rewarded clearance
 
         rn, rm = risk[: N + 1], risk[N + 1 :]
         risk_int = ca.sum1(h / 6.0 * (rn[:-1] + 4 * rm + rn[1:]))
         reg = ca.sumsqr(U / rmax) * h
         J = a * L / D - b * cmin / opts.clearance_cap + c * risk_int / D + opts.regulariser * reg / D
 
-        g = ca.vertcat(g_dyn, *g_bnd, g_clear)
+        g = ca.vertcat(g_dyn, *g_bnd, g_margin, g_reward)
         self.ng_eq = 4 * N + 5
-        self.ng = self.ng_eq + m
+        self.ng = self.ng_eq + 2 * m
         self.nlp = {"x": w, "p": P, "f": J, "g": g}
         self.f_terms = ca.Function("terms", [w, P], [L, cmin, risk_int, reg])
         ipopt = {
@@ -194,7 +207,7 @@ class _Transcription:
         # box bounds
         xmin, xmax, ymin, ymax = cspace.extent
         Lmax = probe.max_length if probe.max_length is not None else 1e4
-        self.lbx = np.concatenate([[1e-3], [opts.margin], np.full(N + 1, xmin), np.full(N + 1, ymin),
+        self.lbx = np.concatenate([[1e-3], [-opts.clearance_cap], np.full(N + 1, xmin), np.full(N + 1, ymin),
                                    np.full(N + 1, -np.inf), np.full(N + 1, -kmax), np.full(N, -rmax)])
         self.ubx = np.concatenate([[Lmax], [opts.clearance_cap], np.full(N + 1, xmax), np.full(N + 1, ymax),
                                    np.full(N + 1, np.inf), np.full(N + 1, kmax), np.full(N, rmax)])
@@ -207,18 +220,6 @@ class _Transcription:
     def unpack(self, wv):
         wv = np.asarray(wv).ravel()
         return {k: wv[s] for k, s in self.idx.items()}
-
-
-@dataclass
-class _Solution:
-    w: np.ndarray
-    lam_x: np.ndarray
-    lam_g: np.ndarray
-    n: int
-    margin: float
-    ipopt_status: str
-    iterations: int
-    solve_time: float
 
 
 def _path_samples(sol: dict, n: int, per_interval: int = 8):
@@ -307,12 +308,15 @@ class NLPPlanner:
     def _params(self, tr, start, target, weights, waive_len, L):
         n = tr.n
         D = max(math.hypot(target.x - start.x, target.y - start.y), 1.0)
-        s_nodes = np.arange(n + 1) * L / n
-        s_mid = (np.arange(n) + 0.5) * L / n
-        waive = (np.concatenate([s_nodes, s_mid]) < waive_len).astype(float)
-        return np.concatenate([[start.x, start.y, start.theta, target.x, target.y], weights, [D], waive])
+        s = np.concatenate([np.arange(n + 1), np.arange(n) + 0.5]) * L / n
+        waive = (s < waive_len).astype(float)
+        # the first clearance_from mm are fixed by the entry pose and would pin c_min;
+        # the last point is the target, whose clearance no path can change
+        unrewarded = ((s < max(waive_len, self.options.clearance_from)) | (s >= L - 1e-9)).astype(float)
+        return np.concatenate([[start.x, start.y, start.theta, target.x, target.y], weights, [D], waive,
+                               unrewarded])
 
-    def _bounds(self, tr, target, kappa0, theta_end_guess):
+    def _bounds(self, tr, target, kappa0, theta_end_guess, margin):
         lbx, ubx = tr.lbx.copy(), tr.ubx.copy()
         iK = tr.idx["K"].start
         iT = tr.idx["T"].start + tr.n
@@ -329,6 +333,7 @@ class NLPPlanner:
         lbg = np.zeros(tr.ng)
         ubg = np.zeros(tr.ng)
         ubg[tr.ng_eq :] = np.inf
+        lbg[tr.ng_eq : tr.ng_eq + (tr.ng - tr.ng_eq) // 2] = margin
         return lbx, ubx, lbg, ubg
 
     def _solve(self, tr, w0, p, bounds, lam=None):
@@ -369,8 +374,7 @@ class NLPPlanner:
                 tr = self.transcription(n)
             L0 = float(w0[0])
             p = self._params(tr, start, target, weights, waive_len, L0)
-            bounds = self._bounds(tr, target, kappa0, float(w0[tr.idx["T"]][-1]))
-            bounds[0][tr.idx["cmin"].start] = opts.margin + margin_extra
+            bounds = self._bounds(tr, target, kappa0, float(w0[tr.idx["T"]][-1]), opts.margin + margin_extra)
             with sw("solve"):
                 w, lx, lg, status, iters, dt, ok = self._solve(tr, w0, p, bounds, lam)
             sol = tr.unpack(w)
