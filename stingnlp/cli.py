@@ -5,14 +5,25 @@
                   [--rmin 35] [--probe-diameter 2] [--kappa-rate-max K] [--resolution R]
                   [--method M] [--seed 0] [--ds 0.5] --out PATH.json [--csv PATH.csv] [--plot PATH.png]
 
+    stingnlp select MAP [the query, probe and map options of plan]
+                  [--method M] [--runs 5] [--seed 0] [--weights A,B,G] [--ds 0.5]
+                  --out PATH.json [--csv PATH.csv] [--plot PATH.png]
+
+``select`` is the thesis' path selection (3.5, eq. 3.12): it runs the planner with
+seeds ``seed … seed + runs − 1`` (:func:`stingnlp.run_many`; a progress bar on stderr
+when stderr is a terminal), validates every path found, ranks the valid ones by
+``C_total = α·Cpath + β·(1 − Cobstacle) + γ·Crisk`` (relatively normalised,
+:func:`stingnlp.select_paths`), prints every run with its costs and rank and writes
+the best one as ``plan`` would.
+
 Without ``--start``/``--target`` the query is the map sidecar's ``default_case``
 (``MAP`` with ``.json`` for its extension); ``--case NAME`` picks another of its
 ``cases``.  A case also supplies ``rmin``, the probe diameter and ``kappa_rate_max``;
 flags given explicitly win.
 
-Exit status: 0 a valid path was written; 2 bad input (one line on stderr); 3 no valid
-path was found (one line on stderr, nothing written at ``--out``); 1 an internal error
-(a bug: one line on stderr, the traceback with ``STINGNLP_DEBUG=1``).
+Exit status (both commands): 0 a valid path was written; 2 bad input (one line on
+stderr); 3 no valid path was found (one line on stderr, nothing written at ``--out``);
+1 an internal error (a bug: one line on stderr, the traceback with ``STINGNLP_DEBUG=1``).
 """
 
 from __future__ import annotations
@@ -30,6 +41,7 @@ from .geometry import Pose, Target
 from .planners import registry
 from .probe import DEFAULT_KAPPA_RATE_MAX, Probe
 from .result import Status
+from .select import check_weights, run_many, select_paths
 from .validate import validate
 
 PROG = "stingnlp"
@@ -38,6 +50,9 @@ EXIT_OK, EXIT_INTERNAL, EXIT_BAD_INPUT, EXIT_NO_PATH = 0, 1, 2, 3
 #: Built-in defaults, used when neither a flag nor the chosen case gives a value.
 DEFAULT_RMIN = 35.0
 DEFAULT_DIAMETER = 2.0
+#: ``select`` defaults: number of seeded runs and eq. 3.12's (α, β, γ) (that of select_paths: the shortest).
+DEFAULT_RUNS = 5
+DEFAULT_WEIGHTS = (1.0, 0.0, 0.0)
 
 
 class _UsageError(Exception):
@@ -60,16 +75,14 @@ def _numbers(text: str, n: int, what: str, flag: str) -> list[float]:
     return vals
 
 
-def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(prog=PROG, description="Plan paths for a steerable neurosurgical probe on 2-D risk maps.")
-    sub = p.add_subparsers(dest="command", metavar="COMMAND")
-    sub.required = True
-    methods = registry.methods()
-    pl = sub.add_parser(
-        "plan", help="plan one path", description="Plan one path on a risk map and write it as stingnlp.path/1 JSON.",
-        epilog="Without --start/--target the map sidecar's default_case is used. Coordinates in mm (x right, "
-               "y down, pixel (i, j) at x = j*res, y = i*res), angles in rad. A negative first number needs "
-               "the = form: --start=-5,3,0. Exit status: 0 path written, 2 bad input, 3 no valid path.")
+EXIT_EPILOG = "Exit status: 0 path written, 2 bad input, 3 no valid path."
+QUERY_EPILOG = ("Without --start/--target the map sidecar's default_case is used. Coordinates in mm (x right, "
+                "y down, pixel (i, j) at x = j*res, y = i*res), angles in rad. A negative first number needs "
+                "the = form: --start=-5,3,0. ")
+
+
+def _add_query_arguments(pl, methods) -> None:
+    """MAP, the query, probe and map options, --method, --seed and --ds (plan and select)."""
     pl.add_argument("map", metavar="MAP", help="8-bit grayscale risk map (PNG); a MAP.json sidecar is read if present")
     q = pl.add_argument_group("query")
     q.add_argument("--start", metavar="X,Y,THETA", help="entry pose: position in mm, heading in rad")
@@ -89,12 +102,45 @@ def build_parser() -> argparse.ArgumentParser:
     pn = pl.add_argument_group("planner")
     pn.add_argument("--method", choices=methods, default=None,
                     help="planner (default: nlp if available, else globally-smooth)")
-    pn.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     pn.add_argument("--ds", type=float, default=0.5, metavar="MM", help="upper bound on the sample spacing (default 0.5)")
+    return pn
+
+
+def _add_output_arguments(pl, what: str) -> None:
     o = pl.add_argument_group("output")
-    o.add_argument("--out", required=True, metavar="PATH.json", help="path file to write (stingnlp.path/1)")
-    o.add_argument("--csv", metavar="PATH.csv", help="also write s,x,y,theta,kappa rows")
+    o.add_argument("--out", required=True, metavar="PATH.json", help=f"path file to write (stingnlp.path/1): {what}")
+    o.add_argument("--csv", metavar="PATH.csv", help="also write its s,x,y,theta,kappa rows")
     o.add_argument("--plot", metavar="PATH.png", help="also write a 3-panel figure (map, κ(s), κ'(s))")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog=PROG, description="Plan paths for a steerable neurosurgical probe on 2-D risk maps.")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+    methods = registry.methods()
+    pl = sub.add_parser(
+        "plan", help="plan one path", description="Plan one path on a risk map and write it as stingnlp.path/1 JSON.",
+        epilog=QUERY_EPILOG + EXIT_EPILOG)
+    pn = _add_query_arguments(pl, methods)
+    pn.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    _add_output_arguments(pl, "the path")
+
+    sl = sub.add_parser(
+        "select", help="plan several seeded runs and keep the best (thesis 3.5)",
+        description="Path selection (thesis 3.5, eq. 3.12): run the planner --runs times with seeds "
+                    "--seed ... --seed+runs-1, validate every path, rank the valid ones by "
+                    "C_total = α·Cpath + β·(1 − Cobstacle) + γ·Crisk (each cost divided by its largest value "
+                    "over the runs), print every run with its costs and rank, and write the best one.",
+        epilog=QUERY_EPILOG + "Weights: --weights 1,0,0 picks the shortest path, 0,1,0 the one furthest from "
+               "'avoid', 0,0,1 the least risky. A progress bar goes to stderr when it is a terminal. " + EXIT_EPILOG)
+    pn = _add_query_arguments(sl, methods)
+    pn.add_argument("--runs", type=int, default=DEFAULT_RUNS, metavar="N",
+                    help=f"number of seeded runs (default {DEFAULT_RUNS})")
+    pn.add_argument("--seed", type=int, default=0, help="seed of the first run (default 0)")
+    pn.add_argument("--weights", metavar="A,B,G", default=",".join(f"{w:g}" for w in DEFAULT_WEIGHTS),
+                    help="eq. 3.12's (alpha, beta, gamma) for length, clearance and risk: non-negative, "
+                         "summing to 1 (default %(default)s, the shortest)")
+    _add_output_arguments(sl, "the selected path")
     return p
 
 
@@ -191,9 +237,9 @@ def _summary(result, method, case_name, total_time, out=None):
     print("\n".join(lines), file=out or sys.stdout)
 
 
-def _cmd_plan(args) -> int:
-    t0 = time.perf_counter()
-    # -- inputs (any InputError here is exit 2)
+def _query(args):
+    """Read and check MAP and the query: ``(cs, probe, start, target, case_name, method, spec)``.
+    Any :class:`InputError` here is exit 2."""
     if not os.path.isfile(args.map):
         raise InputError(f"map: expected an image file, got {args.map!r} (no such file)")
     meta = read_sidecar(args.map)
@@ -225,6 +271,44 @@ def _cmd_plan(args) -> int:
     method = args.method or registry.default_method()
     spec = registry.spec(method)
     cs.check_query(start, target, probe)
+    return cs, probe, start, target, case_name, method, spec
+
+
+def _revalidate(result, spec, cs, probe, start, target, ds):
+    """The validator's report on a planner's path (never trust the planner) and the
+    checks waived for this method."""
+    waived = sorted(set(spec.waives) | set(getattr(result.report, "waived", ()) or ()))
+    report = validate(result.path, cs, probe, start, target, ds=ds, check_kappa_rate="kappa_rate" not in waived)
+    return report, waived
+
+
+def _warn_waived(method, waived) -> None:
+    if waived:
+        _warn(f"method {method}: validator check(s) waived: {', '.join(waived)} "
+              "(its paths' curvature jumps; use globally-smooth or nlp for a continuous-curvature path)")
+
+
+def _write_outputs(args, result, cs, probe, start, target, case_name, report, waived, seed, more=None) -> None:
+    extra = {"status": result.status.value, "waived": waived, "map": args.map,
+             "seed": seed, "resolution": cs.resolution, "measured": dict(report.measured),
+             "timings": {k: float(v) for k, v in result.timings.items()}}
+    if case_name:
+        extra["case"] = case_name
+    if more:
+        extra.update(more)
+    _write_atomic(args.out, lambda f: result.path.save_json(f, start=start, target=target, probe=probe,
+                                                            valid=True, extra=extra))
+    if args.csv:
+        _write_atomic(args.csv, result.path.save_csv)
+    if args.plot:
+        from . import plot
+
+        _write_atomic(args.plot, lambda f: plot.save_figure(result, cs, probe, f))
+
+
+def _cmd_plan(args) -> int:
+    t0 = time.perf_counter()
+    cs, probe, start, target, case_name, method, spec = _query(args)
 
     # -- plan
     result = registry.plan(cs, probe, start, target, method=method, rng=args.seed, ds=args.ds)
@@ -240,31 +324,82 @@ def _cmd_plan(args) -> int:
         return EXIT_NO_PATH
 
     # -- never write an invalid path as a success: validate again, independently
-    waived = sorted(set(spec.waives) | set(getattr(result.report, "waived", ()) or ()))
-    report = validate(result.path, cs, probe, start, target, ds=args.ds, check_kappa_rate="kappa_rate" not in waived)
+    report, waived = _revalidate(result, spec, cs, probe, start, target, args.ds)
     if not report.ok:
         _summary(result, method, case_name, total)
         first = str(report.violations[0]) if report.violations else "?"
         _err(f"{method} returned a path that fails the validator ({first}); nothing written to {args.out}")
         return EXIT_NO_PATH
-    if waived:
-        _warn(f"method {method}: validator check(s) waived: {', '.join(waived)} "
-              "(its paths' curvature jumps; use globally-smooth or nlp for a continuous-curvature path)")
-
-    extra = {"status": result.status.value, "waived": waived, "map": args.map,
-             "seed": args.seed, "resolution": cs.resolution, "measured": dict(report.measured),
-             "timings": {k: float(v) for k, v in result.timings.items()}}
-    if case_name:
-        extra["case"] = case_name
-    _write_atomic(args.out, lambda f: result.path.save_json(f, start=start, target=target, probe=probe,
-                                                            valid=True, extra=extra))
-    if args.csv:
-        _write_atomic(args.csv, result.path.save_csv)
-    if args.plot:
-        from . import plot
-
-        _write_atomic(args.plot, lambda f: plot.save_figure(result, cs, probe, f))
+    _warn_waived(method, waived)
+    _write_outputs(args, result, cs, probe, start, target, case_name, report, waived, args.seed)
     _summary(result, method, case_name, time.perf_counter() - t0)
+    print(f"wrote:         {', '.join(f for f in (args.out, args.csv, args.plot) if f)}")
+    return EXIT_OK
+
+
+def _runs_table(results, seeds, verdicts, selection) -> str:
+    """Every run: seed, status, costs, C_total and rank (``-`` for runs without a valid path)."""
+    rank = {i: r for r, i in enumerate(selection.ranking, 1)} if selection is not None else {}
+    cand = {c.index: c for c in selection.candidates} if selection is not None else {}
+    rows = [f"{'run':>3} {'seed':>5} {'status':<15} {'length':>8} {'min_clear':>9} {'risk':>8} "
+            f"{'Ca':>9} {'Ca_prime':>9} {'time_s':>7} {'C_total':>8} {'rank':>4}"]
+    for k, (res, seed, verdict) in enumerate(zip(results, seeds, verdicts)):
+        c = res.costs if verdict == "valid" else {}
+        status = res.status.value if verdict == "valid" or not res.ok else verdict
+        num = (lambda key, spec: format(c[key], spec) if key in c else "-")
+        total = f"{cand[k].total:8.4f}" if k in cand else f"{'-':>8}"
+        rows.append(f"{k:>3} {seed:>5} {status:<15} {num('length', '8.2f'):>8} {num('min_clearance', '9.3f'):>9} "
+                    f"{num('risk', '8.3f'):>8} {num('Ca', '9.3g'):>9} {num('Ca_prime', '9.3g'):>9} "
+                    f"{res.time:7.2f} {total} {rank.get(k, '-'):>4}")
+    return "\n".join(rows)
+
+
+def _cmd_select(args) -> int:
+    t0 = time.perf_counter()
+    try:
+        weights = check_weights(_numbers(args.weights, 3, "A,B,G (alpha, beta, gamma)", "--weights"))
+    except InputError as exc:
+        msg = str(exc)
+        raise InputError(msg if msg.startswith("--weights") else f"--{msg}") from None
+    if args.runs < 1:
+        raise InputError(f"--runs: expected at least 1 run, got {args.runs}")
+    cs, probe, start, target, case_name, method, spec = _query(args)
+    planner = registry.get(method)
+
+    # -- plan n times (seeds seed .. seed+n-1); progress bar only on a terminal
+    results = run_many(planner, cs, probe, start, target, n=args.runs, seed=args.seed, progress=None, ds=args.ds)
+    seeds = [args.seed + k for k in range(args.runs)]
+    # -- validate every path again, independently; only valid ones take part in the ranking
+    verdicts, reports, waived_all = [], {}, {}
+    for k, res in enumerate(results):
+        if not res.ok or res.path is None:
+            verdicts.append(res.status.value)
+            continue
+        report, waived = _revalidate(res, spec, cs, probe, start, target, args.ds)
+        verdicts.append("valid" if report.ok else "invalid")
+        if report.ok:
+            reports[k], waived_all[k] = report, waived
+    valid = [res if k in reports else None for k, res in enumerate(results)]
+    selection = select_paths(valid, weights) if reports else None     # None entries are skipped
+    header = (f"method:        {method}" + (f" (case {case_name})" if case_name else "")
+              + f", {args.runs} run(s), seeds {seeds[0]}..{seeds[-1]}, weights (α, β, γ) = "
+              + ", ".join(f"{w:g}" for w in weights))
+    print(header)
+    print(_runs_table(results, seeds, verdicts, selection))
+    if selection is None or selection.best is None:
+        n_invalid = verdicts.count("invalid")
+        why = f" ({n_invalid} returned a path that fails the validator)" if n_invalid else ""
+        _err(f"no valid path found by {method} in {args.runs} run(s){why}; nothing written to {args.out}")
+        return EXIT_NO_PATH
+    k = selection.best.index
+    best = results[k]
+    _warn_waived(method, waived_all[k])
+    more = {"selection": {"weights": list(weights), "runs": args.runs, "seeds": seeds, "selected_run": k,
+                          "selected_seed": seeds[k], "C_total": selection.best.total,
+                          "ranking": [int(i) for i in selection.ranking]}}
+    _write_outputs(args, best, cs, probe, start, target, case_name, reports[k], waived_all[k], seeds[k], more)
+    print(f"selected:      run {k} (seed {seeds[k]}), C_total {selection.best.total:.4f}")
+    _summary(best, method, case_name, time.perf_counter() - t0)
     print(f"wrote:         {', '.join(f for f in (args.out, args.csv, args.plot) if f)}")
     return EXIT_OK
 
@@ -282,11 +417,14 @@ def main(argv=None) -> int:
     try:
         args = build_parser().parse_args(argv)
     except _UsageError as exc:
-        _err(f"{exc} (see '{PROG} plan --help')")
+        cmd = next((a for a in (argv if argv is not None else sys.argv[1:]) if a in ("plan", "select")), "plan")
+        _err(f"{exc} (see '{PROG} {cmd} --help')")
         return EXIT_BAD_INPUT
     try:
         if args.command == "plan":
             return _cmd_plan(args)
+        if args.command == "select":
+            return _cmd_select(args)
         raise _UsageError(f"unknown command {args.command!r}")
     except (InputError, ValueError, _UsageError) as exc:
         _err(exc)

@@ -247,18 +247,19 @@ def _bound_lines(ax, bound, label):
     ax.axhline(-bound, color="tab:red", ls="--", lw=1)
 
 
-def curvature(p, probe, ax=None, **style):
-    """κ(s) in 1/mm with the ±κmax = ±1/rmin lines."""
+def curvature(p, probe, ax=None, *, bounds: bool = True, **style):
+    """κ(s) in 1/mm with the ±κmax = ±1/rmin lines (``bounds=False``: without them)."""
     ax = _axes(ax)
     ax.plot(p.s, p.kappa, **dict(PATH_STYLE, **style))
-    _bound_lines(ax, probe.kappa_max, r"$\pm\kappa_{max}$")
+    if bounds:
+        _bound_lines(ax, probe.kappa_max, r"$\pm\kappa_{max}$")
     ax.set_xlabel("s [mm]")
     ax.set_ylabel(r"$\kappa$ [1/mm]")
     return ax
 
 
-def curvature_rate(p, probe, ax=None, *, geometric: bool = False, **style):
-    """κ'(s) in 1/mm² with the ±kappa_rate_max lines.
+def curvature_rate(p, probe, ax=None, *, geometric: bool = False, bounds: bool = True, **style):
+    """κ'(s) in 1/mm² with the ±kappa_rate_max lines (``bounds=False``: without them).
 
     The stored κ differenced along s by default; ``geometric=True`` plots the
     validator's estimate from the positions alone instead.
@@ -271,7 +272,8 @@ def curvature_rate(p, probe, ax=None, *, geometric: bool = False, **style):
     else:
         s, rate = 0.5 * (p.s[1:] + p.s[:-1]), p.kappa_rate
     ax.plot(s, rate, **dict(PATH_STYLE, **style))
-    _bound_lines(ax, probe.kappa_rate_max, r"$\pm\kappa'_{max}$")
+    if bounds:
+        _bound_lines(ax, probe.kappa_rate_max, r"$\pm\kappa'_{max}$")
     ax.set_xlabel("s [mm]")
     ax.set_ylabel(r"$\kappa'$ [1/mm$^2$]")
     return ax
@@ -289,6 +291,121 @@ def risk_along(p, cs, ax=None, **style):
     ax.set_xlabel("s [mm]")
     ax.set_ylabel("risk")
     return ax
+
+
+# ---------------------------------------------------------------------- several paths
+def _colours(n, cmap="viridis"):
+    import matplotlib
+
+    cm = matplotlib.colormaps[cmap]
+    return [cm(v) for v in (np.linspace(0.0, 0.9, n) if n > 1 else [0.0])]
+
+
+def _path_of(item):
+    """A Path from a Path or a PlanResult (``None`` if the result has none)."""
+    return getattr(item, "path", item) if not hasattr(item, "x") else item
+
+
+def paths(items, ax=None, *, labels=None, cmap: str = "viridis", **style):
+    """Several paths (Paths or PlanResults; those without a path are skipped) on one
+    axes, colour-coded along ``cmap`` in order, labelled by ``labels`` (default each
+    path's method).  Draws on the map if ``ax`` already shows one."""
+    ax = _axes(ax)
+    items = list(items)
+    labels = list(labels) if labels is not None else [None] * len(items)
+    for item, lab, col in zip(items, labels, _colours(len(items), cmap)):
+        p = _path_of(item)
+        if p is None:
+            continue
+        kw = dict(color=col, lw=1.5, label=lab if lab is not None else (p.method or "path"))
+        kw.update(style)
+        ax.plot(p.x, p.y, **kw)
+    return ax
+
+
+def profiles(items, probe=None, ax=None, *, quantity: str = "kappa", cs=None, labels=None, cmap: str = "viridis",
+             **style):
+    """κ(s) (``quantity="kappa"``), κ'(s) (``"kappa_rate"``) or the risk under the path
+    (``"risk"``, needs ``cs``) of several paths on one axes, coloured as :func:`paths`;
+    the probe's bounds are drawn once (for κ and κ', if ``probe`` is given)."""
+    if quantity not in ("kappa", "kappa_rate", "risk"):
+        raise ValueError(f"quantity: expected 'kappa', 'kappa_rate' or 'risk', got {quantity!r}")
+    if quantity == "risk" and cs is None:
+        raise ValueError("cs: expected a ConfigurationSpace for quantity='risk', got None")
+    ax = _axes(ax)
+    items = list(items)
+    labels = list(labels) if labels is not None else [None] * len(items)
+    drawn = False
+    for item, lab, col in zip(items, labels, _colours(len(items), cmap)):
+        p = _path_of(item)
+        if p is None:
+            continue
+        kw = dict(color=col, lw=1.2, label=lab if lab is not None else (p.method or "path"))
+        kw.update(style)
+        if quantity == "kappa":
+            curvature(p, probe, ax, bounds=False, **kw)
+        elif quantity == "kappa_rate":
+            curvature_rate(p, probe, ax, bounds=False, **kw)
+        else:
+            risk_along(p, cs, ax, **kw)
+        drawn = True
+    if probe is not None and quantity != "risk":
+        bound = probe.kappa_max if quantity == "kappa" else probe.kappa_rate_max
+        _bound_lines(ax, bound, r"$\pm\kappa_{max}$" if quantity == "kappa" else r"$\pm\kappa'_{max}$")
+    if not drawn:
+        ax.set_xlabel("s [mm]")
+    return ax
+
+
+def selection(sel, cs, ax=None, *, title: str | None = None, legend: bool = True):
+    """A :class:`stingnlp.select.Selection` on the map: every candidate thin grey, the
+    best (lowest C_total of eq. 3.12) bold, titled with the weights (α, β, γ)."""
+    ax = cspace(cs, ax)
+    best = sel.best
+    for c in sel.candidates:
+        if best is not None and c.index == best.index:
+            continue
+        ax.plot(c.path.x, c.path.y, color="0.45", lw=0.9, ls="--",
+                label="other candidates" if not any(ln.get_label() == "other candidates" for ln in ax.lines) else None)
+    if best is not None:
+        ax.plot(best.path.x, best.path.y, color="tab:green", lw=2.2,
+                label=f"selected (#{best.index}, C_total {best.total:.3f})")
+        p = best.path
+        from .geometry import Pose, Target
+
+        query(Pose(p.x[0], p.y[0], p.theta[0]), Target(p.x[-1], p.y[-1]), ax)
+    a, b, g = sel.weights
+    ax.set_title(title if title is not None else f"(α, β, γ) = ({a:g}, {b:g}, {g:g})")
+    if legend:
+        ax.legend(loc="best", fontsize="small")
+    return ax
+
+
+def comparison(items, cs, probe, fig=None, *, labels=None, cmap: str = "viridis", title: str | None = None):
+    """A 3-panel figure like :func:`figure` for several paths at once: map with all
+    paths (left), their κ(s) (top right) and κ'(s) (bottom right).  Returns the figure."""
+    if fig is None:
+        import matplotlib.pyplot as plt
+
+        fig = plt.figure(figsize=(11, 5.5), layout="constrained")
+    gs = fig.add_gridspec(2, 2, width_ratios=(1.2, 1.0))
+    ax_map = fig.add_subplot(gs[:, 0])
+    ax_k = fig.add_subplot(gs[0, 1])
+    ax_r = fig.add_subplot(gs[1, 1], sharex=ax_k)
+    cspace(cs, ax_map)
+    items = list(items)
+    paths(items, ax_map, labels=labels, cmap=cmap)
+    first = next((r for r in items if getattr(r, "start", None) is not None), None)
+    if first is not None:
+        query(first.start, first.target, ax_map)
+    ax_map.legend(loc="best", fontsize="small")
+    if title:
+        ax_map.set_title(title)
+    profiles(items, probe, ax_k, quantity="kappa", labels=labels, cmap=cmap)
+    profiles(items, probe, ax_r, quantity="kappa_rate", labels=labels, cmap=cmap)
+    ax_k.set_title("curvature")
+    ax_r.set_title("curvature rate")
+    return fig
 
 
 # ---------------------------------------------------------------------- whole figures

@@ -272,3 +272,80 @@ def test_stale_output_is_left_alone_on_failure(tmp_path):
     proc = run("plan", wall, "--start", START, "--target", TARGET, "--method", "rgrrt", "--out", out)
     assert proc.returncode == 3
     assert out.read_text() == "old"      # not overwritten with a failed path
+
+
+# ---------------------------------------------------------------------- select (thesis 3.5)
+def test_select_writes_the_best_valid_path(head, tmp_path):
+    out, csv_out, png = tmp_path / "sel.json", tmp_path / "sel.csv", tmp_path / "sel.png"
+    proc = run("select", head, "--start", START, "--target", "100,40", "--method", "globally-smooth", "--runs", 3,
+               "--seed", 7, "--weights", "0,0,1", "--out", out, "--csv", csv_out, "--plot", png)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stderr == ""                     # not a terminal: no progress bar
+    lines = proc.stdout.splitlines()
+    table = [ln.split() for ln in lines if ln.split() and ln.split()[0].isdigit()]
+    assert [int(r[1]) for r in table] == [7, 8, 9]          # seeds seed .. seed+n-1
+    assert "C_total" in proc.stdout and "rank" in proc.stdout and "selected:" in proc.stdout
+    cs = sn.ConfigurationSpace.from_image(head)
+    d, path, rep = load_and_validate(out, cs)
+    assert rep.ok, str(rep)
+    sel = d["selection"]
+    assert sel["weights"] == [0.0, 0.0, 1.0] and sel["seeds"] == [7, 8, 9]
+    # the written path is the least risky of the valid runs, and ranked first in the table
+    risks = {int(r[1]): float(r[5]) for r in table if r[2] == "solved"}
+    assert d["seed"] == sel["selected_seed"] == min(risks, key=risks.get)
+    assert next(r for r in table if int(r[1]) == d["seed"])[-1] == "1"
+    assert csv_out.exists() and png.stat().st_size > 1000
+
+
+@pytest.mark.parametrize("weights, fragment", [
+    ("0.5,0.5,0.5", "sum"),
+    ("1,0", "--weights: expected A,B,G"),
+    ("a,b,c", "--weights: expected A,B,G"),
+    ("=-1,1,1", "non-negative"),
+    ("nan,0,1", "finite"),
+])
+def test_select_bad_weights_exit_2(head, tmp_path, weights, fragment):
+    out = tmp_path / "sel.json"
+    flag = f"--weights{weights}" if weights.startswith("=") else None
+    args = [flag] if flag else ["--weights", weights]
+    proc = run("select", head, "--start", START, "--target", TARGET, *args, "--out", out)
+    assert_one_error_line(proc, 2, fragment)
+    assert not out.exists() and proc.stdout == ""
+
+
+def test_select_bad_runs_and_query_exit_2(head, tmp_path):
+    out = tmp_path / "sel.json"
+    assert_one_error_line(run("select", head, "--start", START, "--target", TARGET, "--runs", 0, "--out", out), 2,
+                          "--runs")
+    assert_one_error_line(run("select", head, "--start", "2,75,0", "--target", TARGET, "--out", out), 2,
+                          "outside 'avoid'")
+    assert not out.exists()
+
+
+def test_select_no_path_exits_3(tmp_path):
+    wall = write_map(tmp_path, "wall.png", wall=(70, 78))
+    out = tmp_path / "sel.json"
+    proc = run("select", wall, "--start", START, "--target", TARGET, "--method", "rgrrt", "--runs", 2, "--out", out)
+    assert_one_error_line(proc, 3, "no valid path", "2 run(s)")
+    assert not out.exists()
+    assert "no_path" in proc.stdout                # every run is still listed
+
+
+def test_select_help_lists_its_flags():
+    proc = run("select", "--help")
+    assert proc.returncode == 0
+    for flag in ("--runs", "--weights", "--seed", "--method", "--start", "--target", "--case", "--out", "--csv",
+                 "--plot", "Exit status"):
+        assert flag in proc.stdout
+
+
+def test_select_progress_bar_only_on_request(head, tmp_path, capsys, monkeypatch):
+    from stingnlp import cli
+
+    monkeypatch.setattr(sys.stderr, "isatty", lambda: True, raising=False)
+    out = tmp_path / "sel.json"
+    code = cli.main(["select", str(head), "--start", START, "--target", "100,40", "--method", "globally-smooth",
+                     "--runs", "2", "--out", str(out)])
+    err = capsys.readouterr().err
+    assert code == 0
+    assert "2/2 runs" in err

@@ -151,3 +151,65 @@ def test_plan_draws_the_warm_start(cs, straight):
     assert len(ax.collections) == 1                 # the warm start's tree
     ax = plot.plan(res, cs, initial=straight.path)  # a bare Path works too
     assert any(lbl.startswith("initial") for lbl in (ln.get_label() for ln in ax.lines))
+
+
+# ---------------------------------------------------------------------- several paths
+@pytest.fixture(scope="module")
+def bent(cs):
+    """A second hand-made SOLVED result: a circular arc of κ = 0.004 from START (not to TARGET)."""
+    k = 0.004
+    s = np.linspace(0.0, 60.0, 400)
+    samples = (s, START.x + np.sin(k * s) / k, START.y + (1 - np.cos(k * s)) / k, k * s, np.full_like(s, k))
+    end = sn.Target(float(samples[1][-1]), float(samples[2][-1]))
+    path, report = finish(samples, cs, PROBE, START, end, ds=0.5, method="arc")
+    assert report.ok, str(report)
+    return result(sn.Status.SOLVED, path, report, "arc", START, end, Stopwatch(), {})
+
+
+def test_paths_overlays_in_order_and_skips_missing(cs, straight, bent):
+    none = sn.PlanResult(sn.Status.NO_PATH, None, None, "none", START, TARGET)
+    ax = plot.paths([straight, none, bent.path], labels=["a", "b", "c"])
+    assert [ln.get_label() for ln in ax.lines] == ["a", "c"]
+    np.testing.assert_allclose(ax.lines[1].get_xdata(), bent.path.x)
+    assert ax.lines[0].get_color() != ax.lines[1].get_color()
+
+
+@pytest.mark.parametrize("quantity, n_bounds", [("kappa", 2), ("kappa_rate", 2), ("risk", 0)])
+def test_profiles_draw_one_curve_per_path_and_the_bounds_once(cs, straight, bent, quantity, n_bounds):
+    ax = plot.profiles([straight, bent], PROBE, quantity=quantity, cs=cs)
+    assert len(ax.lines) == 2 + n_bounds
+    if quantity == "kappa":
+        np.testing.assert_allclose(ax.lines[1].get_ydata(), bent.path.kappa)
+        assert ax.lines[2].get_ydata()[0] == pytest.approx(PROBE.kappa_max)
+
+
+def test_profiles_reject_bad_requests(straight):
+    with pytest.raises(ValueError, match="quantity"):
+        plot.profiles([straight], PROBE, quantity="speed")
+    with pytest.raises(ValueError, match="cs"):
+        plot.profiles([straight], PROBE, quantity="risk")
+
+
+def test_curvature_without_bounds(straight):
+    assert len(plot.curvature(straight.path, PROBE, bounds=False).lines) == 1
+    assert len(plot.curvature_rate(straight.path, PROBE, bounds=False).lines) == 1
+
+
+def test_selection_draws_the_best_bold(cs, straight, bent):
+    sel = sn.select_paths([straight, bent], (0.0, 0.0, 1.0))
+    fig, ax = plt.subplots()
+    assert plot.selection(sel, cs, ax=ax) is ax
+    best = next(ln for ln in ax.lines if ln.get_label().startswith("selected"))
+    np.testing.assert_allclose(best.get_xdata(), sel.best.path.x)
+    assert f"#{sel.best.index}" in best.get_label()
+    assert sum(ln.get_label() == "other candidates" for ln in ax.lines) == 1
+    assert "(0, 0, 1)" in ax.get_title()
+
+
+def test_comparison_has_three_panels(cs, straight, bent):
+    fig = plot.comparison([straight, bent], cs, PROBE, labels=["straight", "arc"], title="two")
+    assert len(fig.axes) == 3
+    ax_map, ax_k, ax_r = fig.axes
+    assert {"straight", "arc"} <= {ln.get_label() for ln in ax_map.lines}
+    assert len(ax_k.lines) == 4 and len(ax_r.lines) == 4      # two curves + ± bound each
+    assert ax_map.get_title() == "two"
