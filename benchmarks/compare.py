@@ -86,7 +86,31 @@ def machine() -> dict:
         "cpu": cpu, "cores": os.cpu_count(), "platform": platform.platform(),
         "python": platform.python_version(), "stingnlp": sn.__version__,
         "casadi": v("casadi"), "numpy": v("numpy"), "scipy": v("scipy"), "ompl": v("ompl"),
+        "loadavg_start": load_average(),
+        "commit": git_commit(),
     }
+
+
+def git_commit():
+    """The repository's HEAD, with ``+dirty`` when stingnlp/ has uncommitted changes."""
+    import subprocess
+
+    try:
+        head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True,
+                              text=True, timeout=10).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--", "stingnlp"], cwd=ROOT,
+                               capture_output=True, text=True, timeout=10).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return (head + ("+dirty" if dirty else "")) or None
+
+
+def load_average():
+    """The 1/5/15-minute load averages (None where the OS has none)."""
+    try:
+        return [round(v, 2) for v in os.getloadavg()]
+    except (AttributeError, OSError):
+        return None
 
 
 def ompl_module():
@@ -308,6 +332,7 @@ def table(rows) -> str:
 
 
 def goals(rows) -> list[str]:
+    """The issue's goals for nlp, each MET / NOT MET with the measured value and the margin."""
     by = {r["planner"]: r for r in rows}
     nlp, rrt, bit = by.get("nlp"), by.get("ompl-rrt"), by.get("ompl-bitstar")
     out = []
@@ -315,20 +340,36 @@ def goals(rows) -> list[str]:
     def line(name, met, detail):
         out.append(f"- {'MET' if met else 'NOT MET'} — {name}: {detail}")
 
+    def nan(v):
+        return v is None or (isinstance(v, float) and math.isnan(v))
+
+    def ratio_goal(name, v, limit, what):
+        if nan(v):
+            line(name, False, f"not measured ({what})")
+            return
+        rel = v / limit - 1.0
+        by_how = f"{abs(100 * rel):.0f} % {'under' if rel <= 0 else 'over'} the {limit:g}× limit"
+        line(name, v <= limit, f"{what} {v:.3f}×, {by_how}")
+
     if nlp is None:
         return ["- nlp did not run: no goals evaluated"]
     if rrt is not None:
+        d = 100 * (nlp["valid"] - rrt["valid_no_rate"])
         line("nlp success ≥ OMPL RRT success", nlp["valid"] >= rrt["valid_no_rate"],
-             f"nlp {100 * nlp['valid']:.0f} % valid (κ′ on) vs RRT {100 * rrt['valid_no_rate']:.0f} % valid (κ only)")
-    line("nlp 100 % valid with the κ′ bound", nlp["valid"] >= 1.0, f"{100 * nlp['valid']:.1f} %")
+             f"nlp {100 * nlp['valid']:.1f} % valid with κ′ on vs RRT {100 * rrt['valid_no_rate']:.1f} % valid "
+             f"with κ′ off ({d:+.1f} points; RRT {100 * rrt['valid']:.1f} % with κ′ on)")
+    nrun = nlp["runs"]
+    miss = round(nrun * (1 - nlp["valid"]))
+    line("nlp 100 % valid with the κ′ bound", nlp["valid"] >= 1.0,
+         f"{100 * nlp['valid']:.1f} % ({miss} of {nrun} feasible runs not valid)")
     if rrt is not None:
-        t = nlp["time_vs_rrt"]
-        line("nlp per-query time ≤ 1.0× RRT's first solution", t <= 1.0,
-             f"median per-case ratio {_f(t)}× (nlp median {_f(nlp['time'], '{:.3f}')} s, "
-             f"RRT median {_f(rrt['time'], '{:.3f}')} s)")
-    line("nlp median length ≤ 1.05× Dubins lower bound", nlp["len_ratio"] <= 1.05, f"{_f(nlp['len_ratio'], '{:.3f}')}×")
+        ratio_goal("nlp per-query time ≤ 1.0× OMPL RRT's time to first solution", nlp["time_vs_rrt"], 1.0,
+                   f"median per-(case, seed) ratio over {nlp['pairs_rrt']} pairs "
+                   f"(nlp median {_f(nlp['time'], '{:.3f}')} s, RRT median {_f(rrt['time'], '{:.3f}')} s):")
+    ratio_goal("nlp median length ≤ 1.05× Dubins lower bound", nlp["len_ratio"], 1.05, "median")
     if bit is not None:
-        line("nlp median risk ≤ 0.8× BIT*'s", nlp["risk_vs_bit"] <= 0.8, f"median per-case ratio {_f(nlp['risk_vs_bit'])}×")
+        ratio_goal("nlp median risk ≤ 0.8× OMPL BIT*'s", nlp["risk_vs_bit"], 0.8,
+                   f"median per-(case, seed) ratio over {nlp['pairs_bit']} pairs:")
     return out
 
 
@@ -389,13 +430,36 @@ def figures(out_dir, env, plot_cases, paths_by_case, rows):
 
 
 # ---------------------------------------------------------------------------- profile
-def profile_text(profiler, top=18) -> str:
+def profile_text(profiler, top=18, header="") -> str:
     s = io.StringIO()
+    s.write(header)
+    total, items = hot_spots(profiler, top=12)
+    s.write(f"Hot spots by own time (tottime), share of the {total:.3f} s profiled:\n")
+    for tt, ct, nc, name in items:
+        s.write(f"  {100 * tt / total:5.1f} %  {tt:7.3f} s  cum {ct:7.3f} s  {nc:>7} calls  {name}\n")
+    st0 = pstats.Stats(profiler)
+    cum = sorted(((ct, f"{FsPath(f).name}:{ln}({fn})") for (f, ln, fn), (cc, nc, tt, ct, cl) in st0.stats.items()
+                  if "stingnlp" in f or "casadi" in f), reverse=True)[:15]
+    s.write("\nstingnlp / casadi functions by cumulative time (share of the profiled total):\n")
+    for ct, name in cum:
+        s.write(f"  {100 * ct / total:5.1f} %  {ct:7.3f} s  {name}\n")
+    s.write("\n")
     st = pstats.Stats(profiler, stream=s)
     st.sort_stats("tottime").print_stats(top)
     s.write("\n--- by cumulative time ---\n")
     st.sort_stats("cumulative").print_stats(top)
     return s.getvalue()
+
+
+def nlp_stages(records) -> dict:
+    """Median seconds of each stage of nlp's valid per-query runs (``PlanResult.timings``)."""
+    R = [r for r in records if r["planner"] == "nlp" and r["valid"] and r.get("timings")]
+    if not R:
+        return {}
+    keys = sorted({k for r in R for k in r["timings"] if k != "build"})
+    out = {k: _med([r["timings"].get(k, 0.0) for r in R]) for k in keys}
+    out["query (wall, build excluded)"] = _med([r["time"] for r in R])
+    return out
 
 
 def hot_spots(profiler, top=10):
@@ -420,6 +484,8 @@ def main(argv=None) -> int:
     ap.add_argument("--no-scaling", action="store_true")
     ap.add_argument("--no-profile", action="store_true")
     ap.add_argument("--scaling-factors", default="1,2,4,7")
+    ap.add_argument("--bit-budget", type=float, default=None,
+                    help="BIT* time budget in s (default: nlp's median per-query time of this run)")
     args = ap.parse_args(argv)
 
     out_dir = FsPath(args.out)
@@ -454,11 +520,19 @@ def main(argv=None) -> int:
     records = []
     profiler = None if (args.quick or args.no_profile) else cProfile.Profile()
     profiled = 0
+    profiled_ids = []
     plot_ids = [c["id"] for c in cases if c["feasible"]][:1] + \
         [c["id"] for c in cases if c["feasible"] and c["straight_blocked"] and c["origin"] == "generated"][:2] + \
         [c["id"] for c in cases if c["map"] == "axial" and c["feasible"]][:1]
     plot_ids = list(dict.fromkeys(plot_ids))
     paths_by_case = {}
+
+    loads = []              # 1-minute load average, sampled after each case
+
+    def sample_load():
+        la = load_average()
+        if la:
+            loads.append(la[0])
 
     t_all = time.perf_counter()
     for case in cases:
@@ -472,21 +546,31 @@ def main(argv=None) -> int:
         print(f"  {case['id']:<38} " + "  ".join(
             f"{r['planner']}:{'V' if r['valid'] else ('v' if r['valid_no_rate'] else '-')}"
             for r in records if r["case"] == case["id"] and r["seed"] == seeds[0]), flush=True)
+        sample_load()
 
     # profile a few nlp queries in a separate pass (cProfile's overhead stays out of the timings)
     if profiler is not None and "nlp" in methods:
-        for case in [c for c in cases if c["feasible"] and c["straight_blocked"]][:PROFILE_QUERIES]:
-            run_sn(env, case, "nlp", 1000 + profiled, profiler)
+        curved = [c for c in cases if c["feasible"] and c["straight_blocked"]]
+        half = PROFILE_QUERIES // 2     # spread over the maps: the first curved cases of each
+        pick = [c for c in curved if c["map"] == "coronal"][:half]
+        pick += [c for c in curved if c not in pick][:PROFILE_QUERIES - len(pick)] if len(pick) < half else \
+            [c for c in curved if c["map"] != "coronal"][:PROFILE_QUERIES - half]
+        for case in pick:
+            rec = run_sn(env, case, "nlp", 1000 + profiled, profiler)
+            rec = rec[0] if isinstance(rec, tuple) else rec
+            profiled_ids.append(f"{case['id']} ({rec['status']}, {rec['time']:.3f} s)")
             profiled += 1
 
     nlp_times = [r["time"] for r in records if r["planner"] == "nlp" and r["valid"]]
     budget = _med(nlp_times) if nlp_times else DEFAULT_BIT_BUDGET
     if math.isnan(budget):
         budget = DEFAULT_BIT_BUDGET
+    if args.bit_budget is not None:
+        budget = args.bit_budget
     ompl_setup = {}
     if ompl_list:
         print(f"OMPL: RRT (first solution, ≤ {RRT_TIME_LIMIT:g} s), BIT* budget {budget:.3f} s "
-              f"(= nlp median per-query time)", flush=True)
+              + ("(--bit-budget)" if args.bit_budget is not None else "(= nlp median per-query time)"), flush=True)
         setups = {}
         for case in cases:
             for seed in seeds:
@@ -499,9 +583,13 @@ def main(argv=None) -> int:
                 f"{r['planner']}:{'V' if r['valid'] else ('v' if r['valid_no_rate'] else '-')}"
                 for r in records if r["case"] == case["id"] and r["seed"] == seeds[0]
                 and r["planner"].startswith("ompl")), flush=True)
+            sample_load()
         for (mp, probe), st in setups.items():
             ompl_setup[f"{mp} rmin {probe.rmin:g}"] = st.setup_time
     t_run = time.perf_counter() - t_all
+    mach["loadavg_end"] = load_average()
+    mach["load_1min_during"] = ({"min": min(loads), "median": statistics.median(loads), "max": max(loads)}
+                                if loads else None)
 
     planners = methods + [n for n, _ in ompl_list]
     rows = summarise(records, planners)
@@ -514,7 +602,11 @@ def main(argv=None) -> int:
 
     prof_txt, hs = "", None
     if profiler is not None and profiled:
-        prof_txt = profile_text(profiler)
+        prof_txt = profile_text(profiler, header=(
+            f"cProfile of {profiled} nlp queries (solver already built; seeds 1000+), run after the timed "
+            f"runs, so cProfile's overhead is not in the benchmark's timings.\n"
+            f"Machine: {mach['cpu']}, load average at the end {load_average()}.\nQueries: "
+            + "; ".join(profiled_ids) + "\n\n"))
         hs = hot_spots(profiler)
 
     md = render_md(mach, notes, cases, seeds, rows, records, env, ompl_setup, scaling, hs, profiled, budget, t_run)
@@ -541,7 +633,11 @@ def render_md(mach, notes, cases, seeds, rows, records, env, ompl_setup, scaling
     L.append("Generated by `python benchmarks/compare.py` — do not edit by hand.\n")
     L.append(f"Machine: {mach['cpu']}, {mach['cores']} cores, {mach['platform']}; Python {mach['python']}, "
              f"stingnlp {mach['stingnlp']}, casadi {mach['casadi']}, numpy {mach['numpy']}, "
-             f"ompl {mach['ompl'] or 'not installed'}.\n")
+             f"ompl {mach['ompl'] or 'not installed'}; stingnlp at commit {mach.get('commit') or '?'}.\n")
+    ld = mach.get("load_1min_during")
+    if ld:
+        L.append(f"Load average (1 min) during the timed runs: median {ld['median']:.2f}, max {ld['max']:.2f} "
+                 f"(start {mach.get('loadavg_start')}, end {mach.get('loadavg_end')}; {mach['cores']} cores).\n")
     nf = sum(c["feasible"] for c in cases)
     nc = sum(c["straight_blocked"] for c in cases if c["feasible"])
     L.append(f"{len(cases)} cases ({nf} feasible, {nc} of them with the straight line blocked; "
@@ -597,13 +693,19 @@ def render_md(mach, notes, cases, seeds, rows, records, env, ompl_setup, scaling
                      " | ".join(f"{t.get(k, float('nan')):.3f}" for k in keys) +
                      f" | {s['peak_rss_mib']:.0f} | {s['status']} |")
         L.append("\n`query` is a second plan() with everything built (warm start + solve + validate).")
+    st = nlp_stages(records)
+    if st:
+        L.append("\n## nlp per-query time by stage (median over valid runs, s)\n")
+        L.append("| " + " | ".join(st) + " |")
+        L.append("|" + "---|" * len(st))
+        L.append("| " + " | ".join(f"{v:.3f}" for v in st.values()) + " |")
     if hs:
         total, items = hs
         L.append(f"\n## Profile: cProfile over {profiled} nlp queries (tottime, total {total:.2f} s)\n")
-        L.append("| tottime s | cumtime s | calls | function |")
-        L.append("|---|---|---|---|")
+        L.append("| tottime s | share | cumtime s | calls | function |")
+        L.append("|---|---|---|---|---|")
         for tt, ct, nc, name in items:
-            L.append(f"| {tt:.3f} | {ct:.3f} | {nc} | `{name}` |")
+            L.append(f"| {tt:.3f} | {100 * tt / total:.0f} % | {ct:.3f} | {nc} | `{name}` |")
         L.append("\nFull listing in `profile.txt`.")
     L.append("")
     return "\n".join(L)

@@ -27,8 +27,37 @@ WORDS = ("LSL", "RSR", "LSR", "RSL", "RLR", "LRL")
 _SIGN = {"L": 1.0, "S": 0.0, "R": -1.0}
 
 
+#: Round-off allowance of the word formulas: a squared straight length p² ≥ -ZERO is
+#: taken as 0 (OMPL's DUBINS_ZERO), and so is a turn within WRAP of a full circle.
+#: Without them a pose pair joined by one exact arc (OMPL's interpolated states) lost
+#: its CSC word to a NaN and got a word with an extra 2π·r loop instead.
+ZERO = 1e-7
+WRAP = 1e-9
+
+
 def _mod(a):
     return np.mod(a, TWO_PI)
+
+
+def _turn(a):
+    """A turn angle in [0, 2π), with round-off just below 2π mapped to 0."""
+    m = np.mod(a, TWO_PI)
+    return np.where(m > TWO_PI - WRAP, 0.0, m)
+
+
+def _sqrt0(p2):
+    return np.sqrt(np.where(p2 >= -ZERO, np.maximum(p2, 0.0), np.nan))
+
+
+def _merge(t, p, q):
+    """LSL / RSR with no straight part: one turn of (t + q) mod 2π (the split between t
+    and q is then arbitrary, and their sum may carry a spurious full circle)."""
+    none = p < 1e-6
+    return np.where(none, _turn(t + q), t), p, np.where(none, 0.0, q)
+
+
+def _acos0(c):
+    return np.arccos(np.where(np.abs(c) <= 1 + ZERO, np.clip(c, -1.0, 1.0), np.nan))
 
 
 def _words(alpha, beta, d):
@@ -44,35 +73,29 @@ def _words(alpha, beta, d):
     out = []
     with np.errstate(invalid="ignore"):
         # LSL
-        p2 = 2 + d * d - 2 * cab + 2 * d * (sa - sb)
+        p = _sqrt0(2 + d * d - 2 * cab + 2 * d * (sa - sb))
         tmp = np.arctan2(cb - ca, d + sa - sb)
-        p = np.sqrt(np.where(p2 >= 0, p2, np.nan))
-        out.append((_mod(-alpha + tmp), p, _mod(beta - tmp)))
+        out.append(_merge(_turn(-alpha + tmp), p, _turn(beta - tmp)))
         # RSR
-        p2 = 2 + d * d - 2 * cab + 2 * d * (sb - sa)
+        p = _sqrt0(2 + d * d - 2 * cab + 2 * d * (sb - sa))
         tmp = np.arctan2(ca - cb, d - sa + sb)
-        p = np.sqrt(np.where(p2 >= 0, p2, np.nan))
-        out.append((_mod(alpha - tmp), p, _mod(-beta + tmp)))
+        out.append(_merge(_turn(alpha - tmp), p, _turn(-beta + tmp)))
         # LSR
-        p2 = -2 + d * d + 2 * cab + 2 * d * (sa + sb)
-        p = np.sqrt(np.where(p2 >= 0, p2, np.nan))
+        p = _sqrt0(-2 + d * d + 2 * cab + 2 * d * (sa + sb))
         tmp = np.arctan2(-ca - cb, d + sa + sb) - np.arctan2(-2.0, p)
-        out.append((_mod(-alpha + tmp), p, _mod(-_mod(beta) + tmp)))
+        out.append((_turn(-alpha + tmp), p, _turn(-_mod(beta) + tmp)))
         # RSL
-        p2 = -2 + d * d + 2 * cab - 2 * d * (sa + sb)
-        p = np.sqrt(np.where(p2 >= 0, p2, np.nan))
+        p = _sqrt0(-2 + d * d + 2 * cab - 2 * d * (sa + sb))
         tmp = np.arctan2(ca + cb, d - sa - sb) - np.arctan2(2.0, p)
-        out.append((_mod(alpha - tmp), p, _mod(beta - tmp)))
+        out.append((_turn(alpha - tmp), p, _turn(beta - tmp)))
         # RLR
-        c = (6 - d * d + 2 * cab + 2 * d * (sa - sb)) / 8
-        p = _mod(TWO_PI - np.arccos(np.where(np.abs(c) <= 1, c, np.nan)))
-        t = _mod(alpha - np.arctan2(ca - cb, d - sa + sb) + p / 2)
-        out.append((t, p, _mod(alpha - beta - t + p)))
+        p = _mod(TWO_PI - _acos0((6 - d * d + 2 * cab + 2 * d * (sa - sb)) / 8))
+        t = _turn(alpha - np.arctan2(ca - cb, d - sa + sb) + p / 2)
+        out.append((t, p, _turn(alpha - beta - t + p)))
         # LRL
-        c = (6 - d * d + 2 * cab + 2 * d * (sb - sa)) / 8
-        p = _mod(TWO_PI - np.arccos(np.where(np.abs(c) <= 1, c, np.nan)))
-        t = _mod(-alpha - np.arctan2(ca - cb, d + sa - sb) + p / 2)
-        out.append((t, p, _mod(_mod(beta) - alpha - t + p)))
+        p = _mod(TWO_PI - _acos0((6 - d * d + 2 * cab + 2 * d * (sb - sa)) / 8))
+        t = _turn(-alpha - np.arctan2(ca - cb, d + sa - sb) + p / 2)
+        out.append((t, p, _turn(_mod(beta) - alpha - t + p)))
     return np.array([[np.broadcast_to(v, nan.shape) for v in w] for w in out])
 
 

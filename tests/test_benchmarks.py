@@ -48,11 +48,35 @@ def test_dubins_samples_reach_the_end_pose():
         assert np.all(np.abs(k) <= 1 / 35.0 + 1e-12)
 
 
+def test_dubins_pose_pairs_on_one_arc_or_line():
+    """Poses joined by one exact arc or segment (as OMPL's interpolated states are) get
+    that arc back, not a word with a spurious 2π·r loop (round-off used to turn p² = 0
+    into NaN, or split a single turn as t + q = 2π + Δ)."""
+    rng = np.random.default_rng(3)
+    for _ in range(3000):
+        th = rng.uniform(-math.pi, math.pi)
+        x, y = rng.uniform(0, 150, 2)
+        d, r = rng.uniform(0.01, 30.0), float(rng.choice([35.0, 50.0, 80.0]))
+        if rng.integers(2):
+            end = (x + d * math.cos(th), y + d * math.sin(th), th)
+        else:
+            k = float(rng.choice([1.0, -1.0])) / r
+            te = th + k * d
+            end = (x + (math.sin(te) - math.sin(th)) / k, y - (math.cos(te) - math.cos(th)) / k, te)
+        assert dubins.distance((x, y, th), end, r) == pytest.approx(d, abs=1e-6)
+    # a chain of states along one arc is sampled as that arc
+    r, k = 50.0, 1 / 50.0
+    poses = [(r * math.sin(k * s), r - r * math.cos(k * s), k * s) for s in np.linspace(0, 60, 13)]
+    s, *_ = dubins.sample_chain(poses, r)
+    assert s[-1] == pytest.approx(60.0, abs=1e-6)
+
+
 def test_frozen_cases_cover_the_issue():
     cs = bench_cases.load()
     assert len(cs) >= 24
     assert {c["rmin"] for c in cs} >= {35.0, 50.0, 80.0}
-    assert any(not c["feasible"] for c in cs)
+    # the sidecars' two infeasible cases (the coronal one's target was in avoid before the maps were rebuilt)
+    assert sum(not c["feasible"] for c in cs) >= 2
     assert sum(c["straight_blocked"] and c["feasible"] for c in cs) >= 6
     assert all(c["probe_diameter"] == 2.0 and c["kappa_rate_max"] > 0 for c in cs)
     spaces = {}
@@ -62,6 +86,22 @@ def test_frozen_cases_cover_the_issue():
         # the project's own query check accepts every start (entry rule) and every target
         spaces[c["map"]].check_query(c["start"], c["target"])
         assert c["dubins_lower_bound"] >= c["distance"] - DUBINS_TOL
+
+
+def test_frozen_cases_hold_every_sidecar_case():
+    doc = json.loads(bench_cases.CASES_FILE.read_text())
+    assert doc["excluded"] == [], "a sidecar case fails the query check: regenerate with benchmarks/cases.py"
+    for m in bench_cases.MAPS:
+        frozen = {(tuple(c["start"]), tuple(c["target"]), c["rmin"]): c for c in doc["cases"]
+                  if c["map"] == m and c["origin"] == "sidecar"}
+        meta = json.loads(bench_cases.map_path(m).with_suffix(".json").read_text())
+        side = meta.get("cases", []) + [meta["default_case"]]
+        for c in side:
+            # the same query under two names (default_case and its entry in cases) is kept once;
+            # cases.json is stale when a sidecar query is missing from it
+            key = (tuple(c["start"]), tuple(c["target"]), float(c.get("rmin", 35.0)))
+            assert key in frozen, f"{m}/{c.get('name', 'default')} missing: run benchmarks/cases.py"
+            assert frozen[key]["feasible"] == c.get("feasible", True)
 
 
 def _quick(tmp_path, *extra):
@@ -87,10 +127,34 @@ def _check_records(doc, planners):
             assert not r["valid_no_rate"], f"{r['planner']} returned a valid path on an infeasible case"
 
 
-def test_quick_stingnlp(tmp_path):
-    doc = _quick(tmp_path, "--no-ompl")
+@pytest.fixture(scope="module")
+def quick_sn_doc(tmp_path_factory):
+    """One ``--quick --no-ompl`` run, shared by the tests that read its results."""
+    return _quick(tmp_path_factory.mktemp("quick"), "--no-ompl")
+
+
+def test_quick_stingnlp(quick_sn_doc):
+    doc = quick_sn_doc
     _check_records(doc, ["nlp"])
     assert any("OMPL skipped" in n for n in doc["notes"])
+
+
+def test_readme_section_renders(tmp_path, quick_sn_doc):
+    import readme
+
+    doc = quick_sn_doc
+    text = readme.section(doc)
+    assert "| `nlp` |" in text and "nlp 100 % valid with the κ′ bound" in text
+    # the README holds exactly one pair of markers, and writing replaces only what is between them
+    src = (BENCH.parent / "README.md").read_text()
+    assert src.count(readme.BEGIN) == 1 and src.count(readme.END) == 1
+    fake = tmp_path / "README.md"
+    fake.write_text("# x\n\n## Benchmarks\n\n" + readme.BEGIN + "\nold\n" + readme.END + "\n\n## Python API\n")
+    (tmp_path / "results.json").write_text(json.dumps(doc))
+    assert readme.main(["--results", str(tmp_path / "results.json"), "--readme", str(fake)]) == 0
+    out = fake.read_text()
+    assert out.startswith("# x\n\n## Benchmarks\n\n" + readme.BEGIN) and out.endswith(readme.END + "\n\n## Python API\n")
+    assert "\nold\n" not in out
 
 
 def test_quick_ompl(tmp_path):
