@@ -4,6 +4,7 @@ query and replans from a perturbed tip (5 mm along the path, 1 mm to either side
 against the best of five globally smooth runs.
 
     python benchmarks/nlp.py [--repeats 3]
+    python benchmarks/nlp.py --transcription   # mesh spacing × quadrature order
 
 It prints and never asserts.  "Cold" starts from the map file: configuration space,
 warm start, solver build (B-spline fields and IPOPT), IPOPT solve and validation.
@@ -21,7 +22,7 @@ from pathlib import Path as FsPath
 import numpy as np
 
 import stingnlp as sn
-from stingnlp.planners.nlp import NLPPlanner
+from stingnlp.planners.nlp import NLPOptions, NLPPlanner
 
 ROOT = FsPath(__file__).resolve().parents[1]
 CASES = json.loads((ROOT / "tests" / "data" / "nlp_regression.json").read_text())["cases"]
@@ -66,10 +67,53 @@ def measure(case, repeat):
     }
 
 
+def defect(planner, res):
+    """Largest position error (mm) of the NLP's own quadrature over one interval,
+    against a 12-point Gauss–Legendre integration of the same exact θ(s)."""
+    sol = res.info["_solution"]
+    n = sol["n"]
+    v = planner.transcription(n).unpack(sol["w"])
+    h = v["L"][0] / n
+    x, w = np.polynomial.legendre.leggauss(12)
+    sig = 0.5 * (x + 1.0) * h
+    th = v["T"][:-1, None] + v["K"][:-1, None] * sig + 0.5 * v["U"][:, None] * sig ** 2
+    ex = v["X"][:-1] + 0.5 * h * (np.cos(th) @ w) - v["X"][1:]
+    ey = v["Y"][:-1] + 0.5 * h * (np.sin(th) @ w) - v["Y"][1:]
+    return float(np.max(np.hypot(ex, ey)))
+
+
+def transcription_study(cases=("coronal-default", "coronal-around-ventricle")):
+    """Mesh spacing and quadrature order against solve time, iterations and accuracy."""
+    print("| case | mesh spacing mm | Gauss points | N | valid | query s | solve s | iterations | "
+          "quadrature defect mm | length mm | risk mm |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    for case in (c for c in CASES if c["name"] in cases):
+        cs = sn.ConfigurationSpace.from_image(ROOT / "maps" / f"{case['map']}.png")
+        probe = sn.Probe(rmin=case["rmin"])
+        for spacing in (1.0, 2.0, 3.0):
+            for q in (2, 3, 4):
+                planner = NLPPlanner(cs, probe, options=NLPOptions(spacing=spacing, quadrature=q, n_min=8))
+                planner.plan(case["start"], case["target"], rng=0)          # build
+                t0 = time.perf_counter()
+                res = planner.plan(case["start"], case["target"], rng=0)
+                dt = time.perf_counter() - t0
+                if not res.ok:
+                    print(f"| {case['name']} | {spacing:g} | {q} | – | NO ({res.status.value}) | {dt:.3f} | | | | | |")
+                    continue
+                print(f"| {case['name']} | {spacing:g} | {q} | {res.info['n_intervals']} | yes | {dt:.3f} | "
+                      f"{res.timings['solve']:.3f} | {res.info['iterations']} | {defect(planner, res):.1e} | "
+                      f"{res.costs['length']:.3f} | {res.costs['risk']:.3f} |")
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=3, help="cold runs per case (medians are printed)")
+    ap.add_argument("--transcription", action="store_true",
+                    help="instead: mesh spacing and quadrature order against time and accuracy")
     args = ap.parse_args(argv)
+    if args.transcription:
+        transcription_study()
+        return
     rows = []
     print("| case | valid | cold s | " + " | ".join(f"{s} s" for s in STAGES)
           + " | 2nd query s | 2nd/cold | replans solved | replan s | replan/cold | risk | best-of-5 GS risk | risk ratio |")

@@ -192,3 +192,14 @@ def test_bad_nlp_input(maps, kw, fragment):
 def test_bad_warm_start_option():
     with pytest.raises(sn.InputError, match="warm_start"):
         NLPOptions(warm_start="dubins")
+
+
+@pytest.mark.parametrize("kw, fragment", [
+    (dict(spacing=0.0), "spacing"),
+    (dict(margin=float("nan")), "margin"),
+    (dict(n_min=50, n_max=20), "n_min"),
+    (dict(quadrature=0), "quadrature"),
+])
+def test_bad_nlp_options(kw, fragment):
+    with pytest.raises(sn.InputError, match=fragment):
+        NLPOptions(**kw)

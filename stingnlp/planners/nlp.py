@@ -10,11 +10,15 @@ Arc length s ∈ [0, L] with L a decision variable, on a uniform mesh of N inter
 κ is continuous and piecewise linear, and the bounds |κ_i| ≤ κmax, |u_i| ≤ κ'max hold
 *everywhere* between mesh points, not only at them.  Positions are collocated by
 multiple shooting with an exact quadrature: x_{i+1} = x_i + ∫₀ʰ cos θ(σ) dσ with
-:data:`GAUSS_POINTS`-point Gauss–Legendre (θ is an exact quadratic, so with
-h ≤ 3 mm and |Δθ| ≤ 0.1 rad per interval the defect error is below 1e-9 mm).  We chose
-this over Legendre/Radau collocation of (x, y, θ, κ): θ and κ are exact polynomials
-here, so collocating them would only add variables; the measured solve times are in
-``benchmarks/nlp.py``.
+``options.quadrature``-point Gauss–Legendre on the exact quadratic θ(σ).
+
+Why this transcription (``python benchmarks/nlp.py --transcription``): with h = 1, 2
+or 3 mm and 2, 3 or 4 quadrature points the position defect against a 12-point
+integration is at IPOPT's constraint tolerance (≤ 1e-6 mm), and lengths and risks
+agree to 0.02 mm between meshes; solve time grows with N (default case: 0.023 s at
+h = 3 mm, 0.055 s at h = 1 mm).  We keep h ≈ 2 mm — the smoothing scale of the risk
+field — and 3 points.  Legendre/Radau collocation of (x, y, θ, κ) was not
+implemented: θ and κ are exact polynomials here, so it would only add variables.
 
 Constraints: start pose fixed (entry curvature κ(0) = ``entry_curvature``; the default
 ``None`` leaves it free within ±κmax, like every other planner here and the validator —
@@ -71,10 +75,6 @@ DEFAULT_WEIGHTS = (0.25, 0.02, 0.73)
 class NLPOptions:
     """Settings of the NLP planner."""
 
-    def __post_init__(self):
-        if self.warm_start not in ("rgrrt", "globally-smooth", "both"):
-            raise InputError(f"warm_start: expected 'rgrrt', 'globally-smooth' or 'both', got {self.warm_start!r}")
-
     #: target mesh spacing (mm); N = clip(ceil(L_guess / spacing), n_min, n_max), rounded up to a bucket
     spacing: float = 2.0
     #: smallest and largest N
@@ -110,6 +110,25 @@ class NLPOptions:
     replan_duals: bool = True
     #: when the warm replan fails, plan again from new warm-start trees
     replan_fresh: bool = True
+    #: Gauss–Legendre points per interval for the position quadrature
+    quadrature: int = GAUSS_POINTS
+
+    def __post_init__(self):
+        if self.warm_start not in ("rgrrt", "globally-smooth", "both"):
+            raise InputError(f"warm_start: expected 'rgrrt', 'globally-smooth' or 'both', got {self.warm_start!r}")
+        for name in ("spacing", "clearance_cap", "tol"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise InputError(f"{name}: expected a finite number > 0, got {v!r}")
+        for name in ("margin", "clearance_from", "regulariser"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+                raise InputError(f"{name}: expected a finite number >= 0, got {v!r}")
+        for name in ("n_min", "n_max", "max_iter", "n_guesses", "n_solutions", "quadrature"):
+            if int(getattr(self, name)) < 1:
+                raise InputError(f"{name}: expected an integer >= 1, got {getattr(self, name)!r}")
+        if self.n_min > self.n_max:
+            raise InputError(f"n_min, n_max: expected n_min <= n_max, got {self.n_min}, {self.n_max}")
 
 
 def _gauss(n):
@@ -130,7 +149,7 @@ class _Transcription:
         Ls, Xs, Ys, Ts, Ks, Us = (ws[0], ws[2 : N + 3], ws[N + 3 : 2 * N + 4], ws[2 * N + 4 : 3 * N + 5],
                                   ws[3 * N + 5 : 4 * N + 6], ws[4 * N + 6 :])
         hs = Ls / N
-        tau, wq = _gauss(GAUSS_POINTS)
+        tau, wq = _gauss(opts.quadrature)
         Ti, Ki, Ui = Ts[:-1], Ks[:-1], Us
 
         # positions at interval ends and midpoints by Gauss–Legendre on the exact θ(σ)
@@ -185,7 +204,6 @@ class _Transcription:
         self.ng_eq = 4 * N + 5
         self.ng = self.ng_eq + 2 * m
         self.nlp = {"x": w, "p": P, "f": J, "g": g}
-        self.f_terms = ca.Function("terms", [w, P], [L, cmin, risk_int, reg])
         ipopt = {
             "print_level": 0,
             "max_iter": opts.max_iter,
