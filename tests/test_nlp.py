@@ -179,7 +179,7 @@ def test_same_homotopy_tells_the_sides_of_an_obstacle_apart(make_skull_map):
 
 
 @pytest.mark.parametrize("kw, fragment", [
-    (dict(weights=(0.5, 0.5, 0.5)), "summing to 1"),
+    (dict(weights=(0.5, 0.5, 0.5)), "= 1"),
     (dict(weights=(1.2, -0.1, -0.1)), "non-negative"),
     (dict(entry_curvature=0.5), "entry_curvature"),
     (dict(initial="a path"), "initial"),

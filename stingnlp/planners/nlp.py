@@ -61,6 +61,7 @@ from ..errors import InputError
 from ..geometry import Pose, Target, as_pose, wrap_angle
 from ..path import Path
 from ..result import PlanResult, Status
+from ..select import check_weights
 from ._common import Stopwatch, as_rng, check_inputs, finish, result
 
 GAUSS_POINTS = 3
@@ -307,7 +308,7 @@ class NLPPlanner:
             )
         self.cspace = cspace
         self.probe = probe
-        self.weights = _check_weights(weights)
+        self.weights = check_weights(weights)
         self.options = options or NLPOptions()
         self._solvers: dict[int, _Transcription] = {}
 
@@ -437,7 +438,7 @@ class NLPPlanner:
         """
         sw = Stopwatch()
         start, target = check_inputs(self.cspace, self.probe, start, target)
-        weights = self.weights if weights is None else _check_weights(weights)
+        weights = self.weights if weights is None else check_weights(weights)
         if entry_curvature is not None and abs(entry_curvature) > self.probe.kappa_max:
             raise InputError(f"entry_curvature: expected |κ0| <= {self.probe.kappa_max:g}, got {entry_curvature!r}")
         rng = as_rng(rng)
@@ -606,16 +607,6 @@ def _as_paths(initial):
         else:
             raise InputError(f"initial: expected a PlanResult or Path (or a list of them), got {type(g).__name__}")
     return out
-
-
-def _check_weights(weights):
-    try:
-        a, b, c = (float(v) for v in weights)
-    except (TypeError, ValueError):
-        raise InputError(f"weights: expected (alpha, beta, gamma), got {weights!r}") from None
-    if min(a, b, c) < 0 or not all(map(math.isfinite, (a, b, c))) or abs(a + b + c - 1) > 1e-6:
-        raise InputError(f"weights: expected non-negative (alpha, beta, gamma) summing to 1, got {weights!r}")
-    return (a, b, c)
 
 
 _PLANNERS: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
