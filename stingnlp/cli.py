@@ -122,7 +122,7 @@ def build_parser() -> argparse.ArgumentParser:
         "plan", help="plan one path", description="Plan one path on a risk map and write it as stingnlp.path/1 JSON.",
         epilog=QUERY_EPILOG + EXIT_EPILOG)
     pn = _add_query_arguments(pl, methods)
-    pn.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    pn.add_argument("--seed", type=_seed, default=0, help="random seed >= 0 (default 0)")
     _add_output_arguments(pl, "the path")
 
     sl = sub.add_parser(
@@ -136,7 +136,7 @@ def build_parser() -> argparse.ArgumentParser:
     pn = _add_query_arguments(sl, methods)
     pn.add_argument("--runs", type=int, default=DEFAULT_RUNS, metavar="N",
                     help=f"number of seeded runs (default {DEFAULT_RUNS})")
-    pn.add_argument("--seed", type=int, default=0, help="seed of the first run (default 0)")
+    pn.add_argument("--seed", type=_seed, default=0, help="seed of the first run, >= 0 (default 0)")
     pn.add_argument("--weights", metavar="A,B,G", default=",".join(f"{w:g}" for w in DEFAULT_WEIGHTS),
                     help="eq. 3.12's (alpha, beta, gamma) for length, clearance and risk: non-negative, "
                          "summing to 1 (default %(default)s, the shortest)")
@@ -168,7 +168,18 @@ def _resolve_case(args, meta: dict):
         if isinstance(c, dict) and c.get("name") == name:
             return c, name
     names = [c.get("name") for c in meta.get("cases") or () if isinstance(c, dict)]
-    raise InputError(f"--case: expected one of {', '.join(['default'] + names)}, got {name!r}")
+    known = ["default"] + [n for n in names if n != "default"]
+    raise InputError(f"--case: expected one of {', '.join(known)}, got {name!r}")
+
+
+def _seed(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}")
+    return v
 
 
 def _joined(values) -> str:
@@ -426,7 +437,7 @@ def main(argv=None) -> int:
         if args.command == "select":
             return _cmd_select(args)
         raise _UsageError(f"unknown command {args.command!r}")
-    except (InputError, ValueError, _UsageError) as exc:
+    except (InputError, _UsageError) as exc:
         _err(exc)
         return EXIT_BAD_INPUT
     except OSError as exc:

@@ -71,9 +71,13 @@ def quantise(image) -> np.ndarray:
         raise InputError(f"map: expected a non-empty image of at least 2x2 pixels, got shape {img.shape}")
     if not np.issubdtype(img.dtype, np.number) or np.issubdtype(img.dtype, np.complexfloating):
         raise InputError(f"map: expected numeric gray values, got dtype {img.dtype}")
+    is_float = np.issubdtype(img.dtype, np.floating)
     img = img.astype(float)
     if not np.all(np.isfinite(img)):
         raise InputError("map: expected finite gray values, got NaN or inf")
+    if is_float and img.max() <= 1.0 and np.any(img != np.round(img)):
+        raise InputError("map: expected gray values 0..255, got floats in 0..1 "
+                         "(an image read by matplotlib? multiply by 255)")
     if img.min() < 0 or img.max() > 255:
         raise InputError(f"map: expected gray values in 0..255, got {img.min():g}..{img.max():g}")
     return np.clip(np.rint(img / 51.0), 0, 5).astype(np.uint8)
@@ -155,7 +159,7 @@ class ConfigurationSpace:
         self._padded_clearance = _signed_clearance(obst_p, res)
         self.clearance = self._padded_clearance[crop].copy()
         self.risk = levels.astype(float) / 5.0
-        self.risk_smooth = ndimage.gaussian_filter(self.risk, RISK_SIGMA_MM / res, mode="constant", cval=1.0)
+        self.risk_smooth = self._padded_risk[crop].copy()
         for a in (self.levels, self.avoid, self.obstacle, self.clearance, self.risk, self.risk_smooth):
             a.setflags(write=False)
 
@@ -201,7 +205,8 @@ class ConfigurationSpace:
         if f < 1:
             raise InputError(f"factor: expected an integer >= 1, got {factor!r}")
         lv = np.repeat(np.repeat(np.asarray(self.levels), f, axis=0), f, axis=1)
-        # keep pixel centres where they were: centre of the old pixel = mean of new centres
+        # pixel (i, j) becomes the f×f block from (f·i, f·j): the anatomy shifts by
+        # (f − 1)/(2f) of an old pixel towards the origin, less than half a pixel
         meta = dict(self.meta, upsampled=f)
         return ConfigurationSpace(np.ascontiguousarray(lv), self.resolution / f, self.probe_diameter, meta)
 
@@ -331,11 +336,8 @@ class ConfigurationSpace:
         """
         start = as_pose(start)
         target = as_target(target)
-        if probe is not None and abs(probe.diameter - self.probe_diameter) > 1e-9:
-            raise InputError(
-                f"probe: expected the configuration space's diameter {self.probe_diameter:g} mm, "
-                f"got {probe.diameter:g} mm (use cspace.with_diameter)"
-            )
+        if probe is not None:
+            self.check_probe(probe)
         for name, p in (("start", start), ("target", target)):
             if not bool(self.inside(p.x, p.y)):
                 xmin, xmax, ymin, ymax = self.extent
@@ -358,6 +360,15 @@ class ConfigurationSpace:
             what = "inside 'avoid'" if not self.is_free(target.x, target.y, dilated=False) else "inside the dilated margin of 'avoid'"
             raise InputError(f"target: expected a point in free space, got ({target.x:g}, {target.y:g}) {what}")
         return start, target
+
+    def check_probe(self, probe) -> None:
+        """Raise :class:`InputError` unless ``probe`` has this space's diameter: the
+        dilation (and so every collision test) is only right for that diameter."""
+        if abs(probe.diameter - self.probe_diameter) > 1e-9:
+            raise InputError(
+                f"probe: expected the configuration space's diameter {self.probe_diameter:g} mm, "
+                f"got {probe.diameter:g} mm (use cspace.with_diameter)"
+            )
 
     def __repr__(self):
         h, w = self.shape

@@ -100,8 +100,8 @@ class Path:
             Upper bound on the spacing; the path uses ds = L / ceil(L / ds).
         """
         s = np.asarray(s, float)
-        if ds <= 0 or not math.isfinite(ds):
-            raise InputError(f"ds: expected a finite spacing > 0 mm, got {ds!r}")
+        if not (math.isfinite(ds) and ds >= 1e-3):
+            raise InputError(f"ds: expected a finite spacing >= 0.001 mm, got {ds!r}")
         if s.ndim != 1 or len(s) < 2 or np.any(np.diff(s) <= 0):
             raise InputError("path samples: expected at least two samples with increasing s")
         s = s - s[0]
@@ -170,9 +170,15 @@ class Path:
             if isinstance(exc, InputError):
                 raise
             raise InputError(f"path: expected a readable path file, got {file!r}: {exc}") from None
-        if d.get("format") != FORMAT:
-            raise InputError(f"path: expected format {FORMAT!r}, got {d.get('format')!r}")
-        pts = np.asarray(d["points"], float)
+        if not isinstance(d, dict) or d.get("format") != FORMAT:
+            got = d.get("format") if isinstance(d, dict) else type(d).__name__
+            raise InputError(f"path: expected format {FORMAT!r}, got {got!r}")
+        if "points" not in d:
+            raise InputError(f"path: expected 'points' in {file!r}, got keys {sorted(d)}")
+        try:
+            pts = np.asarray(d["points"], float)
+        except (TypeError, ValueError):
+            raise InputError(f"path: expected numeric points [[x, y, theta, kappa], ...] in {file!r}") from None
         if "s" in d:
             s = np.asarray(d["s"], float)
         else:
@@ -198,6 +204,7 @@ def path_costs(path: Path, cspace, probe) -> dict:
         ``Ca`` = (1/L)∫κ² ds (1/mm²); ``Ca_prime`` = (1/L)∫κ'² ds (1/mm⁴);
         ``max_kappa`` and ``max_kappa_rate`` from the stored κ.
     """
+    cspace.check_probe(probe)
     s, x, y, k = path.s, path.x, path.y, path.kappa
     L = max(path.length, 1e-12)
     held = s >= probe.diameter

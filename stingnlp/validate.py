@@ -137,6 +137,7 @@ def validate(path, cspace, probe, start, target, *, ds: float | None = None, che
     """
     start = as_pose(start)
     target = as_target(target)
+    cspace.check_probe(probe)
     out: list[Violation] = []
     s, x, y, th, k = path.s, path.x, path.y, path.theta, path.kappa
     h = np.diff(s)

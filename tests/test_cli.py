@@ -180,6 +180,8 @@ IN_PROCESS_BAD = [
     (["--start", START, "--target", TARGET, "--probe-diameter", "-1"], "diameter"),
     (["--start", START, "--target", TARGET, "--kappa-rate-max", "0"], "kappa_rate_max"),
     (["--start", START, "--target", TARGET, "--ds", "0"], "--ds"),
+    (["--start", START, "--target", TARGET, "--ds", "1e-9"], "ds"),
+    (["--start", START, "--target", TARGET, "--seed", "-1"], "--seed"),
     (["--start", START, "--target", TARGET, "--resolution", "-1"], "--resolution"),
     (["--start", START, "--target", TARGET, "--method", "nope"], "invalid choice"),
     (["--start", START, "--target", TARGET, "--rmin", "big"], "--rmin"),

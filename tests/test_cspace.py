@@ -99,3 +99,23 @@ def test_upsampled_keeps_the_anatomy():
     assert up.avoid.sum() == 16 * cs.avoid.sum()
     # the same dilation radius in mm
     assert up.obstacle.sum() / 16 == pytest.approx(cs.obstacle.sum(), rel=0.5)
+
+
+def test_float_images_in_0_to_1_are_refused():
+    img = np.zeros((10, 10))
+    img[:, :2] = 1.0
+    img[5, 5] = 0.6
+    with pytest.raises(sn.InputError, match="0..1"):
+        sn.ConfigurationSpace.from_array(img)
+    # float images holding 0..255 gray values are fine
+    assert sn.ConfigurationSpace.from_array(img * 255).avoid[:, :2].all()
+
+
+def test_path_files_without_points_are_refused(tmp_path):
+    f = tmp_path / "p.json"
+    f.write_text('{"format": "stingnlp.path/1"}')
+    with pytest.raises(sn.InputError, match="points"):
+        sn.Path.load(f)
+    f.write_text("[1, 2]")
+    with pytest.raises(sn.InputError, match="format"):
+        sn.Path.load(f)

@@ -203,3 +203,47 @@ def test_bad_warm_start_option():
 def test_bad_nlp_options(kw, fragment):
     with pytest.raises(sn.InputError, match=fragment):
         NLPOptions(**kw)
+
+
+@pytest.mark.parametrize("kw, fragment", [
+    (dict(refinements=-1), "refinements"),
+    (dict(max_iter=1.5), "max_iter"),
+    (dict(n_max=float("nan")), "n_max"),
+])
+def test_bad_nlp_option_types(kw, fragment):
+    with pytest.raises(sn.InputError, match=fragment):
+        NLPOptions(**kw)
+
+
+@pytest.mark.parametrize("kw, fragment", [
+    (dict(ds=float("nan")), "ds"),
+    (dict(ds=-1.0), "ds"),
+    (dict(entry_curvature=float("nan")), "entry_curvature"),
+    (dict(rng=-1), "rng"),
+])
+def test_bad_nlp_query_options(maps, kw, fragment):
+    with pytest.raises(sn.InputError, match=fragment):
+        plan_nlp(maps["coronal"], sn.Probe(rmin=35.0), (12.0, 52.0, 0.412486), (48.0, 94.0), **kw)
+
+
+def test_a_warm_start_for_another_query_is_never_a_fallback(maps):
+    cs = maps["coronal"]
+    probe = sn.Probe(rmin=35.0)
+    start = (12.0, 52.0, 0.412486)
+    other = plan_globally_smooth(cs, probe, start, (45.0, 90.0), rng=0)
+    assert other.ok
+    starved = NLPPlanner(cs, probe, options=NLPOptions(max_iter=1, refinements=0))
+    res = starved.plan(start, (48.0, 94.0), initial=other)
+    assert not res.ok and res.path is None and not res.fallback
+
+
+def test_planners_are_cached_on_the_map(maps):
+    import gc
+    import weakref
+
+    cs = sn.ConfigurationSpace.from_array(np.where(np.pad(np.zeros((40, 40)), 3, constant_values=1), 255, 0))
+    planner_for(cs, sn.Probe(rmin=35.0))
+    ref = weakref.ref(cs)
+    del cs
+    gc.collect()
+    assert ref() is None

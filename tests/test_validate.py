@@ -162,3 +162,11 @@ def test_max_length():
     probe = sn.Probe(rmin=35.0, max_length=20.0)
     p = line((5.0, 30.0, 0.0), 30.0)
     assert sn.validate(p, cs, probe, (5.0, 30.0, 0.0), (35.0, 30.0)).kinds() == {"length"}
+
+
+def test_the_probe_must_match_the_configuration_space(box):
+    p = line((5.0, 20.0, 0.0), 50.0)
+    with pytest.raises(sn.InputError, match="diameter"):
+        sn.validate(p, box, sn.Probe(rmin=35.0, diameter=6.0), (5.0, 20.0, 0.0), (55.0, 20.0))
+    with pytest.raises(sn.InputError, match="diameter"):
+        sn.path_costs(p, box, sn.Probe(rmin=35.0, diameter=6.0))

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
@@ -20,11 +21,27 @@ def check_inputs(cspace, probe, start, target, *, entry=True):
     return cspace.check_query(start, target, probe, entry=entry)
 
 
+#: Smallest output spacing accepted (mm): finer is no use to a path follower and
+#: would only fill the memory.
+MIN_DS = 1e-3
+
+
+def check_ds(ds) -> float:
+    """The output spacing bound ``ds`` (mm), checked."""
+    try:
+        v = float(ds)
+    except (TypeError, ValueError):
+        raise InputError(f"ds: expected a spacing in mm, got {ds!r}") from None
+    if not (math.isfinite(v) and v >= MIN_DS):
+        raise InputError(f"ds: expected a finite spacing >= {MIN_DS:g} mm, got {ds!r}")
+    return v
+
+
 def as_rng(rng) -> np.random.Generator:
-    """``rng : numpy.random.Generator | int | None``."""
+    """``rng : numpy.random.Generator | int | None`` (a seed must be >= 0)."""
     if isinstance(rng, np.random.Generator):
         return rng
-    if rng is None or isinstance(rng, (int, np.integer)):
+    if rng is None or (isinstance(rng, (int, np.integer)) and not isinstance(rng, bool) and rng >= 0):
         return np.random.default_rng(rng)
     raise InputError(f"rng: expected a numpy Generator, an int seed or None, got {rng!r}")
 

@@ -49,8 +49,8 @@ does not rebuild anything.
 from __future__ import annotations
 
 import math
+import numbers
 import time
-import weakref
 from dataclasses import dataclass, replace
 
 import casadi as ca
@@ -58,11 +58,12 @@ import cv2
 import numpy as np
 
 from ..errors import InputError
-from ..geometry import Pose, Target, as_pose, wrap_angle
+from ..geometry import Target, wrap_angle
 from ..path import Path
 from ..result import PlanResult, Status
 from ..select import check_weights
-from ._common import Stopwatch, as_rng, check_inputs, finish, result
+from ..validate import validate
+from ._common import Stopwatch, as_rng, check_ds, check_inputs, finish, result
 
 GAUSS_POINTS = 3
 #: Default weights (α length, β clearance, γ risk); they sum to 1 as in the thesis.
@@ -117,19 +118,23 @@ class NLPOptions:
     def __post_init__(self):
         if self.warm_start not in ("rgrrt", "globally-smooth", "both"):
             raise InputError(f"warm_start: expected 'rgrrt', 'globally-smooth' or 'both', got {self.warm_start!r}")
-        for name in ("spacing", "clearance_cap", "tol"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise InputError(f"{name}: expected a finite number > 0, got {v!r}")
+        for name, lo in (("spacing", 0.0), ("clearance_cap", 0.0), ("tol", 0.0)):
+            _real(name, getattr(self, name), lo, strict=True)
         for name in ("margin", "clearance_from", "regulariser"):
+            _real(name, getattr(self, name), 0.0)
+        for name, lo in (("n_min", 1), ("n_max", 1), ("max_iter", 1), ("n_guesses", 1), ("n_solutions", 1),
+                         ("quadrature", 1), ("refinements", 0)):
             v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
-                raise InputError(f"{name}: expected a finite number >= 0, got {v!r}")
-        for name in ("n_min", "n_max", "max_iter", "n_guesses", "n_solutions", "quadrature"):
-            if int(getattr(self, name)) < 1:
-                raise InputError(f"{name}: expected an integer >= 1, got {getattr(self, name)!r}")
+            if not isinstance(v, numbers.Integral) or isinstance(v, bool) or v < lo:
+                raise InputError(f"{name}: expected an integer >= {lo}, got {v!r}")
         if self.n_min > self.n_max:
             raise InputError(f"n_min, n_max: expected n_min <= n_max, got {self.n_min}, {self.n_max}")
+
+
+def _real(name, v, lo, strict=False):
+    ok = isinstance(v, numbers.Real) and not isinstance(v, bool) and math.isfinite(v) and (v > lo if strict else v >= lo)
+    if not ok:
+        raise InputError(f"{name}: expected a finite number {'>' if strict else '>='} {lo:g}, got {v!r}")
 
 
 def _gauss(n):
@@ -284,8 +289,7 @@ def guess_from_path(path: Path, n: int, probe) -> np.ndarray:
     k = np.clip(np.interp(s, sd, kd), -probe.kappa_max, probe.kappa_max)
     h = L / n
     u = np.clip(np.diff(k) / h, -probe.kappa_rate_max, probe.kappa_rate_max)
-    cl = 0.0
-    return np.concatenate([[L], [cl], x, y, th, k, u])
+    return np.concatenate([[L], [0.0], x, y, th, k, u])
 
 
 class NLPPlanner:
@@ -412,7 +416,7 @@ class NLPPlanner:
             if "collision" in kinds:
                 margin_extra = 2 * margin_extra + 0.3
             if kinds - {"collision"} or attempt >= 1:
-                n_new = min(2 * n, self.options.n_max * 2)
+                n_new = max(n, min(2 * n, self.options.n_max))
                 w = self._resize(w, n, n_new)
                 n = n_new
                 lam = None
@@ -429,8 +433,8 @@ class NLPPlanner:
         Parameters
         ----------
         initial : PlanResult, Path or list of them, optional
-            Warm starts.  Without one, the globally smooth planner (seeds from ``rng``)
-            and then RG-RRT provide up to ``options.n_guesses`` guesses.
+            Warm starts.  Without one, the planner named by ``options.warm_start``
+            (RG-RRT by default; seeds from ``rng``) provides up to ``options.n_guesses``.
         weights : (α, β, γ), optional
             Overrides the planner's weights for this query.
         entry_curvature : float or None
@@ -439,7 +443,9 @@ class NLPPlanner:
         sw = Stopwatch()
         start, target = check_inputs(self.cspace, self.probe, start, target)
         weights = self.weights if weights is None else check_weights(weights)
-        if entry_curvature is not None and abs(entry_curvature) > self.probe.kappa_max:
+        check_ds(ds)
+        if entry_curvature is not None and not (math.isfinite(entry_curvature)
+                                                and abs(entry_curvature) <= self.probe.kappa_max):
             raise InputError(f"entry_curvature: expected |κ0| <= {self.probe.kappa_max:g}, got {entry_curvature!r}")
         rng = as_rng(rng)
         guesses = _as_paths(initial)
@@ -462,7 +468,7 @@ class NLPPlanner:
         if previous.path is None:
             raise InputError("previous: expected a result with a path to replan from, got none")
         start, target = check_inputs(self.cspace, self.probe, new_start, previous.target, entry=False)
-        ds = previous.path.ds if ds is None else ds
+        ds = previous.path.ds if ds is None else check_ds(ds)
         sol_prev = previous.info.get("_solution")
         p = previous.path
         i = int(np.argmin(np.hypot(p.x - start.x, p.y - start.y)))
@@ -507,9 +513,12 @@ class NLPPlanner:
 
         for g in self._candidates(guesses, provided, rng, start, target, ds, sw, attempts):
             gpath = g.path if isinstance(g, PlanResult) else g
-            if isinstance(g, PlanResult) and g.ok and not g.report.waived and target.heading_ok(g.path.theta[-1]):
-                if fallback is None or self._objective(g.path, weights, start, target) < fallback[0]:
-                    fallback = (self._objective(g.path, weights, start, target), g)
+            if isinstance(g, PlanResult) and g.ok and not g.report.waived:
+                # a warm start is a fallback only if it is valid for *this* query
+                rep = validate(g.path, self.cspace, self.probe, start, target, ds=ds)
+                score = self._objective(g.path, weights, start, target)
+                if rep.ok and (fallback is None or score < fallback[0]):
+                    fallback = (score, replace(g, report=rep))
             if not provided and any(same_homotopy(self.cspace, gpath, s[1]) for s in solutions):
                 attempts.append("skipped: same homotopy class as a solution")
                 continue
@@ -609,12 +618,10 @@ def _as_paths(initial):
     return out
 
 
-_PLANNERS: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
-
-
 def planner_for(cspace, probe, options: NLPOptions | None = None) -> NLPPlanner:
     """The cached :class:`NLPPlanner` of a map and probe (solvers built once)."""
-    per_map = _PLANNERS.setdefault(cspace, {})
+    # cached on the map itself, so that the solvers go when the map goes
+    per_map = cspace.__dict__.setdefault("_nlp_planners", {})
     key = (probe, options)
     if key not in per_map:
         per_map[key] = NLPPlanner(cspace, probe, options=options)
