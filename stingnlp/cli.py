@@ -307,14 +307,15 @@ def _write_outputs(args, result, cs, probe, start, target, case_name, report, wa
         extra["case"] = case_name
     if more:
         extra.update(more)
-    _write_atomic(args.out, lambda f: result.path.save_json(f, start=start, target=target, probe=probe,
-                                                            valid=True, extra=extra))
-    if args.csv:
-        _write_atomic(args.csv, result.path.save_csv)
+    # the picture and the CSV first: --out appears last, only when everything worked
     if args.plot:
         from . import plot
 
         _write_atomic(args.plot, lambda f: plot.save_figure(result, cs, probe, f))
+    if args.csv:
+        _write_atomic(args.csv, result.path.save_csv)
+    _write_atomic(args.out, lambda f: result.path.save_json(f, start=start, target=target, probe=probe,
+                                                            valid=True, extra=extra))
 
 
 def _cmd_plan(args) -> int:
