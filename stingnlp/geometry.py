@@ -96,6 +96,11 @@ class Target:
     def xy(self) -> np.ndarray:
         return np.array([self.x, self.y])
 
+    @property
+    def has_heading(self) -> bool:
+        """Whether the target fixes an arrival heading or a range of them."""
+        return self.heading is not None or self.heading_range is not None
+
     def heading_ok(self, theta: float, tol: float = 1e-3) -> bool:
         """Whether an arrival heading satisfies the target's heading requirement."""
         if self.heading is not None:

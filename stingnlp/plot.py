@@ -306,19 +306,24 @@ def _path_of(item):
     return getattr(item, "path", item) if not hasattr(item, "x") else item
 
 
+def _styled(items, labels, cmap, lw, style):
+    """(path, plot keywords) for each item that has a path, coloured along ``cmap``."""
+    items = list(items)
+    labels = list(labels) if labels is not None else [None] * len(items)
+    for item, lab, col in zip(items, labels, _colours(len(items), cmap)):
+        p = _path_of(item)
+        if p is not None:
+            kw = dict(color=col, lw=lw, label=lab if lab is not None else (p.method or "path"))
+            kw.update(style)
+            yield p, kw
+
+
 def paths(items, ax=None, *, labels=None, cmap: str = "viridis", **style):
     """Several paths (Paths or PlanResults; those without a path are skipped) on one
     axes, colour-coded along ``cmap`` in order, labelled by ``labels`` (default each
     path's method).  Draws on the map if ``ax`` already shows one."""
     ax = _axes(ax)
-    items = list(items)
-    labels = list(labels) if labels is not None else [None] * len(items)
-    for item, lab, col in zip(items, labels, _colours(len(items), cmap)):
-        p = _path_of(item)
-        if p is None:
-            continue
-        kw = dict(color=col, lw=1.5, label=lab if lab is not None else (p.method or "path"))
-        kw.update(style)
+    for p, kw in _styled(items, labels, cmap, 1.5, style):
         ax.plot(p.x, p.y, **kw)
     return ax
 
@@ -333,15 +338,8 @@ def profiles(items, probe=None, ax=None, *, quantity: str = "kappa", cs=None, la
     if quantity == "risk" and cs is None:
         raise ValueError("cs: expected a ConfigurationSpace for quantity='risk', got None")
     ax = _axes(ax)
-    items = list(items)
-    labels = list(labels) if labels is not None else [None] * len(items)
     drawn = False
-    for item, lab, col in zip(items, labels, _colours(len(items), cmap)):
-        p = _path_of(item)
-        if p is None:
-            continue
-        kw = dict(color=col, lw=1.2, label=lab if lab is not None else (p.method or "path"))
-        kw.update(style)
+    for p, kw in _styled(items, labels, cmap, 1.2, style):
         if quantity == "kappa":
             curvature(p, probe, ax, bounds=False, **kw)
         elif quantity == "kappa_rate":

@@ -186,7 +186,7 @@ def validate(path, cspace, probe, start, target, *, ds: float | None = None, che
         waived.append("kappa_rate")
 
     # -- stored θ and κ consistent with the geometry
-    phi = np.arctan2(np.diff(y), np.diff(x))
+    phi = np.arctan2(np.diff(y), np.diff(x))  # chord directions
     dth = np.abs(wrap_angle(phi - 0.5 * (th[1:] + th[:-1])))
     _report_runs(out, "theta_consistency", s[:-1], dth, THETA_TOL, dth > THETA_TOL + 0.25 * np.abs(np.diff(k)) * h)
     if len(kg):

@@ -353,8 +353,7 @@ def plan_globally_smooth(cspace, probe, start, target, *, initial=None, rng=None
     checker = EdgeChecker(cspace, probe)
     steer = make_line_steer(probe.rmin, start, heading=heading)
     reach = make_line_reach(probe.rmin, start, heading=heading)
-    needs_heading = target.heading is not None or target.heading_range is not None
-    heading_ok = (lambda th: target.heading_ok(th, HEADING_TOL)) if needs_heading else None
+    heading_ok = (lambda th: target.heading_ok(th, HEADING_TOL)) if target.has_heading else None
 
     info = {"tries": 0, "iterations": 0, "candidates": 0}
     failures: Counter = Counter()

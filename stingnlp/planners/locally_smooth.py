@@ -27,6 +27,7 @@ import numpy as np
 from ..errors import InputError
 from ..geometry import wrap_angle
 from ..result import Status
+from ..validate import HEADING_TOL
 from . import rrt
 from . import spiral as sp
 from ._common import Stopwatch, as_rng, check_inputs, finish, result
@@ -181,10 +182,8 @@ def plan_locally_smooth(cspace, probe, start, target, *, initial=None, rng=None,
         with sw("prune"):
             pts = np.array([e.end[:2] for e in edges])
             pts[-1] = (target.x, target.y)
-            rmin = probe.rmin
-            short = rrt.shortcut(pts, (start.x, start.y, start.theta), steer, checker,
-                                 lambda poses, p, max_length=None: rrt.reachable(poses, p, rmin),
-                                 heading_ok=lambda th: target.heading_ok(th, 1e-3))
+            short = rrt.shortcut(pts, (start.x, start.y, start.theta), steer, checker, rrt.reach_for(probe.rmin),
+                                 heading_ok=lambda th: target.heading_ok(th, HEADING_TOL))
             info["pruned"] = short is not None and len(short) < len(edges)
             if short is not None and len(short) < len(edges):
                 edges = short

@@ -17,7 +17,7 @@ import numpy as np
 from ..result import Status
 from ..validate import HEADING_TOL
 from ._common import Stopwatch, as_rng, check_inputs, finish, result
-from .rrt import Edge, EdgeChecker, chain_samples, grow, reachable, to_local
+from .rrt import Edge, EdgeChecker, chain_samples, grow, reach_for, to_local
 from .rrt import shortcut as prune_branch
 
 METHOD = "rgrrt"
@@ -139,10 +139,7 @@ def plan_rgrrt(cspace, probe, start, target, *, initial=None, rng=None, ds: floa
     start, target = check_inputs(cspace, probe, start, target)
     gen = as_rng(rng)
     checker = EdgeChecker(cspace, probe)
-    rmin = probe.rmin
-
-    def reach(poses, point, max_length=None):
-        return reachable(poses, point, rmin)
+    reach = reach_for(probe.rmin)
 
     def heading_ok(th):
         return target.heading_ok(th, HEADING_TOL)
@@ -171,8 +168,7 @@ def plan_rgrrt(cspace, probe, start, target, *, initial=None, rng=None, ds: floa
             with sw("shortcut"):
                 pts = res.tree.poses[nodes[1:], :2]
                 pruned = prune_branch(pts, res.tree.poses[0], arc_steer, checker, reach,
-                                               heading_ok=heading_ok if (target.heading is not None or
-                                                                         target.heading_range is not None) else None)
+                                               heading_ok=heading_ok if target.has_heading else None)
             if pruned is not None and sum(e.length for e in pruned) <= sum(e.length for e in edges) + 1e-9:
                 edges = pruned
         with sw("validate"):

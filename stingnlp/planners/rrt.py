@@ -111,6 +111,15 @@ def reachable(poses, point, rmin: float):
     return reachable_local(px, py, rmin)
 
 
+def reach_for(rmin: float):
+    """The REACHABLE test (eq. 2.19) as the tree core's ``reach(poses, point, max_length)``."""
+
+    def reach(poses, point, max_length=None):
+        return reachable(poses, point, rmin)
+
+    return reach
+
+
 def reachable_local(px, py, rmin: float):
     """:func:`reachable` for points already in the local frame."""
     return (px > 0) & (px * px + py * py >= 2.0 * rmin * np.abs(py))
@@ -281,11 +290,9 @@ def grow(cspace, probe, start, target, steer, *, rng, goal_bias: float = 0.1, ma
         raise InputError(f"max_step: expected a length > 0 mm or None, got {max_step!r}")
     checker = checker or EdgeChecker(cspace, probe)
     if reach is None:
-        rmin = probe.rmin
-        def reach(poses, point, max_length=None):
-            return reachable(poses, point, rmin)
+        reach = reach_for(probe.rmin)
     goal = np.array([target.x, target.y])
-    need_heading = target.heading is not None or target.heading_range is not None
+    need_heading = target.has_heading
     tree = Tree([start.x, start.y, start.theta])
     t0 = time.perf_counter()
 
