@@ -21,6 +21,10 @@ Without ``--start``/``--target`` the query is the map sidecar's ``default_case``
 ``cases``.  A case also supplies ``rmin``, the probe diameter and ``kappa_rate_max``;
 flags given explicitly win.
 
+Outputs (``--out``, ``--csv``, ``--plot``) are checked before anything is planned: none
+may be the map, its sidecar or another output of the same command (resolved paths), and
+all are written together or not at all (:mod:`stingnlp.outputs`).
+
 Exit status (both commands): 0 a valid path was written; 2 bad input (one line on
 stderr); 3 no valid path was found (one line on stderr, nothing written at ``--out``);
 1 an internal error (a bug: one line on stderr, the traceback with ``STINGNLP_DEBUG=1``).
@@ -29,19 +33,22 @@ stderr); 3 no valid path was found (one line on stderr, nothing written at ``--o
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import os
 import sys
 import time
-import uuid
 
-from .cspace import ConfigurationSpace, read_sidecar
+from .cspace import ConfigurationSpace
 from .errors import InputError
 from .geometry import Pose, Target
+from .outputs import check_outputs, write_outputs
 from .planners import registry
+from .planners._common import check_inputs
 from .probe import DEFAULT_KAPPA_RATE_MAX, Probe
 from .result import Status
-from .select import check_weights, run_many, select_paths
+from .select import SAME_PATH_TOL, TIE_TOL, check_weights, run_many, select_paths
+from .sidecar import read_sidecar, sidecar_path
 from .validate import validate
 
 PROG = "stingnlp"
@@ -114,7 +121,10 @@ def _add_output_arguments(pl, what: str) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from . import __version__
+
     p = _Parser(prog=PROG, description="Plan paths for a steerable neurosurgical probe on 2-D risk maps.")
+    p.add_argument("--version", action="version", version=f"{PROG} {__version__}")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
     methods = registry.methods()
@@ -197,14 +207,6 @@ def _pick(flag_value, case, key, default):
     return default
 
 
-def _check_writable(file: str, flag: str) -> None:
-    d = os.path.dirname(os.path.abspath(file))
-    if not os.path.isdir(d):
-        raise InputError(f"{flag}: expected a file in an existing directory, got {file!r}")
-    if os.path.isdir(file):
-        raise InputError(f"{flag}: expected a file name, got a directory {file!r}")
-
-
 def _check_plot_format(file: str) -> None:
     from .plot import supported_formats
 
@@ -214,32 +216,21 @@ def _check_plot_format(file: str) -> None:
         raise InputError(f"--plot: expected a file ending in one of .{', .'.join(sorted(ok))}, got {file!r}")
 
 
-def _write_atomic(file: str, write) -> None:
-    """``write(name)`` to a temporary name in the same directory, then rename it over
-    ``file``, so a reader never sees a half-written file (permissions follow the umask)."""
-    d = os.path.dirname(os.path.abspath(file))
-    tmp = os.path.join(d, f".stingnlp-{os.getpid()}-{uuid.uuid4().hex[:8]}{os.path.splitext(file)[1]}")
-    try:
-        write(tmp)
-        os.replace(tmp, file)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
 def _fmt(v, spec="{:.4g}"):
     return "n/a" if v is None else spec.format(v)
 
 
-def _summary(result, method, case_name, total_time, out=None):
+def _summary(result, method, case_name, total_time, out=None, report=None):
+    """What a user reads on stdout.  The clearance is the validator's
+    ``measured.min_clearance`` (the number written in the file), not the planner's."""
     c = result.costs
+    measured = dict(report.measured) if report is not None else {}
     lines = [f"method:        {method}" + (f" (case {case_name})" if case_name else ""),
              f"status:        {result.status.value}" + (f"  {result.message}" if result.message and not result.ok else "")]
-    if result.path is not None and result.ok:
+    if result.path is not None and result.ok and report is not None:
         lines += [
             f"length:        {_fmt(c.get('length'), '{:.2f}')} mm",
-            f"min clearance: {_fmt(c.get('min_clearance'), '{:.3f}')} mm",
+            f"min clearance: {_fmt(measured.get('min_clearance'), '{:.3f}')} mm (validator: probe wall to 'avoid')",
             f"risk:          {_fmt(c.get('risk'), '{:.3f}')} mm (∫ risk ds)",
             f"max |κ|:       {_fmt(c.get('max_kappa'), '{:.5f}')} 1/mm",
             f"max |κ'|:      {_fmt(c.get('max_kappa_rate'), '{:.3g}')} 1/mm²",
@@ -253,6 +244,10 @@ def _query(args):
     Any :class:`InputError` here is exit 2."""
     if not os.path.isfile(args.map):
         raise InputError(f"map: expected an image file, got {args.map!r} (no such file)")
+    # outputs first: a bad one must stop the command before it reads or plans anything
+    check_outputs(_outputs(args), (("the map", args.map), ("the map's sidecar", str(sidecar_path(args.map)))))
+    if args.plot is not None:
+        _check_plot_format(args.plot)
     meta = read_sidecar(args.map)
     case, case_name = _resolve_case(args, meta)
     if args.start is not None:
@@ -273,16 +268,17 @@ def _query(args):
         raise InputError(f"--ds: expected a finite spacing > 0 mm, got {args.ds!r}")
     if args.resolution is not None and not (math.isfinite(args.resolution) and args.resolution > 0):
         raise InputError(f"--resolution: expected a finite number > 0 mm/px, got {args.resolution!r}")
-    for file, flag in ((args.out, "--out"), (args.csv, "--csv"), (args.plot, "--plot")):
-        if file is not None:
-            _check_writable(file, flag)
-    if args.plot is not None:
-        _check_plot_format(args.plot)
-    cs = ConfigurationSpace.from_image(args.map, resolution=args.resolution, probe_diameter=probe.diameter)
+    resolution = args.resolution if args.resolution is not None else meta.get("resolution", 1.0)
+    cs = ConfigurationSpace.from_image(args.map, resolution=resolution, probe_diameter=probe.diameter)
     method = args.method or registry.default_method()
     spec = registry.spec(method)
-    cs.check_query(start, target, probe)
+    start, target = check_inputs(cs, probe, start, target)
     return cs, probe, start, target, case_name, method, spec
+
+
+def _outputs(args) -> list:
+    """``(flag, file)`` of every output the command writes."""
+    return [("--out", args.out), ("--csv", args.csv), ("--plot", args.plot)]
 
 
 def _revalidate(result, spec, cs, probe, start, target, ds):
@@ -291,6 +287,16 @@ def _revalidate(result, spec, cs, probe, start, target, ds):
     waived = sorted(set(spec.waives) | set(getattr(result.report, "waived", ()) or ()))
     report = validate(result.path, cs, probe, start, target, ds=ds, check_kappa_rate="kappa_rate" not in waived)
     return report, waived
+
+
+def _measured_clearance(result, report):
+    """``result`` with its path's ``costs["min_clearance"]`` set to the validator's
+    ``measured["min_clearance"]``, so the summary, the ranking and the file show one
+    number: the validator's, measured on a quarter-pixel densification of the path."""
+    if result.path is None or "min_clearance" not in report.measured:
+        return result
+    costs = dict(result.path.costs, min_clearance=float(report.measured["min_clearance"]))
+    return dataclasses.replace(result, path=result.path.with_costs(costs))
 
 
 def _warn_waived(method, waived) -> None:
@@ -307,22 +313,20 @@ def _write_outputs(args, result, cs, probe, start, target, case_name, report, wa
         extra["case"] = case_name
     if more:
         extra.update(more)
-    # the picture and the CSV first: --out appears last, only when everything worked
-    if args.plot:
+    def picture(f):
         from . import plot
 
-        _write_atomic(args.plot, lambda f: plot.save_figure(result, cs, probe, f))
-    if args.csv:
-        _write_atomic(args.csv, result.path.save_csv)
-    _write_atomic(args.out, lambda f: result.path.save_json(f, start=start, target=target, probe=probe,
-                                                            valid=True, extra=extra))
+        plot.save_figure(result, cs, probe, f)
+
+    # all or none; --out is renamed into place last
+    write_outputs([(args.plot, picture), (args.csv, result.path.save_csv),
+                   (args.out, lambda f: result.path.save_json(f, start=start, target=target, probe=probe,
+                                                              valid=True, extra=extra))])
 
 
-def _cmd_plan(args) -> int:
-    t0 = time.perf_counter()
-    cs, probe, start, target, case_name, method, spec = _query(args)
-
-    # -- plan
+def _plan_checked(args, t0, cs, probe, start, target, case_name, method, spec):
+    """Plan once and validate the path again, independently.  Returns
+    ``(result, report, waived)``, or ``(None, exit_code, None)`` after saying why."""
     result = registry.plan(cs, probe, start, target, method=method, rng=args.seed, ds=args.ds)
     if result.status is Status.BAD_INPUT:
         raise InputError(result.message or "bad input")
@@ -333,25 +337,37 @@ def _cmd_plan(args) -> int:
         if result.fallback and result.path is not None:
             why += f" (its valid fallback, a {result.path.method or 'warm start'} path, is not written)"
         _err(f"no valid path found by {method} ({result.status.value}){why}; nothing written to {args.out}")
-        return EXIT_NO_PATH
-
-    # -- never write an invalid path as a success: validate again, independently
+        return None, EXIT_NO_PATH, None
+    # never write an invalid path as a success
     report, waived = _revalidate(result, spec, cs, probe, start, target, args.ds)
     if not report.ok:
         _summary(result, method, case_name, total)
         first = str(report.violations[0]) if report.violations else "?"
         _err(f"{method} returned a path that fails the validator ({first}); nothing written to {args.out}")
-        return EXIT_NO_PATH
+        return None, EXIT_NO_PATH, None
+    return _measured_clearance(result, report), report, waived
+
+
+def _cmd_plan(args) -> int:
+    t0 = time.perf_counter()
+    # -- parse and check the query and the outputs (exit 2 on bad input)
+    cs, probe, start, target, case_name, method, spec = _query(args)
+    # -- plan and validate (exit 3 without a valid path)
+    result, report, waived = _plan_checked(args, t0, cs, probe, start, target, case_name, method, spec)
+    if result is None:
+        return report
+    # -- write every output, all or none
     _warn_waived(method, waived)
     _write_outputs(args, result, cs, probe, start, target, case_name, report, waived, args.seed)
-    _summary(result, method, case_name, time.perf_counter() - t0)
-    print(f"wrote:         {', '.join(f for f in (args.out, args.csv, args.plot) if f)}")
+    _summary(result, method, case_name, time.perf_counter() - t0, report=report)
+    print(f"wrote:         {', '.join(f for _, f in _outputs(args) if f)}")
     return EXIT_OK
 
 
-def _runs_table(results, seeds, verdicts, selection) -> str:
-    """Every run: seed, status, costs, C_total and rank (``-`` for runs without a valid path)."""
-    rank = {i: r for r, i in enumerate(selection.ranking, 1)} if selection is not None else {}
+def _runs_table(results, seeds, verdicts, selection, reports) -> str:
+    """Every run: seed, status, costs, C_total and rank (``-`` for runs without a valid
+    path; ties share a rank, see :data:`stingnlp.select.TIE_TOL`)."""
+    rank = {i: selection.rank_of(i) for i in selection.ranking} if selection is not None else {}
     cand = {c.index: c for c in selection.candidates} if selection is not None else {}
     rows = [f"{'run':>3} {'seed':>5} {'status':<15} {'length':>8} {'min_clear':>9} {'risk':>8} "
             f"{'Ca':>9} {'Ca_prime':>9} {'time_s':>7} {'C_total':>8} {'rank':>4}"]
@@ -391,13 +407,14 @@ def _cmd_select(args) -> int:
         verdicts.append("valid" if report.ok else "invalid")
         if report.ok:
             reports[k], waived_all[k] = report, waived
+            results[k] = _measured_clearance(res, report)
     valid = [res if k in reports else None for k, res in enumerate(results)]
     selection = select_paths(valid, weights) if reports else None     # None entries are skipped
     header = (f"method:        {method}" + (f" (case {case_name})" if case_name else "")
               + f", {args.runs} run(s), seeds {seeds[0]}..{seeds[-1]}, weights (α, β, γ) = "
               + ", ".join(f"{w:g}" for w in weights))
     print(header)
-    print(_runs_table(results, seeds, verdicts, selection))
+    print(_runs_table(results, seeds, verdicts, selection, reports))
     if selection is None or selection.best is None:
         n_invalid = verdicts.count("invalid")
         why = f" ({n_invalid} returned a path that fails the validator)" if n_invalid else ""
@@ -406,13 +423,21 @@ def _cmd_select(args) -> int:
     k = selection.best.index
     best = results[k]
     _warn_waived(method, waived_all[k])
+    same = selection.same_path()
     more = {"selection": {"weights": list(weights), "runs": args.runs, "seeds": seeds, "selected_run": k,
                           "selected_seed": seeds[k], "C_total": selection.best.total,
-                          "ranking": [int(i) for i in selection.ranking]}}
+                          "ranking": [int(i) for i in selection.ranking],
+                          "ranks": [int(r) for r in selection.ranks], "same_path": same}}
     _write_outputs(args, best, cs, probe, start, target, case_name, reports[k], waived_all[k], seeds[k], more)
+    n_tied = sum(1 for r in selection.ranks if r == 1)
+    if same:
+        print(f"note:          all {len(selection.candidates)} valid runs found the same path "
+              f"(within {SAME_PATH_TOL:g} mm); the first is selected")
+    elif n_tied > 1:
+        print(f"note:          {n_tied} runs tie for rank 1 (C_total within {TIE_TOL:g}); the first of them is selected")
     print(f"selected:      run {k} (seed {seeds[k]}), C_total {selection.best.total:.4f}")
-    _summary(best, method, case_name, time.perf_counter() - t0)
-    print(f"wrote:         {', '.join(f for f in (args.out, args.csv, args.plot) if f)}")
+    _summary(best, method, case_name, time.perf_counter() - t0, report=reports[k])
+    print(f"wrote:         {', '.join(f for _, f in _outputs(args) if f)}")
     return EXIT_OK
 
 

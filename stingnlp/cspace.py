@@ -377,11 +377,8 @@ class ConfigurationSpace:
 
 
 def read_sidecar(image_path) -> dict:
-    """The JSON sidecar of a map image (same stem, ``.json``), or ``{}``."""
-    side = _FsPath(image_path).with_suffix(".json")
-    if not side.is_file():
-        return {}
-    try:
-        return json.loads(side.read_text())
-    except (OSError, json.JSONDecodeError) as exc:
-        raise InputError(f"map sidecar: expected valid JSON in {str(side)!r}, got {exc}") from None
+    """The JSON sidecar of a map image (same stem, ``.json``), checked, or ``{}``
+    (see :mod:`stingnlp.sidecar`)."""
+    from .sidecar import read_sidecar as _read_checked
+
+    return _read_checked(image_path)

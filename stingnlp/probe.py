@@ -5,6 +5,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
 from .errors import InputError
 
 #: Default bound on |dκ/ds| in 1/mm².  With rmin = 35 mm it takes about 14 mm of
@@ -14,6 +16,8 @@ DEFAULT_KAPPA_RATE_MAX = 0.002
 
 
 def _finite_positive(name: str, value: float, *, allow_zero: bool = False) -> float:
+    if isinstance(value, (bool, np.bool_)):      # True is not 1.0 mm
+        raise InputError(f"{name}: expected a number, got {value!r}")
     try:
         value = float(value)
     except (TypeError, ValueError):

@@ -10,7 +10,11 @@ total of eq. 3.12,
     C_total = α·Cpath^n + β·(1 − Cobstacle^n) + γ·Crisk^n,   α + β + γ = 1,
 
 is lowest for the best path: (1, 0, 0) picks the shortest, (0, 1, 0) the one furthest
-from obstacles, (0, 0, 1) the least risky.  Ties keep the input order.
+from obstacles, (0, 0, 1) the least risky.  Totals within :data:`TIE_TOL` of the best of
+their group are ties: they share a rank (``Selection.ranks``) and keep the input order,
+so the same path found by several runs (a deterministic optimiser converges to the same
+optimum from different warm starts, up to its tolerance) is ranked by run order, not by
+solver noise.  :meth:`Selection.same_path` says whether every candidate is one path.
 """
 
 from __future__ import annotations
@@ -19,9 +23,19 @@ import math
 import sys
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from .errors import InputError
 from .path import Path, path_costs
 from .result import PlanResult
+
+#: Totals (eq. 3.12, dimensionless: costs divided by their largest value) closer than
+#: this are ties.  IPOPT's tolerance leaves ~1e-5 between runs that converge to the same
+#: optimum (the bundled default case: 6e-6); 1e-4 is 6 µm on a 60 mm path.
+TIE_TOL = 1e-4
+#: Paths whose points are all closer than this (mm) are "the same path" (well below a
+#: pixel and the validator's 0.5 mm target tolerance; IPOPT noise is ~3e-4 mm).
+SAME_PATH_TOL = 0.01
 
 #: Cost keys of :func:`stingnlp.path_costs` for the thesis' five costs.
 COSTS = {"Cpath": "length", "Cobstacle": "min_clearance", "Crisk": "risk", "Ca": "Ca", "Ca_prime": "Ca_prime"}
@@ -46,7 +60,9 @@ class Selection:
     """Outcome of :func:`select_paths`.
 
     ``candidates`` in input order (only those with a path), ``ranking`` their input
-    indices best first, ``skipped`` the input indices without a path (failed results).
+    indices best first, ``skipped`` the input indices without a path (failed results),
+    ``ranks`` the rank (1 = best) of each entry of ``ranking``: equal for ties
+    (:data:`TIE_TOL`), e.g. ``(1, 1, 3)``.
     """
 
     candidates: tuple
@@ -54,6 +70,26 @@ class Selection:
     weights: tuple
     skipped: tuple = ()
     normalisers: dict = field(default_factory=dict)
+    ranks: tuple = ()
+
+    def rank_of(self, index: int) -> int | None:
+        """The rank of input ``index`` (1 = best; ties share one), or ``None``."""
+        ranks = self.ranks or tuple(range(1, len(self.ranking) + 1))
+        return dict(zip(self.ranking, ranks)).get(index)
+
+    def same_path(self, tol: float = SAME_PATH_TOL) -> bool:
+        """Whether there are several candidates and all are one path: the same number
+        of samples and every point within ``tol`` mm of the first candidate's."""
+        if len(self.candidates) < 2:
+            return False
+        p0 = self.candidates[0].path
+        for c in self.candidates[1:]:
+            p = c.path
+            if len(p.s) != len(p0.s):
+                return False
+            if float(np.max(np.hypot(p.x - p0.x, p.y - p0.y))) > tol:
+                return False
+        return True
 
     @property
     def best(self) -> Candidate | None:
@@ -65,7 +101,8 @@ class Selection:
         """A plain-text table, best first."""
         rows = [f"{'rank':>4} {'#':>3} {'C_total':>8} {'Cpath':>8} {'Cobst':>7} {'Crisk':>8} {'Ca':>10} {'Ca_prime':>10}"]
         by = {c.index: c for c in self.candidates}
-        for r, i in enumerate(self.ranking, 1):
+        for i in self.ranking:
+            r = self.rank_of(i)
             c = by[i]
             k = c.costs
             rows.append(f"{r:>4} {i:>3} {c.total:8.4f} {k['Cpath']:8.2f} {k['Cobstacle']:7.2f} {k['Crisk']:8.2f} "
@@ -127,8 +164,27 @@ def select_paths(results_or_paths, weights=(1.0, 0.0, 0.0), *, cspace=None, prob
         n = {name: (c[name] / norms[name] if norms[name] > 0 else 0.0) for name in COSTS}
         total = w[0] * n["Cpath"] + w[1] * (1.0 - n["Cobstacle"]) + w[2] * n["Crisk"]
         cands.append(Candidate(i, path, res, c, n, float(total)))
-    ranking = tuple(c.index for c in sorted(cands, key=lambda c: (c.total, c.index)))
-    return Selection(tuple(cands), ranking, w, tuple(skipped), norms)
+    ranking, ranks = _rank(cands)
+    return Selection(tuple(cands), ranking, w, tuple(skipped), norms, ranks)
+
+
+def _rank(cands) -> tuple[tuple, tuple]:
+    """Input indices best first, and their ranks: sorted by total, a run of totals
+    within :data:`TIE_TOL` of its first is one tie group, ordered by input index."""
+    order = sorted(cands, key=lambda c: (c.total, c.index))
+    groups = []
+    for c in order:
+        if groups and c.total - groups[-1][0].total <= TIE_TOL:
+            groups[-1].append(c)
+        else:
+            groups.append([c])
+    ranking, ranks = [], []
+    for g in groups:
+        rank = len(ranking) + 1
+        for c in sorted(g, key=lambda c: c.index):
+            ranking.append(c.index)
+            ranks.append(rank)
+    return tuple(ranking), tuple(ranks)
 
 
 def _bar(done, n, ok, stream, width=30):
@@ -173,4 +229,4 @@ def run_many(planner, cspace, probe, start, target, n: int = 5, seed: int = 0, p
     return out
 
 
-__all__ = ["select_paths", "run_many", "check_weights", "Selection", "Candidate", "COSTS"]
+__all__ = ["select_paths", "run_many", "check_weights", "Selection", "Candidate", "COSTS", "TIE_TOL", "SAME_PATH_TOL"]

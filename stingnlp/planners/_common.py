@@ -8,6 +8,7 @@ import time
 import numpy as np
 
 from ..errors import InputError
+from ..geometry import as_pose, as_target
 from ..path import Path, path_costs
 from ..probe import Probe
 from ..result import PlanResult, Status
@@ -18,7 +19,18 @@ def check_inputs(cspace, probe, start, target, *, entry=True):
     """Validate a query; return ``(start, target)`` as Pose, Target (see ``check_query``)."""
     if not isinstance(probe, Probe):
         raise InputError(f"probe: expected a stingnlp.Probe, got {type(probe).__name__}")
+    check_distinct(as_pose(start), as_target(target))
     return cspace.check_query(start, target, probe, entry=entry)
+
+
+def check_distinct(start, target) -> None:
+    """Raise :class:`InputError` when the start already lies within the target's
+    tolerance: there is no path to plan (every planner gives this one answer)."""
+    d = math.hypot(target.x - start.x, target.y - start.y)
+    if d <= target.tolerance:
+        raise InputError(f"target: expected a point more than the target tolerance {target.tolerance:g} mm from "
+                         f"the start, got ({target.x:g}, {target.y:g}), {d:.3g} mm from the start "
+                         f"({start.x:g}, {start.y:g})")
 
 
 #: Smallest output spacing accepted (mm): finer is no use to a path follower and
