@@ -19,7 +19,14 @@ LEVEL_GREYS = (1.0, 0.88, 0.76, 0.64, 0.52, 0.0)
 MARGIN_RGBA = (0.85, 0.15, 0.1, 0.55)
 
 PATH_STYLE = {"color": "tab:blue", "lw": 2.0}
+#: Box behind the orientation labels (readable on black 'avoid' and on white tissue).
+ORIENTATION_BOX = {"boxstyle": "round,pad=0.2", "fc": "0.15", "ec": "none", "alpha": 0.75}
+#: Where each side's label goes (axes fraction) and its rotation (degrees).
+_SIDES = {"up": ((0.5, 0.985), "center", "top", 0), "down": ((0.5, 0.015), "center", "bottom", 0),
+          "left": ((0.015, 0.5), "left", "center", 90), "right": ((0.985, 0.5), "right", "center", 270)}
 TREE_STYLE = {"color": "tab:green", "lw": 0.5, "alpha": 0.6}
+#: Size (inches) of :func:`figure`'s three panels, with room for the legend under the map.
+FIGSIZE = (12.0, 6.5)
 CONTROL_STYLE = {"color": "tab:orange", "marker": "o", "ms": 3.0, "lw": 0.8, "ls": "--"}
 
 
@@ -60,13 +67,31 @@ def cspace(cs, ax=None, *, margin: bool = True, colorbar: bool = False):
         over[np.asarray(cs.obstacle) & ~np.asarray(cs.avoid)] = MARGIN_RGBA
         ax.imshow(over, origin="upper", extent=extent, interpolation="nearest")
     if colorbar:
-        cb = ax.figure.colorbar(im, ax=ax, ticks=range(6), fraction=0.046, pad=0.04)
+        cb = ax.figure.colorbar(im, ax=ax, ticks=range(6), fraction=0.046, pad=0.02)
         cb.ax.set_yticklabels(LEVEL_NAMES)
+        cb.set_label("risk level")
     ax.set_xlim(xmin, xmax)
     ax.set_ylim(ymax, ymin)
     ax.set_aspect("equal")
     ax.set_xlabel("x [mm]")
     ax.set_ylabel("y [mm]")
+    return ax
+
+
+def orientation(cs, ax=None):
+    """Label the map's sides with the patient directions of its sidecar's
+    ``orientation`` (``up``/``down``/``left``/``right``, e.g. "superior", "patient
+    left"), and the plane in the lower left corner; nothing without a sidecar."""
+    ax = _axes(ax)
+    meta = getattr(cs, "meta", None) or {}
+    orient = meta.get("orientation")
+    if not isinstance(orient, dict):
+        return ax
+    for side, (xy, ha, va, rot) in _SIDES.items():
+        name = orient.get(side)
+        if isinstance(name, str) and name:
+            ax.text(*xy, name, transform=ax.transAxes, ha=ha, va=va, rotation=rot, color="white",
+                    fontsize="small", bbox=ORIENTATION_BOX, zorder=5)
     return ax
 
 
@@ -209,13 +234,19 @@ def query(start, target, ax=None, *, arrow: float = 8.0):
     return ax
 
 
-def plan(result, cs, ax=None, *, initial=None, legend: bool = True):
+def plan(result, cs, ax=None, *, initial=None, legend: bool | str = True, colorbar: bool = False,
+         orient: bool = True):
     """Map + tree + control points + path + start pose arrow + target of a PlanResult.
 
     ``initial`` (a PlanResult or Path, e.g. the warm start of an NLP) is drawn dashed
     with its tree and control points; by default ``result.info["initial"]`` if present.
+    ``legend``: ``True`` inside the axes (``loc="best"``), ``"outside"`` below the map
+    (it never covers the brain), ``False`` none.  ``colorbar`` adds the level names,
+    ``orient`` the sidecar's patient directions (:func:`orientation`).
     """
-    ax = cspace(cs, ax)
+    ax = cspace(cs, ax, colorbar=colorbar)
+    if orient:
+        orientation(cs, ax)
     info = result.info or {}
     if initial is None:
         initial = info.get("initial")
@@ -236,15 +267,48 @@ def plan(result, cs, ax=None, *, initial=None, legend: bool = True):
     if result.path is not None:
         title += f", L = {result.path.length:.1f} mm"
     ax.set_title(title)
-    if legend:
+    if legend == "outside":
+        from matplotlib.patches import Patch
+
+        handles, labels = ax.get_legend_handles_labels()
+        handles.append(Patch(fc=MARGIN_RGBA, label="margin (probe radius)"))
+        ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.09), ncol=4,
+                  fontsize="small", frameon=False)
+    elif legend:
         ax.legend(loc="best", fontsize="small")
     return ax
 
 
 # ---------------------------------------------------------------------- profiles along s
-def _bound_lines(ax, bound, label):
-    ax.axhline(bound, color="tab:red", ls="--", lw=1, label=label)
+#: Room (fraction of the bound) left beyond ±bound for the bound lines' labels.
+BOUND_HEADROOM = 0.3
+
+
+def _bound_lines(ax, bound, labels):
+    """Dashed ±bound lines, each labelled in the band beyond it (a valid path's curve
+    stays between the lines, so the labels never cover it).  ``labels`` is
+    ``(legend label, text above +bound, text below −bound)``."""
+    legend, upper, lower = labels
+    ax.axhline(bound, color="tab:red", ls="--", lw=1, label=legend)
     ax.axhline(-bound, color="tab:red", ls="--", lw=1)
+    lo, hi = ax.get_ylim()
+    room = (1.0 + BOUND_HEADROOM) * bound
+    ax.set_ylim(min(lo, -room), max(hi, room))
+    for sign, va, text in ((1, "bottom", upper), (-1, "top", lower)):
+        ax.annotate(text, xy=(0.99, sign * bound), xycoords=("axes fraction", "data"), ha="right", va=va,
+                    color="tab:red", fontsize="small", xytext=(0, 2 * sign), textcoords="offset points")
+
+
+def _kappa_label(probe) -> tuple:
+    k = probe.kappa_max
+    return (rf"$\pm\kappa_{{max}}$ = ±{k:.4g} 1/mm", rf"$+\kappa_{{max}}$ = 1/rmin = {k:.4g} 1/mm",
+            rf"$-\kappa_{{max}}$ = {-k:.4g} 1/mm")
+
+
+def _rate_label(probe) -> tuple:
+    r = probe.kappa_rate_max
+    return (rf"$\pm\kappa'_{{max}}$ = ±{r:.4g} 1/mm²", rf"$+\kappa'_{{max}}$ = {r:.4g} 1/mm²",
+            rf"$-\kappa'_{{max}}$ = {-r:.4g} 1/mm²")
 
 
 def curvature(p, probe, ax=None, *, bounds: bool = True, **style):
@@ -252,7 +316,7 @@ def curvature(p, probe, ax=None, *, bounds: bool = True, **style):
     ax = _axes(ax)
     ax.plot(p.s, p.kappa, **dict(PATH_STYLE, **style))
     if bounds:
-        _bound_lines(ax, probe.kappa_max, r"$\pm\kappa_{max}$")
+        _bound_lines(ax, probe.kappa_max, _kappa_label(probe))
     ax.set_xlabel("s [mm]")
     ax.set_ylabel(r"$\kappa$ [1/mm]")
     return ax
@@ -273,7 +337,7 @@ def curvature_rate(p, probe, ax=None, *, geometric: bool = False, bounds: bool =
         s, rate = 0.5 * (p.s[1:] + p.s[:-1]), p.kappa_rate
     ax.plot(s, rate, **dict(PATH_STYLE, **style))
     if bounds:
-        _bound_lines(ax, probe.kappa_rate_max, r"$\pm\kappa'_{max}$")
+        _bound_lines(ax, probe.kappa_rate_max, _rate_label(probe))
     ax.set_xlabel("s [mm]")
     ax.set_ylabel(r"$\kappa'$ [1/mm$^2$]")
     return ax
@@ -349,7 +413,7 @@ def profiles(items, probe=None, ax=None, *, quantity: str = "kappa", cs=None, la
         drawn = True
     if probe is not None and quantity != "risk":
         bound = probe.kappa_max if quantity == "kappa" else probe.kappa_rate_max
-        _bound_lines(ax, bound, r"$\pm\kappa_{max}$" if quantity == "kappa" else r"$\pm\kappa'_{max}$")
+        _bound_lines(ax, bound, _kappa_label(probe) if quantity == "kappa" else _rate_label(probe))
     if not drawn:
         ax.set_xlabel("s [mm]")
     return ax
@@ -412,7 +476,7 @@ def _fill(fig, result, cs, probe, initial=None):
     ax_map = fig.add_subplot(gs[:, 0])
     ax_k = fig.add_subplot(gs[0, 1])
     ax_r = fig.add_subplot(gs[1, 1], sharex=ax_k)
-    plan(result, cs, ax_map, initial=initial)
+    plan(result, cs, ax_map, initial=initial, legend="outside", colorbar=True)
     if result.path is not None:
         curvature(result.path, probe, ax_k)
         curvature_rate(result.path, probe, ax_r)
@@ -427,7 +491,7 @@ def figure(result, cs, probe, fig=None, *, initial=None):
     if fig is None:
         import matplotlib.pyplot as plt
 
-        fig = plt.figure(figsize=(11, 5.5), layout="constrained")
+        fig = plt.figure(figsize=FIGSIZE, layout="constrained")
     return _fill(fig, result, cs, probe, initial)
 
 
@@ -443,7 +507,7 @@ def save_figure(result, cs, probe, file, *, initial=None, dpi: int = 120) -> Non
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(11, 5.5), layout="constrained")
+    fig = Figure(figsize=FIGSIZE, layout="constrained")
     FigureCanvasAgg(fig)
     _fill(fig, result, cs, probe, initial)
     fig.savefig(file, dpi=dpi)

@@ -128,8 +128,9 @@ def test_plan_without_a_path(cs):
 
 def test_figure_has_three_panels(cs, straight, tmp_path):
     fig = plot.figure(straight, cs, PROBE)
-    assert len(fig.axes) == 3
-    assert all(ax.has_data() for ax in fig.axes)
+    panels = [ax for ax in fig.axes if ax.get_label() != "<colorbar>"]
+    assert len(panels) == 3 and len(fig.axes) == 4          # + the level colour bar
+    assert all(ax.has_data() for ax in panels)
     out = tmp_path / "fig.png"
     plot.save_figure(straight, cs, PROBE, out)
     assert out.stat().st_size > 1000
@@ -213,3 +214,49 @@ def test_comparison_has_three_panels(cs, straight, bent):
     assert {"straight", "arc"} <= {ln.get_label() for ln in ax_map.lines}
     assert len(ax_k.lines) == 4 and len(ax_r.lines) == 4      # two curves + ± bound each
     assert ax_map.get_title() == "two"
+
+
+# ---------------------------------------------------------------------- the default figure (issue 8, section 6)
+def _texts(ax):
+    return [t.get_text() for t in ax.texts]
+
+
+def test_default_figure_names_levels_orientation_and_bounds(coronal, tmp_path):
+    """The bundled map's figure: a colour bar with the six level names, the sidecar's
+    patient directions on the map's sides, both κ and both κ' bound lines labelled with
+    their values, and the legend outside the map (below it), not over the brain."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    cspace, probe, start, target = coronal
+    res = registry.plan(cspace, probe, start, target, method="cubic")
+    assert res.ok, res.message
+    fig = plot.figure(res, cspace, probe)
+    FigureCanvasAgg(fig).draw()
+    bar = next(ax for ax in fig.axes if ax.get_label() == "<colorbar>")
+    assert [t.get_text() for t in bar.get_yticklabels()] == list(sn.LEVEL_NAMES)
+    ax_map = next(ax for ax in fig.axes if ax.images)
+    orient = cspace.meta["orientation"]
+    assert {orient[k] for k in ("up", "down", "left", "right")} <= set(_texts(ax_map))
+    assert {"superior", "inferior", "patient left", "patient right"} <= set(_texts(ax_map))
+    ax_k = next(ax for ax in fig.axes if ax.get_title() == "curvature")
+    ax_r = next(ax for ax in fig.axes if ax.get_title() == "curvature rate")
+    for ax, bound in ((ax_k, probe.kappa_max), (ax_r, probe.kappa_rate_max)):
+        labels = [t for t in _texts(ax) if f"{bound:.4g}" in t]
+        assert len(labels) == 2, _texts(ax)                  # one label per line: + and −
+        lo, hi = ax.get_ylim()
+        assert lo < -bound and hi > bound                    # room for the labels beyond the lines
+    legend = ax_map.get_legend()
+    assert legend is not None
+    box, frame = legend.get_window_extent(), ax_map.get_window_extent()
+    assert box.y1 <= frame.y0 + 1                            # entirely below the map's frame
+
+
+def test_orientation_without_a_sidecar_draws_nothing(cs):
+    ax = plot.orientation(cs)
+    assert len(ax.texts) == 0
+
+
+def test_plan_legend_inside_by_default(cs, straight):
+    ax = plot.plan(straight, cs)
+    frame, box = ax.get_window_extent(), ax.get_legend().get_window_extent()
+    assert box.y0 >= frame.y0 - 1

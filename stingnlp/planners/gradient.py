@@ -128,6 +128,14 @@ def _outcome(sol, cspace, probe, start, target, ds, method, sw, info):
                   f"{method}: valid spiral of {path.length:.1f} mm in {sol.iterations} iterations")
 
 
+def _beyond_limits(spiral, probe) -> bool:
+    """Whether a spiral's κ or κ' polynomial exceeds the probe's bound anywhere."""
+    if spiral is None:
+        return False
+    k_ext, r_ext = spiral.extremes()
+    return k_ext > probe.kappa_max or r_ext > probe.kappa_rate_max
+
+
 def _postures(start, target, heading, kappa_start, kappa_target):
     return ((start.x, start.y, start.theta, float(kappa_start)), (target.x, target.y, float(heading), float(kappa_target)))
 
@@ -181,7 +189,7 @@ def plan_cubic(cspace, probe, start, target, *, initial=None, rng=None, ds: floa
 
 def plan_quartic(cspace, probe, start, target, *, initial=None, rng=None, ds: float = 0.5, kappa_start: float = 0.0,
                  kappa_target: float = 0.0, dc: float = 5.0, lam: float = 1.0, sigma: float | None = None,
-                 field: str = "window", skip=None, bounded: bool = False,
+                 field: str = "window", skip=None, bounded: bool | None = None,
                  tol: sp.Tolerances = sp.PLANNER_TOLERANCES) -> PlanResult:
     """The quartic spiral with the obstacle cost L_eff (thesis 2.3.3, 3.1.2).
 
@@ -196,14 +204,20 @@ def plan_quartic(cspace, probe, start, target, *, initial=None, rng=None, ds: fl
         Arc length left out of L_eff at the start and at the end; default
         (probe diameter + Dc, Dc): the entry through the skull and the last approach to
         a target near an obstacle cannot stay Dc away from it.
-    bounded : bool
-        Add |κ| ≤ κmax and |κ'| ≤ κ'max as constraints.
+    bounded : bool or None
+        ``True``: |κ| ≤ κmax and |κ'| ≤ κ'max as constraints; ``False``: the thesis'
+        unconstrained quartic (the validator then rejects a spiral beyond the
+        probe's limits).  ``None`` (default): the unconstrained quartic first and, only
+        when its spiral exceeds κmax or κ'max, the constrained one started from it
+        (``info["bounded_retry"]``).  On the bundled default case the unconstrained
+        quartic turns at 0.0321 1/mm > κmax = 0.0286 1/mm; the retry is valid.
 
     Returns
     -------
     PlanResult
         ``info`` as for :func:`plan_cubic`, plus ``cost`` (L_eff, mm), ``clear``
-        (L_eff ≤ 0.005) and ``cost_initial`` (L_eff of the initial cubic).
+        (L_eff ≤ 0.005), ``cost_initial`` (L_eff of the initial cubic) and
+        ``bounded_retry``.
     """
     sw = Stopwatch()
     with sw("check"):
@@ -220,12 +234,22 @@ def plan_quartic(cspace, probe, start, target, *, initial=None, rng=None, ds: fl
             if init is None:
                 sol = sp.SpiralSolution(None, False, cub.iterations, cub.errors, "newton", cub.time,
                                         "the initialising cubic failed: " + cub.message)
+        retry = False
         if init is not None:
-            sol = sp.solve_quartic(cspace, st, tg, initial=init, dc=dc, lam=lam, sigma=sigma, field=field,
-                                   skip=tuple(skip), bounded=bounded, kappa_max=probe.kappa_max,
-                                   kappa_rate_max=probe.kappa_rate_max, tol=tol)
+            def solve(initial, with_bounds):
+                return sp.solve_quartic(cspace, st, tg, initial=initial, dc=dc, lam=lam, sigma=sigma, field=field,
+                                        skip=tuple(skip), bounded=with_bounds, kappa_max=probe.kappa_max,
+                                        kappa_rate_max=probe.kappa_rate_max, tol=tol)
+
+            sol = solve(init, bool(bounded))
+            if bounded is None and _beyond_limits(sol.spiral, probe):
+                retry = True
+                bounded_sol = solve(sol.spiral, True)
+                if bounded_sol.spiral is not None:
+                    sol, bounded = bounded_sol, True
     info = {"target_heading": heading, "heading_source": source, "kappa_start": kappa_start,
-            "kappa_target": kappa_target, "dc": dc, "lam": lam, "field": field, "skip": tuple(skip)}
+            "kappa_target": kappa_target, "dc": dc, "lam": lam, "field": field, "skip": tuple(skip),
+            "bounded_retry": retry}
     if "cost" in sol.errors:
         info["cost"] = sol.errors["cost"]
     return _outcome(sol, cspace, probe, start, target, ds, "quartic-bounded" if bounded else "quartic", sw, info)
