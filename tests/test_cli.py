@@ -351,3 +351,189 @@ def test_select_progress_bar_only_on_request(head, tmp_path, capsys, monkeypatch
     err = capsys.readouterr().err
     assert code == 0
     assert "2/2 runs" in err
+
+
+# ---------------------------------------------------------------------- issue 8: inputs never overwritten
+ROOT = FsPath(__file__).resolve().parents[1]
+
+
+def in_process(capsys, *argv):
+    """``main(argv)`` in this process: a CompletedProcess-like result."""
+    from stingnlp.cli import main
+
+    code = main([str(a) for a in argv])
+    cap = capsys.readouterr()
+    return subprocess.CompletedProcess(argv, code, cap.out, cap.err)
+
+
+@pytest.fixture
+def bundled(tmp_path):
+    """A copy of the bundled coronal map and its sidecar in ``tmp_path/v.png``, ``v.json``,
+    and a symlink ``tmp_path/sub/link.png`` to the map."""
+    png, side = tmp_path / "v.png", tmp_path / "v.json"
+    png.write_bytes((MAPS / "coronal.png").read_bytes())
+    side.write_bytes((MAPS / "coronal.json").read_bytes())
+    (tmp_path / "sub").mkdir()
+    (tmp_path / "sub" / "link.png").symlink_to(png)
+    return png
+
+
+def _snapshot(folder):
+    return {p.relative_to(folder): (p.read_bytes() if p.is_file() and not p.is_symlink() else None)
+            for p in sorted(folder.rglob("*"))}
+
+
+@pytest.mark.parametrize("command, outputs, fragment", [
+    ("plan", ["--out", "v.png"], "--out: expected a file other than the map"),
+    ("plan", ["--out", "v.json"], "--out: expected a file other than the map's sidecar"),
+    ("plan", ["--out", "x.json", "--plot", "v.png"], "--plot: expected a file other than the map"),
+    ("plan", ["--out", "x.json", "--csv", "v.png"], "--csv: expected a file other than the map"),
+    ("plan", ["--out", "x.json", "--csv", "v.json"], "--csv: expected a file other than the map's sidecar"),
+    ("plan", ["--out", "x.json", "--csv", "x.json"], "--csv: expected a file other than --out's"),
+    ("plan", ["--out", "x.json", "--csv", "sub/../x.json"], "--csv: expected a file other than --out's"),
+    ("plan", ["--out", "sub/link.png"], "--out: expected a file other than the map"),
+    ("plan", ["--out", "x.json", "--csv", "a.csv", "--plot", "a.csv"], "--plot: expected a file other than --csv's"),
+    ("plan", ["--csv", "a.csv", "--out", "/proc/self/new.json"], "--out: expected a file in a writable directory"),
+    ("select", ["--out", "v.png"], "--out: expected a file other than the map"),
+    ("select", ["--out", "x.json", "--plot", "v.json"], "--plot: expected a file other than the map's sidecar"),
+])
+def test_outputs_that_are_inputs_or_each_other_exit_2(bundled, capsys, monkeypatch, command, outputs, fragment):
+    if "/proc/self/new.json" in outputs and not os.path.isdir("/proc/self"):
+        pytest.skip("no /proc")
+    folder = bundled.parent
+    before = _snapshot(folder)
+    monkeypatch.chdir(folder)
+    proc = in_process(capsys, command, "v.png", *outputs)
+    assert_one_error_line(proc, 2, fragment)
+    assert proc.stdout == ""
+    assert _snapshot(folder) == before               # nothing written, nothing replaced, no temp files
+
+
+def test_outputs_are_written_all_or_none(head, tmp_path, capsys, monkeypatch):
+    """A failure while writing the last output (--out) leaves neither the CSV nor the
+    picture behind, keeps the files that were there, and leaves no temporary file."""
+    from stingnlp import path as path_module
+
+    out, csv_out, png = tmp_path / "p.json", tmp_path / "p.csv", tmp_path / "p.png"
+    csv_out.write_text("old csv")
+
+    def broken(self, file, **kw):
+        with open(file, "w") as fh:
+            fh.write("{half")
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(path_module.Path, "save_json", broken)
+    before = _snapshot(tmp_path)
+    proc = in_process(capsys, "plan", head, "--start", START, "--target", TARGET, "--method", "cubic",
+                      "--out", out, "--csv", csv_out, "--plot", png)
+    assert_one_error_line(proc, 2, "No space left on device")
+    assert _snapshot(tmp_path) == before
+    assert csv_out.read_text() == "old csv" and not out.exists() and not png.exists()
+
+
+def test_write_outputs_unit(tmp_path):
+    from stingnlp.outputs import write_outputs
+
+    a, b = tmp_path / "a.txt", tmp_path / "b.txt"
+    b.write_text("old")
+
+    def fail(name):
+        raise RuntimeError("boom")
+
+    with pytest.raises(RuntimeError):
+        write_outputs([(a, lambda f: FsPath(f).write_text("new a")), (b, fail)])
+    assert not a.exists() and b.read_text() == "old" and sorted(p.name for p in tmp_path.iterdir()) == ["b.txt"]
+    write_outputs([(a, lambda f: FsPath(f).write_text("A")), (None, fail), (b, lambda f: FsPath(f).write_text("B"))])
+    assert a.read_text() == "A" and b.read_text() == "B"
+
+
+# ---------------------------------------------------------------------- issue 8: the sidecar's schema
+BAD_SIDECARS = [
+    ([1, 2], [], "top level: expected an object, got list"),
+    ("x", [], "top level: expected an object, got string 'x'"),
+    ({"resolution": "abc"}, ["--start", START, "--target", TARGET], "resolution: expected a number > 0, got string"),
+    ({"resolution": None}, ["--start", START, "--target", TARGET], "resolution: expected a number > 0, got null"),
+    ({"resolution": [1]}, ["--start", START, "--target", TARGET], "resolution: expected a number > 0, got list"),
+    ({"resolution": True}, ["--start", START, "--target", TARGET], "resolution: expected a number > 0, got boolean"),
+    ({"cases": 5}, ["--case", "x"], "cases: expected a list, got number 5"),
+    ({"cases": [{"name": "a", "start": [6, 75, 0], "target": [110, 75]}] * 2
+      + [{"name": ["x"], "start": [6, 75, 0], "target": [110, 75]}]}, ["--case", "x"],
+     "cases[2].name: expected a string, got list"),
+    ({"default_case": {"start": [6, 75, "a"], "target": [110, 75]}}, [], "default_case.start[2]: expected a finite number"),
+    ({"default_case": {"start": [6, 75], "target": [110, 75]}}, [], "default_case.start: expected a list of 3 numbers"),
+    ({"default_case": {"start": [6, 75, 0], "target": [110, 75], "rmin": True}}, [], "default_case.rmin"),
+    ({"default_case": {"start": [6, 75, 0], "target": [110, 75], "rmin": -3}}, [], "default_case.rmin"),
+    ({"default_case": {"start": [6, 75, 0], "target": [110, 75], "probe_diameter": "2"}}, [],
+     "default_case.probe_diameter"),
+    ({"default_case": {"start": [6, 75, 0], "target": [110, 75], "kappa_rate_max": math.nan}}, [],
+     "default_case.kappa_rate_max: expected a number > 0, got number nan"),
+    ({"default_case": {"target": [110, 75]}}, [], "default_case.start: expected a value, got none"),
+    ({"cases": [{"start": [6, 75, 0], "target": [110, 75]}]}, ["--case", "x"], "cases[0].name: expected a value"),
+]
+
+
+@pytest.mark.parametrize("sidecar, args, fragment", BAD_SIDECARS)
+def test_bad_sidecar_exits_2_naming_the_field(tmp_path, capsys, sidecar, args, fragment):
+    png = write_map(tmp_path, "m.png", blob=(75.0, 40.0, 8.0))
+    png.with_suffix(".json").write_text(json.dumps(sidecar))
+    proc = in_process(capsys, "plan", png, *args, "--out", tmp_path / "p.json")
+    assert_one_error_line(proc, 2, "m.json: " + fragment)
+    assert not (tmp_path / "p.json").exists()
+
+
+def test_sidecar_that_is_not_utf8_exits_2(tmp_path, capsys):
+    png = write_map(tmp_path, "m.png", blob=(75.0, 40.0, 8.0))
+    png.with_suffix(".json").write_bytes(b'{"plane": "\xff\xfe"}')
+    proc = in_process(capsys, "plan", png, "--start", START, "--target", TARGET, "--out", tmp_path / "p.json")
+    assert_one_error_line(proc, 2, "m.json: expected a UTF-8 JSON file")
+
+
+# ---------------------------------------------------------------------- issue 8: what a user sees
+def test_version():
+    proc = run("--version")
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == f"stingnlp {sn.__version__}"
+
+
+def test_summary_clearance_is_the_validators(head, tmp_path):
+    out = tmp_path / "p.json"
+    proc = run("plan", head, "--start", START, "--target", TARGET, "--method", "cubic", "--out", out)
+    assert proc.returncode == 0, proc.stderr
+    d = json.loads(out.read_text())
+    line = next(ln for ln in proc.stdout.splitlines() if ln.startswith("min clearance:"))
+    shown = float(line.split()[2])
+    assert d["costs"]["min_clearance"] == d["measured"]["min_clearance"]
+    assert shown == pytest.approx(d["measured"]["min_clearance"], abs=5e-4)     # printed with 3 decimals
+
+
+@pytest.mark.parametrize("method", registry.available_methods())
+def test_start_equal_to_target_is_bad_input_for_every_method(head, tmp_path, capsys, method):
+    proc = in_process(capsys, "plan", head, "--start", START, "--target", "6,75", "--method", method,
+                      "--out", tmp_path / "p.json")
+    assert_one_error_line(proc, 2, "target: expected a point more than the target tolerance")
+
+
+def test_quartic_solves_the_bundled_default_case(tmp_path, capsys):
+    out = tmp_path / "q.json"
+    proc = in_process(capsys, "plan", MAPS / "coronal.png", "--method", "quartic", "--out", out)
+    assert proc.returncode == 0, proc.stderr
+    cs = sn.ConfigurationSpace.from_image(MAPS / "coronal.png")
+    d, path, rep = load_and_validate(out, cs)
+    assert rep.ok, str(rep)
+    assert rep.measured["max_kappa"] <= d["probe"]["rmin"] ** -1 * (1 + 1e-3)
+
+
+def test_readme_setup_is_what_ci_runs():
+    """Exactly two set-up commands near the top of the README; the first installs the
+    test and bench extras; .ci/run runs the same install and the same test command."""
+    readme = (ROOT / "README.md").read_text()
+    setup = readme.split("## Set-up", 1)[1].split("\n## ", 1)[0]
+    blocks = [b.split("\n", 1)[1].strip() for b in setup.split("```bash")[1:]]
+    blocks = [b.split("```")[0].strip() for b in blocks]
+    assert len(blocks) == 2, blocks
+    install = blocks[0].split(" && ")[1]
+    assert install == ".venv/bin/pip install -e '.[test,bench]'"
+    ci = [ln.strip() for ln in (ROOT / ".ci" / "run").read_text().splitlines()]
+    assert install in ci and blocks[1] in ci
+    ignored = (ROOT / ".gitignore").read_text().split()
+    assert "path.json" in ignored and "path.png" in ignored

@@ -187,6 +187,10 @@ BAD_QUERIES = {
     "target in the margin": (START, (86.0, 75.0), "dilated margin"),
     "target outside the map": (START, (200.0, 75.0), "inside the map"),
     "NaN start": ((math.nan, 75.0, 0.0), TARGET, "finite"),
+    # issue 8: start == target was "bad input" for cubic/quartic and a 1–3 s search ending
+    # in "no path" for the others; now one answer, before any planning
+    "start equals target": (START, START[:2], "more than the target tolerance"),
+    "target within its tolerance of the start": (START, (6.3, 75.2), "more than the target tolerance"),
 }
 
 
@@ -227,3 +231,46 @@ def test_registry_survives_a_missing_planner_module():
             registry.get("test-missing")
     finally:
         registry._METHODS.pop("test-missing", None)
+
+
+@pytest.mark.parametrize("method", registry.available_methods())
+def test_start_equal_to_target_is_one_answer_through_the_front_door(cs, method):
+    res = registry.plan(cs, PROBE, START, START[:2], method=method, rng=0)
+    assert res.status is sn.Status.BAD_INPUT
+    assert "target: expected a point more than the target tolerance 0.5 mm from the start" in res.message
+
+
+# ---------------------------------------------------------------------- issue 8: booleans are not numbers
+@pytest.mark.parametrize("kw", [dict(rmin=True), dict(rmin=35.0, diameter=True), dict(rmin=35.0, kappa_rate_max=True),
+                                dict(rmin=np.bool_(True)), dict(rmin=35.0, max_length=False)])
+def test_probe_refuses_booleans(kw):
+    name = next(k for k, v in kw.items() if isinstance(v, (bool, np.bool_)))
+    with pytest.raises(InputError, match=f"{name}: expected a number, got"):
+        sn.Probe(**kw)
+
+
+# ---------------------------------------------------------------------- issue 8: the sidecar through the API
+@pytest.mark.parametrize("text, match", [
+    ("[1, 2]", "top level: expected an object, got list"),
+    ('"coronal"', "top level: expected an object, got string"),
+    ('{"resolution": true}', "resolution: expected a number > 0, got boolean true"),
+    ('{"resolution": "abc"}', "resolution: expected a number > 0, got string 'abc'"),
+    ('{"cases": [{"name": 3, "start": [1, 2, 3], "target": [1, 2]}]}', r"cases\[0\]\.name: expected a string"),
+    ('{"resolution": ', "expected valid JSON"),
+])
+def test_from_image_checks_the_sidecar(tmp_path, text, match):
+    png = tmp_path / "m.png"
+    cv2.imwrite(str(png), skull_map())
+    png.with_suffix(".json").write_text(text)
+    with pytest.raises(InputError, match="m.json: " + match):
+        sn.ConfigurationSpace.from_image(png)
+
+
+def test_sidecar_schema_accepts_the_bundled_sidecars():
+    from stingnlp.sidecar import read_sidecar
+
+    from conftest import MAPS
+
+    for name in ("coronal.png", "axial.png"):
+        meta = read_sidecar(MAPS / name)
+        assert meta["resolution"] == 1.0 and len(meta["cases"]) >= 1
