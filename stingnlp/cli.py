@@ -9,6 +9,8 @@
                   [--method M] [--runs 5] [--seed 0] [--weights A,B,G] [--ds 0.5]
                   --out PATH.json [--csv PATH.csv] [--plot PATH.png]
 
+``stingnlp --version`` prints the version.
+
 ``select`` is the thesis' path selection (3.5, eq. 3.12): it runs the planner with
 seeds ``seed … seed + runs − 1`` (:func:`stingnlp.run_many`; a progress bar on stderr
 when stderr is a terminal), validates every path found, ranks the valid ones by

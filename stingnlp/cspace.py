@@ -25,11 +25,9 @@ the map look free and risk-less; planners also bound x, y to the map box.
 
 from __future__ import annotations
 
-import json
 import math
 import os
 from functools import cached_property
-from pathlib import Path as _FsPath
 
 import cv2
 import numpy as np
