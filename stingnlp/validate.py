@@ -1,10 +1,35 @@
 """The independent path validator.
 
-It imports no planner and trusts nothing a planner stored but the samples'
-positions: curvature and curvature rate are recomputed from the geometry (the turning
-of consecutive chords), and the stored θ and κ are only checked for consistency with
-it.  Collision is tested on the pixels of the configuration space along the path,
-densified to a quarter pixel.
+It imports no planner and trusts nothing a planner stored but the samples' positions:
+curvature and curvature rate are recomputed from the geometry (the turning of chords),
+and the stored θ and κ are checked for consistency with it.  The stored κ column is
+*also* held to the bounds (it is the planner's own evidence: a path whose reported
+κ breaks a bound is invalid even where the chords cannot see it), and so are the first
+and the last chord: a chord that leaves the start pose (or enters the last sample) at
+an angle its length cannot turn through under κmax — or under the κ' ramp from the
+stored end curvature — fails.  A curvature excursion shorter than one sample therefore
+fails at either end as well as inside.
+
+Planners that have an analytic curve hand it in as ``dense`` samples (at a spacing
+tied to the bounds, :func:`dense_step`); the same curvature checks and the collision
+check then run on that curve too.
+
+Tolerances (all derived from the spacing and the bounds, so that a legal curve passes
+at any output spacing ``ds`` the command line accepts, 0.001 mm and up):
+
+* |κ| ≤ κmax·(1 + KAPPA_RTOL) + 4·POSITION_NOISE/h²  and
+  |κ'| ≤ κ'max·(1 + KAPPA_RATE_RTOL) + 8·POSITION_NOISE/h³, where h is the chord
+  length the estimate uses.  Chord-turning estimates of a curve within the bounds
+  never exceed them (they are weighted means of the true κ; checked for clothoids and
+  arcs at h = 0.001 … 20 mm in the tests); the second terms bound the effect of
+  POSITION_NOISE mm of error in the sample positions (resampling, quadrature, rounding).
+* The chords are at least GEOMETRY_MIN_STEP long: at a finer ``ds`` the geometric
+  estimates use every m-th sample (at every sample), so that position noise cannot
+  masquerade as curvature rate.  The stored κ and the end chords are still checked at
+  every sample.
+* Stored θ against the chord directions: THETA_TOL + κ'max·h²/12 (the chord of a
+  clothoid differs from the mean of its end tangents by κ'h²/12) + |Δκ|·h/4 (a jump of κ
+  inside a step, arcs).
 """
 
 from __future__ import annotations
@@ -16,24 +41,29 @@ import numpy as np
 
 from .geometry import as_pose, as_target, wrap_angle
 
-#: Relative slack on the curvature bound (|κ| ≤ κmax·(1 + KAPPA_RTOL)).  Chord-turning
-#: estimates of κ are exact on circular arcs and O(ds²·κ'') elsewhere.
+#: Relative slack on the curvature bound (|κ| ≤ κmax·(1 + KAPPA_RTOL)).
 KAPPA_RTOL = 1e-3
 #: Relative slack on the curvature-rate bound.
 KAPPA_RATE_RTOL = 1e-2
 #: Start position / heading tolerance (mm, rad): the first sample *is* the start pose.
 START_TOL = 1e-6
-#: Stored θ against the chord directions (rad); chord direction equals the mean of the
-#: end tangents on arcs, and differs by O(κ'·ds²) otherwise — or by up to |Δκ|·ds/4
-#: where the curvature jumps inside a step (arcs, Dubins), which is added to it.
+#: Stored θ against the chord directions (rad), on top of the terms in the module text.
 THETA_TOL = 2e-3
 #: Stored κ against the chord-turning estimate, as a fraction of κmax, on top of the
-#: stored κ's own change over one step.
+#: stored κ's own range over the estimate's chords.
 KAPPA_CONSISTENCY = 0.05
 #: Relative tolerance on uniform spacing in s and on chord length against Δs.
 SPACING_RTOL = 1e-3
 #: Arrival-heading tolerance when the target fixes a heading or a range (rad).
 HEADING_TOL = 1e-3
+#: Error budget of a sample position (mm): cubic Hermite resampling of dense curve
+#: samples, quadrature of θ, float rounding.  Enters the tolerances as described above.
+POSITION_NOISE = 1e-10
+#: Shortest chord (mm) of the geometric κ and κ' estimates.
+GEOMETRY_MIN_STEP = 0.1
+#: Bounds on the spacing (mm) of a dense analytic curve (:func:`dense_step`) and on its
+#: number of samples.
+DENSE_MIN_STEP, DENSE_MAX_STEP, DENSE_MAX_SAMPLES = 1e-3, 0.1, 400_000
 
 
 @dataclass(frozen=True)
@@ -58,12 +88,16 @@ class ValidationReport:
 
     ``ok`` is true when no check failed.  ``waived`` names checks the caller turned
     off; ``measured`` holds the geometric maxima (``max_kappa``, ``max_kappa_rate``,
-    ``min_clearance``, ``target_error``).
+    from the positions, end chords and dense curve included), the stored ones
+    (``max_kappa_stored``, ``max_kappa_rate_stored``), ``min_clearance`` and
+    ``target_error``; ``limits`` the bounds checked (``kappa``, ``kappa_rate``, 1/mm
+    and 1/mm², without slack).
     """
 
     violations: tuple = ()
     waived: tuple = ()
     measured: dict = field(default_factory=dict)
+    limits: dict = field(default_factory=dict)
 
     @property
     def ok(self) -> bool:
@@ -88,34 +122,178 @@ def _runs(mask: np.ndarray):
 
 
 def _report_runs(out, kind, s, value, limit, bad, worst=np.argmax, detail=""):
+    limit = np.broadcast_to(np.asarray(limit, float), np.shape(value))
     for a, b in _runs(bad):
         i = a + int(worst(value[a:b]))
-        out.append(Violation(kind, float(s[i]), float(value[i]), float(limit), detail))
+        out.append(Violation(kind, float(s[i]), float(value[i]), float(limit[i]), detail))
 
 
-def geometric_curvature(path):
-    """Curvature at interior samples and its rate, from the positions alone.
+def kappa_tolerance(kappa_max: float, h):
+    """Largest chord-turning |κ| estimate (1/mm) a legal curve may show over chords of
+    length ``h`` (mm)."""
+    return kappa_max * (1 + KAPPA_RTOL) + 4.0 * POSITION_NOISE / np.asarray(h, float) ** 2
+
+
+def kappa_rate_tolerance(kappa_rate_max: float, h):
+    """Largest |κ'| estimate (1/mm²) a legal curve may show from κ estimates ``h`` apart."""
+    return kappa_rate_max * (1 + KAPPA_RATE_RTOL) + 8.0 * POSITION_NOISE / np.asarray(h, float) ** 3
+
+
+def stride_for(h) -> int:
+    """Samples per chord so that chords of steps ``h`` are ≥ GEOMETRY_MIN_STEP long."""
+    step = float(np.median(h)) if np.size(h) else GEOMETRY_MIN_STEP
+    return max(1, int(math.ceil(GEOMETRY_MIN_STEP / max(step, 1e-12) - 1e-9)))
+
+
+def dense_step(probe, length: float | None = None) -> float:
+    """Spacing (mm) at which a planner's analytic curve is validated.
+
+    The arc length over which a curve within the κ' bound changes its curvature by at
+    most KAPPA_RTOL·κmax (so a κ excursion between dense samples stays within the κ
+    check's slack), clipped to [DENSE_MIN_STEP, DENSE_MAX_STEP] and to at most
+    DENSE_MAX_SAMPLES samples over ``length``.
+    """
+    h = KAPPA_RTOL * probe.kappa_max / probe.kappa_rate_max
+    h = min(max(h, DENSE_MIN_STEP), DENSE_MAX_STEP)
+    if length is not None:
+        h = max(h, float(length) / DENSE_MAX_SAMPLES)
+    return h
+
+
+def geometric_curvature(path, stride: int = 1):
+    """Curvature at samples and its rate, from the positions alone.
+
+    With ``stride`` m, κ at sample k is the turn of chord (k, k+m) against chord
+    (k−m, k) over half their summed lengths, for every k in [m, N−m]; the rate is
+    the difference of κ at samples m apart.
 
     Returns
     -------
-    s_k, kappa : ndarrays of shape (N-1,)
-        κ_k = (turn of chord k against chord k-1) / (mean of the two steps).
-    s_r, rate : ndarrays of shape (N-2,)
-        Differences of κ_k along s.
+    s_k, kappa : ndarrays of shape (N+1−2m,)
+    s_r, rate : ndarrays of shape (N+1−3m,) (empty when too short)
     """
-    s, x, y = path.s, path.x, path.y
-    phi = np.arctan2(np.diff(y), np.diff(x))
+    return _geometric(path.s, path.x, path.y, stride)[:4]
+
+
+def _geometric(s, x, y, m):
+    """(s_k, κ_k, s_r, rate, span_k, gap_r, index_k) on chords of m samples."""
+    n = len(s) - 1
+    if n < 2 * m:
+        z = np.zeros(0)
+        return z, z, z, z, z, z, np.zeros(0, int)
+    i = np.arange(m, n - m + 1)
+    a = np.arctan2(y[i] - y[i - m], x[i] - x[i - m])
+    b = np.arctan2(y[i + m] - y[i], x[i + m] - x[i])
+    span = 0.5 * (s[i + m] - s[i - m])
+    kappa = wrap_angle(b - a) / span
+    sk = s[i]
+    if len(i) > m:
+        gap = sk[m:] - sk[:-m]
+        rate = (kappa[m:] - kappa[:-m]) / gap
+        sr = 0.5 * (sk[m:] + sk[:-m])
+    else:
+        gap = rate = sr = np.zeros(0)
+    return sk, kappa, sr, rate, span, gap, i
+
+
+def _window_range(k, i, m):
+    """max − min of the stored κ over [i−m, i+m] for each index in ``i``."""
+    from numpy.lib.stride_tricks import sliding_window_view
+
+    w = sliding_window_view(k, 2 * m + 1)[i - m]
+    return w.max(axis=1) - w.min(axis=1)
+
+
+def _curvature_checks(out, s, x, y, th, k, theta0, probe, check_rate, where):
+    """κ and κ' checks on one sampled curve (the path or a dense curve).
+
+    Returns the maxima ``(geometric κ, geometric κ', stored κ, stored κ')``.
+    """
+    kmax, rmax = probe.kappa_max, probe.kappa_rate_max
+    tag = f" ({where})" if where else ""
     h = np.diff(s)
-    turn = wrap_angle(np.diff(phi))
-    span = 0.5 * (h[1:] + h[:-1])
-    kappa = turn / span
-    sk = s[1:-1]
-    rate = np.diff(kappa) / np.diff(sk) if len(sk) > 1 else np.zeros(0)
-    sr = 0.5 * (sk[1:] + sk[:-1])
-    return sk, kappa, sr, rate
+    # the stored κ column: evidence, held to the bounds
+    ak = np.abs(k)
+    _report_runs(out, "kappa", s, ak, kmax, ak > kmax * (1 + KAPPA_RTOL), detail="stored κ" + tag)
+    srate = np.abs(np.diff(k)) / h
+    if check_rate:
+        _report_runs(out, "kappa_rate", s[:-1], srate, rmax, srate > rmax * (1 + KAPPA_RATE_RTOL),
+                     detail="stored κ differenced" + tag)
+    # interior, from the chords
+    m = stride_for(h)
+    sk, kg, sr, rate, span, gap, idx = _geometric(s, x, y, m)
+    lim_k = kappa_tolerance(kmax, span)
+    _report_runs(out, "kappa", sk, np.abs(kg), lim_k, np.abs(kg) > lim_k, detail="chord turning" + tag)
+    lim_r = kappa_rate_tolerance(rmax, np.minimum(gap, span[m:] if len(span) > m else gap))
+    if check_rate and len(rate):
+        _report_runs(out, "kappa_rate", sr, np.abs(rate), lim_r, np.abs(rate) > lim_r, detail="chord turning" + tag)
+    if len(kg):
+        dk = np.abs(kg - k[idx])
+        allow = KAPPA_CONSISTENCY * kmax + _window_range(k, idx, m) + 4.0 * POSITION_NOISE / span ** 2
+        _report_runs(out, "kappa_consistency", sk, dk, allow, dk > allow, detail="stored κ against the chords" + tag)
+    # the end chords, against the start heading and the last sample's heading
+    j = min(m, len(s) - 1)
+    hc0, hc1 = s[j] - s[0], s[-1] - s[-1 - j]
+    a0 = float(wrap_angle(math.atan2(y[j] - y[0], x[j] - x[0]) - theta0))
+    a1 = float(wrap_angle(th[-1] - math.atan2(y[-1] - y[-1 - j], x[-1] - x[-1 - j])))
+    end_rates = []
+    for name, alpha, hc, s_at, k_end, krange in (
+            ("first chord from the start pose", a0, hc0, s[0], k[0], np.ptp(k[: j + 1])),
+            ("last chord into the end sample", a1, hc1, s[-1], k[-1], np.ptp(k[-1 - j:]))):
+        est = 2.0 * alpha / hc                      # weighted mean of κ over the chord
+        noise = 4.0 * POSITION_NOISE / hc ** 2
+        lim = float(kappa_tolerance(kmax, hc))
+        if abs(est) > lim:
+            out.append(Violation("kappa", float(s_at), abs(est), lim, f"{name} turns faster than κmax allows" + tag))
+        # under |κ'| ≤ κ'max from the end's own κ, the mean can differ from it by κ'max·h/3
+        dev = abs(est - k_end)
+        end_rates.append(3.0 * dev / hc)
+        lim_r = rmax * (1 + KAPPA_RATE_RTOL) * hc / 3.0 + noise
+        if check_rate and dev > lim_r:
+            out.append(Violation("kappa_rate", float(s_at), 3.0 * dev / hc, 3.0 * lim_r / hc,
+                                 f"{name}: its turn needs a faster κ ramp from the stored end κ" + tag))
+        allow = KAPPA_CONSISTENCY * kmax + krange + noise
+        if dev > allow:
+            out.append(Violation("kappa_consistency", float(s_at), dev, allow, f"stored end κ against the {name}" + tag))
+    ends = [abs(2.0 * a0 / hc0), abs(2.0 * a1 / hc1)]
+    return (max([float(np.max(np.abs(kg), initial=0.0))] + ends),
+            max([float(np.max(np.abs(rate), initial=0.0))] + end_rates),
+            float(np.max(ak)), float(np.max(srate, initial=0.0)))
 
 
-def validate(path, cspace, probe, start, target, *, ds: float | None = None, check_kappa_rate: bool = True):
+def _collision(out, s, x, y, cspace, probe, where=""):
+    """Collision on the chords densified to a quarter pixel; returns (free mask run
+    arc lengths, clearance, entry mask) of the densified points."""
+    h = np.diff(s)
+    n = len(h)
+    step = 0.25 * cspace.resolution
+    m = np.maximum(1, np.ceil(h / step).astype(int))
+    idx = np.repeat(np.arange(n), m)
+    frac = np.concatenate([np.arange(mi) / mi for mi in m]) if n else np.zeros(0)
+    sd = np.append(s[idx] + frac * h[idx], s[-1])
+    xd = np.append(x[idx] + frac * np.diff(x)[idx], x[-1])
+    yd = np.append(y[idx] + frac * np.diff(y)[idx], y[-1])
+    entry = sd < probe.diameter
+    free = np.where(entry, cspace.is_free(xd, yd, dilated=False), cspace.is_free(xd, yd))
+    clear = cspace.clearance_at(xd, yd)
+    tag = f"; {where}" if where else ""
+    _report_runs(out, "collision", sd, -clear, 0.0, ~free,
+                 detail="inside the dilated obstacle (raw 'avoid' within the entry length)" + tag)
+    return clear, entry
+
+
+def _as_dense(dense):
+    """``dense`` → float arrays (s, x, y, θ, κ), s increasing from 0."""
+    arrs = [np.asarray(a, float).ravel() for a in dense]
+    if len(arrs) != 5 or len({len(a) for a in arrs}) != 1 or len(arrs[0]) < 2:
+        raise ValueError("dense: expected five equal-length arrays (s, x, y, theta, kappa) of at least 2 samples")
+    s = arrs[0] - arrs[0][0]
+    keep = np.concatenate([[True], np.diff(s) > 0])     # duplicate junction samples
+    return [s[keep]] + [a[keep] for a in arrs[1:]]
+
+
+def validate(path, cspace, probe, start, target, *, ds: float | None = None, check_kappa_rate: bool = True,
+             dense=None):
     """Check a path against the map, the probe and the query.
 
     Parameters
@@ -130,6 +308,11 @@ def validate(path, cspace, probe, start, target, *, ds: float | None = None, che
     check_kappa_rate : bool
         ``False`` waives the |κ'| bound (for circular-arc and Dubins baselines, whose
         curvature jumps); the report lists it under ``waived``.
+    dense : tuple (s, x, y, theta, kappa) of arrays, optional
+        The planner's own curve, sampled more finely than ``path`` (non-uniform
+        spacing allowed; see :func:`dense_step`).  Its stored and geometric κ and κ',
+        its end chords and its collisions are checked as well (violations say
+        "dense curve").
 
     Returns
     -------
@@ -142,6 +325,7 @@ def validate(path, cspace, probe, start, target, *, ds: float | None = None, che
     s, x, y, th, k = path.s, path.x, path.y, path.theta, path.kappa
     h = np.diff(s)
     n = len(h)
+    kmax, rmax = probe.kappa_max, probe.kappa_rate_max
 
     # -- spacing: s_k = k·ds, a shorter last step allowed; chords match Δs
     ds0 = h[0]
@@ -155,7 +339,7 @@ def validate(path, cspace, probe, start, target, *, ds: float | None = None, che
     chord = np.hypot(np.diff(x), np.diff(y))
     err = np.abs(chord - h)
     # a chord of an arc is shorter than the arc by ≈ κ²h³/24
-    _report_runs(out, "spacing", s[:-1], err, SPACING_RTOL, err > SPACING_RTOL * h + (probe.kappa_max ** 2) * h ** 3 / 24,
+    _report_runs(out, "spacing", s[:-1], err, SPACING_RTOL, err > SPACING_RTOL * h + kmax ** 2 * h ** 3 / 24,
                  detail="chord length differs from Δs")
 
     # -- start and target
@@ -174,46 +358,39 @@ def validate(path, cspace, probe, start, target, *, ds: float | None = None, che
     if probe.max_length is not None and s[-1] > probe.max_length:
         out.append(Violation("length", float(s[-1]), float(s[-1]), probe.max_length, "longer than max insertion"))
 
-    # -- curvature and its rate, from the geometry
-    sk, kg, sr, rate = geometric_curvature(path)
-    kmax = probe.kappa_max
-    _report_runs(out, "kappa", sk, np.abs(kg), kmax, np.abs(kg) > kmax * (1 + KAPPA_RTOL))
-    waived = []
-    if check_kappa_rate:
-        lim = probe.kappa_rate_max
-        _report_runs(out, "kappa_rate", sr, np.abs(rate), lim, np.abs(rate) > lim * (1 + KAPPA_RATE_RTOL))
-    else:
-        waived.append("kappa_rate")
+    # -- curvature and its rate: geometry, stored κ, end chords
+    waived = [] if check_kappa_rate else ["kappa_rate"]
+    # (the first chord is held to the first stored heading, which "start" ties to the pose)
+    kg_max, rate_max, ks_max, rs_max = _curvature_checks(out, s, x, y, th, k, th[0], probe, check_kappa_rate, "")
 
-    # -- stored θ and κ consistent with the geometry
-    phi = np.arctan2(np.diff(y), np.diff(x))  # chord directions
+    # -- stored θ consistent with the chord directions
+    phi = np.arctan2(np.diff(y), np.diff(x))
     dth = np.abs(wrap_angle(phi - 0.5 * (th[1:] + th[:-1])))
-    _report_runs(out, "theta_consistency", s[:-1], dth, THETA_TOL, dth > THETA_TOL + 0.25 * np.abs(np.diff(k)) * h)
-    if len(kg):
-        local = np.maximum(np.abs(k[1:-1] - k[:-2]), np.abs(k[2:] - k[1:-1]))
-        dk = np.abs(kg - k[1:-1])
-        _report_runs(out, "kappa_consistency", sk, dk, KAPPA_CONSISTENCY * kmax,
-                     dk > KAPPA_CONSISTENCY * kmax + local)
+    allow = THETA_TOL + rmax * h ** 2 / 12.0 + 0.25 * np.abs(np.diff(k)) * h
+    _report_runs(out, "theta_consistency", s[:-1], dth, allow, dth > allow)
 
     # -- collision, on a quarter-pixel densification
-    step = 0.25 * cspace.resolution
-    m = np.maximum(1, np.ceil(h / step).astype(int))
-    idx = np.repeat(np.arange(n), m)
-    frac = np.concatenate([np.arange(mi) / mi for mi in m])
-    sd = np.append(s[idx] + frac * h[idx], s[-1])
-    xd = np.append(x[idx] + frac * np.diff(x)[idx], x[-1])
-    yd = np.append(y[idx] + frac * np.diff(y)[idx], y[-1])
-    entry = sd < probe.diameter
-    free = np.where(entry, cspace.is_free(xd, yd, dilated=False), cspace.is_free(xd, yd))
-    clear = cspace.clearance_at(xd, yd)
-    _report_runs(out, "collision", sd, -clear, 0.0, ~free,
-                 detail="inside the dilated obstacle (raw 'avoid' within the entry length)")
+    clear, entry = _collision(out, s, x, y, cspace, probe)
+
+    # -- the planner's dense curve, if any
+    if dense is not None:
+        ds_, dx, dy, dt, dk = _as_dense(dense)
+        e = math.hypot(dx[0] - start.x, dy[0] - start.y)
+        if e > START_TOL:
+            out.append(Violation("start", 0.0, e, START_TOL, "dense curve does not begin at the start position"))
+        g = _curvature_checks(out, ds_, dx, dy, dt, dk, start.theta, probe, check_kappa_rate, "dense curve")
+        kg_max, rate_max = max(kg_max, g[0]), max(rate_max, g[1])
+        ks_max, rs_max = max(ks_max, g[2]), max(rs_max, g[3])
+        _collision(out, ds_, dx, dy, cspace, probe, "dense curve")
 
     held = ~entry if (~entry).any() else np.ones_like(entry)
     measured = {
-        "max_kappa": float(np.max(np.abs(kg))) if len(kg) else 0.0,
-        "max_kappa_rate": float(np.max(np.abs(rate))) if len(rate) else 0.0,
+        "max_kappa": kg_max,
+        "max_kappa_rate": rate_max,
+        "max_kappa_stored": ks_max,
+        "max_kappa_rate_stored": rs_max,
         "min_clearance": float(np.min(clear[held])),
         "target_error": eT,
     }
-    return ValidationReport(tuple(out), tuple(waived), measured)
+    limits = {"kappa": kmax, "kappa_rate": rmax}
+    return ValidationReport(tuple(out), tuple(waived), measured, limits)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import time
+from dataclasses import replace
 
 import numpy as np
 
@@ -12,7 +13,7 @@ from ..geometry import as_pose, as_target
 from ..path import Path, path_costs
 from ..probe import Probe
 from ..result import PlanResult, Status
-from ..validate import validate
+from ..validate import KAPPA_RATE_RTOL, KAPPA_RTOL, dense_step, validate
 
 
 def check_inputs(cspace, probe, start, target, *, entry=True):
@@ -77,25 +78,134 @@ class Stopwatch:
         return _Stage()
 
 
-def finish(samples, cspace, probe, start, target, *, ds, method, check_kappa_rate=True):
-    """Resample dense curve samples, cost and validate them.
+#: A path has at least this many steps: a ``ds`` longer than L / MIN_STEPS is capped
+#: (``ds`` is an upper bound on the spacing, CONVENTIONS), so that a coarse ``ds`` never
+#: gives a two-point "path" the curvature checks cannot see into.
+MIN_STEPS = 10
+
+
+class Curve:
+    """A planner's curve given exactly: ``curve(s) -> (m, 5)`` rows ``(s, x, y, θ, κ)``
+    for increasing arc lengths ``s`` in [0, ``length``] (mm).
+
+    Planners with an analytic curve (chains of arcs or spirals) hand one to
+    :func:`finish`: the path is then evaluated on it exactly at s_k = k·ds, and the
+    curve is validated densely at :func:`stingnlp.validate.dense_step`.
+    """
+
+    def __init__(self, length: float, evaluate):
+        self.length = float(length)
+        self._evaluate = evaluate
+
+    def __call__(self, s) -> np.ndarray:
+        return np.asarray(self._evaluate(np.asarray(s, float)), float)
+
+    def samples(self, step: float):
+        """``(s, x, y, θ, κ)`` at a uniform spacing ≤ ``step``."""
+        n = max(1, int(math.ceil(self.length / step - 1e-9)))
+        r = self(np.linspace(0.0, self.length, n + 1))
+        return r[:, 0], r[:, 1], r[:, 2], r[:, 3], r[:, 4]
+
+    @classmethod
+    def chain(cls, edges) -> "Curve":
+        """The concatenation of tree edges (each with ``length`` and ``sampler(s)``
+        giving rows ``(s, x, y, θ, κ)`` in its own arc length); at a junction κ is the
+        following edge's."""
+        edges = list(edges)
+        lengths = np.array([e.length for e in edges], float)
+        ends = np.cumsum(lengths)
+        starts = ends - lengths
+
+        def evaluate(s):
+            i = np.minimum(np.searchsorted(ends, s, side="right"), len(edges) - 1)
+            out = np.empty((len(s), 5))
+            for j in np.unique(i):
+                sel = i == j
+                local = np.clip(s[sel] - starts[j], 0.0, lengths[j])
+                rows = edges[j].sampler(local)
+                out[sel] = rows
+                out[sel, 0] = s[sel]
+            out[:, 3] = np.unwrap(out[:, 3])
+            return out
+
+        return cls(float(ends[-1]), evaluate)
+
+
+def output_ds(ds: float, length: float) -> float:
+    """The spacing bound actually used for a path of ``length`` mm: ``ds``, capped at
+    ``length / MIN_STEPS``."""
+    return min(float(ds), float(length) / MIN_STEPS) if length > 0 else float(ds)
+
+
+def finish(samples, cspace, probe, start, target, *, ds, method, check_kappa_rate=True, dense=None):
+    """Resample a planner's curve, cost and validate it.
 
     Parameters
     ----------
-    samples : tuple (s, x, y, theta, kappa) of arrays
+    samples : tuple (s, x, y, theta, kappa) of arrays, or Curve
+        The curve densely sampled (resampled by :meth:`Path.from_samples`) or given
+        exactly (evaluated at s_k = k·ds).
+    ds : float
+        Upper bound on the output spacing; capped by :func:`output_ds`.
+    dense : callable ``dense(step) -> (s, x, y, theta, kappa)``, optional
+        The analytic curve sampled at spacing ≤ ``step`` (non-uniform allowed), which
+        is validated too, at :func:`~stingnlp.validate.dense_step`.  Default: a
+        :class:`Curve`'s own samples at that step, else the ``samples`` themselves
+        (the planner's dense description).
+
     Returns
     -------
     path : Path with costs
     report : ValidationReport
+        Of the path and of the dense curve; a capped spacing is in its
+        ``measured["ds_capped"]`` (mm).
     """
-    path = Path.from_samples(*samples, ds=ds, method=method)
+    if isinstance(samples, Curve):
+        use = output_ds(ds, samples.length)
+        n = max(1, int(math.ceil(samples.length / use - 1e-9)))
+        rows = samples(np.linspace(0.0, samples.length, n + 1))
+        path = Path(rows[:, 0], rows[:, 1:], method)
+        if dense is None:
+            dense = samples.samples
+    else:
+        length = float(np.asarray(samples[0], float)[-1] - np.asarray(samples[0], float)[0])
+        use = output_ds(ds, length)
+        path = Path.from_samples(*samples, ds=use, method=method)
     path = path.with_costs(path_costs(path, cspace, probe))
     report = validate(path, cspace, probe, start, target, ds=ds, check_kappa_rate=check_kappa_rate)
+    if report.ok:
+        # the coarse checks passed: now the planner's own curve, finely
+        curve = dense(dense_step(probe, path.length)) if dense is not None else samples
+        report = validate(path, cspace, probe, start, target, ds=ds, check_kappa_rate=check_kappa_rate,
+                          dense=curve)
+    if use < ds:
+        report = replace(report, measured=dict(report.measured, ds_capped=use))
     return path, report
 
 
+def _over_bounds(path, report) -> str:
+    """Why a path's own costs (``max_kappa``, ``max_kappa_rate``, as the CLI prints
+    them) break the bounds its report was checked against, or ``""``."""
+    c, lim = path.costs, getattr(report, "limits", None) or {}
+    why = []
+    if "kappa" in lim and c.get("max_kappa", 0.0) > lim["kappa"] * (1 + KAPPA_RTOL):
+        why.append(f"max_kappa {c['max_kappa']:.6g} > {lim['kappa']:.6g} 1/mm")
+    if ("kappa_rate" in lim and "kappa_rate" not in report.waived
+            and c.get("max_kappa_rate", 0.0) > lim["kappa_rate"] * (1 + KAPPA_RATE_RTOL)):
+        why.append(f"max_kappa_rate {c['max_kappa_rate']:.6g} > {lim['kappa_rate']:.6g} 1/mm²")
+    return "; ".join(why)
+
+
 def result(status, path, report, method, start, target, sw, info=None, message="", fallback=False):
+    """The :class:`PlanResult`.  SOLVED needs a path with a passing report; a path
+    whose own costs break a bound it was validated against is never returned as a
+    success (status NO_PATH, the path dropped, the reason in the message)."""
     if status is Status.SOLVED and (path is None or report is None or not report.ok):
         raise AssertionError("internal error: a SOLVED result must carry a validated path")
+    if path is not None and report is not None and report.ok:
+        why = _over_bounds(path, report)
+        if why:
+            status, path, fallback = Status.NO_PATH, None, False
+            message = f"{method}: the path's own costs break a bound ({why}); not returned"
     return PlanResult(status, path, report, method, start, target, dict(sw.timings), dict(info or {}),
                       message, fallback)

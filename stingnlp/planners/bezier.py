@@ -106,6 +106,7 @@ def bezier_samples(points, n_samples: int | None = None):
     The curve is evaluated at ``n_samples`` uniform parameters; arc length between
     consecutive ones is integrated with 4-point Gauss–Legendre on the speed |B′(t)|,
     so s agrees with the chord lengths to far below the validator's tolerance.
+    Evaluated in chunks, so large ``n_samples`` stay within a few MB.
 
     Returns
     -------
@@ -116,14 +117,75 @@ def bezier_samples(points, n_samples: int | None = None):
     poly = float(np.sum(np.hypot(*np.diff(p, axis=0).T)))
     m = n_samples or max(2000, int(40 * poly))
     t = np.linspace(0.0, 1.0, m)
-    xy = bezier(p, t)
-    d1 = bezier(p, t, 1)
     h = t[1] - t[0]
-    tq = (t[:-1, None] + 0.5 * h * (1.0 + _GL_X[None, :])).ravel()
-    speed = np.hypot(*bezier(p, tq, 1).T).reshape(m - 1, len(_GL_X))
-    s = np.concatenate([[0.0], np.cumsum(0.5 * h * speed @ _GL_W)])
+    xy, d1, kap, ds_ = [], [], [], []
+    for a in range(0, m, _CHUNK):
+        tc = t[a: a + _CHUNK]
+        xy.append(bezier(p, tc))
+        d1.append(bezier(p, tc, 1))
+        kap.append(bezier_curvature(p, tc))
+        tq = (tc[:, None] + 0.5 * h * (1.0 + _GL_X[None, :])).ravel()
+        speed = np.hypot(*bezier(p, tq, 1).T).reshape(len(tc), len(_GL_X))
+        ds_.append(0.5 * h * speed @ _GL_W)
+    xy, d1 = np.vstack(xy), np.vstack(d1)
+    s = np.concatenate([[0.0], np.cumsum(np.concatenate(ds_)[:-1])])
     theta = np.unwrap(np.arctan2(d1[:, 1], d1[:, 0]))
-    return s, xy[:, 0], xy[:, 1], theta, bezier_curvature(p, t)
+    return s, xy[:, 0], xy[:, 1], theta, np.concatenate(kap)
+
+
+#: Parameters per chunk in :func:`bezier_samples`.
+_CHUNK = 8192
+
+#: κ(0) aimed at when a short first control leg is lengthened (fraction of κmax):
+#: below 1 to leave room for the κ' ramp from it.
+START_KAPPA_FRACTION = 0.5
+
+
+def dense_bezier(points):
+    """``dense(step) -> (s, x, y, θ, κ)``: the Bézier curve sampled at arc-length
+    spacing ≤ ``step`` (mm), for the validator's dense check (the parameter count
+    follows the largest speed |B′(t)|, measured on 2000 parameters, +10 %)."""
+    p = np.asarray(points, float)
+
+    def dense(step):
+        speed = np.hypot(*bezier(p, np.linspace(0.0, 1.0, 2001), 1).T).max()
+        m = int(min(max(2000, math.ceil(1.1 * speed / step) + 1), 400_000))
+        return bezier_samples(p, m)
+
+    return dense
+
+
+def fix_start_leg(points, heading: float, kappa_max: float, fraction: float = START_KAPPA_FRACTION):
+    """Lengthen a too-short first control leg along the start ray.
+
+    A Bézier's curvature at t = 0 is κ(0) = (n−1)/n · d / a², with a = |P0P1| and d the
+    distance of P2 from the start ray: a first leg of 0.04–0.2 mm (a tree edge along
+    the ray that barely advanced, or a ray segment kept by :func:`control_polygons`)
+    gives κ(0) of order 1–30 1/mm, a kink at s = 0.  P1 is moved along the ray to the
+    a that gives κ(0) = ``fraction``·κmax when it is shorter.
+
+    Returns
+    -------
+    ndarray or None
+        The control points (a copy if changed), or None when the needed P1 would not
+        stay before P2's projection on the ray (no such curve; the candidate is dropped).
+    """
+    p = np.asarray(points, float)
+    n = len(p) - 1
+    if n < 2:
+        return p
+    u = np.array([math.cos(heading), math.sin(heading)])
+    a = float(np.dot(p[1] - p[0], u))
+    rel = p[2] - p[0]
+    d = abs(float(u[0] * rel[1] - u[1] * rel[0]))
+    a_req = math.sqrt((n - 1) / n * d / (fraction * kappa_max))
+    if a >= a_req:
+        return p
+    if a_req >= float(np.dot(rel, u)):
+        return None
+    q = p.copy()
+    q[1] = p[0] + a_req * u
+    return q
 
 
 # ---------------------------------------------------------------------- line steer
@@ -385,11 +447,16 @@ def plan_globally_smooth(cspace, probe, start, target, *, initial=None, rng=None
         polygons.append(np.vstack([start.xy, subdivide_chords(edges, max_step)]))
         for poly in polygons:
             for cp, n in control_polygons(poly, resample):
+                cp = fix_start_leg(cp, start.theta, probe.kappa_max)
+                if cp is None:
+                    failures["degenerate_first_leg"] += 1
+                    continue
                 info["candidates"] += 1
                 with sw("smooth"):
                     samples = bezier_samples(cp)
                 with sw("validate"):
-                    path, report = finish(samples, cspace, probe, start, target, ds=ds, method=METHOD)
+                    path, report = finish(samples, cspace, probe, start, target, ds=ds, method=METHOD,
+                                          dense=dense_bezier(cp))
                 if report.ok:
                     info.update(control_points=cp, polygon=poly, resampled=n, failures=dict(failures))
                     return result(Status.SOLVED, path, report, METHOD, start, target, sw, info,

@@ -29,7 +29,7 @@ from ..geometry import Target, wrap_angle
 from ..path import Path
 from ..result import PlanResult, Status
 from . import spiral as sp
-from ._common import Stopwatch, check_inputs, finish, result
+from ._common import Curve, Stopwatch, check_inputs, finish, result
 
 #: The thesis' target headings for the sweep (4.2.1): −0.2 to 1.0 rad in steps of 0.2,
 #: absolute (world frame), with start θ = π/4 on the coronal map.
@@ -113,7 +113,7 @@ def _outcome(sol, cspace, probe, start, target, ds, method, sw, info):
     info.update(max_kappa=k_ext, max_kappa_rate=r_ext, satisfies_kappa_bound=k_ext <= kmax,
                 satisfies_kappa_rate_bound=r_ext <= rmax)
     with sw("validate"):
-        path, report = finish(spi.samples(DENSE_STEP), cspace, probe, start, target, ds=ds, method=method)
+        path, report = finish(Curve(spi.length, spi.sample), cspace, probe, start, target, ds=ds, method=method)
     if not sol.converged and "Infeasible" in sol.message:
         return result(Status.NO_PATH, None, report, method, start, target, sw, info,
                       f"{method}: no spiral of this family meets the constraints (IPOPT: {sol.message})")

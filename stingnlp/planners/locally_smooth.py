@@ -30,7 +30,7 @@ from ..result import Status
 from ..validate import HEADING_TOL
 from . import rrt
 from . import spiral as sp
-from ._common import Stopwatch, as_rng, check_inputs, finish, result
+from ._common import Curve, Stopwatch, as_rng, check_inputs, finish, result
 
 #: Relative margin below κmax and κ'max that an edge must keep (the validator allows
 #: 1e-3 on κ and 1e-2 on κ'; keeping inside absorbs its chord estimates).
@@ -190,7 +190,7 @@ def plan_locally_smooth(cspace, probe, start, target, *, initial=None, rng=None,
     info.update(edges=len(edges), steer_calls=steer.calls, steer_solves=steer.solves, steer_converged=steer.converged,
                 steer_accepted=steer.accepted, steer_solve_time=steer.solve_time)
     with sw("validate"):
-        path, report = finish(rrt.chain_samples(edges, 0.1), cspace, probe, start, target, ds=ds, method=method)
+        path, report = finish(Curve.chain(edges), cspace, probe, start, target, ds=ds, method=method)
     if not report.ok:
         return result(Status.NO_PATH, None, report, method, start, target, sw, info,
                       f"{method}: the tree's path fails the validator ({', '.join(sorted(report.kinds()))})")

@@ -16,8 +16,8 @@ import numpy as np
 
 from ..result import Status
 from ..validate import HEADING_TOL
-from ._common import Stopwatch, as_rng, check_inputs, finish, result
-from .rrt import Edge, EdgeChecker, chain_samples, grow, reach_for, to_local
+from ._common import Curve, Stopwatch, as_rng, check_inputs, finish, result
+from .rrt import Edge, EdgeChecker, grow, reach_for, to_local
 from .rrt import shortcut as prune_branch
 
 METHOD = "rgrrt"
@@ -172,7 +172,7 @@ def plan_rgrrt(cspace, probe, start, target, *, initial=None, rng=None, ds: floa
             if pruned is not None and sum(e.length for e in pruned) <= sum(e.length for e in edges) + 1e-9:
                 edges = pruned
         with sw("validate"):
-            path, report = finish(chain_samples(edges, DENSE_STEP), cspace, probe, start, target, ds=ds,
+            path, report = finish(Curve.chain(edges), cspace, probe, start, target, ds=ds,
                                   method=METHOD, check_kappa_rate=False)
         info["arcs"] = [(e.params["kappa"], e.length) for e in edges]
         if report.ok:
