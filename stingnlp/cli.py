@@ -112,6 +112,9 @@ def _add_query_arguments(pl, methods) -> None:
     pn.add_argument("--method", choices=methods, default=None,
                     help="planner (default: nlp if available, else globally-smooth)")
     pn.add_argument("--ds", type=float, default=0.5, metavar="MM", help="upper bound on the sample spacing (default 0.5)")
+    pn.add_argument("--waive", action="append", choices=registry.WAIVABLE, default=[],
+                    help="accept that the method does not honour this bound (rgrrt with an explicit "
+                         "--kappa-rate-max needs --waive kappa_rate); the file lists it under 'waived'")
     return pn
 
 
@@ -283,6 +286,17 @@ def _outputs(args) -> list:
     return [("--out", args.out), ("--csv", args.csv), ("--plot", args.plot)]
 
 
+def _check_waivers(args, method) -> None:
+    """A bound the user set explicitly (``--kappa-rate-max``) that the method cannot
+    honour is bad input unless waived with ``--waive`` (otherwise it is waived with a
+    warning, as the method's paths always are)."""
+    unmet = registry.unmet_bounds(method, args.waive)
+    if "kappa_rate" in unmet and args.kappa_rate_max is not None:
+        raise InputError(f"--kappa-rate-max: method {method} cannot honour it (its curvature jumps at arc "
+                         f"junctions), got {args.kappa_rate_max:g}; use --method globally-smooth or nlp, "
+                         f"or pass --waive kappa_rate")
+
+
 def _revalidate(result, spec, cs, probe, start, target, ds):
     """The validator's report on a planner's path (never trust the planner) and the
     checks waived for this method."""
@@ -329,7 +343,7 @@ def _write_outputs(args, result, cs, probe, start, target, case_name, report, wa
 def _plan_checked(args, t0, cs, probe, start, target, case_name, method, spec):
     """Plan once and validate the path again, independently.  Returns
     ``(result, report, waived)``, or ``(None, exit_code, None)`` after saying why."""
-    result = registry.plan(cs, probe, start, target, method=method, rng=args.seed, ds=args.ds)
+    result = registry.plan(cs, probe, start, target, method=method, rng=args.seed, ds=args.ds, waive=spec.waives)
     if result.status is Status.BAD_INPUT:
         raise InputError(result.message or "bad input")
     total = time.perf_counter() - t0
@@ -354,6 +368,7 @@ def _cmd_plan(args) -> int:
     t0 = time.perf_counter()
     # -- parse and check the query and the outputs (exit 2 on bad input)
     cs, probe, start, target, case_name, method, spec = _query(args)
+    _check_waivers(args, method)
     # -- plan and validate (exit 3 without a valid path)
     result, report, waived = _plan_checked(args, t0, cs, probe, start, target, case_name, method, spec)
     if result is None:
@@ -394,6 +409,7 @@ def _cmd_select(args) -> int:
     if args.runs < 1:
         raise InputError(f"--runs: expected at least 1 run, got {args.runs}")
     cs, probe, start, target, case_name, method, spec = _query(args)
+    _check_waivers(args, method)
     planner = registry.get(method)
 
     # -- plan n times (seeds seed .. seed+n-1); progress bar only on a terminal

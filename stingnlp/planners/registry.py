@@ -6,6 +6,7 @@ missing (or fails to import) only makes its own method unavailable::
     from stingnlp.planners.registry import plan, available_methods
     available_methods()                 # e.g. ['rgrrt', 'globally-smooth', 'nlp']
     result = plan(cspace, probe, start, target, method="globally-smooth", rng=0)
+    plan(cspace, probe, start, target, method="rgrrt", waive=("kappa_rate",))  # arcs: κ' not honoured
 
 :func:`plan` never raises for a malformed query: it returns a :class:`PlanResult` with
 ``Status.BAD_INPUT`` and the error's message (the ``plan_*`` functions raise
@@ -158,7 +159,30 @@ def default_method() -> str:
     raise AssertionError("unreachable")
 
 
-def plan(cspace, probe, start, target, method: str | None = None, **kw) -> PlanResult:
+#: Validator checks a caller may waive (``waive=`` of :func:`plan`; ``--waive`` on the
+#: command line).
+WAIVABLE = ("kappa_rate",)
+
+
+def check_waive(waive) -> tuple:
+    """``waive`` (a name or a sequence of names from :data:`WAIVABLE`) as a tuple."""
+    if waive is None:
+        return ()
+    names = (waive,) if isinstance(waive, str) else tuple(waive)
+    bad = [w for w in names if w not in WAIVABLE]
+    if bad:
+        raise InputError(f"waive: expected names from {', '.join(WAIVABLE)}, got {', '.join(map(repr, bad))}")
+    return names
+
+
+def unmet_bounds(method: str, waive=()) -> tuple:
+    """The bounds ``method`` cannot honour (its :attr:`MethodSpec.waives`) that the
+    caller has not waived explicitly."""
+    waive = check_waive(waive)
+    return tuple(w for w in spec(method).waives if w not in waive)
+
+
+def plan(cspace, probe, start, target, method: str | None = None, *, waive=(), **kw) -> PlanResult:
     """Plan with a method by name.
 
     Parameters
@@ -167,6 +191,11 @@ def plan(cspace, probe, start, target, method: str | None = None, **kw) -> PlanR
         As for every ``plan_*`` function.
     method : str, optional
         A name from :func:`methods`; default :func:`default_method`.
+    waive : sequence of str
+        Bounds the caller accepts the method will not honour.  A method that cannot
+        honour one (``rgrrt``: ``"kappa_rate"``, its curvature jumps at arc junctions)
+        is refused as bad input unless it is waived here; its result's report then
+        lists it under ``waived``.
     **kw
         Passed on to the planner (``rng=``, ``ds=``, ``initial=``, options).
 
@@ -174,12 +203,18 @@ def plan(cspace, probe, start, target, method: str | None = None, **kw) -> PlanR
     -------
     PlanResult
         The planner's result, or ``Status.BAD_INPUT`` with the message of the
-        :class:`InputError` that a malformed query (or an unavailable method) raised.
+        :class:`InputError` that a malformed query (or an unavailable method, or an
+        unwaived bound the method cannot honour) raised.
     """
     name = method if method is not None else None
     try:
         name = method if method is not None else default_method()
         fn = get(name)
+        unmet = unmet_bounds(name, waive)
+        if unmet:
+            raise InputError(f"method: {name!r} cannot honour the {', '.join(unmet)} bound (its curvature jumps "
+                             f"at arc junctions); use globally-smooth or nlp, or waive it explicitly "
+                             f"(waive={unmet!r}, --waive {' --waive '.join(unmet)})")
         return fn(cspace, probe, start, target, **kw)
     except InputError as exc:
         return PlanResult(Status.BAD_INPUT, None, None, name or "", message=str(exc))
