@@ -375,6 +375,9 @@ def _cmd_plan(args) -> int:
         return report
     # -- write every output, all or none
     _warn_waived(method, waived)
+    if "ds_capped" in getattr(result.report, "measured", {}):
+        _warn(f"--ds {args.ds:g} mm is longer than a tenth of the {result.path.length:.1f} mm path: "
+              f"capped, the path is written with spacing {result.path.ds:.6g} mm")
     _write_outputs(args, result, cs, probe, start, target, case_name, report, waived, args.seed)
     _summary(result, method, case_name, time.perf_counter() - t0, report=report)
     print(f"wrote:         {', '.join(f for _, f in _outputs(args) if f)}")

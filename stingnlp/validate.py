@@ -38,6 +38,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy import ndimage
 
 from .geometry import as_pose, as_target, wrap_angle
 
@@ -197,11 +198,10 @@ def _geometric(s, x, y, m):
 
 
 def _window_range(k, i, m):
-    """max − min of the stored κ over [i−m, i+m] for each index in ``i``."""
-    from numpy.lib.stride_tricks import sliding_window_view
-
-    w = sliding_window_view(k, 2 * m + 1)[i - m]
-    return w.max(axis=1) - w.min(axis=1)
+    """max − min of the stored κ over [i−m, i+m] for each index in ``i`` (O(N))."""
+    hi = ndimage.maximum_filter1d(k, 2 * m + 1, mode="nearest")
+    lo = ndimage.minimum_filter1d(k, 2 * m + 1, mode="nearest")
+    return (hi - lo)[i]
 
 
 def _curvature_checks(out, s, x, y, th, k, theta0, probe, check_rate, where):
@@ -269,7 +269,8 @@ def _collision(out, s, x, y, cspace, probe, where=""):
     step = 0.25 * cspace.resolution
     m = np.maximum(1, np.ceil(h / step).astype(int))
     idx = np.repeat(np.arange(n), m)
-    frac = np.concatenate([np.arange(mi) / mi for mi in m]) if n else np.zeros(0)
+    first = np.cumsum(m) - m                      # position of each step's first point
+    frac = (np.arange(len(idx)) - first[idx]) / m[idx]
     sd = np.append(s[idx] + frac * h[idx], s[-1])
     xd = np.append(x[idx] + frac * np.diff(x)[idx], x[-1])
     yd = np.append(y[idx] + frac * np.diff(y)[idx], y[-1])

@@ -133,11 +133,16 @@ def test_cli_default_case_at_ds_0_01(tmp_path):
     assert d["valid"] and d["ds"] <= 0.01
 
 
-def test_ds_longer_than_the_path_is_capped(coronal):
+def test_ds_longer_than_the_path_is_capped(coronal, tmp_path, capsys):
     cs, probe, start, target = coronal
     res = registry.plan(cs, probe, start, target, method="globally-smooth", rng=0, ds=1000.0)
     assert res.ok and len(res.path) == 11
     assert res.report.measured["ds_capped"] == pytest.approx(res.path.length / 10)
+    out = tmp_path / "p.json"
+    assert main(["plan", CORONAL, "--method", "globally-smooth", "--ds", "1000", "--out", str(out)]) == 0
+    assert "capped" in capsys.readouterr().err
+    d = json.loads(out.read_text())
+    assert len(d["points"]) == 11 and d["ds"] == pytest.approx(d["costs"]["length"] / 10)
 
 
 # ------------------------------------------------------------------ arcs cannot honour κ'

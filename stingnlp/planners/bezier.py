@@ -57,9 +57,17 @@ def bernstein(n: int, t) -> np.ndarray:
         ``bernstein(n, t) @ P`` is a convex combination: no cancellation, stable for
         the degrees used here.
     """
-    t = np.asarray(t, float)[:, None]
-    i = np.arange(n + 1)
-    return comb(n, i) * t ** i * (1.0 - t) ** (n - i)
+    t = np.asarray(t, float).ravel()
+    u = 1.0 - t
+    # powers by running products, column by column (far cheaper than ** on large
+    # arrays; relative error n·eps)
+    tp = np.empty((n + 1, len(t)))
+    up = np.empty((n + 1, len(t)))
+    tp[0] = up[0] = 1.0
+    for j in range(1, n + 1):
+        np.multiply(tp[j - 1], t, out=tp[j])
+        np.multiply(up[j - 1], u, out=up[j])
+    return (comb(n, np.arange(n + 1))[:, None] * tp * up[::-1]).T
 
 
 def bezier(points, t, derivative: int = 0) -> np.ndarray:
