@@ -205,7 +205,7 @@ def test_every_planner_raises_input_error(cs, method, case):
 @pytest.mark.parametrize("case", list(BAD_QUERIES))
 def test_front_door_returns_bad_input(cs, case):
     start, target, match = BAD_QUERIES[case]
-    res = registry.plan(cs, PROBE, start, target, method="rgrrt", rng=0, waive=("kappa_rate",))
+    res = registry.plan(cs, PROBE, start, target, method="rgrrt", rng=0)
     assert res.status is sn.Status.BAD_INPUT and not res.ok and res.path is None
     assert match in res.message
 

@@ -212,6 +212,9 @@ def plan(cspace, probe, start, target, method: str | None = None, *, waive=(), *
         fn = get(name)
         unmet = unmet_bounds(name, waive)
         if unmet:
+            from ._common import check_inputs
+
+            check_inputs(cspace, probe, start, target)   # a malformed query is said first
             raise InputError(f"method: {name!r} cannot honour the {', '.join(unmet)} bound (its curvature jumps "
                              f"at arc junctions); use globally-smooth or nlp, or waive it explicitly "
                              f"(waive={unmet!r}, --waive {' --waive '.join(unmet)})")
