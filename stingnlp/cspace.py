@@ -5,8 +5,9 @@ A risk map is an 8-bit image with six levels (CONVENTIONS): 0 accessible, 51 com
 centre at world point x = j·res, y = i·res (mm).  Everything outside the image counts
 as ``avoid`` (and is dilated like it), so a probe cannot leave the map.
 
-The configuration space dilates ``avoid`` by a disc of radius diameter/2 and derives
-two fields on the pixel grid:
+The configuration space dilates ``avoid`` by a disc of radius diameter/2 (every pixel
+whose centre lies within diameter/2 of an ``avoid`` pixel centre, by an exact Euclidean
+distance transform, so the cost does not grow with the probe) and derives two fields:
 
 * ``clearance`` — signed distance in mm to the boundary of the dilated obstacle
   region: positive in free space, negative inside (penetration depth).  Bilinear
@@ -16,17 +17,26 @@ two fields on the pixel grid:
 * ``risk_smooth`` — the raw risk (level/5, in 0..1) blurred with a Gaussian, for the
   NLP planners' smooth cost.  Reported costs (``Crisk``) use the raw risk.
 
-The CasADi cubic B-spline interpolants of both fields (``clearance_function``,
-``risk_function``) are built lazily on first use (a few milliseconds) and cached.  They are built on a grid
-padded by :data:`PAD` pixels of obstacle (clearance keeps decreasing outward, risk is
-1), because CasADi's ``bspline`` returns 0 outside its grid, which would make leaving
-the map look free and risk-less; planners also bound x, y to the map box.
+The validator reads the clearance on the pixels (``clearance_at``, exact); the NLPs read
+CasADi cubic B-splines of both fields (``clearance_function``, ``risk_function``,
+``fields_function``), built lazily on first use and cached, on the *field grid*: every
+``field_step``-th pixel centre, ``field_step`` = ⌊:data:`~stingnlp.fields.FIELD_SPACING_MM`
+/ resolution⌋ ≥ 1 — the pixel grid itself for maps of 0.5 mm/px or coarser, about
+0.5 mm on finer ones (see :mod:`stingnlp.fields`).  The grid is padded by :data:`PAD`
+nodes of obstacle (clearance keeps decreasing outward, risk is 1), because CasADi's
+``bspline`` returns 0 outside its grid, which would make leaving the map look free and
+risk-less; planners also bound x, y to the map box.
+
+Working arrays are bounded by :data:`MEMORY_BUDGET`: a map (or an upsampling) whose
+construction would need more is refused with an :class:`InputError` before anything
+is allocated.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import numbers
 import os
 from functools import cached_property
 from pathlib import Path as _FsPath
@@ -35,6 +45,7 @@ import cv2
 import numpy as np
 from scipy import ndimage
 
+from . import fields as _fields
 from .errors import InputError
 from .geometry import Pose, Target, as_pose, as_target
 
@@ -47,6 +58,75 @@ PAD = 12
 
 #: Standard deviation (mm) of the Gaussian that smooths the risk field for the NLPs.
 RISK_SIGMA_MM = 1.5
+
+#: Bytes a configuration space may allocate while it is built (default 2 GiB; the
+#: environment variable ``STINGNLP_MEMORY_BUDGET`` (bytes) or the ``memory_budget``
+#: argument overrides it).  Maps needing more are refused before allocating.
+MEMORY_BUDGET = int(float(os.environ.get("STINGNLP_MEMORY_BUDGET", 2 * 2 ** 30)))
+
+#: Peak bytes per (padded) pixel while a configuration space is built: levels and
+#: masks (1 B each), two float32 distance transforms, the float64 clearance and one
+#: float64 temporary (measured with tracemalloc on the 4000² map: 27 B/px).
+BYTES_PER_PIXEL = 32
+
+#: Bytes per field-grid node and channel of a CasADi B-spline while it is built (the
+#: Python list of coefficients and CasADi's copies).
+BYTES_PER_NODE = 200
+
+#: Distances below this many pixels are compared with the probe radius exactly
+#: (squared integer distances recovered from the float32 transform).
+_EXACT_RADIUS_PX = 2000.0
+
+
+def _number(name: str, value, unit: str, *, allow_zero: bool = False) -> float:
+    """``value`` as a finite float > 0 (≥ 0 with ``allow_zero``); booleans and strings
+    are not numbers."""
+    bound = ">= 0" if allow_zero else "> 0"
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
+        raise InputError(f"{name}: expected a number {bound} {unit}, got {value!r}")
+    v = float(value)
+    if not math.isfinite(v) or v < 0 or (v == 0 and not allow_zero):
+        raise InputError(f"{name}: expected a finite number {bound} {unit}, got {value!r}")
+    return v
+
+
+def _budget(memory_budget) -> int:
+    if memory_budget is None:
+        return MEMORY_BUDGET
+    return int(_number("memory_budget", memory_budget, "bytes"))
+
+
+def estimate_bytes(shape, resolution: float, field_spacing: float | None = None) -> int:
+    """Peak working memory (bytes) of building a configuration space of ``shape`` pixels
+    and its NLP fields, without allocating anything.
+
+    Parameters
+    ----------
+    shape : (int, int)
+        Rows and columns of the map.
+    resolution : float
+        mm per pixel.
+    field_spacing : float, optional
+        Wanted field-grid spacing in mm (default :data:`~stingnlp.fields.FIELD_SPACING_MM`).
+    """
+    h, w = (int(n) for n in shape)
+    pixels = (h + 2 * PAD) * (w + 2 * PAD)
+    k = _fields.field_step(resolution, _fields.FIELD_SPACING_MM if field_spacing is None else field_spacing)
+    nodes = ((h - 1) // k + 1 + 2 * PAD) * ((w - 1) // k + 1 + 2 * PAD)
+    return pixels * BYTES_PER_PIXEL + 2 * nodes * BYTES_PER_NODE
+
+
+def check_budget(shape, resolution: float, field_spacing: float | None = None, memory_budget=None) -> None:
+    """Raise :class:`InputError` if :func:`estimate_bytes` exceeds the memory budget."""
+    need = estimate_bytes(shape, resolution, field_spacing)
+    budget = _budget(memory_budget)
+    if need > budget:
+        h, w = (int(n) for n in shape)
+        raise InputError(
+            f"map: expected a configuration space within the memory budget of {budget / 2**30:.3g} GiB, "
+            f"got {h}x{w} px needing about {need / 2**30:.3g} GiB (use a coarser map or resolution, or raise "
+            f"stingnlp.cspace.MEMORY_BUDGET / STINGNLP_MEMORY_BUDGET)"
+        )
 
 
 def quantise(image) -> np.ndarray:
@@ -62,15 +142,29 @@ def quantise(image) -> np.ndarray:
     levels : ndarray of shape (M, N), dtype uint8
         Level 0..5 per pixel (value / 51, rounded to the nearest level).
     """
-    img = np.asarray(image)
+    try:
+        img = np.asarray(image)
+    except (ValueError, TypeError) as exc:
+        raise InputError(f"map: expected a rectangular 2-D array of gray values, got {type(image).__name__} "
+                         f"that numpy cannot make an array of ({exc})") from None
+    if img.dtype == object:
+        raise InputError(f"map: expected a rectangular 2-D array of numbers, got {type(image).__name__} "
+                         "of mixed or ragged items")
     if img.ndim == 3 and img.shape[2] in (3, 4):
         raise InputError(f"map: expected a 2-D grayscale image, got shape {img.shape} (colour?)")
     if img.ndim != 2:
         raise InputError(f"map: expected a 2-D array, got shape {img.shape}")
     if img.size == 0 or min(img.shape) < 2:
         raise InputError(f"map: expected a non-empty image of at least 2x2 pixels, got shape {img.shape}")
-    if not np.issubdtype(img.dtype, np.number) or np.issubdtype(img.dtype, np.complexfloating):
+    if (not np.issubdtype(img.dtype, np.number) or np.issubdtype(img.dtype, np.complexfloating)
+            or img.dtype == np.bool_):
         raise InputError(f"map: expected numeric gray values, got dtype {img.dtype}")
+    if np.issubdtype(img.dtype, np.integer):
+        lo, hi = int(img.min()), int(img.max())
+        if lo < 0 or hi > 255:
+            raise InputError(f"map: expected gray values in 0..255, got {lo}..{hi}")
+        # rint(v / 51) for integers: no ties (51·k + 25.5 is never an integer)
+        return ((img.astype(np.uint16) + 25) // 51).astype(np.uint8)
     is_float = np.issubdtype(img.dtype, np.floating)
     img = img.astype(float)
     if not np.all(np.isfinite(img)):
@@ -83,26 +177,72 @@ def quantise(image) -> np.ndarray:
     return np.clip(np.rint(img / 51.0), 0, 5).astype(np.uint8)
 
 
-def _disc(radius_px: float) -> np.ndarray:
-    r = int(math.floor(radius_px + 1e-9))
-    yy, xx = np.mgrid[-r : r + 1, -r : r + 1]
-    return ((xx * xx + yy * yy) <= radius_px * radius_px + 1e-9).astype(np.uint8)
+def dilate(avoid: np.ndarray, radius_px: float) -> np.ndarray:
+    """Pixels whose centre lies within ``radius_px`` of an ``avoid`` pixel centre.
+
+    The same set as a dilation by the disc {i² + j² ≤ r²}, computed by thresholding an
+    exact Euclidean distance transform (OpenCV's ``DIST_MASK_PRECISE``, Felzenszwalb's
+    algorithm), so time and memory do not depend on the radius.  Squared distances are
+    integers; below :data:`_EXACT_RADIUS_PX` they are recovered exactly from the
+    float32 transform, so the comparison with r² + 1e-9 is exact.
+
+    Parameters
+    ----------
+    avoid : ndarray (M, N) bool
+        Must contain at least one True.
+    radius_px : float
+        Radius in pixels, ≥ 0.
+    """
+    if radius_px < 1.0:
+        return avoid.copy()
+    d = cv2.distanceTransform((~avoid).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+    if radius_px < _EXACT_RADIUS_PX:
+        # compare squared distances; a pixel farther than r + 1 cannot be within r
+        near = d <= radius_px + 1.0
+        d2 = np.rint(np.square(d[near], dtype=np.float64))
+        out = np.zeros(avoid.shape, bool)
+        out[near] = d2 <= radius_px * radius_px + 1e-9
+        return out
+    return d <= radius_px * (1 + 1e-6)
 
 
 def _signed_clearance(obstacle: np.ndarray, res: float) -> np.ndarray:
     """Signed distance (mm) to the edge between obstacle and free pixels."""
-    free = (~obstacle).astype(np.uint8)
-    d_free = cv2.distanceTransform(free, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+    d = cv2.distanceTransform((~obstacle).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
     d_obst = cv2.distanceTransform(obstacle.astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
     # distance from a pixel centre to the nearest centre of the other kind, less half
-    # a pixel: ±0.5 px on either side of an edge, so the zero crossing is the edge.
-    return np.where(obstacle, -(d_obst - 0.5), d_free - 0.5).astype(float) * res
+    # a pixel: ±0.5 px on either side of an edge, so the zero crossing is the edge
+    # (in place, float32 as before, to keep the peak memory down).
+    d -= 0.5
+    d_obst -= 0.5
+    np.negative(d_obst, out=d_obst)
+    np.copyto(d, d_obst, where=obstacle)
+    del d_obst
+    out = d.astype(float)
+    out *= res
+    return out
 
 
 class ConfigurationSpace:
     """A risk map together with the configuration space of one probe diameter.
 
     Build it with :meth:`from_image` or :meth:`from_array`.
+
+    Parameters
+    ----------
+    levels : ndarray (M, N) uint8
+        Risk levels 0..5.
+    resolution : float
+        mm per pixel, > 0.
+    probe_diameter : float
+        mm, ≥ 0.
+    meta : dict, optional
+        The map's sidecar.
+    field_spacing : float, optional
+        Wanted node spacing (mm) of the NLP fields (default
+        :data:`~stingnlp.fields.FIELD_SPACING_MM`; 0 puts them on the pixels).
+    memory_budget : int, optional
+        Bytes the construction may use (default :data:`MEMORY_BUDGET`).
 
     Attributes
     ----------
@@ -119,37 +259,40 @@ class ConfigurationSpace:
     clearance : ndarray (M, N) float
         Signed clearance in mm (positive free, negative inside).
     risk : ndarray (M, N) float
-        Raw risk, level/5 (0..1).
+        Raw risk, level/5 (0..1) (computed on first use).
     risk_smooth : ndarray (M, N) float
-        Gaussian-smoothed risk for the NLP cost.
+        Gaussian-smoothed risk on the pixels (computed on first use).
+    field_step : int
+        Pixels per node of the NLP fields' grid (:attr:`field_grid`); 1 on maps of
+        0.5 mm/px or coarser.
     meta : dict
         The map's sidecar (``default_case``, ``cases``, provenance), if any.
     """
 
-    def __init__(self, levels, resolution: float = 1.0, probe_diameter: float = 2.0, meta: dict | None = None):
+    def __init__(self, levels, resolution: float = 1.0, probe_diameter: float = 2.0, meta: dict | None = None,
+                 *, field_spacing: float | None = None, memory_budget: int | None = None):
         levels = np.asarray(levels)
         if levels.ndim != 2 or levels.dtype != np.uint8 or levels.max(initial=0) > 5:
             raise InputError("levels: expected a 2-D uint8 array of levels 0..5 (use from_array for gray values)")
-        res = float(resolution)
-        if not math.isfinite(res) or res <= 0:
-            raise InputError(f"resolution: expected a finite number > 0 mm/px, got {resolution!r}")
-        dia = float(probe_diameter)
-        if not math.isfinite(dia) or dia < 0:
-            raise InputError(f"probe diameter: expected a finite number >= 0 mm, got {probe_diameter!r}")
+        res = _number("resolution", resolution, "mm/px")
+        dia = _number("probe diameter", probe_diameter, "mm", allow_zero=True)
+        spacing = (_fields.FIELD_SPACING_MM if field_spacing is None
+                   else _number("field_spacing", field_spacing, "mm", allow_zero=True))
+        check_budget(levels.shape, res, spacing, memory_budget)
         self.levels = levels
         self.resolution = res
         self.probe_diameter = dia
         self.meta = dict(meta or {})
+        self._build = {"field_spacing": field_spacing, "memory_budget": memory_budget}
+        #: pixels per node of the NLP fields' grid (1: the pixel grid)
+        self.field_step = _fields.field_step(res, spacing)
         self.avoid = levels == AVOID
         if self.avoid.all():
             raise InputError("map: expected some free space, got a map that is all 'avoid'")
         # everything outside the image is avoid: dilate and measure on a padded grid
-        radius_px = 0.5 * dia / res
         avoid_p = np.pad(self.avoid, PAD, constant_values=True)
-        if radius_px >= 0.5:
-            obst_p = cv2.dilate(avoid_p.astype(np.uint8), _disc(radius_px)).astype(bool)
-        else:
-            obst_p = avoid_p
+        obst_p = dilate(avoid_p, 0.5 * dia / res)
+        del avoid_p
         crop = (slice(PAD, -PAD), slice(PAD, -PAD))
         self.obstacle = obst_p[crop].copy()
         if self.obstacle.all():
@@ -157,28 +300,41 @@ class ConfigurationSpace:
                 f"map: expected free space for a probe of diameter {dia:g} mm, got none after dilation"
             )
         self._padded_clearance = _signed_clearance(obst_p, res)
-        self.clearance = self._padded_clearance[crop].copy()
-        self.risk = levels.astype(float) / 5.0
-        self.risk_smooth = self._padded_risk[crop].copy()
-        for a in (self.levels, self.avoid, self.obstacle, self.clearance, self.risk, self.risk_smooth):
+        del obst_p
+        self.clearance = self._padded_clearance[crop]
+        for a in (self.levels, self.avoid, self.obstacle, self._padded_clearance):
             a.setflags(write=False)
 
     # ------------------------------------------------------------------ building
     @classmethod
-    def from_array(cls, image, resolution: float = 1.0, probe_diameter: float = 2.0, meta=None):
-        """From a 2-D array of gray values 0..255 (rounded to the six levels)."""
-        return cls(quantise(image), resolution, probe_diameter, meta)
+    def from_array(cls, image, resolution: float = 1.0, probe_diameter: float = 2.0, meta=None, **options):
+        """From a 2-D array of gray values 0..255 (rounded to the six levels).
+
+        ``options`` (``field_spacing``, ``memory_budget``) go to the constructor; the
+        memory budget is checked before the image is converted.
+        """
+        res = _number("resolution", resolution, "mm/px")
+        _number("probe diameter", probe_diameter, "mm", allow_zero=True)
+        shape = np.shape(image) if isinstance(image, np.ndarray) else None
+        if shape is not None and len(shape) >= 2:
+            check_budget(shape[:2], res, options.get("field_spacing"), options.get("memory_budget"))
+        return cls(quantise(image), res, probe_diameter, meta, **options)
 
     @classmethod
-    def from_image(cls, path, resolution: float | None = None, probe_diameter: float = 2.0):
+    def from_image(cls, path, resolution: float | None = None, probe_diameter: float = 2.0, **options):
         """From an 8-bit grayscale image file.
 
         A JSON sidecar with the same stem (``coronal.png`` → ``coronal.json``) is read if
         present; its ``resolution`` is used unless ``resolution`` is given.
         """
+        if not isinstance(path, (str, os.PathLike)):
+            raise InputError(f"map: expected a path to an image file, got {path!r}")
         path = os.fspath(path)
         if not os.path.isfile(path):
             raise InputError(f"map: expected an image file, got {path!r} (no such file)")
+        if resolution is not None:
+            _number("resolution", resolution, "mm/px")
+        _number("probe diameter", probe_diameter, "mm", allow_zero=True)
         img = cv2.imread(path, cv2.IMREAD_UNCHANGED)
         if img is None:
             raise InputError(f"map: expected an image OpenCV can read, got unreadable file {path!r}")
@@ -192,23 +348,30 @@ class ConfigurationSpace:
         meta = read_sidecar(path)
         if resolution is None:
             resolution = meta.get("resolution", 1.0)
+            if isinstance(resolution, (bool, np.bool_)) or not isinstance(resolution, numbers.Real):
+                raise InputError(f"map sidecar: expected 'resolution' a number > 0 mm/px, got {resolution!r}")
         meta["image_path"] = path
-        return cls.from_array(img, resolution, probe_diameter, meta)
+        return cls.from_array(img, resolution, probe_diameter, meta, **options)
 
     def with_diameter(self, probe_diameter: float) -> "ConfigurationSpace":
         """The same map for another probe diameter."""
-        return ConfigurationSpace(self.levels, self.resolution, probe_diameter, self.meta)
+        return ConfigurationSpace(self.levels, self.resolution, probe_diameter, self.meta, **self._build)
 
     def upsampled(self, factor: int) -> "ConfigurationSpace":
         """The same anatomy on a grid ``factor`` times finer (nearest-neighbour levels)."""
-        f = int(factor)
-        if f < 1:
+        if (isinstance(factor, (bool, np.bool_)) or not isinstance(factor, numbers.Real)
+                or not float(factor).is_integer() or factor < 1):
             raise InputError(f"factor: expected an integer >= 1, got {factor!r}")
+        f = int(factor)
+        h, w = self.shape
+        check_budget((h * f, w * f), self.resolution / f, self._build["field_spacing"],
+                     self._build["memory_budget"])
         lv = np.repeat(np.repeat(np.asarray(self.levels), f, axis=0), f, axis=1)
         # pixel (i, j) becomes the f×f block from (f·i, f·j): the anatomy shifts by
         # (f − 1)/(2f) of an old pixel towards the origin, less than half a pixel
         meta = dict(self.meta, upsampled=f)
-        return ConfigurationSpace(np.ascontiguousarray(lv), self.resolution / f, self.probe_diameter, meta)
+        return ConfigurationSpace(np.ascontiguousarray(lv), self.resolution / f, self.probe_diameter, meta,
+                                  **self._build)
 
     # ------------------------------------------------------------------ frames
     @property
@@ -255,7 +418,7 @@ class ConfigurationSpace:
 
     def risk_at(self, x, y):
         """Raw risk 0..1 of the pixel containing each point (1 outside the map)."""
-        return self._lookup(self.risk, x, y, 1.0)
+        return self._lookup(self.levels, x, y, AVOID) / 5.0
 
     def is_free(self, x, y, *, dilated: bool = True):
         """Whether each point lies in a free pixel of the configuration space.
@@ -282,46 +445,136 @@ class ConfigurationSpace:
 
     # ------------------------------------------------------------------ fields for NLPs
     @cached_property
+    def risk(self) -> np.ndarray:
+        """Raw risk per pixel, level/5 (0..1), (M, N) float (computed on first use)."""
+        r = self.levels / 5.0
+        r.setflags(write=False)
+        return r
+
+    @cached_property
     def _padded_risk(self) -> np.ndarray:
         risk = np.pad(self.risk, PAD, constant_values=1.0)
         return ndimage.gaussian_filter(risk, RISK_SIGMA_MM / self.resolution, mode="nearest")
 
-    def _interpolant(self, name: str, field: np.ndarray):
-        """A cubic B-spline through ``field`` on the padded grid, as a CasADi Function.
+    @cached_property
+    def risk_smooth(self) -> np.ndarray:
+        """The raw risk blurred with a Gaussian of σ = :data:`RISK_SIGMA_MM` on the
+        pixels, (M, N) float (computed on first use; the NLP's ``risk_function`` samples
+        the same blur on the field grid)."""
+        r = self._padded_risk[PAD:-PAD, PAD:-PAD]
+        r.setflags(write=False)
+        return r
 
-        The interpolating coefficients come from ``scipy.ndimage.spline_filter`` (a
-        recursive filter, milliseconds) and go straight into ``casadi.Function.bspline``;
-        ``casadi.interpolant(..., "bspline")`` solves the same fit as a sparse linear
-        system and takes about 0.5 s on a 170×190 grid.
+    @property
+    def field_grid(self) -> tuple[tuple[float, float], float, tuple[int, int]]:
+        """The NLP fields' grid: ``((x0, y0), spacing, (rows, cols))`` in mm.
+
+        Nodes at every ``field_step``-th pixel centre, from :data:`PAD` nodes before
+        pixel 0 to :data:`PAD` nodes after the last pixel.
         """
-        import casadi as ca
+        k = self.field_step
+        h, w = self.shape
+        x0 = -PAD * k * self.resolution
+        return (x0, x0), k * self.resolution, ((h - 1) // k + 1 + 2 * PAD, (w - 1) // k + 1 + 2 * PAD)
 
-        fields = field if field.ndim == 3 else field[..., None]
-        coef = np.stack([np.pad(ndimage.spline_filter(f, order=3, mode="mirror"), 1, mode="reflect")
-                         for f in np.moveaxis(fields, -1, 0)], axis=-1)
-        h, w = field.shape[:2]
-        r = self.resolution
-        # basis j (j = -1..n) is centred on grid node j: knots at (j - 2)·r - PAD·r
-        kx = ((np.arange(-3, w + 3) - PAD) * r).tolist()
-        ky = ((np.arange(-3, h + 3) - PAD) * r).tolist()
-        # CasADi wants the first grid axis (x = column) varying fastest: C-order ravel
-        return ca.Function.bspline(name, [kx, ky], coef.ravel(order="C").tolist(), [3, 3], coef.shape[-1], {})
+    def _node_pixels(self):
+        k = self.field_step
+        _, _, (nr, nc) = self.field_grid
+        return k * (np.arange(nr) - PAD), k * (np.arange(nc) - PAD)
+
+    @cached_property
+    def _field_clearance(self) -> np.ndarray:
+        """Signed clearance (mm) at the field-grid nodes, (rows, cols): exact samples of
+        the pixel clearance (nodes are pixel centres), extrapolated beyond its padding."""
+        if self.field_step == 1:
+            return self._padded_clearance
+        rows, cols = self._node_pixels()
+        y, x = np.meshgrid(rows * self.resolution, cols * self.resolution, indexing="ij")
+        return self.clearance_at(x, y)
+
+    @cached_property
+    def _field_risk(self) -> np.ndarray:
+        """Smoothed risk (0..1) at the field-grid nodes, (rows, cols); outside the map 1."""
+        if self.field_step == 1:
+            return self._padded_risk
+        rows, cols = self._node_pixels()
+        sm = _fields.smoothed_on_grid(self.levels, (rows, cols), self.field_step,
+                                      RISK_SIGMA_MM / self.resolution, outside=float(AVOID))
+        return sm / float(AVOID)
+
+    def field_function(self, name: str, values: np.ndarray):
+        """A CasADi cubic B-spline ``f([x, y])`` through ``values`` on :attr:`field_grid`.
+
+        Parameters
+        ----------
+        name : str
+        values : ndarray of shape (rows, cols) or (rows, cols, m)
+            Field values at the nodes (row = y, col = x), e.g. ``_field_clearance``.
+        """
+        (x0, y0), h, shape = self.field_grid
+        return self._grid_function(name, values, (x0, y0), h, shape)
+
+    def pixel_field_function(self, name: str, values: np.ndarray):
+        """A CasADi cubic B-spline ``f([x, y])`` through ``values`` given on the pixel
+        grid padded by :data:`PAD` pixels, shape (M + 2·PAD, N + 2·PAD) or with a
+        trailing channel axis (e.g. :meth:`window_field`)."""
+        x0 = -PAD * self.resolution
+        h, w = self.shape
+        return self._grid_function(name, values, (x0, x0), self.resolution, (h + 2 * PAD, w + 2 * PAD))
+
+    @staticmethod
+    def _grid_function(name, values, origin, spacing, shape):
+        values = np.asarray(values, float)
+        if values.shape[:2] != tuple(shape):
+            raise InputError(f"{name}: expected field values of shape {tuple(shape)}, got {values.shape}")
+        # fields' axes are (x, y, ...): transpose (row, col) → (col, row)
+        return _fields.bspline_function(name, np.swapaxes(values, 0, 1), origin, (spacing, spacing))
 
     @cached_property
     def clearance_function(self):
-        """CasADi cubic B-spline ``f([x, y]) -> clearance`` in mm (cached)."""
-        return self._interpolant("clearance", self._padded_clearance)
+        """CasADi cubic B-spline ``f([x, y]) -> clearance`` in mm on the field grid (cached)."""
+        return self.field_function("clearance", self._field_clearance)
 
     @cached_property
     def fields_function(self):
-        """CasADi cubic B-spline ``f([x, y]) -> [clearance, smoothed risk]`` (cached);
-        one evaluation of both fields for the NLPs."""
-        return self._interpolant("fields", np.stack([self._padded_clearance, self._padded_risk], axis=-1))
+        """CasADi cubic B-spline ``f([x, y]) -> [clearance, smoothed risk]`` on the field
+        grid (cached); one evaluation of both fields for the NLPs."""
+        return self.field_function("fields", np.stack([self._field_clearance, self._field_risk], axis=-1))
 
     @cached_property
     def risk_function(self):
-        """CasADi cubic B-spline ``f([x, y]) -> smoothed risk`` 0..1 (cached)."""
-        return self._interpolant("risk", self._padded_risk)
+        """CasADi cubic B-spline ``f([x, y]) -> smoothed risk`` 0..1 on the field grid (cached)."""
+        return self.field_function("risk", self._field_risk)
+
+    def window_field(self, dc: float, sigma: float | None = None) -> np.ndarray:
+        """O(x, y) of the thesis' eq. 3.4 on the pixel grid padded by :data:`PAD`.
+
+        The configuration-space obstacle image I (1 obstacle, 0 free; outside the map is
+        obstacle) correlated with a Gaussian G of standard deviation ``sigma`` (default
+        Dc/2) truncated to the (2Dc+1)×(2Dc+1) window and normalised to sum 1, so O is the
+        Gaussian-weighted obstacle fraction of the window around a point, 0..1.  G is
+        separable, so two 1-D correlations compute it.
+
+        Parameters
+        ----------
+        dc : float
+            Window half width Dc in mm.
+        sigma : float, optional
+            Standard deviation in mm (default ``dc / 2``).
+
+        Returns
+        -------
+        ndarray of shape (M + 2·PAD, N + 2·PAD)
+        """
+        res = self.resolution
+        r = max(1, int(round(dc / res)))
+        sig = (sigma if sigma is not None else 0.5 * dc) / res
+        g1 = np.exp(-0.5 * (np.arange(-r, r + 1) / sig) ** 2)
+        g1 /= g1.sum()
+        img = np.pad(np.asarray(self.obstacle, float), PAD + r, constant_values=1.0)
+        O = ndimage.correlate1d(img, g1, axis=0, mode="constant", cval=1.0)
+        O = ndimage.correlate1d(O, g1, axis=1, mode="constant", cval=1.0)
+        return np.clip(O[r:-r, r:-r], 0.0, 1.0)
 
     # ------------------------------------------------------------------ query checks
     def check_query(self, start, target, probe=None, *, entry: bool = True) -> tuple[Pose, Target]:

@@ -584,20 +584,7 @@ def window_field(cspace, dc: float, sigma: float | None = None) -> np.ndarray:
     -------
     ndarray of shape (M + 2·PAD, N + 2·PAD)
     """
-    from ..cspace import PAD
-
-    res = cspace.resolution
-    r = max(1, int(round(dc / res)))
-    sig = (sigma if sigma is not None else 0.5 * dc) / res
-    k = np.arange(-r, r + 1)
-    g1 = np.exp(-0.5 * (k / sig) ** 2)
-    G = np.outer(g1, g1)
-    G /= G.sum()
-    img = np.pad(np.asarray(cspace.obstacle, float), PAD + r, constant_values=1.0)
-    from scipy import ndimage
-
-    O = ndimage.correlate(img, G, mode="constant", cval=1.0)
-    return np.clip(O[r:-r, r:-r], 0.0, 1.0)
+    return cspace.window_field(dc, sigma)
 
 
 def obstacle_cost_integrand(O, dc: float, lam: float = 1.0, o_max: float = 0.95):
@@ -650,7 +637,7 @@ def _window_interpolant(cspace, dc, sigma):
     d = _WINDOWS.setdefault(cspace, {})
     key = ("bspline", dc, sigma)
     if key not in d:
-        d[key] = cspace._interpolant("leff_window", _window_cached(cspace, dc, sigma))
+        d[key] = cspace.pixel_field_function("leff_window", _window_cached(cspace, dc, sigma))
     return d[key]
 
 
