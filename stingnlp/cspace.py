@@ -111,7 +111,9 @@ def estimate_bytes(shape, resolution: float, field_spacing: float | None = None)
     """
     h, w = (int(n) for n in shape)
     pixels = (h + 2 * PAD) * (w + 2 * PAD)
-    k = _fields.field_step(resolution, _fields.FIELD_SPACING_MM if field_spacing is None else field_spacing)
+    spacing = (_fields.FIELD_SPACING_MM if field_spacing is None
+               else _number("field_spacing", field_spacing, "mm", allow_zero=True))
+    k = _fields.field_step(_number("resolution", resolution, "mm/px"), spacing)
     nodes = ((h - 1) // k + 1 + 2 * PAD) * ((w - 1) // k + 1 + 2 * PAD)
     return pixels * BYTES_PER_PIXEL + 2 * nodes * BYTES_PER_NODE
 
@@ -297,7 +299,8 @@ class ConfigurationSpace:
         self.obstacle = obst_p[crop].copy()
         if self.obstacle.all():
             raise InputError(
-                f"map: expected free space for a probe of diameter {dia:g} mm, got none after dilation"
+                f"map: expected free space for a probe of diameter {dia:g} mm, got none after dilation "
+                f"(the map is {levels.shape[1] * res:g} x {levels.shape[0] * res:g} mm at {res:g} mm/px)"
             )
         self._padded_clearance = _signed_clearance(obst_p, res)
         del obst_p
