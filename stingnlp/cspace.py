@@ -48,182 +48,17 @@ from scipy import ndimage
 from . import fields as _fields
 from .errors import InputError
 from .geometry import Pose, Target, as_pose, as_target
+from .raster import (  # noqa: F401  (re-exported: the map's pixel operations)
+    BYTES_PER_NODE, BYTES_PER_PIXEL, MEMORY_BUDGET, PAD, checked_number, check_budget, dilate, estimate_bytes,
+    quantise, signed_clearance,
+)
 
 LEVEL_NAMES = ("accessible", "common", "careful", "warning", "dangerous", "avoid")
 LEVEL_VALUES = (0, 51, 102, 153, 204, 255)
 AVOID = 5
 
-#: Pixels of obstacle padding around the grid of the CasADi interpolants.
-PAD = 12
-
 #: Standard deviation (mm) of the Gaussian that smooths the risk field for the NLPs.
 RISK_SIGMA_MM = 1.5
-
-#: Bytes a configuration space may allocate while it is built (default 2 GiB; the
-#: environment variable ``STINGNLP_MEMORY_BUDGET`` (bytes) or the ``memory_budget``
-#: argument overrides it).  Maps needing more are refused before allocating.
-MEMORY_BUDGET = int(float(os.environ.get("STINGNLP_MEMORY_BUDGET", 2 * 2 ** 30)))
-
-#: Peak bytes per (padded) pixel while a configuration space is built: levels and
-#: masks (1 B each), two float32 distance transforms, the float64 clearance and one
-#: float64 temporary (measured with tracemalloc on the 4000² map: 27 B/px).
-BYTES_PER_PIXEL = 32
-
-#: Bytes per field-grid node and channel of a CasADi B-spline while it is built (the
-#: Python list of coefficients and CasADi's copies).
-BYTES_PER_NODE = 200
-
-#: Distances below this many pixels are compared with the probe radius exactly
-#: (squared integer distances recovered from the float32 transform).
-_EXACT_RADIUS_PX = 2000.0
-
-
-def _number(name: str, value, unit: str, *, allow_zero: bool = False) -> float:
-    """``value`` as a finite float > 0 (≥ 0 with ``allow_zero``); booleans and strings
-    are not numbers."""
-    bound = ">= 0" if allow_zero else "> 0"
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
-        raise InputError(f"{name}: expected a number {bound} {unit}, got {value!r}")
-    v = float(value)
-    if not math.isfinite(v) or v < 0 or (v == 0 and not allow_zero):
-        raise InputError(f"{name}: expected a finite number {bound} {unit}, got {value!r}")
-    return v
-
-
-def _budget(memory_budget) -> int:
-    if memory_budget is None:
-        return MEMORY_BUDGET
-    return int(_number("memory_budget", memory_budget, "bytes"))
-
-
-def estimate_bytes(shape, resolution: float, field_spacing: float | None = None) -> int:
-    """Peak working memory (bytes) of building a configuration space of ``shape`` pixels
-    and its NLP fields, without allocating anything.
-
-    Parameters
-    ----------
-    shape : (int, int)
-        Rows and columns of the map.
-    resolution : float
-        mm per pixel.
-    field_spacing : float, optional
-        Wanted field-grid spacing in mm (default :data:`~stingnlp.fields.FIELD_SPACING_MM`).
-    """
-    h, w = (int(n) for n in shape)
-    pixels = (h + 2 * PAD) * (w + 2 * PAD)
-    spacing = (_fields.FIELD_SPACING_MM if field_spacing is None
-               else _number("field_spacing", field_spacing, "mm", allow_zero=True))
-    k = _fields.field_step(_number("resolution", resolution, "mm/px"), spacing)
-    nodes = ((h - 1) // k + 1 + 2 * PAD) * ((w - 1) // k + 1 + 2 * PAD)
-    return pixels * BYTES_PER_PIXEL + 2 * nodes * BYTES_PER_NODE
-
-
-def check_budget(shape, resolution: float, field_spacing: float | None = None, memory_budget=None) -> None:
-    """Raise :class:`InputError` if :func:`estimate_bytes` exceeds the memory budget."""
-    need = estimate_bytes(shape, resolution, field_spacing)
-    budget = _budget(memory_budget)
-    if need > budget:
-        h, w = (int(n) for n in shape)
-        raise InputError(
-            f"map: expected a configuration space within the memory budget of {budget / 2**30:.3g} GiB, "
-            f"got {h}x{w} px needing about {need / 2**30:.3g} GiB (use a coarser map or resolution, or raise "
-            f"stingnlp.cspace.MEMORY_BUDGET / STINGNLP_MEMORY_BUDGET)"
-        )
-
-
-def quantise(image) -> np.ndarray:
-    """Round an 8-bit risk image to its six levels.
-
-    Parameters
-    ----------
-    image : array_like of shape (M, N)
-        Gray values in 0..255.
-
-    Returns
-    -------
-    levels : ndarray of shape (M, N), dtype uint8
-        Level 0..5 per pixel (value / 51, rounded to the nearest level).
-    """
-    try:
-        img = np.asarray(image)
-    except (ValueError, TypeError) as exc:
-        raise InputError(f"map: expected a rectangular 2-D array of gray values, got {type(image).__name__} "
-                         f"that numpy cannot make an array of ({exc})") from None
-    if img.dtype == object:
-        raise InputError(f"map: expected a rectangular 2-D array of numbers, got {type(image).__name__} "
-                         "of mixed or ragged items")
-    if img.ndim == 3 and img.shape[2] in (3, 4):
-        raise InputError(f"map: expected a 2-D grayscale image, got shape {img.shape} (colour?)")
-    if img.ndim != 2:
-        raise InputError(f"map: expected a 2-D array, got shape {img.shape}")
-    if img.size == 0 or min(img.shape) < 2:
-        raise InputError(f"map: expected a non-empty image of at least 2x2 pixels, got shape {img.shape}")
-    if (not np.issubdtype(img.dtype, np.number) or np.issubdtype(img.dtype, np.complexfloating)
-            or img.dtype == np.bool_):
-        raise InputError(f"map: expected numeric gray values, got dtype {img.dtype}")
-    if np.issubdtype(img.dtype, np.integer):
-        lo, hi = int(img.min()), int(img.max())
-        if lo < 0 or hi > 255:
-            raise InputError(f"map: expected gray values in 0..255, got {lo}..{hi}")
-        # rint(v / 51) for integers: no ties (51·k + 25.5 is never an integer)
-        return ((img.astype(np.uint16) + 25) // 51).astype(np.uint8)
-    is_float = np.issubdtype(img.dtype, np.floating)
-    img = img.astype(float)
-    if not np.all(np.isfinite(img)):
-        raise InputError("map: expected finite gray values, got NaN or inf")
-    if is_float and img.max() <= 1.0 and np.any(img != np.round(img)):
-        raise InputError("map: expected gray values 0..255, got floats in 0..1 "
-                         "(an image read by matplotlib? multiply by 255)")
-    if img.min() < 0 or img.max() > 255:
-        raise InputError(f"map: expected gray values in 0..255, got {img.min():g}..{img.max():g}")
-    return np.clip(np.rint(img / 51.0), 0, 5).astype(np.uint8)
-
-
-def dilate(avoid: np.ndarray, radius_px: float) -> np.ndarray:
-    """Pixels whose centre lies within ``radius_px`` of an ``avoid`` pixel centre.
-
-    The same set as a dilation by the disc {i² + j² ≤ r²}, computed by thresholding an
-    exact Euclidean distance transform (OpenCV's ``DIST_MASK_PRECISE``, Felzenszwalb's
-    algorithm), so time and memory do not depend on the radius.  Squared distances are
-    integers; below :data:`_EXACT_RADIUS_PX` they are recovered exactly from the
-    float32 transform, so the comparison with r² + 1e-9 is exact.
-
-    Parameters
-    ----------
-    avoid : ndarray (M, N) bool
-        Must contain at least one True.
-    radius_px : float
-        Radius in pixels, ≥ 0.
-    """
-    if radius_px < 1.0:
-        return avoid.copy()
-    d = cv2.distanceTransform((~avoid).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
-    if radius_px < _EXACT_RADIUS_PX:
-        # compare squared distances; a pixel farther than r + 1 cannot be within r
-        near = d <= radius_px + 1.0
-        d2 = np.rint(np.square(d[near], dtype=np.float64))
-        out = np.zeros(avoid.shape, bool)
-        out[near] = d2 <= radius_px * radius_px + 1e-9
-        return out
-    return d <= radius_px * (1 + 1e-6)
-
-
-def _signed_clearance(obstacle: np.ndarray, res: float) -> np.ndarray:
-    """Signed distance (mm) to the edge between obstacle and free pixels."""
-    d = cv2.distanceTransform((~obstacle).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
-    d_obst = cv2.distanceTransform(obstacle.astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
-    # distance from a pixel centre to the nearest centre of the other kind, less half
-    # a pixel: ±0.5 px on either side of an edge, so the zero crossing is the edge
-    # (in place, float32 as before, to keep the peak memory down).
-    d -= 0.5
-    d_obst -= 0.5
-    np.negative(d_obst, out=d_obst)
-    np.copyto(d, d_obst, where=obstacle)
-    del d_obst
-    out = d.astype(float)
-    out *= res
-    return out
-
 
 class ConfigurationSpace:
     """A risk map together with the configuration space of one probe diameter.
@@ -276,10 +111,10 @@ class ConfigurationSpace:
         levels = np.asarray(levels)
         if levels.ndim != 2 or levels.dtype != np.uint8 or levels.max(initial=0) > 5:
             raise InputError("levels: expected a 2-D uint8 array of levels 0..5 (use from_array for gray values)")
-        res = _number("resolution", resolution, "mm/px")
-        dia = _number("probe diameter", probe_diameter, "mm", allow_zero=True)
+        res = checked_number("resolution", resolution, "mm/px")
+        dia = checked_number("probe diameter", probe_diameter, "mm", allow_zero=True)
         spacing = (_fields.FIELD_SPACING_MM if field_spacing is None
-                   else _number("field_spacing", field_spacing, "mm", allow_zero=True))
+                   else checked_number("field_spacing", field_spacing, "mm", allow_zero=True))
         check_budget(levels.shape, res, spacing, memory_budget)
         self.levels = levels
         self.resolution = res
@@ -302,7 +137,7 @@ class ConfigurationSpace:
                 f"map: expected free space for a probe of diameter {dia:g} mm, got none after dilation "
                 f"(the map is {levels.shape[1] * res:g} x {levels.shape[0] * res:g} mm at {res:g} mm/px)"
             )
-        self._padded_clearance = _signed_clearance(obst_p, res)
+        self._padded_clearance = signed_clearance(obst_p, res)
         del obst_p
         self.clearance = self._padded_clearance[crop]
         for a in (self.levels, self.avoid, self.obstacle, self._padded_clearance):
@@ -316,8 +151,8 @@ class ConfigurationSpace:
         ``options`` (``field_spacing``, ``memory_budget``) go to the constructor; the
         memory budget is checked before the image is converted.
         """
-        res = _number("resolution", resolution, "mm/px")
-        _number("probe diameter", probe_diameter, "mm", allow_zero=True)
+        res = checked_number("resolution", resolution, "mm/px")
+        checked_number("probe diameter", probe_diameter, "mm", allow_zero=True)
         shape = np.shape(image) if isinstance(image, np.ndarray) else None
         if shape is not None and len(shape) >= 2:
             check_budget(shape[:2], res, options.get("field_spacing"), options.get("memory_budget"))
@@ -336,8 +171,8 @@ class ConfigurationSpace:
         if not os.path.isfile(path):
             raise InputError(f"map: expected an image file, got {path!r} (no such file)")
         if resolution is not None:
-            _number("resolution", resolution, "mm/px")
-        _number("probe diameter", probe_diameter, "mm", allow_zero=True)
+            checked_number("resolution", resolution, "mm/px")
+        checked_number("probe diameter", probe_diameter, "mm", allow_zero=True)
         img = cv2.imread(path, cv2.IMREAD_UNCHANGED)
         if img is None:
             raise InputError(f"map: expected an image OpenCV can read, got unreadable file {path!r}")
