@@ -131,7 +131,9 @@ def box_mean(image: np.ndarray, centres: Sequence[np.ndarray], half: int, outsid
     img = np.asarray(image)
     d = img.ndim
     if d == 2 and img.dtype == np.uint8:
-        sat = cv2.integral(img)           # int32, exact, with the leading zero row and column
+        # exact sums with the leading zero row and column; int32 while they cannot overflow
+        depth = cv2.CV_32S if img.size * 255 < 2 ** 31 else cv2.CV_64F
+        sat = cv2.integral(img, sdepth=depth)
     else:
         sat = img.astype(np.int64 if np.issubdtype(img.dtype, np.integer) else float)
         for ax in range(d):

@@ -35,8 +35,8 @@ BYTES_PER_PIXEL = 32
 #: Python list of coefficients and CasADi's copies: 190 B measured by RSS).
 BYTES_PER_NODE = 200
 
-#: Distances below this many pixels are compared with the probe radius exactly
-#: (squared integer distances recovered from the float32 transform).
+#: Radii (px) below which the dilation is exactly the disc {i² + j² ≤ r²}: the float32
+#: distance transform separates √n from √(n+1) up to n ≈ 4·10⁶.
 _EXACT_RADIUS_PX = 2000.0
 
 
@@ -147,8 +147,8 @@ def dilate(avoid: np.ndarray, radius_px: float) -> np.ndarray:
     The same set as a dilation by the disc {i² + j² ≤ r²}, computed by thresholding an
     exact Euclidean distance transform (OpenCV's ``DIST_MASK_PRECISE``, Felzenszwalb's
     algorithm), so time and memory do not depend on the radius.  Squared distances are
-    integers; below :data:`_EXACT_RADIUS_PX` they are recovered exactly from the
-    float32 transform, so the comparison with r² + 1e-9 is exact.
+    integers; below :data:`_EXACT_RADIUS_PX` the float32 transform tells them apart,
+    so the comparison with r² + 1e-9 is exact.
 
     Parameters
     ----------
@@ -161,12 +161,10 @@ def dilate(avoid: np.ndarray, radius_px: float) -> np.ndarray:
         return avoid.copy()
     d = cv2.distanceTransform((~avoid).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
     if radius_px < _EXACT_RADIUS_PX:
-        # compare squared distances; a pixel farther than r + 1 cannot be within r
-        near = d <= radius_px + 1.0
-        d2 = np.rint(np.square(d[near], dtype=np.float64))
-        out = np.zeros(avoid.shape, bool)
-        out[near] = d2 <= radius_px * radius_px + 1e-9
-        return out
+        # squared distances are integers n: n ≤ n_max ⇔ d below the midpoint of √n_max
+        # and √(n_max + 1), a gap wider than the float32 rounding of d while r < 2000
+        n_max = math.floor(radius_px * radius_px + 1e-9)
+        return d <= np.float64(0.5 * (math.sqrt(n_max) + math.sqrt(n_max + 1)))
     return d <= radius_px * (1 + 1e-6)
 
 

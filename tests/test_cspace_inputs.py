@@ -141,10 +141,11 @@ def disc_dilation(avoid, radius_px):
     return cv2.dilate(avoid.astype(np.uint8), disc).astype(bool)
 
 
-@pytest.mark.parametrize("radius", [1.0, 2 ** 0.5, 1.5, 2.0, 2.5, 5.0, 13.35, 26.6667])
+@pytest.mark.parametrize("radius", [1.0, 2 ** 0.5, 1.5, 2.0, 2.5, 5.0, 50 ** 0.5, 13.35, 26.6667, 100.0, 150.5])
 def test_distance_transform_dilation_equals_the_disc(radius):
     rng = np.random.default_rng(int(radius * 100))
-    avoid = rng.random((120, 130)) < 0.01
+    n = 120 if radius < 50 else 400
+    avoid = rng.random((n, n + 10)) < (0.01 if radius < 50 else 2e-5)
     avoid[:, 0] = True
     assert np.array_equal(csm.dilate(avoid, radius), disc_dilation(avoid, radius))
 
