@@ -155,9 +155,13 @@ RATIO_KEYS = ("setup", "plan", "query", "end_to_end")
 
 def compare(before: str, cases=COMPARE_CASES, pixel_fields: bool = True) -> dict:
     """Every case with the code at ``before`` and with this code, in one run."""
-    doc = {"before_code": str(before), "after_code": str(HERE.parent), "cases": list(cases)}
-    doc["before"] = run(cases, code=before)
-    doc["after"] = run(tuple(cases) + (("x7-pixel",) if pixel_fields else ()))
+    doc = {"before_code": str(before), "after_code": str(HERE.parent), "cases": list(cases),
+           "before": [], "after": []}
+    for case in cases:      # interleaved, so that the machine's load falls on both alike
+        doc["before"] += run((case,), code=before)
+        doc["after"] += run((case,))
+    if pixel_fields:
+        doc["after"] += run(("x7-pixel",))
     return doc
 
 

@@ -19,10 +19,10 @@ from .errors import InputError
 #: Pixels of obstacle padding around the map (and nodes around the NLP fields' grid).
 PAD = 12
 
-#: Bytes a configuration space may allocate while it is built (default 2 GiB; the
+#: Bytes a configuration space may use while it is built and planned on (2 GiB); the
 #: environment variable ``STINGNLP_MEMORY_BUDGET`` (bytes) or the ``memory_budget``
-#: argument overrides it).  Maps needing more are refused before allocating.
-MEMORY_BUDGET = int(float(os.environ.get("STINGNLP_MEMORY_BUDGET", 2 * 2 ** 30)))
+#: argument overrides it.  Maps needing more are refused before allocating.
+MEMORY_BUDGET = 2 * 2 ** 30
 
 #: Peak bytes per (padded) pixel of building a configuration space and planning on it:
 #: levels and masks (1 B each), two float32 distance transforms, the float64
@@ -53,9 +53,16 @@ def checked_number(name: str, value, unit: str, *, allow_zero: bool = False) -> 
 
 
 def _budget(memory_budget) -> int:
-    if memory_budget is None:
+    if memory_budget is not None:
+        return int(checked_number("memory_budget", memory_budget, "bytes"))
+    env = os.environ.get("STINGNLP_MEMORY_BUDGET")
+    if env is None:
         return MEMORY_BUDGET
-    return int(checked_number("memory_budget", memory_budget, "bytes"))
+    try:
+        value = float(env)
+    except ValueError:
+        value = env
+    return int(checked_number("STINGNLP_MEMORY_BUDGET", value, "bytes"))
 
 
 def estimate_bytes(shape, resolution: float, field_spacing: float | None = None) -> int:

@@ -105,6 +105,18 @@ def test_memory_budget_refuses_before_allocating():
     assert sn.ConfigurationSpace.from_array(small_map(), memory_budget=need).shape == (20, 20)
 
 
+def test_memory_budget_from_the_environment(monkeypatch):
+    need = csm.estimate_bytes((20, 20), 1.0)
+    monkeypatch.setenv("STINGNLP_MEMORY_BUDGET", str(need - 1))
+    with pytest.raises(sn.InputError, match="memory budget"):
+        sn.ConfigurationSpace.from_array(small_map())
+    monkeypatch.setenv("STINGNLP_MEMORY_BUDGET", "lots")
+    with pytest.raises(sn.InputError, match="STINGNLP_MEMORY_BUDGET: expected a number > 0 bytes, got 'lots'"):
+        sn.ConfigurationSpace.from_array(small_map())
+    monkeypatch.setenv("STINGNLP_MEMORY_BUDGET", str(need))
+    assert sn.ConfigurationSpace.from_array(small_map()).shape == (20, 20)
+
+
 def test_memory_budget_is_inherited():
     cs = sn.ConfigurationSpace.from_array(small_map(), memory_budget=csm.estimate_bytes((40, 40), 0.5))
     assert cs.upsampled(2).shape == (40, 40)
