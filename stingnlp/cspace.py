@@ -40,6 +40,7 @@ import numbers
 import os
 from functools import cached_property
 from pathlib import Path as _FsPath
+from typing import Any
 
 import cv2
 import numpy as np
@@ -120,7 +121,7 @@ class ConfigurationSpace:
         self.resolution = res
         self.probe_diameter = dia
         self.meta = dict(meta or {})
-        self._build = {"field_spacing": field_spacing, "memory_budget": memory_budget}
+        self._build: dict[str, Any] = {"field_spacing": field_spacing, "memory_budget": memory_budget}
         #: pixels per node of the NLP fields' grid (1: the pixel grid)
         self.field_step = _fields.field_step(res, spacing)
         self.avoid = levels == AVOID

@@ -58,6 +58,7 @@ def _budget(memory_budget) -> int:
     env = os.environ.get("STINGNLP_MEMORY_BUDGET")
     if env is None:
         return MEMORY_BUDGET
+    value: object
     try:
         value = float(env)
     except ValueError:
@@ -182,8 +183,8 @@ def signed_clearance(obstacle: np.ndarray, res: float) -> np.ndarray:
     # distance from a pixel centre to the nearest centre of the other kind, less half
     # a pixel: ±0.5 px on either side of an edge, so the zero crossing is the edge
     # (in place, float32 as before, to keep the peak memory down).
-    d -= 0.5
-    d_obst -= 0.5
+    np.subtract(d, 0.5, out=d)
+    np.subtract(d_obst, 0.5, out=d_obst)
     np.negative(d_obst, out=d_obst)
     np.copyto(d, d_obst, where=obstacle)
     del d_obst
