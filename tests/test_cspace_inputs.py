@@ -76,10 +76,10 @@ def test_from_image_needs_a_path(path):
 def test_sidecar_resolution_must_be_a_number(tmp_path, value):
     cv2.imwrite(str(tmp_path / "m.png"), small_map())
     (tmp_path / "m.json").write_text(json.dumps({"resolution": value}))
-    with pytest.raises(sn.InputError, match="resolution"):
+    with pytest.raises(sn.InputError, match="resolution: expected a number > 0"):
         sn.ConfigurationSpace.from_image(tmp_path / "m.png")
-    # an explicit resolution overrides the sidecar's
-    assert sn.ConfigurationSpace.from_image(tmp_path / "m.png", resolution=0.5).resolution == 0.5
+    (tmp_path / "m.json").write_text(json.dumps({"resolution": 0.5}))
+    assert sn.ConfigurationSpace.from_image(tmp_path / "m.png").resolution == 0.5
 
 
 @pytest.mark.parametrize("factor", ["a", None, True, 2.5, 0, -1, [2]])
