@@ -1116,4 +1116,8 @@ def main():
 
 
 if __name__ == "__main__":
+    if sys.argv[1:] == ["volume"]:          # the 3-D volume: build_volume.py
+        sys.path.insert(0, HERE)
+        from build_volume import main_volume
+        sys.exit(main_volume())
     sys.exit(main())
