@@ -1,0 +1,510 @@
+"""Risk volumes (NIfTI) and the probe's 3-D configuration space.
+
+A volume holds the six risk levels of CONVENTIONS per voxel, either from 8-bit gray
+values (0, 51, …, 255, rounded to the nearest level) or from a *label* volume (a
+segmentation) and a table label → level (:func:`load_label_table`;
+``data/labels/aseg.json`` is one for FreeSurfer's ``aseg``).
+
+Frame: voxel (i, j, k) has its centre at world point ``affine @ (i, j, k, 1)``, RAS+ mm
+(the NIfTI sform, else the qform).  The affine may rotate, reflect and scale
+anisotropically, but not shear (:class:`InputError`).  Everything outside the volume is
+``avoid``.
+
+Configuration space (set up once per volume, in :meth:`Volume.__init__`):
+
+* ``avoid`` voxels are cubes; the exact Euclidean distance transform on the voxel
+  spacing (``scipy.ndimage.distance_transform_edt(sampling=spacing)``) gives the signed
+  distance ``sdf`` of every voxel centre to the avoid region (positive outside it, the
+  distance to the nearest avoid centre less half the smallest spacing, so that the zero
+  level of its trilinear interpolant lies on the faces between avoid and free voxels).
+* ``clearance = sdf - diameter/2``: the distance from the probe's wall to the nearest
+  avoid voxel, negative inside the dilated avoid region (the configuration-space
+  obstacle, ``obstacle``).  Queries interpolate it trilinearly.
+* The CasADi cubic B-spline fields (:meth:`Volume.casadi_fields`) are built on first use
+  on a grid of step :data:`FIELD_STEP_MM` (≈ the probe's and the curvature's scale:
+  a 2 mm probe, radii of curvature ≥ 20 mm), not at the full voxel resolution, so a
+  volume twice as fine costs the same to set up for the NLP.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from functools import cached_property
+from pathlib import Path as _FsPath
+
+import numpy as np
+from scipy import ndimage
+
+from .errors import InputError
+
+AVOID = 5
+#: Shear tolerance: |cos| of the angle between two affine columns above this is a shear.
+SHEAR_TOL = 1e-4
+#: Step (mm) of the grid of the CasADi B-spline fields (at least one voxel).
+FIELD_STEP_MM = 1.0
+#: Nodes of obstacle padding (at the field step) around the volume, so that the
+#: B-splines (0 outside their grid in CasADi) keep decreasing outward.
+FIELD_PAD = 4
+#: Standard deviation (mm) of the Gaussian smoothing the risk field for the NLPs (as 2-D).
+RISK_SIGMA_MM = 1.5
+#: Format tag of label tables.
+LABELS_FORMAT = "stingnlp.labels/1"
+
+
+# ---------------------------------------------------------------------------- inputs
+def quantise3d(data) -> np.ndarray:
+    """Round gray values 0..255 of a 3-D array to the six levels (uint8 0..5)."""
+    a = np.asarray(data)
+    if a.ndim != 3:
+        raise InputError(f"volume: expected a 3-D array, got shape {a.shape}")
+    if min(a.shape) < 2:
+        raise InputError(f"volume: expected at least 2 voxels per axis, got shape {a.shape}")
+    if not np.issubdtype(a.dtype, np.number) or np.issubdtype(a.dtype, np.complexfloating):
+        raise InputError(f"volume: expected numeric gray values, got dtype {a.dtype}")
+    if a.dtype != np.uint8:
+        a = a.astype(np.float32)
+        if not np.all(np.isfinite(a)):
+            raise InputError("volume: expected finite gray values, got NaN or inf")
+        lo, hi = float(a.min()), float(a.max())
+        if lo < 0 or hi > 255:
+            raise InputError(f"volume: expected gray values in 0..255, got {lo:g}..{hi:g}")
+        return np.rint(a / 51.0).astype(np.uint8)
+    lut = np.rint(np.arange(256) / 51.0).astype(np.uint8)
+    return lut[a]
+
+
+def load_label_table(table) -> dict[int, int]:
+    """A label → level table, from a dict or a JSON file.
+
+    Accepted forms: ``{label: level}`` (keys may be strings), or a
+    ``stingnlp.labels/1`` document ``{"format": ..., "labels": [{"label": 4,
+    "name": "...", "level": 5, "why": "..."}, ...]}`` (see ``data/labels/aseg.json``).
+
+    Returns
+    -------
+    dict of int → int (levels 0..5)
+    """
+    src = table
+    if isinstance(table, (str, os.PathLike)):
+        try:
+            with open(table) as fh:
+                table = json.load(fh)
+        except (OSError, json.JSONDecodeError) as exc:
+            raise InputError(f"label table: expected a readable JSON file, got {os.fspath(src)!r}: {exc}") from None
+    if isinstance(table, dict) and "labels" in table:
+        entries = table["labels"]
+        if not isinstance(entries, list):
+            raise InputError(f"label table: expected a list under 'labels', got {type(entries).__name__}")
+        try:
+            table = {e["label"]: e["level"] for e in entries}
+        except (TypeError, KeyError):
+            raise InputError("label table: expected entries {'label': int, 'level': 0..5, ...}") from None
+    if not isinstance(table, dict) or not table:
+        raise InputError(f"label table: expected a non-empty mapping label -> level, got {type(table).__name__}")
+    out: dict[int, int] = {}
+    for k, v in table.items():
+        try:
+            lab, lev = int(k), int(v)
+            exact = float(v) == lev
+        except (TypeError, ValueError):
+            raise InputError(f"label table: expected integer label and level, got {k!r}: {v!r}") from None
+        if not (exact and 0 <= lev <= AVOID):
+            raise InputError(f"label table: expected a level in 0..5 for label {lab}, got {v!r}")
+        out[lab] = lev
+    return out
+
+
+def apply_labels(labels, table) -> np.ndarray:
+    """Map a 3-D integer label volume to levels; a label missing from the table is bad input."""
+    a = np.asarray(labels)
+    if a.ndim != 3:
+        raise InputError(f"label volume: expected a 3-D array, got shape {a.shape}")
+    if np.issubdtype(a.dtype, np.floating):
+        if not np.all(np.isfinite(a)) or np.any(a != np.rint(a)):
+            raise InputError("label volume: expected integer labels, got non-integer values")
+        a = a.astype(np.int64)
+    elif not np.issubdtype(a.dtype, np.integer):
+        raise InputError(f"label volume: expected integer labels, got dtype {a.dtype}")
+    tab = load_label_table(table)
+    present, inv = np.unique(a, return_inverse=True)
+    missing = [int(v) for v in present if int(v) not in tab]
+    if missing:
+        raise InputError(f"label table: expected a level for every label in the volume, got no entry for "
+                         f"label(s) {missing[:10]}{' …' if len(missing) > 10 else ''}")
+    lut = np.array([tab[int(v)] for v in present], np.uint8)
+    return lut[inv].reshape(a.shape)
+
+
+def check_affine(affine) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Check a 4×4 voxel → world affine; return (affine, spacing (3,), unit columns (3,3)).
+
+    Rotations, reflections and anisotropic spacing are fine; a shear (non-orthogonal
+    columns), a singular matrix or a bad last row is :class:`InputError`.
+    """
+    try:
+        A = np.asarray(affine, float)
+    except (TypeError, ValueError):
+        raise InputError(f"affine: expected a 4x4 matrix, got {affine!r}") from None
+    if A.shape != (4, 4):
+        raise InputError(f"affine: expected a 4x4 matrix, got shape {A.shape}")
+    if not np.all(np.isfinite(A)):
+        raise InputError("affine: expected finite numbers, got NaN or inf")
+    if not np.allclose(A[3], [0, 0, 0, 1]):
+        raise InputError(f"affine: expected last row [0, 0, 0, 1], got {A[3].tolist()}")
+    M = A[:3, :3]
+    spacing = np.linalg.norm(M, axis=0)
+    if np.any(spacing <= 1e-9):
+        raise InputError(f"affine: expected non-zero voxel spacing, got {spacing.tolist()}")
+    U = M / spacing
+    G = U.T @ U
+    off = np.abs(G - np.eye(3)).max()
+    if off > SHEAR_TOL:
+        raise InputError(f"affine: expected orthogonal voxel axes (rotation and scaling only), got a shear "
+                         f"(largest |cos| between axes {off:.3g}); resample the volume without shear")
+    return A, spacing, U
+
+
+def _nifti_affine(img) -> np.ndarray:
+    aff, code = img.get_sform(coded=True)
+    if aff is not None and int(code) > 0:
+        return aff
+    aff, code = img.get_qform(coded=True)
+    if aff is not None and int(code) > 0:
+        return aff
+    return img.affine  # neither set: nibabel's fallback (voxel sizes, centred)
+
+
+def _sidecar(path: str) -> dict:
+    p = _FsPath(path)
+    stem = p.name[:-7] if p.name.lower().endswith(".nii.gz") else p.stem
+    side = p.with_name(stem + ".json")
+    if not side.is_file():
+        return {}
+    try:
+        return json.loads(side.read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise InputError(f"volume sidecar: expected valid JSON in {str(side)!r}, got {exc}") from None
+
+
+# ---------------------------------------------------------------------------- the volume
+class Volume:
+    """A risk volume and the configuration space of one probe diameter.
+
+    Build it with :meth:`from_nifti` or :meth:`from_array`.
+
+    Attributes
+    ----------
+    shape : (int, int, int)
+    affine : ndarray (4, 4)
+        Voxel index → world RAS+ mm.
+    spacing : ndarray (3,)
+        Voxel size along i, j, k in mm.
+    probe_diameter : float
+        mm; ``avoid`` is dilated by a ball of radius diameter/2.
+    levels : ndarray (shape) uint8
+        Risk level 0..5 per voxel.
+    avoid : ndarray (shape) bool
+        Raw ``avoid`` voxels.
+    obstacle : ndarray (shape) bool
+        The configuration-space obstacle: voxels whose centre has clearance ≤ 0.
+    name : str
+        File name (or the given name).
+    meta : dict
+        The volume's JSON sidecar (``default_case``, ``cases``, …), if any.
+    timings : dict
+        Seconds spent in each set-up stage.
+    """
+
+    def __init__(self, levels, affine, probe_diameter: float = 2.0, *, name: str | None = None, meta=None):
+        import time
+
+        t0 = time.perf_counter()
+        levels = np.asarray(levels)
+        if levels.ndim != 3 or levels.dtype != np.uint8 or levels.max(initial=0) > AVOID:
+            raise InputError("levels: expected a 3-D uint8 array of levels 0..5 (use from_array for gray values)")
+        if min(levels.shape) < 2:
+            raise InputError(f"volume: expected at least 2 voxels per axis, got shape {levels.shape}")
+        self.affine, self.spacing, self._axes = check_affine(affine)
+        self._inv = np.linalg.inv(self.affine)
+        dia = float(probe_diameter)
+        if not math.isfinite(dia) or dia < 0:
+            raise InputError(f"probe diameter: expected a finite number >= 0 mm, got {probe_diameter!r}")
+        self.probe_diameter = dia
+        self.levels = np.ascontiguousarray(levels)
+        self.name = name or ""
+        self.meta = dict(meta or {})
+        self.shape = tuple(int(n) for n in levels.shape)
+        self.avoid = self.levels == AVOID
+        # grid padded with avoid (outside is avoid) by FIELD_PAD field steps
+        self._stride = np.maximum(1, np.rint(FIELD_STEP_MM / self.spacing)).astype(int)
+        self._pad = FIELD_PAD * self._stride
+        avoid_p = np.pad(self.avoid, [(p, p) for p in self._pad], constant_values=True)
+        half = 0.5 * float(self.spacing.min())
+        d_out = ndimage.distance_transform_edt(~avoid_p, sampling=self.spacing).astype(np.float32)
+        if avoid_p.all():
+            sdf = np.full(avoid_p.shape, -float(np.linalg.norm(self.spacing * self.shape)), np.float32)
+        else:
+            d_in = ndimage.distance_transform_edt(avoid_p, sampling=self.spacing).astype(np.float32)
+            sdf = np.where(avoid_p, half - d_in, d_out - half)
+            del d_in
+        del d_out
+        sdf -= np.float32(0.5 * dia)
+        self._clear_p = sdf  # padded clearance, float32
+        crop = tuple(slice(p, p + n) for p, n in zip(self._pad, self.shape))
+        self._crop = crop
+        self.obstacle = self._clear_p[crop] <= 0
+        for a in (self.levels, self.avoid, self.obstacle, self._clear_p):
+            a.setflags(write=False)
+        self.timings = {"cspace": time.perf_counter() - t0}
+
+    # ------------------------------------------------------------------ building
+    @classmethod
+    def from_array(cls, data, affine, *, probe_diameter: float = 2.0, labels=None, name=None, meta=None) -> "Volume":
+        """From a 3-D array and its 4×4 affine.
+
+        Parameters
+        ----------
+        data : array_like of shape (I, J, K)
+            Gray values 0..255 (rounded to the six levels), or integer labels when
+            ``labels`` is given.
+        affine : array_like (4, 4)
+            Voxel → world RAS+ mm; no shear.
+        probe_diameter : float
+            mm.
+        labels : dict, str or path, optional
+            A label → level table (see :func:`load_label_table`).
+        """
+        a = np.asarray(data)
+        if a.ndim == 4 and a.shape[3] == 1:
+            a = a[..., 0]
+        if a.ndim != 3:
+            raise InputError(f"volume: expected a 3-D volume, got {a.ndim}-D data of shape {a.shape}")
+        levels = apply_labels(a, labels) if labels is not None else quantise3d(a)
+        return cls(levels, affine, probe_diameter, name=name, meta=meta)
+
+    @classmethod
+    def from_nifti(cls, path, *, probe_diameter: float = 2.0, labels=None) -> "Volume":
+        """From a NIfTI file (``.nii`` or ``.nii.gz``); world frame from its sform, else qform.
+
+        A 4-D volume (more than one volume in the 4th dimension) is bad input.  A JSON
+        sidecar with the same stem (``head.nii.gz`` → ``head.json``) goes to ``meta``.
+        """
+        import nibabel as nib
+
+        path = os.fspath(path)
+        if not os.path.isfile(path):
+            raise InputError(f"volume: expected a NIfTI file, got {path!r} (no such file)")
+        try:
+            img = nib.load(path)
+            shape = img.shape
+        except Exception as exc:  # nibabel raises many kinds on a bad file
+            raise InputError(f"volume: expected a NIfTI file nibabel can read, got {path!r}: {exc}") from None
+        if len(shape) == 4 and shape[3] == 1:
+            shape = shape[:3]
+        if len(shape) != 3:
+            raise InputError(f"volume: expected a 3-D NIfTI volume, got shape {tuple(shape)} in {path!r}")
+        data = np.asanyarray(img.dataobj).reshape(shape)
+        meta = _sidecar(path)
+        meta["volume_path"] = path
+        return cls.from_array(data, _nifti_affine(img), probe_diameter=probe_diameter, labels=labels,
+                              name=os.path.basename(path), meta=meta)
+
+    def with_diameter(self, probe_diameter: float) -> "Volume":
+        """The same volume for another probe diameter."""
+        return Volume(self.levels, self.affine, probe_diameter, name=self.name, meta=self.meta)
+
+    # ------------------------------------------------------------------ frames
+    def voxel_to_world(self, ijk) -> np.ndarray:
+        """(…, 3) voxel indices (continuous) → (…, 3) world mm."""
+        ijk = np.asarray(ijk, float)
+        return ijk @ self.affine[:3, :3].T + self.affine[:3, 3]
+
+    def world_to_voxel(self, xyz) -> np.ndarray:
+        """(…, 3) world mm → (…, 3) continuous voxel indices."""
+        xyz = np.asarray(xyz, float)
+        return xyz @ self._inv[:3, :3].T + self._inv[:3, 3]
+
+    def inside(self, xyz) -> np.ndarray:
+        """Whether points lie in the volume's box (voxel cubes' union), (…,) bool."""
+        v = self.world_to_voxel(xyz)
+        n = np.asarray(self.shape, float)
+        ok = np.all((v >= -0.5) & (v < n - 0.5), axis=-1)
+        return ok & np.all(np.isfinite(v), axis=-1)
+
+    @property
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """World axis-aligned box (lo, hi) of the volume's voxel cubes, mm."""
+        n = np.asarray(self.shape, float)
+        corners = np.array([[a, b, c] for a in (-0.5, n[0] - 0.5) for b in (-0.5, n[1] - 0.5)
+                            for c in (-0.5, n[2] - 0.5)])
+        w = self.voxel_to_world(corners)
+        return w.min(axis=0), w.max(axis=0)
+
+    # ------------------------------------------------------------------ queries
+    def _nearest(self, xyz):
+        v = self.world_to_voxel(xyz)
+        ok = self.inside(xyz)
+        idx = np.where(ok[..., None], np.rint(np.nan_to_num(v)), 0).astype(int)
+        return ok, idx
+
+    def level_at(self, xyz) -> np.ndarray:
+        """Risk level 0..5 of the voxel containing each point (5 outside)."""
+        ok, idx = self._nearest(xyz)
+        lv = self.levels[idx[..., 0], idx[..., 1], idx[..., 2]]
+        return np.where(ok, lv, AVOID)
+
+    def in_avoid(self, xyz) -> np.ndarray:
+        """Whether each point lies in a raw (undilated) ``avoid`` voxel, or outside."""
+        return self.level_at(xyz) == AVOID
+
+    def is_free(self, xyz) -> np.ndarray:
+        """Whether each point's trilinear clearance is positive (free configuration space)."""
+        return self.clearance(xyz) > 0
+
+    def _trilinear(self, grid, xyz, pad):
+        xyz = np.asarray(xyz, float)
+        v = self.world_to_voxel(xyz).reshape(-1, 3) + pad
+        v = np.nan_to_num(v, nan=-1e9)
+        val = ndimage.map_coordinates(grid, v.T, order=1, mode="nearest", output=np.float64)
+        return val.reshape(xyz.shape[:-1]), v
+
+    def clearance(self, xyz) -> np.ndarray:
+        """Signed clearance (mm) of points to the dilated avoid set, trilinear.
+
+        The distance from the probe's wall (centre line + diameter/2) to the nearest
+        ``avoid`` voxel; negative inside the configuration-space obstacle.  Beyond the
+        padded grid it keeps decreasing with the distance outside.
+        """
+        val, v = self._trilinear(self._clear_p, xyz, self._pad)
+        hi = np.asarray(self._clear_p.shape, float) - 1
+        excess = (np.maximum(-v, 0) + np.maximum(v - hi, 0)) * self.spacing
+        return val - np.linalg.norm(excess, axis=-1).reshape(val.shape)
+
+    @cached_property
+    def _levels_p(self) -> np.ndarray:
+        return np.pad(self.levels, 1, constant_values=AVOID)
+
+    def risk(self, xyz) -> np.ndarray:
+        """Raw risk 0..1 (trilinear on level/5); 1 outside the volume."""
+        val, _ = self._trilinear(self._levels_p, xyz, 1)
+        return np.where(self.inside(xyz), val / AVOID, 1.0)
+
+    # ------------------------------------------------------------------ CasADi fields
+    @cached_property
+    def _risk_smooth_p(self) -> np.ndarray:
+        risk = np.pad(self.levels.astype(np.float32) / AVOID, [(p, p) for p in self._pad], constant_values=1.0)
+        return ndimage.gaussian_filter(risk, RISK_SIGMA_MM / self.spacing, mode="nearest", output=np.float32)
+
+    def _bspline(self, name: str, field: np.ndarray):
+        """A cubic B-spline through ``field`` subsampled at the field stride, as a CasADi
+        Function of world (x, y, z) mm; coefficients by ``ndimage.spline_filter``."""
+        import casadi as ca
+
+        st = self._stride
+        g = np.ascontiguousarray(field[:: st[0], :: st[1], :: st[2]], dtype=np.float64)
+        coef = np.pad(ndimage.spline_filter(g, order=3, mode="mirror"), 1, mode="reflect")
+        knots = [np.arange(-3, m + 3, dtype=float).tolist() for m in g.shape]
+        # CasADi wants the first grid axis varying fastest: Fortran-order ravel
+        bs = ca.Function.bspline(name + "_grid", knots, coef.ravel(order="F"), [3, 3, 3], 1, {})
+        # world -> field-node units: u = (A^-1 x + pad) / stride
+        M = self._inv[:3, :3] / st[:, None]
+        b = (self._inv[:3, 3] + self._pad) / st
+        x = ca.MX.sym("xyz", 3)
+        u = ca.mtimes(ca.DM(M), x) + ca.DM(b)
+        return ca.Function(name, [x], [bs(u)], ["xyz"], [name])
+
+    def casadi_fields(self):
+        """CasADi cubic B-spline fields ``(clearance_fn, risk_fn)``, each R³ (world mm) → R.
+
+        ``clearance_fn`` interpolates the signed clearance (mm), ``risk_fn`` the risk
+        smoothed by a Gaussian of :data:`RISK_SIGMA_MM` (0..1, 1 outside).  Built once on
+        a grid of step ≈ :data:`FIELD_STEP_MM` (never finer than the voxels), padded by
+        :data:`FIELD_PAD` nodes of obstacle, and cached on the volume.
+        """
+        if getattr(self, "_casadi", None) is None:
+            import time
+
+            t0 = time.perf_counter()
+            self._casadi = (self._bspline("clearance", self._clear_p), self._bspline("risk", self._risk_smooth_p))
+            self.timings["casadi_fields"] = time.perf_counter() - t0
+        return self._casadi
+
+    @property
+    def field_step(self) -> np.ndarray:
+        """(3,) grid step (mm) of the CasADi fields along i, j, k."""
+        return self._stride * self.spacing
+
+    # ------------------------------------------------------------------ surface
+    def surface_points(self) -> tuple[np.ndarray, np.ndarray]:
+        """Brain-surface voxels and inward unit normals, world frame.
+
+        Surface voxels are non-``avoid`` voxels 6-adjacent to the ``avoid`` region that
+        is connected to the outside of the volume (not the ventricles).  The normal is
+        the normalised world gradient of the clearance field (pointing into the brain).
+
+        Returns
+        -------
+        points, normals : ndarrays of shape (N, 3)
+        """
+        if getattr(self, "_surface", None) is None:
+            lab, _ = ndimage.label(np.pad(self.avoid, 1, constant_values=True))
+            outside = (lab == lab[0, 0, 0])[1:-1, 1:-1, 1:-1]
+            near = ndimage.binary_dilation(outside) & ~self.avoid
+            ijk = np.argwhere(near)
+            c = self._clear_p
+            p = ijk + self._pad
+            grad = np.stack([(c[tuple((p + e).T)] - c[tuple((p - e).T)]) / (2 * h)
+                             for e, h in zip(np.eye(3, dtype=int), self.spacing)], axis=-1)
+            # index-space gradient per mm along each axis -> world: rotate by the unit axes
+            gw = grad @ self._axes.T
+            n = np.linalg.norm(gw, axis=-1, keepdims=True)
+            ok = n[:, 0] > 1e-9
+            self._surface = (self.voxel_to_world(ijk[ok]), gw[ok] / n[ok])
+        return self._surface
+
+    # ------------------------------------------------------------------ checks
+    def check_probe(self, probe) -> None:
+        """Raise :class:`InputError` unless ``probe`` has this volume's diameter."""
+        if abs(probe.diameter - self.probe_diameter) > 1e-9:
+            raise InputError(f"probe: expected the volume's diameter {self.probe_diameter:g} mm, "
+                             f"got {probe.diameter:g} mm (use volume.with_diameter)")
+
+    def check_query(self, start, target, probe=None, *, entry: bool = True):
+        """Check a start pose and a target against this volume; raise :class:`InputError`.
+
+        The start and the target must lie inside the volume; the start not in ``avoid``
+        and, for an entry, pointing into the brain (the straight first ``diameter`` mm
+        stay out of ``avoid``); the target in free configuration space (clearance > 0).
+
+        Returns
+        -------
+        (Pose3D, Target3D)
+        """
+        from .geometry3d import as_pose3d, as_target3d
+
+        start, target = as_pose3d(start), as_target3d(target)
+        if probe is not None:
+            self.check_probe(probe)
+        lo, hi = self.bounds
+        for what, p in (("start", start.position), ("target", target.position)):
+            if not bool(self.inside(p)):
+                raise InputError(f"{what}: expected a point inside the volume (box {np.round(lo, 1).tolist()} .. "
+                                 f"{np.round(hi, 1).tolist()} mm), got {p.tolist()}")
+        if bool(self.in_avoid(start.position)):
+            raise InputError(f"start: expected a point outside 'avoid', got {start.position.tolist()} inside it")
+        step = max(self.probe_diameter, float(self.spacing.max()))
+        line = start.position + np.linspace(0.0, step, 9)[:, None] * start.direction
+        if entry and np.any(self.in_avoid(line)):
+            raise InputError(f"start: expected a direction into the brain, got {start.direction.tolist()}, "
+                             f"which leaves through 'avoid' within {step:g} mm")
+        if not bool(self.clearance(target.position) > 0):
+            what = "inside 'avoid'" if bool(self.in_avoid(target.position)) else "inside the dilated margin of 'avoid'"
+            raise InputError(f"target: expected a point in free space, got {target.position.tolist()} {what}")
+        return start, target
+
+    def __repr__(self):
+        sp = "x".join(f"{h:g}" for h in self.spacing)
+        return (f"Volume({self.name or 'array'}: {'x'.join(map(str, self.shape))} voxels of {sp} mm, "
+                f"probe {self.probe_diameter:g} mm, free {100 * (1 - self.obstacle.mean()):.0f}%)")
