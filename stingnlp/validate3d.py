@@ -1,11 +1,99 @@
 """The independent path validator in 3-D (imports no planner).
 
-Same rules as :mod:`stingnlp.validate` (2-D); see :func:`validate3d`.
+Same rules as :mod:`stingnlp.validate` (2-D).  It trusts nothing a planner stored but the
+samples' positions: the curvature comes from the turning angle between consecutive
+chords, the curvature rate from the normal-plane part of the change of that curvature
+vector (CONVENTIONS: |(I − T Tᵀ) dk/ds|), and the stored tangents and curvature vectors
+are checked for consistency with them.  Collision is tested on the trilinear clearance
+field along the chords at ≤ :data:`CLEARANCE_STEP` mm.
+
+The ends: chord turning measures κ only at interior samples, so a bend inside the first
+or the last step would go unseen.  Three protections close it: the stored curvature
+column and its normal-plane differences obey the bounds at every sample, ends included;
+the first chord is checked against the start direction and the last chord against the
+stored arrival tangent (the angle between a chord of length h and the tangent at its
+end is at most κmax·h/2 on a curve with |κ| ≤ κmax); and the curvature these end angles
+imply may differ from the first/last interior curvature by at most kappa_rate_max·h.
 """
 
 from __future__ import annotations
 
-from .validate import ValidationReport, Violation  # noqa: F401  (re-exported: one report type)
+import math
+
+import numpy as np
+
+from .errors import InputError
+from .geometry3d import as_pose3d, as_target3d
+from .validate import ValidationReport, Violation, _report_runs
+
+#: Relative slack on the curvature bound (as 2-D).
+KAPPA_RTOL = 1e-3
+#: Relative slack on the curvature-rate bound (as 2-D).
+KAPPA_RATE_RTOL = 1e-2
+#: Start position (mm) and direction (rad) tolerance: the first sample *is* the start pose.
+START_TOL = 1e-6
+#: Stored tangents against the chord directions (rad), as 2-D's θ check.
+TANGENT_TOL = 2e-3
+#: Stored curvature against the chord-turning estimate, as a fraction of κmax, on top of
+#: the stored curvature's own change over one step (as 2-D).
+KAPPA_CONSISTENCY = 0.05
+#: Relative tolerance on uniform spacing and on chord length against Δs (as 2-D).
+SPACING_RTOL = 1e-3
+#: Arrival-direction tolerance (rad) for a fixed direction or on top of a cone.
+DIRECTION_TOL = 1e-3
+#: Largest step (mm) of the clearance test along the chords.
+CLEARANCE_STEP = 0.1
+#: Checks a caller may waive.
+WAIVABLE = ("kappa_rate",)
+
+
+def _unit(v):
+    return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-300)
+
+
+def _angle(a, b):
+    """Angles (rad) between rows of a and b, accurate for small angles."""
+    cross = np.linalg.norm(np.cross(a, b), axis=-1)
+    return np.arctan2(cross, np.sum(a * b, axis=-1))
+
+
+def geometric_curvature(points, s):
+    """Curvature vectors at interior samples and their normal-plane rate, from positions.
+
+    Returns
+    -------
+    s_k : ndarray (N-2,)
+        Arc length of the interior samples.
+    kvec : ndarray (N-2, 3)
+        (turn of chord j against chord j-1) / (mean of the two steps), along the change
+        of the chord direction.
+    s_r : ndarray (N-3,)
+        Midpoints between interior samples.
+    rate : ndarray (N-3,)
+        |(I − T Tᵀ) Δk/Δs| with T the chord between the two samples.
+    """
+    c = np.diff(points, axis=0)
+    cu = _unit(c)
+    h = np.diff(s)
+    turn = _angle(cu[:-1], cu[1:])
+    span = 0.5 * (h[1:] + h[:-1])
+    kvec = (turn / span)[:, None] * _unit(cu[1:] - cu[:-1])
+    sk = s[1:-1]
+    if len(sk) > 1:
+        dk = np.diff(kvec, axis=0) / np.diff(sk)[:, None]
+        t = cu[1:-1]
+        dk -= np.sum(dk * t, axis=1, keepdims=True) * t
+        rate = np.linalg.norm(dk, axis=1)
+    else:
+        rate = np.zeros(0)
+    return sk, kvec, 0.5 * (sk[1:] + sk[:-1]), rate
+
+
+def _stored_rate(s, T, K):
+    dk = np.diff(K, axis=0) / np.diff(s)[:, None]
+    t = _unit(T[1:] + T[:-1])
+    dk -= np.sum(dk * t, axis=1, keepdims=True) * t
+    return np.linalg.norm(dk, axis=1)
 
 
 def validate3d(path, volume, probe, start, target, *, waive=(), ds=None) -> ValidationReport:
@@ -30,4 +118,115 @@ def validate3d(path, volume, probe, start, target, *, waive=(), ds=None) -> Vali
         ``measured`` holds ``max_kappa``, ``max_kappa_rate``, ``min_clearance``,
         ``target_error`` and ``arrival_angle``.
     """
-    raise NotImplementedError("validate3d: being written by 3d-core")
+    start = as_pose3d(start)
+    target = as_target3d(target)
+    volume.check_probe(probe)
+    waived = tuple(dict.fromkeys(waive))
+    bad_w = [w for w in waived if w not in WAIVABLE]
+    if bad_w:
+        raise InputError(f"waive: expected names from {list(WAIVABLE)}, got {bad_w}")
+    out: list[Violation] = []
+    s, P = path.s, path.points
+    T, K = _unit(path.tangents), path.curvature
+    h = np.diff(s)
+    n = len(h)
+    kmax = probe.kappa_max
+    rmax = probe.kappa_rate_max
+    check_rate = "kappa_rate" not in waived
+
+    # -- spacing: s_k = k·ds, a shorter last step allowed; chords match Δs
+    ds0 = h[0]
+    if ds is not None and ds0 > ds * (1 + SPACING_RTOL):
+        out.append(Violation("spacing", 0.0, float(ds0), float(ds), "step larger than requested ds"))
+    body = h[:-1] if n > 1 else h
+    bad = np.abs(body - ds0) > SPACING_RTOL * ds0
+    if n > 1:
+        bad = np.append(bad, h[-1] > ds0 * (1 + SPACING_RTOL))
+    _report_runs(out, "spacing", s[:-1], np.abs(h - ds0)[: len(bad)], ds0, bad, detail="non-uniform steps")
+    chord = np.linalg.norm(np.diff(P, axis=0), axis=1)
+    err = np.abs(chord - h)
+    _report_runs(out, "spacing", s[:-1], err, SPACING_RTOL, err > SPACING_RTOL * h + kmax ** 2 * h ** 3 / 24,
+                 detail="chord length differs from Δs")
+
+    # -- start and target
+    e0 = float(np.linalg.norm(P[0] - start.position))
+    if e0 > START_TOL:
+        out.append(Violation("start", 0.0, e0, START_TOL, "first point is not the start position"))
+    a0 = float(_angle(T[0], start.direction))
+    if a0 > START_TOL:
+        out.append(Violation("start", 0.0, a0, START_TOL, "first tangent is not the start direction"))
+    if bool(volume.in_avoid(P[0])):
+        out.append(Violation("start", 0.0, 0.0, 0.0, "first point inside 'avoid'"))
+    eT = float(np.linalg.norm(P[-1] - target.position))
+    if eT > target.tolerance:
+        out.append(Violation("target", float(s[-1]), eT, target.tolerance, "last point misses the target"))
+    arrival = target.arrival_angle(T[-1])
+    if not target.direction_ok(T[-1], DIRECTION_TOL):
+        lim = (target.cone or 0.0) + DIRECTION_TOL
+        out.append(Violation("target_direction", float(s[-1]), arrival, lim, f"wanted {target.direction}"
+                             + (f" within {target.cone:g} rad" if target.cone else "")))
+    if probe.max_length is not None and s[-1] > probe.max_length:
+        out.append(Violation("length", float(s[-1]), float(s[-1]), probe.max_length, "longer than max insertion"))
+
+    # -- curvature and its rate, from the geometry
+    sk, kg, sr, rate = geometric_curvature(P, s)
+    kgn = np.linalg.norm(kg, axis=1)
+    _report_runs(out, "kappa", sk, kgn, kmax, kgn > kmax * (1 + KAPPA_RTOL))
+    if check_rate:
+        _report_runs(out, "kappa_rate", sr, rate, rmax, rate > rmax * (1 + KAPPA_RATE_RTOL))
+
+    # -- the ends: first chord against the start direction, last chord against the arrival
+    cu = _unit(np.diff(P, axis=0))
+    ends = [(0, start.direction, cu[0], h[0], 0), (n - 1, T[-1], cu[-1], h[-1], -1)]
+    for j, tan, c, hj, side in ends:
+        ang = float(_angle(tan, c))
+        k_end = 2.0 * ang / hj
+        s_at = float(s[0] if side == 0 else s[-1])
+        if k_end > kmax * (1 + KAPPA_RTOL) + 1e-12:
+            out.append(Violation("kappa", s_at, k_end, kmax, "end chord turns away from the end tangent"))
+        if check_rate and len(kg):
+            # the end curvature is normal to the end tangent, towards (start) or away
+            # from (arrival) the chord; compare normal-plane parts across the step
+            perp = c - np.dot(c, tan) * tan
+            kv = k_end * _unit(perp if side == 0 else -perp)
+            dk = kv - kg[side]
+            jump = float(np.linalg.norm(dk - np.dot(dk, c) * c))
+            if jump > rmax * hj * (1 + KAPPA_RATE_RTOL) + KAPPA_RTOL * kmax:
+                out.append(Violation("kappa_rate", s_at, jump / hj, rmax, "curvature jump within the end step"))
+
+    # -- stored frames: bounds at every sample, and consistency with the geometry
+    Kn = np.linalg.norm(K, axis=1)
+    _report_runs(out, "kappa", s, Kn, kmax, Kn > kmax * (1 + KAPPA_RTOL), detail="stored curvature")
+    srate = _stored_rate(s, T, K)
+    if check_rate:
+        _report_runs(out, "kappa_rate", s[:-1], srate, rmax, srate > rmax * (1 + KAPPA_RATE_RTOL),
+                     detail="stored curvature differences")
+    dK = np.linalg.norm(np.diff(K, axis=0), axis=1)
+    dt = _angle(cu, _unit(T[1:] + T[:-1]))
+    _report_runs(out, "tangent_consistency", s[:-1], dt, TANGENT_TOL, dt > TANGENT_TOL + 0.25 * dK * h)
+    if len(kg):
+        local = np.maximum(dK[:-1], dK[1:])
+        dk = np.linalg.norm(kg - K[1:-1], axis=1)
+        _report_runs(out, "kappa_consistency", sk, dk, KAPPA_CONSISTENCY * kmax, dk > KAPPA_CONSISTENCY * kmax + local)
+
+    # -- collision on the trilinear clearance along the chords
+    m = np.maximum(1, np.ceil(h / CLEARANCE_STEP).astype(int))
+    idx = np.repeat(np.arange(n), m)
+    frac = np.concatenate([np.arange(mi) / mi for mi in m])
+    sd = np.append(s[idx] + frac * h[idx], s[-1])
+    pd = np.vstack([P[idx] + frac[:, None] * np.diff(P, axis=0)[idx], P[-1:]])
+    entry = sd < probe.diameter
+    clear = volume.clearance(pd)
+    hit = np.where(entry, volume.in_avoid(pd), clear < 0)
+    _report_runs(out, "collision", sd, -clear, 0.0, hit,
+                 detail="inside the dilated obstacle (raw 'avoid' within the entry length)")
+
+    held = ~entry if (~entry).any() else np.ones_like(entry)
+    measured = {
+        "max_kappa": float(max(kgn.max(initial=0.0), Kn.max())),
+        "max_kappa_rate": float(rate.max(initial=0.0)),
+        "min_clearance": float(np.min(clear[held])),
+        "target_error": eT,
+        "arrival_angle": float(arrival),
+    }
+    return ValidationReport(tuple(out), waived, measured)
