@@ -51,6 +51,8 @@ FIELD_PAD = 4
 RISK_SIGMA_MM = 1.5
 #: Format tag of label tables.
 LABELS_FORMAT = "stingnlp.labels/1"
+#: The shipped table for FreeSurfer's ``aseg`` labelling (``labels="aseg"`` selects it).
+ASEG_TABLE = _FsPath(__file__).resolve().parent.parent / "data" / "labels" / "aseg.json"
 
 
 # ---------------------------------------------------------------------------- inputs
@@ -78,7 +80,7 @@ def quantise3d(data) -> np.ndarray:
 def load_label_table(table) -> dict[int, int]:
     """A label → level table, from a dict or a JSON file.
 
-    Accepted forms: ``{label: level}`` (keys may be strings), or a
+    Accepted forms: ``"aseg"`` (the shipped :data:`ASEG_TABLE`), ``{label: level}`` (keys may be strings), or a
     ``stingnlp.labels/1`` document ``{"format": ..., "labels": [{"label": 4,
     "name": "...", "level": 5, "why": "..."}, ...]}`` (see ``data/labels/aseg.json``).
 
@@ -86,6 +88,8 @@ def load_label_table(table) -> dict[int, int]:
     -------
     dict of int → int (levels 0..5)
     """
+    if isinstance(table, str) and table == "aseg":
+        table = ASEG_TABLE
     src = table
     if isinstance(table, (str, os.PathLike)):
         try:
