@@ -426,6 +426,10 @@ def _warn(msg: str) -> None:
 
 def main(argv=None) -> int:
     """Run the command line; return the exit status (0, 2, 3; 1 for an internal error)."""
+    from . import cli3d  # a .nii/.nii.gz MAP is a 3-D volume: the 3-D branch
+
+    if cli3d.wants_3d(argv):
+        return cli3d.main(argv)
     try:
         args = build_parser().parse_args(argv)
     except _UsageError as exc:

@@ -1,0 +1,429 @@
+"""The 3-D branch of the ``stingnlp plan`` command line (CONVENTIONS, "3-D command line")::
+
+    stingnlp plan VOLUME.nii.gz [--start=X,Y,Z,DX,DY,DZ --target=X,Y,Z] [--target-direction=DX,DY,DZ]
+                  [--target-cone RAD] [--case NAME | --default-case]
+                  [--rmin 35] [--probe-diameter 2] [--kappa-rate-max K]
+                  [--method M] [--seed 0] [--ds 0.5] --out PATH.json [--csv PATH.csv] [--plot PATH.png]
+                  [--slicer PATH.mrk.json]
+
+The map's file decides 2-D or 3-D: a ``.nii``/``.nii.gz`` file comes here
+(:func:`wants_3d`, called first by :func:`stingnlp.cli.main`).  Coordinates are the
+volume's RAS+ millimetres; negative numbers need the ``=`` form.  Without
+``--start``/``--target`` the query is the volume sidecar's ``default_case``
+(``head.nii.gz`` → ``head.json``); ``--case NAME`` picks another of its ``cases``; a case
+also supplies ``rmin``, the probe diameter and ``kappa_rate_max`` (flags win).
+
+The planner's path is validated again (:func:`stingnlp.validate3d.validate3d`) before
+anything is written; ``--out`` holds ``stingnlp.path3d/1`` and is written last.
+
+Exit status as in 2-D: 0 a valid path was written; 2 bad input (one line on stderr);
+3 no valid path (one line on stderr, nothing at ``--out``), which includes a volume
+with no free space at all; 1 an internal error.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import math
+import os
+import sys
+import time
+import uuid
+
+from .errors import InputError
+
+PROG = "stingnlp"
+EXIT_OK, EXIT_INTERNAL, EXIT_BAD_INPUT, EXIT_NO_PATH = 0, 1, 2, 3
+VOLUME_SUFFIXES = (".nii", ".nii.gz")
+DEFAULT_RMIN = 35.0         #: mm, when neither a flag nor the case gives one
+DEFAULT_DIAMETER = 2.0      #: mm
+
+#: The 3-D planners: name -> (module, function, validator checks waived for it, description).
+METHODS3D = {
+    "smooth3d": ("stingnlp.planners.smooth3d", "plan_smooth3d", (),
+                 "RG-RRT in 3-D, then a continuous-curvature smoothing"),
+    "rgrrt3d": ("stingnlp.planners.rrt3d", "plan_rgrrt3d", ("kappa_rate",),
+                "reachability-guided RRT over arcs in any plane (curvature jumps at the joints)"),
+}
+#: Preferred default methods, first available wins.
+DEFAULT_METHODS = ("smooth3d", "rgrrt3d")
+
+#: Options of ``plan`` that take a value (used to find the positional MAP in argv).
+_VALUED = {"--start", "--target", "--target-direction", "--target-cone", "--target-heading", "--case",
+           "--rmin", "--probe-diameter", "--kappa-rate-max", "--resolution", "--method", "--seed", "--ds",
+           "--out", "--csv", "--plot", "--slicer", "--runs", "--weights"}
+
+
+def is_volume_file(path) -> bool:
+    """True when ``path`` names a NIfTI file (by its suffix)."""
+    return str(path).lower().endswith(VOLUME_SUFFIXES)
+
+
+def _map_argument(argv):
+    """The positional MAP after the command in ``argv`` (or None)."""
+    prev = None
+    for tok in argv[1:]:
+        if tok == "--":
+            continue
+        if not tok.startswith("-") and not (prev in _VALUED):
+            return tok
+        prev = tok if (tok.startswith("--") and "=" not in tok) else None
+    return None
+
+
+def wants_3d(argv) -> bool:
+    """True when ``argv`` is ``plan``/``select`` on a NIfTI volume (the 3-D branch)."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or argv[0] not in ("plan", "select"):
+        return False
+    m = _map_argument(argv)
+    return m is not None and is_volume_file(m)
+
+
+# ---------------------------------------------------------------------------- methods
+def methods() -> list[str]:
+    """The 3-D method names, available or not."""
+    return list(METHODS3D)
+
+
+def is_available(method: str) -> bool:
+    """The method's module imports."""
+    try:
+        planner(method)
+    except InputError:
+        return False
+    return True
+
+
+def planner(method: str):
+    """The planning function of a 3-D method, or :class:`InputError`."""
+    if method not in METHODS3D:
+        raise InputError(f"--method: expected one of {', '.join(METHODS3D)} for a 3-D volume, got {method!r}")
+    module, function = METHODS3D[method][:2]
+    try:
+        fn = getattr(importlib.import_module(module), function)
+    except (ImportError, AttributeError) as exc:
+        raise InputError(f"--method: expected an available 3-D planner, got {method!r} ({exc})") from None
+    return fn
+
+
+def default_method() -> str:
+    """The first available of :data:`DEFAULT_METHODS`."""
+    for m in DEFAULT_METHODS:
+        if is_available(m):
+            return m
+    raise InputError("--method: expected an available 3-D planner, got none installed")
+
+
+# ---------------------------------------------------------------------------- parsing
+class _UsageError(Exception):
+    pass
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):
+        raise _UsageError(message)
+
+
+def _seed(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}")
+    return v
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The parser of ``stingnlp plan VOLUME``."""
+    p = _Parser(prog=PROG, description="Plan paths for a steerable neurosurgical probe in 3-D risk volumes.")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+    pl = sub.add_parser("plan", help="plan one path",
+                        description="Plan one path in a risk volume (NIfTI) and write it as stingnlp.path3d/1 JSON.",
+                        epilog="Coordinates in the volume's RAS+ mm; write negative numbers with '=': "
+                               "--start=-24,-22,76,0.26,0.02,-0.97. Without --start/--target the sidecar's "
+                               "default_case is used. Exit status: 0 path written, 2 bad input, 3 no valid path.")
+    pl.add_argument("map", metavar="VOLUME", help="six-level risk volume (.nii or .nii.gz); VOLUME.json sidecar read if present")
+    q = pl.add_argument_group("query")
+    q.add_argument("--start", metavar="X,Y,Z,DX,DY,DZ", help="entry position (mm) and direction (normalised)")
+    q.add_argument("--target", metavar="X,Y,Z", help="target position (mm)")
+    q.add_argument("--target-direction", metavar="DX,DY,DZ", help="required arrival direction")
+    q.add_argument("--target-cone", metavar="RAD", type=float, help="half-angle of the allowed arrival cone (rad)")
+    q.add_argument("--case", metavar="NAME", help="query (and rmin, diameter, kappa_rate_max) from sidecar case NAME")
+    q.add_argument("--default-case", action="store_true", help="same as --case default")
+    pr = pl.add_argument_group("probe")
+    pr.add_argument("--rmin", type=float, metavar="MM", help=f"minimum radius of curvature (default: case, else {DEFAULT_RMIN:g})")
+    pr.add_argument("--probe-diameter", type=float, metavar="MM", help=f"probe diameter (default: case, else {DEFAULT_DIAMETER:g})")
+    pr.add_argument("--kappa-rate-max", type=float, metavar="K", help="bound on the curvature rate (1/mm²)")
+    pn = pl.add_argument_group("planner")
+    pn.add_argument("--method", choices=methods(), default=None,
+                    help=f"3-D planner (default: the first available of {', '.join(DEFAULT_METHODS)})")
+    pn.add_argument("--seed", type=_seed, default=0, help="random seed >= 0 (default 0)")
+    pn.add_argument("--ds", type=float, default=0.5, metavar="MM", help="upper bound on the sample spacing (default 0.5)")
+    o = pl.add_argument_group("output")
+    o.add_argument("--out", required=True, metavar="PATH.json", help="path file to write (stingnlp.path3d/1)")
+    o.add_argument("--csv", metavar="PATH.csv", help="also write its s,x,y,z,tx,ty,tz,kx,ky,kz rows")
+    o.add_argument("--plot", metavar="PATH.png", help="also write a figure (three slices, κ(s), κ'(s), 3-D view)")
+    o.add_argument("--slicer", metavar="PATH.mrk.json", help="also write a 3D Slicer Markups file (LPS)")
+    return p
+
+
+def _numbers(text, n: int, what: str, flag: str, hint: str = "") -> list[float]:
+    parts = str(text).split(",")
+    try:
+        vals = [float(p) for p in parts]
+    except ValueError:
+        vals = None
+    if vals is None or len(vals) != n:
+        raise InputError(f"{flag}: expected {what} ({n} numbers separated by commas{hint}), got {text!r}")
+    return vals
+
+
+def _joined(values) -> str:
+    try:
+        return ",".join(map(str, values))
+    except TypeError:
+        return repr(values)
+
+
+def _pick(flag_value, case, key, default):
+    if flag_value is not None:
+        return flag_value
+    if case is not None and case.get(key) is not None:
+        return case[key]
+    return default
+
+
+def sidecar_path(volume_path: str) -> str:
+    """``head.nii.gz`` → ``head.json``."""
+    p = str(volume_path)
+    stem = p[:-7] if p.lower().endswith(".nii.gz") else os.path.splitext(p)[0]
+    return stem + ".json"
+
+
+def read_sidecar(volume_path: str) -> dict:
+    """The volume's JSON sidecar (``{}`` when there is none)."""
+    side = sidecar_path(volume_path)
+    if not os.path.isfile(side):
+        return {}
+    try:
+        with open(side) as fh:
+            d = json.load(fh)
+    except (OSError, ValueError) as exc:
+        raise InputError(f"volume sidecar: expected valid JSON in {side!r}, got {exc}") from None
+    return d if isinstance(d, dict) else {}
+
+
+def resolve_case(args, meta: dict):
+    """The case dict the query comes from and its name (``(None, None)`` for an explicit query)."""
+    name = "default" if args.default_case else args.case
+    if args.default_case and args.case not in (None, "default"):
+        raise InputError(f"--case: expected either --case or --default-case, got both ({args.case!r})")
+    if name is None:
+        if args.start is not None and args.target is not None:
+            return None, None
+        if args.start is not None or args.target is not None:
+            raise InputError("--start/--target: expected both (or neither, to use the volume's default_case), got one")
+        name = "default"
+    if not meta:
+        raise InputError(f"volume: expected a sidecar {sidecar_path(args.map)!r} with a default_case "
+                         "(or give --start and --target), got none")
+    if name == "default":
+        case = meta.get("default_case")
+        if not isinstance(case, dict):
+            raise InputError(f"volume: expected a sidecar with a default_case next to {args.map!r}, got none")
+        return case, "default"
+    cases = [c for c in meta.get("cases") or () if isinstance(c, dict)]
+    for c in cases:
+        if c.get("name") == name:
+            return c, name
+    known = ["default"] + [c.get("name") for c in cases if c.get("name") != "default"]
+    raise InputError(f"--case: expected one of {', '.join(map(str, known))}, got {name!r}")
+
+
+def _check_writable(file: str, flag: str) -> None:
+    d = os.path.dirname(os.path.abspath(file))
+    if not os.path.isdir(d):
+        raise InputError(f"{flag}: expected a file in an existing directory, got {file!r}")
+    if os.path.isdir(file):
+        raise InputError(f"{flag}: expected a file name, got a directory {file!r}")
+
+
+def _check_plot_format(file: str) -> None:
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    ext = os.path.splitext(file)[1].lower().lstrip(".")
+    ok = FigureCanvasBase.get_supported_filetypes()
+    if ext not in ok:
+        raise InputError(f"--plot: expected a file ending in one of .{', .'.join(sorted(ok))}, got {file!r}")
+
+
+def _write_atomic(file: str, write) -> None:
+    """``write(tmp)`` in the same directory, then rename over ``file``."""
+    d = os.path.dirname(os.path.abspath(file))
+    base = os.path.basename(file)
+    ext = ".mrk.json" if base.lower().endswith(".mrk.json") else os.path.splitext(base)[1]
+    tmp = os.path.join(d, f".stingnlp-{os.getpid()}-{uuid.uuid4().hex[:8]}{ext}")
+    try:
+        write(tmp)
+        os.replace(tmp, file)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def query(args):
+    """Read and check the volume and the query.
+
+    Returns
+    -------
+    (volume, probe, start, target, case_name, method)
+        ``volume`` is None when it has no free space at all (a no-path outcome).
+    """
+    from .geometry3d import Pose3D, Target3D
+    from .probe import DEFAULT_KAPPA_RATE_MAX, Probe
+
+    if not os.path.isfile(args.map):
+        raise InputError(f"volume: expected a NIfTI file, got {args.map!r} (no such file)")
+    meta = read_sidecar(args.map)
+    case, case_name = resolve_case(args, meta)
+    hint2d = " for a 3-D volume; X,Y,THETA is a 2-D map's start"
+    if args.start is not None:
+        start = _numbers(args.start, 6, "X,Y,Z,DX,DY,DZ", "--start", hint2d)
+    else:
+        start = _numbers(_joined(case.get("start")), 6, "X,Y,Z,DX,DY,DZ", f"case {case_name!r} start", hint2d)
+    if args.target is not None:
+        tgt = _numbers(args.target, 3, "X,Y,Z", "--target", " for a 3-D volume")
+    else:
+        tgt = _numbers(_joined(case.get("target")), 3, "X,Y,Z", f"case {case_name!r} target")
+    from_case = case if args.target is None else None
+    tdir = _pick(args.target_direction, from_case, "target_direction", None)
+    if tdir is not None:
+        tdir = _numbers(_joined(tdir) if not isinstance(tdir, str) else tdir, 3, "DX,DY,DZ", "--target-direction")
+    cone = _pick(args.target_cone, from_case, "target_cone", None)
+    if cone is not None and tdir is None:
+        raise InputError(f"--target-cone: expected --target-direction with it, got a cone of {cone!r} rad alone")
+    probe = Probe(rmin=_pick(args.rmin, case, "rmin", DEFAULT_RMIN),
+                  diameter=_pick(args.probe_diameter, case, "probe_diameter", DEFAULT_DIAMETER),
+                  kappa_rate_max=_pick(args.kappa_rate_max, case, "kappa_rate_max", DEFAULT_KAPPA_RATE_MAX))
+    pose = Pose3D(*start)
+    target = Target3D(*tgt, direction=tuple(tdir) if tdir is not None else None, cone=cone)
+    if not (math.isfinite(args.ds) and args.ds > 0):
+        raise InputError(f"--ds: expected a finite spacing > 0 mm, got {args.ds!r}")
+    for file, flag in ((args.out, "--out"), (args.csv, "--csv"), (args.plot, "--plot"), (args.slicer, "--slicer")):
+        if file is not None:
+            _check_writable(file, flag)
+    if args.plot is not None:
+        _check_plot_format(args.plot)
+    method = args.method or default_method()
+    planner(method)                            # an unavailable planner is bad input, before the set-up
+    from .volume import Volume
+
+    vol = Volume.from_nifti(args.map, probe_diameter=probe.diameter)
+    if bool(vol.obstacle.all()):
+        return None, probe, pose, target, case_name, method
+    pose, target = vol.check_query(pose, target, probe)
+    return vol, probe, pose, target, case_name, method
+
+
+def _fmt(v, spec="{:.4g}"):
+    return "n/a" if v is None else spec.format(v)
+
+
+def _summary(result, method, case_name, costs, total, out=None):
+    lines = [f"method:        {method}" + (f" (case {case_name})" if case_name else ""),
+             f"status:        {result.status.value}" + (f"  {result.message}" if result.message and not result.ok else "")]
+    if costs:
+        lines += [f"length:        {_fmt(costs.get('length'), '{:.2f}')} mm",
+                  f"min clearance: {_fmt(costs.get('min_clearance'), '{:.3f}')} mm",
+                  f"risk:          {_fmt(costs.get('risk'), '{:.3f}')} mm (∫ risk ds)",
+                  f"max |κ|:       {_fmt(costs.get('max_kappa'), '{:.5f}')} 1/mm",
+                  f"max |κ'|:      {_fmt(costs.get('max_kappa_rate'), '{:.3g}')} 1/mm²"]
+    lines.append(f"time:          {result.time:.2f} s planning, {total:.2f} s total")
+    print("\n".join(lines), file=out or sys.stdout)
+
+
+def _err(msg: str) -> None:
+    print(f"{PROG}: error: {' '.join(str(msg).split())}", file=sys.stderr)
+
+
+def _warn(msg: str) -> None:
+    print(f"{PROG}: warning: {' '.join(str(msg).split())}", file=sys.stderr)
+
+
+def cmd_plan(args) -> int:
+    """``stingnlp plan VOLUME …``; returns the exit status."""
+    from .result import Status
+    from .validate3d import validate3d
+
+    t0 = time.perf_counter()
+    vol, probe, start, target, case_name, method = query(args)
+    if vol is None:
+        _err(f"no valid path: the volume {args.map!r} has no free space (all 'avoid' after dilation by the "
+             f"probe radius); nothing written to {args.out}")
+        return EXIT_NO_PATH
+    result = planner(method)(vol, probe, start, target, rng=args.seed, ds=args.ds)
+    if result.status is Status.BAD_INPUT:
+        raise InputError(result.message or "bad input")
+    if not result.ok or result.path is None:
+        _summary(result, method, case_name, {}, time.perf_counter() - t0)
+        why = f": {result.message}" if result.message else ""
+        _err(f"no valid path found by {method} ({result.status.value}){why}; nothing written to {args.out}")
+        return EXIT_NO_PATH
+    # never write an invalid path as a success: validate again, independently
+    waived = sorted(set(METHODS3D[method][2]) | set(getattr(result.report, "waived", ()) or ()))
+    report = validate3d(result.path, vol, probe, start, target, waive=waived, ds=args.ds)
+    if not report.ok:
+        _summary(result, method, case_name, {}, time.perf_counter() - t0)
+        first = str(report.violations[0]) if report.violations else "?"
+        _err(f"{method} returned a path that fails the validator ({first}); nothing written to {args.out}")
+        return EXIT_NO_PATH
+    if waived:
+        _warn(f"method {method}: validator check(s) waived: {', '.join(waived)} (its curvature jumps at arc "
+              "joints; use smooth3d for a continuous-curvature path)")
+    path = result.path
+    costs = path.costs(vol, probe)
+    extra = {"status": result.status.value, "seed": args.seed, "measured": dict(report.measured),
+             "timings": {k: float(v) for k, v in result.timings.items()},
+             "volume_timings": {k: float(v) for k, v in getattr(vol, "timings", {}).items()}}
+    if case_name:
+        extra["case"] = case_name
+    if args.plot:
+        from . import plot3d
+
+        _write_atomic(args.plot, lambda f: plot3d.save_figure3d(result, vol, probe, f))
+    if args.csv:
+        _write_atomic(args.csv, path.save_csv)
+    if args.slicer:
+        _write_atomic(args.slicer, lambda f: path.save_slicer(f, volume=vol))
+    _write_atomic(args.out, lambda f: path.save(f, volume=vol, valid=True, waived=waived, costs=costs, extra=extra))
+    _summary(result, method, case_name, costs, time.perf_counter() - t0)
+    print(f"wrote:         {', '.join(f for f in (args.out, args.csv, args.plot, args.slicer) if f)}")
+    return EXIT_OK
+
+
+def main(argv=None) -> int:
+    """Run the 3-D command line; return the exit status (0, 2, 3; 1 for an internal error)."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    try:
+        if argv and argv[0] == "select":
+            raise InputError("select: expected a 2-D map (path selection on volumes is not implemented), "
+                             f"got the volume {_map_argument(argv)!r}")
+        args = build_parser().parse_args(argv)
+        return cmd_plan(args)
+    except (InputError, _UsageError) as exc:
+        _err(exc if not isinstance(exc, _UsageError) else f"{exc} (see '{PROG} plan --help')")
+        return EXIT_BAD_INPUT
+    except OSError as exc:
+        _err(f"cannot read or write a file: {exc}")
+        return EXIT_BAD_INPUT
+    except Exception as exc:  # a bug, not bad input
+        if os.environ.get("STINGNLP_DEBUG"):
+            raise
+        _err(f"internal error: {type(exc).__name__}: {exc} (set STINGNLP_DEBUG=1 for the traceback)")
+        return EXIT_INTERNAL
