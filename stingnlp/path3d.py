@@ -151,7 +151,7 @@ class Path3D:
     def from_positions(cls, positions, *, ds: float = 0.5, **meta) -> "Path3D":
         """Resample a dense polyline uniformly in arc length.
 
-        A C² cubic spline through ``positions`` (parameterised by chord length) is
+        A C² cubic spline (not-a-knot) through ``positions`` (parameterised by chord length) is
         re-parameterised by its arc length; T and k come from its derivatives.  The
         polyline should be dense (spacing ≲ ds/4) for the spline to follow the curve.
 
@@ -170,8 +170,9 @@ class Path3D:
         if len(p) < 2:
             raise InputError("path: expected at least two distinct positions")
         u = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(p, axis=0), axis=1))])
-        bc = "natural" if len(p) > 2 else "not-a-knot"
-        return cls._from_spline(CubicSpline(u, p, axis=0, bc_type=bc), u[-1], ds, meta)
+        # not-a-knot ends: the spline's curvature at the ends follows the polyline's
+        # (natural ends would force κ = 0 there)
+        return cls._from_spline(CubicSpline(u, p, axis=0, bc_type="not-a-knot"), u[-1], ds, meta)
 
     @classmethod
     def _from_spline(cls, spl, umax: float, ds: float, meta) -> "Path3D":
