@@ -40,7 +40,9 @@ VOLUME_SUFFIXES = (".nii", ".nii.gz")
 DEFAULT_RMIN = 35.0         #: mm, when neither a flag nor the case gives one
 DEFAULT_DIAMETER = 2.0      #: mm
 
-#: The 3-D planners: name -> (module, function, validator checks waived for it, description).
+#: 3-D planners not (or not yet) in :mod:`stingnlp.planners.registry` with ``dims=(3,)``:
+#: name -> (module, function, validator checks waived for it, description).  The
+#: registry's 3-D methods come first; these fill in (and tests add stubs here).
 METHODS3D = {
     "smooth3d": ("stingnlp.planners.smooth3d", "plan_smooth3d", (),
                  "RG-RRT in 3-D, then a continuous-curvature smoothing"),
@@ -83,9 +85,29 @@ def wants_3d(argv) -> bool:
 
 
 # ---------------------------------------------------------------------------- methods
+def _registry3d() -> list[str]:
+    """The registry's methods planning on volumes (none if it has no ``dims``)."""
+    from .planners import registry
+
+    try:
+        return list(registry.methods(3))
+    except TypeError:                           # a registry without dims: 2-D only
+        return []
+
+
 def methods() -> list[str]:
     """The 3-D method names, available or not."""
-    return list(METHODS3D)
+    reg = _registry3d()
+    return reg + [m for m in METHODS3D if m not in reg]
+
+
+def waives(method: str) -> tuple:
+    """Validator checks waived for ``method``'s paths."""
+    if method in _registry3d():
+        from .planners import registry
+
+        return tuple(registry.spec(method).waives)
+    return tuple(METHODS3D[method][2])
 
 
 def is_available(method: str) -> bool:
@@ -99,8 +121,15 @@ def is_available(method: str) -> bool:
 
 def planner(method: str):
     """The planning function of a 3-D method, or :class:`InputError`."""
+    if method in _registry3d():
+        from .planners import registry
+
+        try:
+            return registry.get(method)
+        except InputError as exc:
+            raise InputError(f"--method: {exc}") from None
     if method not in METHODS3D:
-        raise InputError(f"--method: expected one of {', '.join(METHODS3D)} for a 3-D volume, got {method!r}")
+        raise InputError(f"--method: expected one of {', '.join(methods())} for a 3-D volume, got {method!r}")
     module, function = METHODS3D[method][:2]
     try:
         fn = getattr(importlib.import_module(module), function)
@@ -376,7 +405,7 @@ def cmd_plan(args) -> int:
         _err(f"no valid path found by {method} ({result.status.value}){why}; nothing written to {args.out}")
         return EXIT_NO_PATH
     # never write an invalid path as a success: validate again, independently
-    waived = sorted(set(METHODS3D[method][2]) | set(getattr(result.report, "waived", ()) or ()))
+    waived = sorted(set(waives(method)) | set(getattr(result.report, "waived", ()) or ()))
     report = validate3d(result.path, vol, probe, start, target, waive=waived, ds=args.ds)
     if not report.ok:
         _summary(result, method, case_name, {}, time.perf_counter() - t0)

@@ -1,0 +1,125 @@
+# %% [markdown]
+# # Planning in 3-D
+#
+# Plan a path for the steerable probe in the bundled risk **volume** `maps/mni_brain.nii.gz`
+# (six risk levels from the MNI ICBM152 2009a templates, 1 mm voxels, RAS+ millimetres):
+# load it with its default case, plan with the 3-D warm-start planners, check the paths
+# with the independent 3-D validator, draw them, and export one for 3D Slicer.
+#
+# World coordinates are the volume's RAS+ mm (x to the patient's right, y anterior,
+# z superior), so the paths overlay on the MNI template in any viewer.
+#
+# This notebook is generated from `notebooks/planning_3d.py` (the `# %%` source); edit that
+# file and run `python tests/test_notebooks.py` to rewrite the `.ipynb`.
+
+# %%
+import json
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from stingnlp import plot3d
+from stingnlp.geometry3d import Pose3D, Target3D
+from stingnlp.path3d import Path3D
+from stingnlp.planners.rrt3d import plan_rgrrt3d
+from stingnlp.planners.smooth3d import plan_smooth3d
+from stingnlp.probe import Probe
+from stingnlp.validate3d import validate3d
+from stingnlp.volume import Volume
+
+VOLUME = next(p for p in (Path("../maps/mni_brain.nii.gz"), Path("maps/mni_brain.nii.gz")) if p.exists())
+
+# %% [markdown]
+# ## The volume and its default case
+# The JSON sidecar next to the volume (`mni_brain.json`) holds the planning cases: a
+# superior entry on the brain surface, its direction along the inward surface normal, and
+# a deep target behind the left lateral ventricle (the straight line crosses it).
+
+# %%
+volume = Volume.from_nifti(VOLUME)
+case = volume.meta["default_case"]
+probe = Probe(rmin=case["rmin"], diameter=case["probe_diameter"], kappa_rate_max=case["kappa_rate_max"])
+start, target = Pose3D(*case["start"]), Target3D(*case["target"])
+print(volume)
+print("set-up", {k: round(v, 2) for k, v in volume.timings.items()}, "s")
+print(probe)
+print("start", start.to_list(), "\ntarget", target.to_list())
+print(case["note"])
+print({k: v for k, v in case["check"].items() if k != "path"})
+
+# %% [markdown]
+# Three orthogonal slices through the target, with the straight line from the entry (it
+# crosses the lateral ventricle, in black; the red band is the probe-radius margin).
+
+# %%
+line = Path3D.from_positions(np.linspace(start.position, target.position, 200), ds=0.5)
+axes = plot3d.slices(line, volume, point=target.position)
+
+# %% [markdown]
+# ## Plan
+# `rgrrt3d` grows a reachability-guided RRT of constant-curvature arcs in any plane (its
+# curvature jumps at the joints, so the validator waives the curvature-rate check for it);
+# `smooth3d` turns such a path into one with continuous curvature that respects the
+# curvature-rate bound.  Both return a `PlanResult` whose path passed the validator.
+
+# %%
+results = {}
+for name, planner in (("rgrrt3d", plan_rgrrt3d), ("smooth3d", plan_smooth3d)):
+    res = planner(volume, probe, start, target, rng=0, ds=0.5)
+    results[name] = res
+    c = res.path.costs(volume, probe) if res.path is not None else {}
+    print(f"{name:9s} {res.status.value:8s} length {c.get('length', float('nan')):6.1f} mm, "
+          f"min clearance {c.get('min_clearance', float('nan')):5.2f} mm, "
+          f"max κ {c.get('max_kappa', float('nan')):.4f} 1/mm, max κ' {c.get('max_kappa_rate', float('nan')):.2g} 1/mm², "
+          f"{res.time:.2f} s")
+
+# %% [markdown]
+# ## Validate independently
+# The validator (which imports no planner) measures κ from the turning angle between
+# chords, the curvature rate as the normal-plane part of dk/ds, and the clearance on the
+# trilinear distance field at ≤ 0.1 mm steps.
+
+# %%
+best = results["smooth3d"]
+report = validate3d(best.path, volume, probe, start, target, ds=0.5)
+print(report.ok, {k: round(v, 5) for k, v in report.measured.items()})
+
+# %% [markdown]
+# ## Pictures
+# One call: sagittal, coronal and axial slices through the path's closest approach to
+# `avoid` with the path projected on each, κ(s) and κ'(s) with their bounds, and a 3-D view
+# of the path with the `avoid` surface within 10 mm of it.
+
+# %%
+fig = plot3d.figure3d(best, volume, probe)
+
+# %% [markdown]
+# ## Export: JSON, CSV and 3D Slicer
+# `stingnlp.path3d/1` JSON and CSV as on the command line, and a Markups file for 3D Slicer
+# (a `Curve` in LPS, control points ≤ 1 mm apart with curvature and risk per point, and a
+# `Fiducial` markup with the entry and the target).  Drag the `.mrk.json` into Slicer over
+# the MNI template.
+
+# %%
+out = Path(tempfile.mkdtemp(prefix="stingnlp-3d-"))
+best.path.save(out / "path.json", volume=volume, valid=report.ok)
+best.path.save_csv(out / "path.csv")
+best.path.save_slicer(out / "path.mrk.json", volume=volume)
+mrk = json.loads((out / "path.mrk.json").read_text())
+for m in mrk["markups"]:
+    print(m["type"], m["coordinateSystem"], len(m["controlPoints"]), "control points")
+back = Path3D.load(out / "path.json")
+print("reloaded:", len(back), "samples, max |Δ| =", float(np.abs(back.points - best.path.points).max()), "mm")
+
+# %% [markdown]
+# The same from the command line (exit status 0: a valid path was written):
+#
+#     stingnlp plan maps/mni_brain.nii.gz --out path.json --plot path.png --slicer path.mrk.json
+#
+# Other cases of the sidecar: `--case straight_superior_left`, `--case curved_r50_right`,
+# `--case infeasible_sharp_turn` (exit status 3, no path).
+
+# %%
+for c in volume.meta["cases"]:
+    print(f"{c['name']:24s} rmin {c['rmin']:4.0f}  feasible {c['feasible']!s:5s}  {c['note']}")
