@@ -39,6 +39,8 @@ class MethodSpec:
     waives : tuple of str
         Validator checks this method's paths are not held to (``"kappa_rate"`` for
         circular-arc paths, whose curvature jumps).
+    dims : tuple of int
+        The map dimensions the planner accepts: ``(2,)`` for images, ``(3,)`` for volumes.
     """
 
     name: str
@@ -46,6 +48,7 @@ class MethodSpec:
     function: str
     description: str = ""
     waives: tuple = ()
+    dims: tuple = (2,)
 
 
 _METHODS: dict[str, MethodSpec] = {}
@@ -54,12 +57,13 @@ _METHODS: dict[str, MethodSpec] = {}
 DEFAULT_PREFERENCE = ("nlp", "globally-smooth")
 
 
-def register(name, modules, function, description="", waives=()) -> MethodSpec:
+def register(name, modules, function, description="", waives=(), dims=(2,)) -> MethodSpec:
     """Add (or replace) a method.  ``modules`` is a module name or a sequence of them,
-    relative to ``stingnlp.planners`` (``"rrt"``) or absolute (``"mypkg.planner"``)."""
+    relative to ``stingnlp.planners`` (``"rrt"``) or absolute (``"mypkg.planner"``);
+    ``dims`` the map dimensions it plans on (``(2,)`` or ``(3,)``)."""
     if isinstance(modules, str):
         modules = (modules,)
-    spec = MethodSpec(name, tuple(modules), function, description, tuple(waives))
+    spec = MethodSpec(name, tuple(modules), function, description, tuple(waives), tuple(dims))
     _METHODS[name] = spec
     return spec
 
@@ -77,11 +81,17 @@ register("quartic", ("gradient",), "plan_quartic",
          "quartic spiral with an obstacle cost, initialised by the cubic (thesis 3.1)")
 register("nlp", ("nlp",), "plan_nlp",
          "CasADi/IPOPT risk-optimising NLP with hard κ and κ' bounds, warm-started by RG-RRT")
+register("rgrrt3d", ("rrt3d",), "plan_rgrrt3d",
+         "3-D RG-RRT of constant-curvature arcs in any plane; κ jumps at the arc junctions, so the κ' check is "
+         "waived", waives=("kappa_rate",), dims=(3,))
+register("smooth3d", ("smooth3d",), "plan_smooth3d",
+         "3-D RG-RRT arcs averaged in the non-twisting frame: continuous κ, κ and κ' bounded", dims=(3,))
 
 
-def methods() -> list[str]:
-    """All registered method names (available or not), in registration order."""
-    return list(_METHODS)
+def methods(dims: int | None = None) -> list[str]:
+    """All registered method names (available or not), in registration order; only
+    those planning on ``dims``-D maps if given."""
+    return [m for m, sp in _METHODS.items() if dims is None or dims in sp.dims]
 
 
 def spec(method: str) -> MethodSpec:
@@ -134,9 +144,9 @@ def is_available(method: str) -> bool:
     return True
 
 
-def available_methods() -> list[str]:
-    """Registered methods whose planners import."""
-    return [m for m in _METHODS if is_available(m)]
+def available_methods(dims: int | None = None) -> list[str]:
+    """Registered methods whose planners import (only ``dims``-D ones if given)."""
+    return [m for m in methods(dims) if is_available(m)]
 
 
 def default_method() -> str:
