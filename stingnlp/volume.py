@@ -241,27 +241,60 @@ class Volume:
         self.meta = dict(meta or {})
         self.shape = tuple(int(n) for n in levels.shape)
         self.avoid = self.levels == AVOID
-        # grid padded with avoid (outside is avoid) by FIELD_PAD field steps
+        # The fields live on a grid around the free voxels: their bounding box grown by
+        # FIELD_PAD field steps (+1 voxel), reaching outside the volume where needed
+        # (outside is avoid).  Every free voxel is on it, so the distances are exact on it.
         self._stride = np.maximum(1, np.rint(FIELD_STEP_MM / self.spacing)).astype(int)
-        self._pad = FIELD_PAD * self._stride
-        avoid_p = np.pad(self.avoid, [(p, p) for p in self._pad], constant_values=True)
+        margin = FIELD_PAD * self._stride + 1
+        free_lo, free_hi = self._free_box()
+        self._origin = free_lo - margin   # voxel index of grid node (0, 0, 0)
+        gshape = free_hi + margin + 1 - self._origin
+        avoid_g = self._on_grid(self.avoid, True, gshape)
         half = 0.5 * float(self.spacing.min())
-        d_out = ndimage.distance_transform_edt(~avoid_p, sampling=self.spacing).astype(np.float32)
-        if avoid_p.all():
-            sdf = np.full(avoid_p.shape, -float(np.linalg.norm(self.spacing * self.shape)), np.float32)
+        d_out = ndimage.distance_transform_edt(~avoid_g, sampling=self.spacing).astype(np.float32)
+        if avoid_g.all():
+            sdf = np.full(avoid_g.shape, -float(np.linalg.norm(self.spacing * self.shape)), np.float32)
         else:
-            d_in = ndimage.distance_transform_edt(avoid_p, sampling=self.spacing).astype(np.float32)
-            sdf = np.where(avoid_p, half - d_in, d_out - half)
+            d_in = ndimage.distance_transform_edt(avoid_g, sampling=self.spacing).astype(np.float32)
+            sdf = np.where(avoid_g, half - d_in, d_out - half)
             del d_in
         del d_out
         sdf -= np.float32(0.5 * dia)
-        self._clear_p = sdf  # padded clearance, float32
-        crop = tuple(slice(p, p + n) for p, n in zip(self._pad, self.shape))
-        self._crop = crop
-        self.obstacle = self._clear_p[crop] <= 0
+        self._clear_p = sdf  # clearance on the grid, float32
+        self.obstacle = np.ones(self.shape, bool)
+        src, dst = self._overlap(gshape)
+        self.obstacle[src] = self._clear_p[dst] <= 0
         for a in (self.levels, self.avoid, self.obstacle, self._clear_p):
             a.setflags(write=False)
         self.timings = {"cspace": time.perf_counter() - t0}
+
+    def _free_box(self):
+        """Index bounding box (lo, hi inclusive) of the non-avoid voxels (the centre if none)."""
+        lo, hi = [], []
+        for ax in range(3):
+            other = tuple(a for a in range(3) if a != ax)
+            hit = np.flatnonzero(~np.all(self.avoid, axis=other))
+            if len(hit) == 0:
+                return np.array(self.shape) // 2, np.array(self.shape) // 2
+            lo.append(hit[0])
+            hi.append(hit[-1])
+        return np.array(lo), np.array(hi)
+
+    def _overlap(self, gshape):
+        """Slices (volume, grid) of the part of the volume covered by the field grid."""
+        lo = np.maximum(self._origin, 0)
+        hi = np.minimum(self._origin + gshape, self.shape)
+        vol = tuple(slice(a, b) for a, b in zip(lo, hi))
+        grid = tuple(slice(a - o, b - o) for a, b, o in zip(lo, hi, self._origin))
+        return vol, grid
+
+    def _on_grid(self, array, fill, gshape=None):
+        """A per-voxel array on the field grid, ``fill`` where the grid leaves the volume."""
+        gshape = self._clear_p.shape if gshape is None else gshape
+        out = np.full(tuple(gshape), fill, dtype=array.dtype)
+        src, dst = self._overlap(gshape)
+        out[dst] = array[src]
+        return out
 
     # ------------------------------------------------------------------ building
     @classmethod
@@ -381,7 +414,7 @@ class Volume:
         ``avoid`` voxel; negative inside the configuration-space obstacle.  Beyond the
         padded grid it keeps decreasing with the distance outside.
         """
-        val, v = self._trilinear(self._clear_p, xyz, self._pad)
+        val, v = self._trilinear(self._clear_p, xyz, -self._origin)
         hi = np.asarray(self._clear_p.shape, float) - 1
         excess = (np.maximum(-v, 0) + np.maximum(v - hi, 0)) * self.spacing
         return val - np.linalg.norm(excess, axis=-1).reshape(val.shape)
@@ -398,42 +431,80 @@ class Volume:
     # ------------------------------------------------------------------ CasADi fields
     @cached_property
     def _risk_smooth_p(self) -> np.ndarray:
-        risk = np.pad(self.levels.astype(np.float32) / AVOID, [(p, p) for p in self._pad], constant_values=1.0)
+        risk = self._on_grid(self.levels.astype(np.float32) / AVOID, np.float32(1.0))
         return ndimage.gaussian_filter(risk, RISK_SIGMA_MM / self.spacing, mode="nearest", output=np.float32)
 
-    def _bspline(self, name: str, field: np.ndarray):
-        """A cubic B-spline through ``field`` subsampled at the field stride, as a CasADi
-        Function of world (x, y, z) mm; coefficients by ``ndimage.spline_filter``."""
+    def _bspline(self, name: str, field: np.ndarray, origin):
+        """A cubic B-spline through ``field`` (a box of the field grid whose node (0, 0, 0)
+        is voxel ``origin``) subsampled at the field stride, as a CasADi Function of world
+        (x, y, z) mm; coefficients by ``ndimage.spline_filter`` (a recursive filter),
+        straight into ``casadi.Function.bspline`` as in the 2-D configuration space."""
         import casadi as ca
 
         st = self._stride
         g = np.ascontiguousarray(field[:: st[0], :: st[1], :: st[2]], dtype=np.float64)
         coef = np.pad(ndimage.spline_filter(g, order=3, mode="mirror"), 1, mode="reflect")
+        # basis j (j = -1..m) is centred on node j: knots at the integers -3..m+2
         knots = [np.arange(-3, m + 3, dtype=float).tolist() for m in g.shape]
-        # CasADi wants the first grid axis varying fastest: Fortran-order ravel
-        bs = ca.Function.bspline(name + "_grid", knots, coef.ravel(order="F"), [3, 3, 3], 1, {})
-        # world -> field-node units: u = (A^-1 x + pad) / stride
+        # CasADi wants the first grid axis varying fastest: Fortran-order ravel (a list
+        # converts faster than an array)
+        bs = ca.Function.bspline(name + "_grid", knots, coef.ravel(order="F").tolist(), [3, 3, 3], 1, {})
+        # world -> field-node units: u = (A^-1 x - origin) / stride
         M = self._inv[:3, :3] / st[:, None]
-        b = (self._inv[:3, 3] + self._pad) / st
+        b = (self._inv[:3, 3] - np.asarray(origin, float)) / st
         x = ca.MX.sym("xyz", 3)
         u = ca.mtimes(ca.DM(M), x) + ca.DM(b)
         return ca.Function(name, [x], [bs(u)], ["xyz"], [name])
 
-    def casadi_fields(self):
+    def _region_box(self, region):
+        """Grid index box [lo, hi) covering a world box plus FIELD_PAD field steps."""
+        gshape = np.asarray(self._clear_p.shape)
+        if region is None:
+            return np.zeros(3, int), gshape
+        try:
+            lo, hi = (np.asarray(v, float).reshape(3) for v in region)
+        except (TypeError, ValueError):
+            raise InputError(f"region: expected a world box (lo, hi) of two 3-vectors, got {region!r}") from None
+        if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)) and np.all(hi >= lo)):
+            raise InputError(f"region: expected finite lo <= hi, got {lo.tolist()}, {hi.tolist()}")
+        corners = np.array([[a, b, c] for a in (lo[0], hi[0]) for b in (lo[1], hi[1]) for c in (lo[2], hi[2])])
+        idx = self.world_to_voxel(corners) - self._origin
+        st = self._stride
+        margin = (FIELD_PAD + 1) * st
+        a = np.clip((np.floor(idx.min(axis=0)).astype(int) - margin) // st * st, 0, gshape - 1)
+        b = np.clip(np.ceil(idx.max(axis=0)).astype(int) + margin + 1, a + 4 * st, gshape)
+        return a, b
+
+    def casadi_fields(self, region=None):
         """CasADi cubic B-spline fields ``(clearance_fn, risk_fn)``, each R³ (world mm) → R.
 
         ``clearance_fn`` interpolates the signed clearance (mm), ``risk_fn`` the risk
         smoothed by a Gaussian of :data:`RISK_SIGMA_MM` (0..1, 1 outside).  Built once on
         a grid of step ≈ :data:`FIELD_STEP_MM` (never finer than the voxels), padded by
-        :data:`FIELD_PAD` nodes of obstacle, and cached on the volume.
+        :data:`FIELD_PAD` nodes of obstacle around the free voxels' bounding box (the
+        region a query can reach), and cached on the volume.
+
+        Parameters
+        ----------
+        region : (lo, hi) of world 3-vectors (mm), optional
+            Build the fields only on this box (plus :data:`FIELD_PAD` + 1 field steps),
+            e.g. around a warm start: much faster on a large volume.  CasADi's B-splines
+            are 0 outside their grid, so a planner using a region must bound its
+            variables to it.  Cached per box.
         """
-        if getattr(self, "_casadi", None) is None:
+        a, b = self._region_box(region)
+        key = (tuple(a), tuple(b))
+        cache = self.__dict__.setdefault("_casadi_cache", {})
+        if key not in cache:
             import time
 
             t0 = time.perf_counter()
-            self._casadi = (self._bspline("clearance", self._clear_p), self._bspline("risk", self._risk_smooth_p))
-            self.timings["casadi_fields"] = time.perf_counter() - t0
-        return self._casadi
+            box = tuple(slice(i, j) for i, j in zip(a, b))
+            origin = self._origin + a
+            cache[key] = (self._bspline("clearance", self._clear_p[box], origin),
+                          self._bspline("risk", self._risk_smooth_p[box], origin))
+            self.timings["casadi_fields" if region is None else "casadi_fields_region"] = time.perf_counter() - t0
+        return cache[key]
 
     @property
     def field_step(self) -> np.ndarray:
@@ -458,7 +529,7 @@ class Volume:
             near = ndimage.binary_dilation(outside) & ~self.avoid
             ijk = np.argwhere(near)
             c = self._clear_p
-            p = ijk + self._pad
+            p = ijk - self._origin
             grad = np.stack([(c[tuple((p + e).T)] - c[tuple((p - e).T)]) / (2 * h)
                              for e, h in zip(np.eye(3, dtype=int), self.spacing)], axis=-1)
             # index-space gradient per mm along each axis -> world: rotate by the unit axes

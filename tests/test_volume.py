@@ -209,3 +209,19 @@ def test_surface_points_point_inwards():
     inward = (np.array([15.0, 15, 15]) - pts)
     inward /= np.linalg.norm(inward, axis=1, keepdims=True)
     assert np.median(np.sum(inward * nrm, axis=1)) > 0.95
+
+
+def test_casadi_fields_on_a_region_agree_with_the_whole():
+    vol, c = _ball_volume()
+    centre = vol.voxel_to_world(np.array(c, float))
+    whole = vol.casadi_fields()
+    part = vol.casadi_fields(region=(centre - 4, centre + 4))
+    assert vol.casadi_fields(region=(centre - 4, centre + 4))[0] is part[0]  # cached per box
+    rng = np.random.default_rng(1)
+    for p in centre + rng.uniform(-4, 4, size=(20, 3)):
+        # interpolating coefficients feel the box's ends with weight 0.268^n at n nodes:
+        # FIELD_PAD + 1 = 5 nodes of margin leave ~1e-3 of a node value, ~1e-5 mm here
+        assert float(part[0](p)) == pytest.approx(float(whole[0](p)), abs=1e-3)
+        assert float(part[1](p)) == pytest.approx(float(whole[1](p)), abs=1e-3)
+    with pytest.raises(InputError, match="region"):
+        vol.casadi_fields(region=(centre + 1, centre - 1))
