@@ -21,7 +21,9 @@ from . import plot
 from .cspace import LEVEL_NAMES, LEVEL_VALUES, ConfigurationSpace, quantise
 from .errors import InputError
 from .geometry import Pose, Target
+from .geometry3d import Pose3D, Target3D
 from .path import Path, path_costs
+from .path3d import Path3D
 from .planners.bezier import plan_globally_smooth
 from .planners.gradient import heading_sweep, plan_cubic, plan_quartic
 from .planners.locally_smooth import plan_locally_smooth
@@ -32,6 +34,8 @@ from .probe import DEFAULT_KAPPA_RATE_MAX, Probe
 from .result import PlanResult, Status
 from .select import run_many, select_paths
 from .validate import ValidationReport, Violation, validate
+from .validate3d import validate3d
+from .volume import Volume
 
 __version__ = "0.1.0"
 
@@ -42,4 +46,5 @@ __all__ = [
     "plan", "available_methods", "plan_rgrrt", "plan_globally_smooth", "plan_locally_smooth",
     "plan_cubic", "plan_quartic", "heading_sweep", "plan_nlp", "planner_for", "NLPPlanner", "NLPOptions",
     "select_paths", "run_many", "plot",
+    "Volume", "Pose3D", "Target3D", "Path3D", "validate3d",
 ]

@@ -213,6 +213,8 @@ def test_entry_exemption(plate_volume):
         p = Path3D.from_frames(s, P, np.tile([1.0, 0, 0], (len(s), 1)), np.zeros((len(s), 3)))
         rep = validate3d(p, plate_volume, Probe(rmin=30.0), Pose3D(*P[0], 1, 0, 0), Target3D(*P[-1]))
         assert rep.ok == ok, str(rep)
+        if not ok:
+            assert {"start", "collision"} <= rep.kinds()  # the start point itself is in 'avoid'
 
 
 def test_probe_of_another_diameter_refused(free_volume):
@@ -220,3 +222,11 @@ def test_probe_of_another_diameter_refused(free_volume):
     p = Path3D.from_frames(s, P, T, K)
     with pytest.raises(InputError, match="diameter"):
         validate3d(p, free_volume, Probe(rmin=30.0, diameter=3.0), Pose3D(*P[0], 1, 0, 0), Target3D(*P[-1]))
+
+
+def test_path_leaving_the_volume_is_a_collision(free_volume):
+    """Outside the volume is 'avoid': a straight path running out of the box fails."""
+    s, P, T, K = _straight(L=30.0, start=(45.0, 0, 0))  # the box ends at x = 61 mm
+    p = Path3D.from_frames(s, P, T, K)
+    rep = validate3d(p, free_volume, Probe(rmin=30.0), Pose3D(*P[0], 1, 0, 0), Target3D(*P[-1]))
+    assert "collision" in rep.kinds()
