@@ -56,6 +56,48 @@ def _trapezoid(f, s) -> float:
     return float(np.sum(0.5 * (f[1:] + f[:-1]) * np.diff(s)))
 
 
+def path3d_costs(path, volume, probe=None) -> dict:
+    """The thesis' costs (section 3.5) on ``volume``.
+
+    Returns
+    -------
+    dict
+        ``length`` (mm); ``min_clearance`` (mm, over s ≥ diameter where the margin
+        holds); ``risk`` = ∫ risk ds (raw risk level/5, mm); ``Ca`` = (1/L)∫|k|² ds
+        (1/mm²); ``Ca_prime`` = (1/L)∫κ'² ds with κ' the normal-plane rate (1/mm⁴);
+        ``max_kappa`` (1/mm) and ``max_kappa_rate`` (1/mm²) from the stored frames.
+    """
+    probe = probe if probe is not None else path.probe
+    dia = probe.diameter if probe is not None else volume.probe_diameter
+    s = path.s
+    L = max(path.length, 1e-12)
+    held = s >= dia
+    if not held.any():
+        held = np.ones_like(s, bool)
+    k = path.kappa
+    kr = path.kappa_rate
+    return {
+        "length": path.length,
+        "min_clearance": float(np.min(volume.clearance(path.points[held]))),
+        "risk": _trapezoid(volume.risk(path.points), s),
+        "Ca": _trapezoid(k * k, s) / L,
+        "Ca_prime": float(np.sum(kr * kr * np.diff(s))) / L,
+        "max_kappa": float(np.max(k)),
+        "max_kappa_rate": float(np.max(kr)) if len(kr) else 0.0,
+    }
+
+
+class CostView(dict):
+    """A path's stored costs (a dict) that computes them on a volume when called."""
+
+    def __init__(self, path):
+        super().__init__(path.cost_values)
+        self._path = path
+
+    def __call__(self, volume, probe=None) -> dict:
+        return path3d_costs(self._path, volume, probe)
+
+
 @dataclass(frozen=True)
 class Path3D:
     """A 3-D path sampled uniformly in arc length.
@@ -212,35 +254,16 @@ class Path3D:
         return dict(method=self.method, start=self.start, target=self.target, probe=self.probe, waived=self.waived)
 
     # ------------------------------------------------------------------ costs
-    def costs(self, volume, probe=None) -> dict:
-        """The thesis' costs (section 3.5) on ``volume``.
+    @property
+    def costs(self) -> "CostView":
+        """The stored costs as a dict (like 2-D ``Path.costs``), callable to compute them.
 
-        Returns
-        -------
-        dict
-            ``length`` (mm); ``min_clearance`` (mm, over s ≥ diameter where the margin
-            holds); ``risk`` = ∫ risk ds (raw risk level/5, mm); ``Ca`` = (1/L)∫|k|² ds
-            (1/mm²); ``Ca_prime`` = (1/L)∫κ'² ds with κ' the normal-plane rate (1/mm⁴);
-            ``max_kappa`` (1/mm) and ``max_kappa_rate`` (1/mm²) from the stored frames.
+        ``path.costs(volume, probe=None)`` returns the thesis' costs (section 3.5) on
+        ``volume`` (see :func:`path3d_costs`); ``path.costs["length"]`` reads the costs
+        stored with :meth:`with_costs` (or from a file), so ``PlanResult.costs`` works
+        as in 2-D.
         """
-        probe = probe if probe is not None else self.probe
-        dia = probe.diameter if probe is not None else volume.probe_diameter
-        s = self.s
-        L = max(self.length, 1e-12)
-        held = s >= dia
-        if not held.any():
-            held = np.ones_like(s, bool)
-        k = self.kappa
-        kr = self.kappa_rate
-        return {
-            "length": self.length,
-            "min_clearance": float(np.min(volume.clearance(self.points[held]))),
-            "risk": _trapezoid(volume.risk(self.points), s),
-            "Ca": _trapezoid(k * k, s) / L,
-            "Ca_prime": float(np.sum(kr * kr * np.diff(s))) / L,
-            "max_kappa": float(np.max(k)),
-            "max_kappa_rate": float(np.max(kr)) if len(kr) else 0.0,
-        }
+        return CostView(self)
 
     # ------------------------------------------------------------------ files
     def table(self) -> np.ndarray:
@@ -254,7 +277,7 @@ class Path3D:
         ``cost_values``; ``waived`` to the path's own.
         """
         if costs is None:
-            costs = self.costs(volume) if volume is not None else self.cost_values
+            costs = path3d_costs(self, volume) if volume is not None else self.cost_values
         d = {
             "format": FORMAT,
             "units": "mm",

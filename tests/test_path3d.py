@@ -162,3 +162,16 @@ def test_target_arrival_modes():
     assert fixed.direction == (0.0, 0.0, 1.0) and fixed.direction_ok([0, 0, 1]) and not fixed.direction_ok([0, 0.1, 1])
     cone = Target3D(0, 0, 0, direction=(0, 0, 1), cone=0.2)
     assert cone.direction_ok([0, math.sin(0.19), math.cos(0.19)]) and not cone.direction_ok([0, math.sin(0.25), math.cos(0.25)])
+
+
+def test_costs_are_a_dict_like_2d_and_callable():
+    from stingnlp.result import PlanResult, Status
+
+    vol = _free_volume()
+    p = _full_path()
+    assert dict(p.costs) == {}
+    computed = p.costs(vol)
+    q = p.with_costs(computed)
+    assert q.costs["length"] == pytest.approx(p.length) and q.costs(vol) == computed
+    r = PlanResult(Status.SOLVED, q, None, "test")
+    assert "length=" in repr(r) and r.costs["risk"] == computed["risk"]
