@@ -30,7 +30,9 @@ NAME = "mni_brain"                 #: file stem of the bundled volume
 SPACING_MM = 1.0                   #: voxel size of the bundled volume (mm)
 CROP_MARGIN = 3                    #: avoid voxels kept around the brain
 RMIN_DEFAULT = 35.0                #: mm
-TARGET_CLEARANCE = 3.0             #: mm, feasible targets' clearance from dilated avoid
+TARGET_CLEARANCE = 2.5             #: mm, feasible targets' clearance (probe wall to avoid)
+INFEASIBLE_TARGET_CLEARANCE = 1.0  #: mm, the same for the infeasible case's target
+PATH_MARGIN = 0.1                  #: mm, clearance the builder's check paths keep
 VENTRICLE_DEPTH_MM = 15.0          #: avoid deeper than this below the brain surface = ventricle
 CUBE = np.ones((3, 3, 3), bool)
 
@@ -180,6 +182,9 @@ class VolumeGeometry:
         self.dist_avoid = ndi.distance_transform_edt(~self.avoid, sampling=self.spacing)
         self.dilated = self.dist_avoid <= r + 1e-9
         self.dist_dilated = ndi.distance_transform_edt(~self.dilated, sampling=self.spacing)
+        # stingnlp's clearance convention: probe wall to the nearest avoid voxel's faces
+        # (distance to the avoid centres less half a voxel, less the probe radius)
+        self.clear = (self.dist_avoid - 0.5 * float(self.spacing.min()) - r).astype(np.float32)
         self.depth = ndi.distance_transform_edt(mask, sampling=self.spacing)
         self.ventricle = self.avoid & (self.depth > VENTRICLE_DEPTH_MM)
         blur = ndi.gaussian_filter(mask.astype(float), 4.0)
@@ -251,12 +256,15 @@ class VolumeGeometry:
         return p0 + np.outer(s / max(L, 1e-12), p1 - p0), s
 
     def path_ok(self, pts, s):
-        """No sample after the burr hole inside the dilated avoid region."""
-        return not self.lookup(self.dilated, pts[s >= bm.BURR_HOLE_MM]).any()
+        """Every sample after the burr hole keeps a positive clearance (trilinear)."""
+        sel = pts[s >= bm.BURR_HOLE_MM]
+        ijk = self.to_index(sel)
+        inside = np.all((ijk >= 0) & (ijk <= np.array(self.risk.shape) - 1))
+        return bool(inside and (self.interp(self.clear, sel) > PATH_MARGIN).all())
 
     def clearance(self, pts, s):
-        """Min distance (mm) to avoid voxels after the burr hole (trilinear)."""
-        return float(self.interp(self.dist_avoid, pts[s >= bm.BURR_HOLE_MM]).min())
+        """Min clearance (mm, probe wall to avoid voxel faces) after the burr hole."""
+        return float(self.interp(self.clear, pts[s >= bm.BURR_HOLE_MM]).min())
 
 
 # =============================================================================
@@ -432,7 +440,7 @@ def make_case3d(geo, name, start, d, target, rmin, feasible, note, vent=None):
     check = {"straight_line_blocked": bool(blocked),
              "start_level": int(geo.lookup(geo.risk, start[None])[0]),
              "target_level": int(geo.lookup(geo.risk, target[None])[0]),
-             "target_clearance_mm": round(float(geo.interp(geo.dist_dilated, target[None])[0]), 2),
+             "target_clearance_mm": round(float(geo.interp(geo.clear, target[None])[0]), 2),
              "distance_mm": round(float(np.linalg.norm(target - start)), 2)}
     if vent is not None:
         hit = geo.lookup(vent, pts[s >= bm.BURR_HOLE_MM], fill=False)
@@ -452,13 +460,13 @@ def make_case3d(geo, name, start, d, target, rmin, feasible, note, vent=None):
 
 
 def pick_target(geo, start, d, rmin, rng, vent=None, dist=(45.0, 80.0),
-                same_side=True, max_tries=40, below=None):
+                same_side=True, max_tries=40, below=None, min_cross_mm=5.0):
     """A feasible deep target whose straight line from the entry is blocked.
 
-    With ``vent`` the straight line must cross it (a target behind a
-    ventricle).  Candidates are shuffled by ``rng`` (deterministic).
+    With ``vent`` the straight line must cross at least ``min_cross_mm`` of it
+    (a target behind a ventricle).  Candidates are shuffled by ``rng`` (deterministic).
     """
-    cand = np.argwhere((geo.dist_dilated >= TARGET_CLEARANCE) & (geo.depth >= 25.0)
+    cand = np.argwhere((geo.clear >= TARGET_CLEARANCE) & (geo.depth >= 25.0)
                        & (geo.risk <= bm.LEVELS["warning"]))
     cw = geo.to_world(cand)
     D = np.linalg.norm(cw - start, axis=1)
@@ -475,7 +483,7 @@ def pick_target(geo, start, d, rmin, rng, vent=None, dist=(45.0, 80.0),
         keep = s >= bm.BURR_HOLE_MM
         if geo.path_ok(pts, s):
             continue
-        if vent is not None and not geo.lookup(vent, pts[keep], fill=False).any():
+        if vent is not None and 0.25 * geo.lookup(vent, pts[keep], fill=False).sum() < min_cross_mm:
             continue
         max_tries -= 1
         if find_path3d(geo, start, d, q, rmin) is not None:
@@ -490,7 +498,7 @@ def straight_target(geo, start, d, depths=np.arange(55.0, 34.0, -1.0)):
     for depth in depths:
         q = np.rint(geo.to_index(start + depth * d))
         q = geo.to_world(q)
-        if geo.interp(geo.dist_dilated, q[None])[0] < TARGET_CLEARANCE:
+        if geo.interp(geo.clear, q[None])[0] < TARGET_CLEARANCE:
             continue
         v = q - start
         # keep the direction exact: the target must lie on the entry ray
@@ -504,13 +512,13 @@ def straight_target(geo, start, d, depths=np.arange(55.0, 34.0, -1.0)):
 def sharp_turn_target(geo, start, d, rmin):
     """A free target ~25 mm away, ~85 degrees off the entry direction, unreachable."""
     m1, m2 = _perp(d)
-    for dist in (25.0, 22.0, 28.0):
+    for dist, ang_deg in ((25.0, 85.0), (22.0, 85.0), (28.0, 85.0), (25.0, 80.0), (30.0, 80.0)):
         for phi in np.linspace(0, 2 * np.pi, 16, endpoint=False):
             side = np.cos(phi) * m1 + np.sin(phi) * m2
-            ang = np.radians(85.0)
+            ang = np.radians(ang_deg)
             q = geo.to_world(np.rint(geo.to_index(start + dist * (np.cos(ang) * d + np.sin(ang) * side))))
             if geo.lookup(geo.avoid, q[None])[0] or \
-                    geo.interp(geo.dist_dilated, q[None])[0] < 1.0:
+                    geo.interp(geo.clear, q[None])[0] < INFEASIBLE_TARGET_CLEARANCE:
                 continue
             if find_path3d(geo, start, d, q, rmin) is None:
                 return q

@@ -222,7 +222,7 @@ def view3d(item, volume, ax=None, *, radius: float = NEAR_MM, max_points: int = 
     xyz, dist = avoid_surface_near(volume, p.points, radius, max_points)
     if len(xyz):
         sc = ax.scatter(xyz[:, 0], xyz[:, 1], xyz[:, 2], c=dist, cmap="autumn", vmin=0, vmax=radius,
-                        s=2, alpha=0.35, depthshade=False, linewidths=0)
+                        s=4, alpha=0.5, depthshade=False, linewidths=0)
         ax.figure.colorbar(sc, ax=ax, shrink=0.6, pad=0.1, label="'avoid' within [mm]")
     P = p.points
     ax.plot(P[:, 0], P[:, 1], P[:, 2], **dict(PATH_STYLE, lw=2.5, **style))
