@@ -300,3 +300,36 @@ def test_bundled_volume_default_case_subprocess(tmp_path):
     assert np.allclose(d["start"], case["start"], atol=1e-5)
     # the straight case: a path no longer than the straight line plus 1 %
     assert d["costs"]["length"] <= 1.01 * case["check"]["distance_mm"] + 0.5
+
+
+def test_2d_nifti_and_shear_affine_are_bad_input(tmp_path, capsys):
+    flat = write_volume(tmp_path, np.zeros((N, N), np.uint8), name="flat.nii.gz")
+    rc, _, err = run_main(capsys, "plan", flat, f"--start={START}", f"--target={TARGET}", "--method", "stub3d",
+                          "--out", tmp_path / "p.json")
+    assert_bad(rc, err, "volume")
+    shear = np.eye(4)
+    shear[0, 1] = 0.5
+    sh = write_volume(tmp_path, cube(), name="shear.nii.gz", affine=shear)
+    rc, _, err = run_main(capsys, "plan", sh, f"--start={START}", f"--target={TARGET}", "--method", "stub3d",
+                          "--out", tmp_path / "p.json")
+    assert_bad(rc, err, "shear")
+    assert not CALLS
+
+
+def test_target_direction_is_checked_by_the_validator(tmp_path, capsys):
+    """The stub arrives along +x: accepted for that arrival direction (and within a cone
+    around a direction 0.3 rad off), refused (exit 3) for a perpendicular one."""
+    vol = write_volume(tmp_path, cube())
+    out = tmp_path / "p.json"
+    rc, _, err = run_main(capsys, "plan", vol, f"--start={START}", f"--target={TARGET}", "--target-direction=2,0,0",
+                          "--method", "stub3d", "--out", out)
+    assert rc == 0, err
+    assert json.loads(out.read_text())["target_direction"] == [1.0, 0.0, 0.0]
+    off = f"{math.cos(0.3)},{math.sin(0.3)},0"
+    rc, _, err = run_main(capsys, "plan", vol, f"--start={START}", f"--target={TARGET}", f"--target-direction={off}",
+                          "--target-cone", "0.35", "--method", "stub3d", "--out", out)
+    assert rc == 0, err
+    out.unlink()
+    rc, _, err = run_main(capsys, "plan", vol, f"--start={START}", f"--target={TARGET}", "--target-direction=0,1,0",
+                          "--method", "stub3d", "--out", out)
+    assert rc == 3 and "fails the validator" in err and not out.exists()
