@@ -6,7 +6,9 @@ Run from the repository root (developers only; never needed at run time)::
     python maps/build_maps.py
 
 This regenerates ``maps/coronal.png``, ``maps/axial.png`` and their JSON
-sidecars ``maps/coronal.json`` and ``maps/axial.json``.  The script is
+sidecars ``maps/coronal.json`` and ``maps/axial.json``.  ``python
+maps/build_maps.py volume`` builds the 3-D volume ``maps/mni_brain.nii.gz`` and
+its sidecar instead, with the same rules in 3-D (see ``build_volume.py``).  The script is
 deterministic: it only depends on the template files shipped inside
 ``nilearn`` (no network access) and uses numpy, scipy and OpenCV.  It does not
 import ``stingnlp``.

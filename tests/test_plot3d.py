@@ -169,3 +169,13 @@ def test_figure3d_one_call(tmp_path):
     f = tmp_path / "fig.png"
     plot3d.save_figure3d(p, vol, Probe(35.0), f)
     assert f.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and f.stat().st_size > 20_000
+
+
+def test_figure3d_without_a_path_shows_the_volume():
+    from stingnlp.result import PlanResult, Status
+
+    vol = volume()
+    res = PlanResult(Status.NO_PATH, None, None, "none")
+    fig = plot3d.figure3d(res, vol, Probe(35.0), Figure())
+    slices = [a for a in fig.axes if a.images]
+    assert len(slices) == 3 and not any(a.lines for a in slices)
