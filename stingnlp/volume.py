@@ -38,6 +38,7 @@ import numpy as np
 from scipy import ndimage
 
 from .errors import InputError
+from .labels import ASEG_TABLE, LABELS_FORMAT, apply_labels, load_label_table  # noqa: F401  (re-exported)
 
 AVOID = 5
 #: Shear tolerance: |cos| of the angle between two affine columns above this is a shear.
@@ -49,10 +50,6 @@ FIELD_STEP_MM = 1.0
 FIELD_PAD = 4
 #: Standard deviation (mm) of the Gaussian smoothing the risk field for the NLPs (as 2-D).
 RISK_SIGMA_MM = 1.5
-#: Format tag of label tables.
-LABELS_FORMAT = "stingnlp.labels/1"
-#: The shipped table for FreeSurfer's ``aseg`` labelling (``labels="aseg"`` selects it).
-ASEG_TABLE = _FsPath(__file__).resolve().parent.parent / "data" / "labels" / "aseg.json"
 
 
 # ---------------------------------------------------------------------------- inputs
@@ -75,70 +72,6 @@ def quantise3d(data) -> np.ndarray:
         return np.rint(a / 51.0).astype(np.uint8)
     lut = np.rint(np.arange(256) / 51.0).astype(np.uint8)
     return lut[a]
-
-
-def load_label_table(table) -> dict[int, int]:
-    """A label → level table, from a dict or a JSON file.
-
-    Accepted forms: ``"aseg"`` (the shipped :data:`ASEG_TABLE`), ``{label: level}`` (keys may be strings), or a
-    ``stingnlp.labels/1`` document ``{"format": ..., "labels": [{"label": 4,
-    "name": "...", "level": 5, "why": "..."}, ...]}`` (see ``data/labels/aseg.json``).
-
-    Returns
-    -------
-    dict of int → int (levels 0..5)
-    """
-    if isinstance(table, str) and table == "aseg":
-        table = ASEG_TABLE
-    src = table
-    if isinstance(table, (str, os.PathLike)):
-        try:
-            with open(table) as fh:
-                table = json.load(fh)
-        except (OSError, json.JSONDecodeError) as exc:
-            raise InputError(f"label table: expected a readable JSON file, got {os.fspath(src)!r}: {exc}") from None
-    if isinstance(table, dict) and "labels" in table:
-        entries = table["labels"]
-        if not isinstance(entries, list):
-            raise InputError(f"label table: expected a list under 'labels', got {type(entries).__name__}")
-        try:
-            table = {e["label"]: e["level"] for e in entries}
-        except (TypeError, KeyError):
-            raise InputError("label table: expected entries {'label': int, 'level': 0..5, ...}") from None
-    if not isinstance(table, dict) or not table:
-        raise InputError(f"label table: expected a non-empty mapping label -> level, got {type(table).__name__}")
-    out: dict[int, int] = {}
-    for k, v in table.items():
-        try:
-            lab, lev = int(k), int(v)
-            exact = float(v) == lev
-        except (TypeError, ValueError):
-            raise InputError(f"label table: expected integer label and level, got {k!r}: {v!r}") from None
-        if not (exact and 0 <= lev <= AVOID):
-            raise InputError(f"label table: expected a level in 0..5 for label {lab}, got {v!r}")
-        out[lab] = lev
-    return out
-
-
-def apply_labels(labels, table) -> np.ndarray:
-    """Map a 3-D integer label volume to levels; a label missing from the table is bad input."""
-    a = np.asarray(labels)
-    if a.ndim != 3:
-        raise InputError(f"label volume: expected a 3-D array, got shape {a.shape}")
-    if np.issubdtype(a.dtype, np.floating):
-        if not np.all(np.isfinite(a)) or np.any(a != np.rint(a)):
-            raise InputError("label volume: expected integer labels, got non-integer values")
-        a = a.astype(np.int64)
-    elif not np.issubdtype(a.dtype, np.integer):
-        raise InputError(f"label volume: expected integer labels, got dtype {a.dtype}")
-    tab = load_label_table(table)
-    present, inv = np.unique(a, return_inverse=True)
-    missing = [int(v) for v in present if int(v) not in tab]
-    if missing:
-        raise InputError(f"label table: expected a level for every label in the volume, got no entry for "
-                         f"label(s) {missing[:10]}{' …' if len(missing) > 10 else ''}")
-    lut = np.array([tab[int(v)] for v in present], np.uint8)
-    return lut[inv].reshape(a.shape)
 
 
 def check_affine(affine) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -431,10 +364,17 @@ class Volume:
     # ------------------------------------------------------------------ CasADi fields
     @cached_property
     def _risk_smooth_p(self) -> np.ndarray:
-        risk = self._on_grid(self.levels.astype(np.float32) / AVOID, np.float32(1.0))
-        return ndimage.gaussian_filter(risk, RISK_SIGMA_MM / self.spacing, mode="nearest", output=np.float32)
+        """Risk smoothed by a Gaussian of RISK_SIGMA_MM, at the field nodes only: one axis
+        at a time, filtered then subsampled (the same values as smoothing at full
+        resolution and subsampling, at a fraction of the cost on a fine volume)."""
+        r = self._on_grid(self.levels.astype(np.float32) / AVOID, np.float32(1.0), self._clear_p.shape)
+        for ax in range(3):
+            r = ndimage.gaussian_filter1d(r, RISK_SIGMA_MM / self.spacing[ax], axis=ax, mode="nearest",
+                                          output=np.float32)
+            r = np.ascontiguousarray(np.take(r, np.arange(0, r.shape[ax], self._stride[ax]), axis=ax))
+        return r
 
-    def _bspline(self, name: str, field: np.ndarray, origin):
+    def _bspline(self, name: str, field: np.ndarray, origin, *, at_nodes: bool = False):
         """A cubic B-spline through ``field`` (a box of the field grid whose node (0, 0, 0)
         is voxel ``origin``) subsampled at the field stride, as a CasADi Function of world
         (x, y, z) mm; coefficients by ``ndimage.spline_filter`` (a recursive filter),
@@ -442,7 +382,8 @@ class Volume:
         import casadi as ca
 
         st = self._stride
-        g = np.ascontiguousarray(field[:: st[0], :: st[1], :: st[2]], dtype=np.float64)
+        g = field if at_nodes else field[:: st[0], :: st[1], :: st[2]]
+        g = np.ascontiguousarray(g, dtype=np.float64)
         coef = np.pad(ndimage.spline_filter(g, order=3, mode="mirror"), 1, mode="reflect")
         # basis j (j = -1..m) is centred on node j: knots at the integers -3..m+2
         knots = [np.arange(-3, m + 3, dtype=float).tolist() for m in g.shape]
@@ -501,8 +442,10 @@ class Volume:
             t0 = time.perf_counter()
             box = tuple(slice(i, j) for i, j in zip(a, b))
             origin = self._origin + a
+            st = self._stride
+            nodes = tuple(slice(i // k, i // k + -(-(j - i) // k)) for i, j, k in zip(a, b, st))
             cache[key] = (self._bspline("clearance", self._clear_p[box], origin),
-                          self._bspline("risk", self._risk_smooth_p[box], origin))
+                          self._bspline("risk", self._risk_smooth_p[nodes], origin, at_nodes=True))
             self.timings["casadi_fields" if region is None else "casadi_fields_region"] = time.perf_counter() - t0
         return cache[key]
 
