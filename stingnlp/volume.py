@@ -14,9 +14,11 @@ Configuration space (set up once per volume, in :meth:`Volume.__init__`):
 
 * ``avoid`` voxels are cubes; the exact Euclidean distance transform on the voxel
   spacing (``scipy.ndimage.distance_transform_edt(sampling=spacing)``) gives the signed
-  distance ``sdf`` of every voxel centre to the avoid region (positive outside it, the
-  distance to the nearest avoid centre less half the smallest spacing, so that the zero
-  level of its trilinear interpolant lies on the faces between avoid and free voxels).
+  distance ``sdf`` of every voxel centre to the avoid region: on free voxels the exact
+  distance to the nearest avoid centre less half the smallest spacing (so that the zero
+  level of its trilinear interpolant lies on the faces between avoid and free voxels);
+  inside avoid minus the depth (within one voxel of exact).  One transform serves both
+  sides (see ``__init__``).
 * ``clearance = sdf - diameter/2``: the distance from the probe's wall to the nearest
   avoid voxel, negative inside the dilated avoid region (the configuration-space
   obstacle, ``obstacle``).  Queries interpolate it trilinearly.
@@ -184,14 +186,19 @@ class Volume:
         gshape = free_hi + margin + 1 - self._origin
         avoid_g = self._on_grid(self.avoid, True, gshape)
         half = 0.5 * float(self.spacing.min())
-        d_out = ndimage.distance_transform_edt(~avoid_g, sampling=self.spacing).astype(np.float32)
         if avoid_g.all():
             sdf = np.full(avoid_g.shape, -float(np.linalg.norm(self.spacing * self.shape)), np.float32)
         else:
-            d_in = ndimage.distance_transform_edt(avoid_g, sampling=self.spacing).astype(np.float32)
-            sdf = np.where(avoid_g, half - d_in, d_out - half)
-            del d_in
-        del d_out
+            # One exact EDT to the avoid voxels that touch free space (6-neighbours): the
+            # nearest avoid voxel of a free voxel is always one of them, so free voxels
+            # get their exact distance to 'avoid'; avoid voxels get the distance to
+            # that boundary plus the smallest spacing, within one voxel of their exact
+            # depth and always negative after the offset.
+            boundary = avoid_g & ~ndimage.binary_erosion(avoid_g, border_value=1)
+            d = ndimage.distance_transform_edt(~boundary, sampling=self.spacing).astype(np.float32)
+            del boundary
+            sdf = np.where(avoid_g, np.float32(-half) - d, d - np.float32(half))
+            del d
         sdf -= np.float32(0.5 * dia)
         self._clear_p = sdf  # clearance on the grid, float32
         self.obstacle = np.ones(self.shape, bool)

@@ -225,3 +225,27 @@ def test_casadi_fields_on_a_region_agree_with_the_whole():
         assert float(part[1](p)) == pytest.approx(float(whole[1](p)), abs=1e-3)
     with pytest.raises(InputError, match="region"):
         vol.casadi_fields(region=(centre + 1, centre - 1))
+
+
+def test_signed_clearance_against_two_exact_transforms():
+    """Free voxels: exactly the distance to the nearest avoid centre (less half the
+    smallest spacing and the probe radius); avoid voxels: within one voxel of minus their
+    exact depth, and always negative."""
+    from scipy import ndimage
+
+    rng = np.random.default_rng(3)
+    blobs = ndimage.gaussian_filter(rng.random((30, 26, 22)), 2.0)
+    avoid = blobs > np.quantile(blobs, 0.6)
+    sp = np.array([0.7, 1.0, 1.3])
+    vol = Volume.from_array(np.where(avoid, 255, 0).astype(np.uint8), np.diag([*sp, 1.0]), probe_diameter=1.0)
+    ijk = np.argwhere(np.ones(avoid.shape, bool))
+    got = vol.clearance(vol.voxel_to_world(ijk)).reshape(avoid.shape)
+    padded = np.pad(avoid, 8, constant_values=True)  # outside is avoid
+    crop = (slice(8, -8),) * 3
+    d_out = ndimage.distance_transform_edt(~padded, sampling=sp)[crop]
+    d_in = ndimage.distance_transform_edt(padded, sampling=sp)[crop]
+    half, r = 0.35, 0.5
+    assert np.allclose(got[~avoid], d_out[~avoid] - half - r, atol=1e-5)
+    exact_in = half - d_in[avoid] - r
+    assert np.all(got[avoid] < 0)
+    assert np.all(np.abs(got[avoid] - exact_in) <= sp.max() + 1e-5)
