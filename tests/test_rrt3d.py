@@ -220,3 +220,39 @@ def test_registered_as_3d_methods():
     assert {"rgrrt3d", "smooth3d"} <= set(registry.available_methods(3))
     assert "rgrrt3d" not in registry.methods(2) and "rgrrt" in registry.methods(2)
     assert registry.spec("rgrrt3d").waives == ("kappa_rate",) and registry.spec("smooth3d").waives == ()
+
+
+# ------------------------------------------------------------------ the 3-D benchmark's set-up
+def _bench():
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks"))
+    import cases3d
+    import compare3d
+
+    return cases3d, compare3d
+
+
+def test_benchmark_cases_are_what_the_issue_asks_for():
+    cases3d, _ = _bench()
+    cases = cases3d.load()
+    assert len(cases) >= 20
+    assert {35.0, 50.0, 80.0} <= {c["rmin"] for c in cases}
+    assert sum(c["behind_ventricle"] for c in cases) >= 6
+    for c in cases:
+        start = Pose3D(*c["start"])                      # normalised, finite
+        assert abs(np.linalg.norm(c["start"][3:]) - 1) < 1e-5
+        assert np.linalg.norm(np.asarray(c["target"]) - start.position) > 20.0
+
+
+def test_ompl_frame_is_level_with_the_target_in_its_plane():
+    _, compare3d = _bench()
+    rng = np.random.default_rng(5)
+    for _ in range(10):
+        start = Pose3D(*rng.normal(size=3) * 20, *rng.normal(size=3))
+        target = Target3D(*rng.normal(size=3) * 40)
+        rot = compare3d.level_frame(start, target)
+        assert np.allclose(rot @ rot.T, np.eye(3), atol=1e-12) and np.linalg.det(rot) > 0
+        assert np.allclose(rot @ start.direction, [1, 0, 0], atol=1e-12)
+        assert abs((rot @ (target.position - start.position))[2]) < 1e-9

@@ -47,6 +47,8 @@ FIT_STEP = 0.2
 RATE_SAFETY = 0.95
 #: Clearance (mm) the fit tries to keep beyond the entry region (a soft residual).
 FIT_CLEARANCE = 0.5
+#: Weight of the end-point residual (per mm): the target dominates the soft terms.
+END_WEIGHT = 100.0
 #: Points along the curve where the fit measures clearance.
 FIT_POINTS = 96
 #: Weight of the arrival-direction residual (mm per rad).
@@ -228,7 +230,7 @@ def _fit(prof, volume, probe, target, f0, x0, checker):
 
     def residual(x, anchor, lam):
         s, pts, frames, _ = prof.curve(x, f0, step=FIT_STEP)
-        r = [pts[-1] - goal]
+        r = [END_WEIGHT * (pts[-1] - goal)]
         if target.direction is not None:
             ang = target.arrival_angle(frames[-1][:, 0])
             r.append([DIRECTION_WEIGHT * max(0.0, ang - 0.8 * (target.cone or 0.0))])
@@ -238,14 +240,17 @@ def _fit(prof, volume, probe, target, f0, x0, checker):
         r.append(lam * (x - anchor))
         return np.concatenate([np.ravel(v) for v in r])
 
+    def acceptable(x):
+        s, pts, frames, _ = prof.curve(x, f0)
+        if np.linalg.norm(pts[-1] - goal) > 0.25 * target.tolerance or not target.direction_ok(frames[-1][:, 0]):
+            return False
+        return bool(checker.free(pts, s).all() and (np.asarray(volume.clearance(pts[s > entry])) >= CHECK_MARGIN).all())
+
+    if acceptable(x0):          # a single arc (or arcs of one curvature vector) needs no correction
+        return x0
     x = x0
     for lam in FIT_REGULARISATION:         # stay near the arcs, then land on the target
         sol = least_squares(residual, x, bounds=(lo, hi), args=(x, lam), xtol=1e-9, ftol=1e-9, gtol=1e-9,
                             max_nfev=20 * len(x0))
         x = sol.x
-    s, pts, frames, _ = prof.curve(x, f0)
-    if np.linalg.norm(pts[-1] - goal) > 0.25 * target.tolerance or not target.direction_ok(frames[-1][:, 0]):
-        return None
-    if not checker.free(pts, s).all() or not (np.asarray(volume.clearance(pts[s > entry])) >= CHECK_MARGIN).all():
-        return None
-    return x
+    return x if acceptable(x) else None
