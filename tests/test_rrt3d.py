@@ -214,11 +214,14 @@ def test_all_avoid_and_start_in_avoid_are_bad_input(vol):
             assert res.status is Status.BAD_INPUT and "start" in res.message
         with pytest.raises(InputError, match="options"):
             PLANNERS[method](vol, probe, START, TARGET, options={"bogus": 1})
+        with pytest.raises(InputError, match="3-D stingnlp Volume"):
+            PLANNERS[method](np.zeros((4, 4)), probe, START, TARGET)
 
 
 def test_registered_as_3d_methods():
     assert {"rgrrt3d", "smooth3d"} <= set(registry.available_methods(3))
-    assert "rgrrt3d" not in registry.methods(2) and "rgrrt" in registry.methods(2)
+    assert "rgrrt3d" not in registry.methods() and "rgrrt" in registry.methods()      # 2-D by default
+    assert {"rgrrt", "rgrrt3d"} <= set(registry.methods(None))
     assert registry.spec("rgrrt3d").waives == ("kappa_rate",) and registry.spec("smooth3d").waives == ()
 
 

@@ -88,9 +88,9 @@ register("smooth3d", ("smooth3d",), "plan_smooth3d",
          "3-D RG-RRT arcs averaged in the non-twisting frame: continuous κ, κ and κ' bounded", dims=(3,))
 
 
-def methods(dims: int | None = None) -> list[str]:
-    """All registered method names (available or not), in registration order; only
-    those planning on ``dims``-D maps if given."""
+def methods(dims: int | None = 2) -> list[str]:
+    """Registered method names (available or not), in registration order, of the
+    planners for ``dims``-D maps (default 2: images; 3: volumes; None: all)."""
     return [m for m, sp in _METHODS.items() if dims is None or dims in sp.dims]
 
 
@@ -144,8 +144,8 @@ def is_available(method: str) -> bool:
     return True
 
 
-def available_methods(dims: int | None = None) -> list[str]:
-    """Registered methods whose planners import (only ``dims``-D ones if given)."""
+def available_methods(dims: int | None = 2) -> list[str]:
+    """Registered methods for ``dims``-D maps (as :func:`methods`) whose planners import."""
     return [m for m in methods(dims) if is_available(m)]
 
 

@@ -51,6 +51,8 @@ def check_inputs3d(volume, probe, start, target):
     configuration space)."""
     if not isinstance(probe, Probe):
         raise InputError(f"probe: expected a stingnlp.Probe, got {type(probe).__name__}")
+    if len(getattr(volume, "shape", ())) != 3 or not hasattr(volume, "clearance"):
+        raise InputError(f"volume: expected a 3-D stingnlp Volume, got {type(volume).__name__}")
     start, target = as_pose3d(start), as_target3d(target)
     if hasattr(volume, "check_query"):
         return volume.check_query(start, target, probe)
