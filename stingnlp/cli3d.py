@@ -283,10 +283,10 @@ def _check_writable(file: str, flag: str) -> None:
 
 
 def _check_plot_format(file: str) -> None:
-    from matplotlib.backend_bases import FigureCanvasBase
+    from .plot import supported_formats          # plotting modules are the only matplotlib imports
 
     ext = os.path.splitext(file)[1].lower().lstrip(".")
-    ok = FigureCanvasBase.get_supported_filetypes()
+    ok = supported_formats()
     if ext not in ok:
         raise InputError(f"--plot: expected a file ending in one of .{', .'.join(sorted(ok))}, got {file!r}")
 
