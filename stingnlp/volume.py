@@ -47,6 +47,9 @@ AVOID = 5
 SHEAR_TOL = 1e-4
 #: Step (mm) of the grid of the CasADi B-spline fields (at least one voxel).
 FIELD_STEP_MM = 1.0
+#: Step (mm) of the grid of the smoothed-risk B-spline (at least the clearance step): the
+#: Gaussian of RISK_SIGMA_MM leaves ~6 % of a level step at this grid's Nyquist frequency.
+RISK_FIELD_STEP_MM = 2.0
 #: Nodes of obstacle padding (at the field step) around the volume, so that the
 #: B-splines (0 outside their grid in CasADi) keep decreasing outward.
 FIELD_PAD = 4
@@ -180,7 +183,8 @@ class Volume:
         # FIELD_PAD field steps (+1 voxel), reaching outside the volume where needed
         # (outside is avoid).  Every free voxel is on it, so the distances are exact on it.
         self._stride = np.maximum(1, np.rint(FIELD_STEP_MM / self.spacing)).astype(int)
-        margin = FIELD_PAD * self._stride + 1
+        self._risk_stride = self._stride * np.maximum(1, np.rint(RISK_FIELD_STEP_MM / (self._stride * self.spacing))).astype(int)
+        margin = FIELD_PAD * self._risk_stride + 1
         free_lo, free_hi = self._free_box()
         self._origin = free_lo - margin   # voxel index of grid node (0, 0, 0)
         gshape = free_hi + margin + 1 - self._origin
@@ -378,25 +382,33 @@ class Volume:
         for ax in range(3):
             r = ndimage.gaussian_filter1d(r, RISK_SIGMA_MM / self.spacing[ax], axis=ax, mode="nearest",
                                           output=np.float32)
-            r = np.ascontiguousarray(np.take(r, np.arange(0, r.shape[ax], self._stride[ax]), axis=ax))
+            r = np.ascontiguousarray(np.take(r, np.arange(0, r.shape[ax], self._risk_stride[ax]), axis=ax))
         return r
 
-    def _bspline(self, name: str, field: np.ndarray, origin, *, at_nodes: bool = False):
+    def _bspline(self, name: str, field: np.ndarray, origin, stride, *, at_nodes: bool = False):
         """A cubic B-spline through ``field`` (a box of the field grid whose node (0, 0, 0)
         is voxel ``origin``) subsampled at the field stride, as a CasADi Function of world
         (x, y, z) mm; coefficients by ``ndimage.spline_filter`` (a recursive filter),
         straight into ``casadi.Function.bspline`` as in the 2-D configuration space."""
         import casadi as ca
 
-        st = self._stride
+        st = np.asarray(stride)
         g = field if at_nodes else field[:: st[0], :: st[1], :: st[2]]
-        g = np.ascontiguousarray(g, dtype=np.float64)
-        coef = np.pad(ndimage.spline_filter(g, order=3, mode="mirror"), 1, mode="reflect")
+        m = g.shape
+        # coefficients padded by one node (reflect), in Fortran order: CasADi wants the
+        # first grid axis varying fastest, and the ravel below is then a view, not a copy
+        coef = np.empty(tuple(n + 2 for n in m), dtype=np.float64, order="F")
+        coef[1:-1, 1:-1, 1:-1] = ndimage.spline_filter(np.asarray(g, np.float64), order=3, mode="mirror")
+        for ax in range(3):
+            lo, hi = [slice(None)] * 3, [slice(None)] * 3
+            lo[ax], hi[ax] = 0, -1
+            src_lo, src_hi = [slice(None)] * 3, [slice(None)] * 3
+            src_lo[ax], src_hi[ax] = 2, -3
+            coef[tuple(lo)] = coef[tuple(src_lo)]
+            coef[tuple(hi)] = coef[tuple(src_hi)]
         # basis j (j = -1..m) is centred on node j: knots at the integers -3..m+2
-        knots = [np.arange(-3, m + 3, dtype=float).tolist() for m in g.shape]
-        # CasADi wants the first grid axis varying fastest: Fortran-order ravel (a list
-        # converts faster than an array)
-        bs = ca.Function.bspline(name + "_grid", knots, coef.ravel(order="F").tolist(), [3, 3, 3], 1, {})
+        knots = [np.arange(-3, n + 3, dtype=float).tolist() for n in m]
+        bs = ca.Function.bspline(name + "_grid", knots, coef.ravel(order="F"), [3, 3, 3], 1, {})
         # world -> field-node units: u = (A^-1 x - origin) / stride
         M = self._inv[:3, :3] / st[:, None]
         b = (self._inv[:3, 3] - np.asarray(origin, float)) / st
@@ -417,9 +429,10 @@ class Volume:
             raise InputError(f"region: expected finite lo <= hi, got {lo.tolist()}, {hi.tolist()}")
         corners = np.array([[a, b, c] for a in (lo[0], hi[0]) for b in (lo[1], hi[1]) for c in (lo[2], hi[2])])
         idx = self.world_to_voxel(corners) - self._origin
-        st = self._stride
+        st = self._risk_stride  # a multiple of the clearance stride
         margin = (FIELD_PAD + 1) * st
         a = np.clip((np.floor(idx.min(axis=0)).astype(int) - margin) // st * st, 0, gshape - 1)
+        a = a // st * st  # on both fields' node lattices
         b = np.clip(np.ceil(idx.max(axis=0)).astype(int) + margin + 1, a + 4 * st, gshape)
         return a, b
 
@@ -428,7 +441,8 @@ class Volume:
 
         ``clearance_fn`` interpolates the signed clearance (mm), ``risk_fn`` the risk
         smoothed by a Gaussian of :data:`RISK_SIGMA_MM` (0..1, 1 outside).  Built once on
-        a grid of step ≈ :data:`FIELD_STEP_MM` (never finer than the voxels), padded by
+        grids of step ≈ :data:`FIELD_STEP_MM` (clearance) and :data:`RISK_FIELD_STEP_MM`
+        (risk), never finer than the voxels, padded by
         :data:`FIELD_PAD` nodes of obstacle around the free voxels' bounding box (the
         region a query can reach), and cached on the volume.
 
@@ -449,17 +463,22 @@ class Volume:
             t0 = time.perf_counter()
             box = tuple(slice(i, j) for i, j in zip(a, b))
             origin = self._origin + a
-            st = self._stride
-            nodes = tuple(slice(i // k, i // k + -(-(j - i) // k)) for i, j, k in zip(a, b, st))
-            cache[key] = (self._bspline("clearance", self._clear_p[box], origin),
-                          self._bspline("risk", self._risk_smooth_p[nodes], origin, at_nodes=True))
+            rst = self._risk_stride
+            nodes = tuple(slice(i // k, i // k + -(-(j - i) // k)) for i, j, k in zip(a, b, rst))
+            cache[key] = (self._bspline("clearance", self._clear_p[box], origin, self._stride),
+                          self._bspline("risk", self._risk_smooth_p[nodes], origin, rst, at_nodes=True))
             self.timings["casadi_fields" if region is None else "casadi_fields_region"] = time.perf_counter() - t0
         return cache[key]
 
     @property
     def field_step(self) -> np.ndarray:
-        """(3,) grid step (mm) of the CasADi fields along i, j, k."""
+        """(3,) grid step (mm) of the CasADi clearance field along i, j, k."""
         return self._stride * self.spacing
+
+    @property
+    def risk_field_step(self) -> np.ndarray:
+        """(3,) grid step (mm) of the CasADi risk field along i, j, k."""
+        return self._risk_stride * self.spacing
 
     # ------------------------------------------------------------------ surface
     def surface_points(self) -> tuple[np.ndarray, np.ndarray]:

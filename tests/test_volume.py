@@ -249,3 +249,23 @@ def test_signed_clearance_against_two_exact_transforms():
     exact_in = half - d_in[avoid] - r
     assert np.all(got[avoid] < 0)
     assert np.all(np.abs(got[avoid] - exact_in) <= sp.max() + 1e-5)
+
+
+def test_risk_field_follows_the_smoothed_risk():
+    """The risk B-spline (2 mm nodes) against the risk smoothed at full resolution, on
+    sharp 4 mm blocks of random levels: within 0.03 (measured 0.009; the Gaussian of
+    1.5 mm leaves ~6 % of a level step, 0.2, at the 2 mm grid's Nyquist frequency)."""
+    from scipy import ndimage
+
+    from stingnlp.volume import RISK_SIGMA_MM
+
+    rng = np.random.default_rng(4)
+    levels = np.kron(rng.integers(0, 5, (10, 10, 10)), np.ones((4, 4, 4))).astype(float)  # sharp 4 mm blocks
+    vol = Volume.from_array((levels * 51).astype(np.uint8), np.eye(4))
+    smooth = ndimage.gaussian_filter(levels / 5.0, RISK_SIGMA_MM, mode="nearest")
+    _, risk_fn = vol.casadi_fields()
+    pts = rng.uniform(8, 31, size=(60, 3))
+    want = ndimage.map_coordinates(smooth, pts.T, order=1)
+    got = np.array([float(risk_fn(p)) for p in pts])
+    assert np.max(np.abs(got - want)) < 0.03
+    assert np.ptp(want) > 0.3  # the test volume has structure to follow
