@@ -269,3 +269,18 @@ def test_risk_field_follows_the_smoothed_risk():
     got = np.array([float(risk_fn(p)) for p in pts])
     assert np.max(np.abs(got - want)) < 0.03
     assert np.ptp(want) > 0.3  # the test volume has structure to follow
+
+
+def test_label_nifti_file_with_a_json_table(tmp_path):
+    labels = np.full((8, 8, 8), 2, np.int16)
+    labels[0], labels[4, 4, 4] = 0, 10  # outside; a thalamus voxel
+    f = tmp_path / "aseg.nii.gz"
+    nib.save(nib.Nifti1Image(labels, np.eye(4)), f)
+    table = tmp_path / "table.json"
+    table.write_text('{"0": 5, "2": 0, "10": 4}')
+    vol = Volume.from_nifti(f, labels=table)
+    assert vol.levels[4, 4, 4] == 4 and vol.avoid[0].all() and vol.levels[2, 2, 2] == 0
+    assert np.array_equal(Volume.from_nifti(f, labels="aseg").levels, vol.levels)
+    table.write_text("{not json")
+    with pytest.raises(InputError, match="readable JSON"):
+        Volume.from_nifti(f, labels=table)
