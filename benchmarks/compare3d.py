@@ -254,9 +254,11 @@ def summarise(rows, names):
         lb = [r["length"] / row["lower_bound"] for row in rows for r in [row["planners"].get(name)]
               if r is not None and r["valid"]]
         t = float(np.median([r["time"] for r in recs])) if recs else float("nan")
+        t_ok = float(np.median([r["time"] for r in ok])) if ok else float("nan")
         out[name] = {"cases": len(recs), "success": len(ok), "found": sum(r["found"] for r in recs),
                      "kappa_ok": sum(r["kappa_ok"] for r in recs if r["found"]),
                      "median_time_s": t, "time_ratio_to_rgrrt3d": t / base if base > 0 else float("nan"),
+                     "median_time_solved_s": t_ok,
                      "median_length_over_lb": float(np.median(lb)) if lb else float("nan"),
                      "success_behind": sum(r["planners"][name]["valid"] for r in rows if r["behind_ventricle"]),
                      "cases_behind": sum(1 for r in rows if r["behind_ventricle"])}
@@ -265,12 +267,12 @@ def summarise(rows, names):
 
 def table(summary) -> str:
     head = (f"{'planner':<12}{'success':>9}{'behind':>8}{'κ ok':>7}{'med t (s)':>11}{'t/rgrrt3d':>11}"
-            f"{'L/LB':>8}")
+            f"{'t solved':>10}{'L/LB':>8}")
     lines = [head, "-" * len(head)]
     for name, s in summary.items():
         lines.append(f"{name:<12}{s['success']:>4}/{s['cases']:<4}{s['success_behind']:>3}/{s['cases_behind']:<4}"
                      f"{s['kappa_ok']:>3}/{s['found']:<3}{s['median_time_s']:>11.3f}{s['time_ratio_to_rgrrt3d']:>11.2f}"
-                     f"{s['median_length_over_lb']:>8.3f}")
+                     f"{s['median_time_solved_s']:>10.3f}{s['median_length_over_lb']:>8.3f}")
     return "\n".join(lines)
 
 
@@ -280,7 +282,15 @@ def main(argv=None):
     ap.add_argument("--time-limit", type=float, default=10.0, help="OMPL budget per query (s)")
     ap.add_argument("--no-ompl", action="store_true")
     ap.add_argument("--out", default=str(RESULTS))
+    ap.add_argument("--table", metavar="RESULTS.json", help="only re-summarise a saved run and print its table")
     args = ap.parse_args(argv)
+    if args.table:
+        doc = json.loads(FsPath(args.table).read_text())
+        names = list(doc["cases"][0]["planners"]) if doc["cases"] else []
+        doc["summary"] = summarise(doc["cases"], names)
+        FsPath(args.table).write_text(json.dumps(doc, indent=1) + "\n")
+        print(table(doc["summary"]))
+        return
     cases = cases3d.load()
     if args.quick:
         cases = cases[:4]
