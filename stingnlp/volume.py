@@ -108,6 +108,29 @@ def check_affine(affine) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return A, spacing, U
 
 
+def _edt32(mask, spacing) -> np.ndarray:
+    """Exact Euclidean distance (mm, float32) of each True voxel to the nearest False one.
+
+    ``scipy.ndimage.distance_transform_edt`` from its feature transform, with the
+    distances summed axis by axis in float32 in place: about 20 bytes per voxel at peak
+    instead of scipy's ~60 (its index grid and float64 offsets).
+    """
+    ft = ndimage.distance_transform_edt(mask, sampling=spacing, return_distances=False, return_indices=True)
+    d2 = np.zeros(mask.shape, np.float32)
+    for ax in range(mask.ndim):
+        shape = [1] * mask.ndim
+        shape[ax] = -1
+        off = ft[ax]
+        off -= np.arange(mask.shape[ax], dtype=off.dtype).reshape(shape)
+        f = off.astype(np.float32)
+        f *= np.float32(spacing[ax])
+        f *= f
+        d2 += f
+        del f
+    del ft
+    return np.sqrt(d2, out=d2)
+
+
 def _nifti_affine(img) -> np.ndarray:
     aff, code = img.get_sform(coded=True)
     if aff is not None and int(code) > 0:
@@ -184,7 +207,8 @@ class Volume:
         # (outside is avoid).  Every free voxel is on it, so the distances are exact on it.
         self._stride = np.maximum(1, np.rint(FIELD_STEP_MM / self.spacing)).astype(int)
         self._risk_stride = self._stride * np.maximum(1, np.rint(RISK_FIELD_STEP_MM / (self._stride * self.spacing))).astype(int)
-        margin = FIELD_PAD * self._risk_stride + 1
+        # FIELD_PAD clearance nodes and two risk nodes of padding (+1 voxel)
+        margin = np.maximum(FIELD_PAD * self._stride, 2 * self._risk_stride) + 1
         free_lo, free_hi = self._free_box()
         self._origin = free_lo - margin   # voxel index of grid node (0, 0, 0)
         gshape = free_hi + margin + 1 - self._origin
@@ -199,7 +223,7 @@ class Volume:
             # that boundary plus the smallest spacing, within one voxel of their exact
             # depth and always negative after the offset.
             boundary = avoid_g & ~ndimage.binary_erosion(avoid_g, border_value=1)
-            d = ndimage.distance_transform_edt(~boundary, sampling=self.spacing).astype(np.float32)
+            d = _edt32(~boundary, self.spacing)
             del boundary
             sdf = np.where(avoid_g, np.float32(-half) - d, d - np.float32(half))
             del d
