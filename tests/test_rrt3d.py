@@ -163,6 +163,8 @@ def test_detour_around_the_ventricle(vol, method, rmin):
     assert lateral >= VENT_R + 1.0 - VOXEL_TOL                                # it went round
     assert res.path.length >= planar_lower_bound(START.position, START.direction, TARGET.position, rmin) - 1e-6
     assert res.path.length > np.linalg.norm(TARGET.position - START.position)
+    assert res.costs["length"] == pytest.approx(res.path.length) and res.costs["min_clearance"] >= 0
+    assert "solved" in repr(res)
 
 
 @pytest.mark.parametrize("method", sorted(PLANNERS))

@@ -328,12 +328,14 @@ def chain_frames(arcs, ds: float):
     return s, pts, tan, cur
 
 
-def make_path(s, pts, tan, cur, method, start, target, probe, waived=()):
-    """A :class:`~stingnlp.path3d.Path3D` from exact frames (imported lazily)."""
+def make_path(s, pts, tan, cur, method, start, target, probe, waived=(), volume=None):
+    """A :class:`~stingnlp.path3d.Path3D` from exact frames (imported lazily), with its
+    costs on ``volume`` stored (so ``PlanResult.costs`` works as in 2-D)."""
     from ..path3d import Path3D
 
-    return Path3D.from_frames(s, pts, tan, cur, method=method, start=start, target=target, probe=probe,
+    path = Path3D.from_frames(s, pts, tan, cur, method=method, start=start, target=target, probe=probe,
                               waived=tuple(waived))
+    return path.with_costs(path.costs(volume, probe)) if volume is not None else path
 
 
 def validate_path(path, volume, probe, start, target, waive=(), ds=None):
@@ -384,7 +386,7 @@ def plan_rgrrt3d(volume, probe, start, target, *, initial=None, rng=None, ds: fl
     report = None
     for arcs, res in search_arcs(volume, probe, start, target, gen, checker, opts, info, sw):
         with sw("validate"):
-            path = make_path(*chain_frames(arcs, ds), METHOD, start, target, probe, ("kappa_rate",))
+            path = make_path(*chain_frames(arcs, ds), METHOD, start, target, probe, ("kappa_rate",), volume)
             report = validate_path(path, volume, probe, start, target, ("kappa_rate",), ds)
         info["arcs"] = [(a.kappa, a.length) for a in arcs]
         if report.ok:

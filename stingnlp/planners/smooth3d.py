@@ -208,7 +208,7 @@ def plan_smooth3d(volume, probe, start, target, *, initial=None, rng=None, ds: f
             q = len(s) // n_out
             s, pts, frames, ub = s[::q], pts[::q], frames[::q], ub[::q]
             curv = frames[:, :, 1] * ub[:, :1] + frames[:, :, 2] * ub[:, 1:]
-            path = make_path(s, pts, frames[:, :, 0], curv, METHOD, start, target, probe)
+            path = make_path(s, pts, frames[:, :, 0], curv, METHOD, start, target, probe, volume=volume)
             report = validate_path(path, volume, probe, start, target, ds=ds)
         info["window"] = window(prof.unpack(x)[0], probe.kappa_rate_max)
         if report.ok:
