@@ -261,3 +261,14 @@ def test_ompl_frame_is_level_with_the_target_in_its_plane():
         assert np.allclose(rot @ rot.T, np.eye(3), atol=1e-12) and np.linalg.det(rot) > 0
         assert np.allclose(rot @ start.direction, [1, 0, 0], atol=1e-12)
         assert abs((rot @ (target.position - start.position))[2]) < 1e-9
+
+
+def test_smooth3d_meets_a_fixed_arrival_direction(vol):
+    probe = Probe(rmin=35.0, diameter=DIAMETER)
+    target = Target3D(0.0, 15.0, -10.0, direction=(0.0, 0.0, -1.0))
+    res = plan_smooth3d(vol, probe, START, target, rng=0)
+    assert res.ok, res.message
+    assert validate3d(res.path, vol, probe, START, target).ok
+    t_end = res.path.tangents[-1] / np.linalg.norm(res.path.tangents[-1])
+    assert math.acos(float(np.clip(-t_end[2], -1, 1))) <= 1e-3
+    independent_check(res.path, probe, START, target)

@@ -9,7 +9,8 @@ nearest of them by the arc through it in the plane of the node's tangent and the
 (SOLVE PARAMETERS, truncated to ``max_step``), and adds the new node if the edge is
 collision free (VALID EDGE, :class:`EdgeChecker3D`).  Every new node tries the arc to
 the exact target; a target with an arrival direction (fixed or cone) accepts only arcs
-arriving within it (rejection).  The branch is greedily shortcut.
+arriving within it (rejection — a fixed direction is then met only by chance; use
+:mod:`.smooth3d`, whose fit turns the arrival onto it).  The branch is greedily shortcut.
 
 Curvature is piecewise constant with |k| ≤ 1/rmin, so it jumps at the arc junctions and
 the κ' bound cannot hold there: paths are validated with ``kappa_rate`` waived, as

@@ -17,7 +17,8 @@ so both bounds hold by construction.  The curve is the exact integral of the fra
 equations T' = κ1 M1 + κ2 M2, M1' = −κ1 T, M2' = −κ2 T from the start pose.  Averaging
 moves the end point, so the arc parameters (κ_i ≤ κmax, ψ_i, L_i) are corrected by a
 regularised least-squares fit (scipy) that puts the end on the target (and its
-direction in the target's cone, if any) while keeping clearance; the result goes through
+direction in the target's cone, or on its fixed direction: the tree only needs to
+arrive within :data:`TREE_CONE`) while keeping clearance; the result goes through
 the independent validator with no waiver.  The 3-D counterpart of ``globally-smooth``
 in 2-D, and the NLP's warm start.
 """
@@ -53,6 +54,8 @@ END_WEIGHT = 100.0
 FIT_POINTS = 96
 #: Weight of the arrival-direction residual (mm per rad).
 DIRECTION_WEIGHT = 50.0
+#: Arrival cone (rad) the tree accepts when the target's is narrower (see tree_target).
+TREE_CONE = math.radians(25.0)
 #: Weights of the pull towards the arc parameters in the two fitting passes.
 FIT_REGULARISATION = (0.05, 1e-5)
 
@@ -162,6 +165,18 @@ class Profile:
         return s, pts, frames, averaged(u, lens, w, s)
 
 
+def tree_target(target):
+    """The target the arc tree aims at: an arrival direction narrower than
+    :data:`TREE_CONE` (a fixed one, say) is widened to it — the fit then turns the
+    arrival into the real cone — since single arcs almost never arrive exactly."""
+    from ..geometry3d import Target3D
+
+    if target.direction is None or (target.cone or 0.0) >= TREE_CONE:
+        return target
+    return Target3D(target.x, target.y, target.z, direction=target.direction, cone=TREE_CONE,
+                    tolerance=target.tolerance)
+
+
 def plan_smooth3d(volume, probe, start, target, *, initial=None, rng=None, ds: float = 0.5, options=None):
     """Plan a κ-continuous path: RG-RRT arcs (:func:`~.rrt3d.plan_rgrrt3d`'s tree, grown
     with a radius ``rmin_factor``·rmin), averaged in the non-twisting frame and fitted
@@ -193,7 +208,7 @@ def plan_smooth3d(volume, probe, start, target, *, initial=None, rng=None, ds: f
     info = {"tries": 0, "iterations": 0}
     report = None
     prof = Profile(start, probe)
-    for arcs, _ in search_arcs(volume, probe, start, target, gen, checker, opts, info, sw,
+    for arcs, _ in search_arcs(volume, probe, start, tree_target(target), gen, checker, opts, info, sw,
                                rmin=probe.rmin * float(opts["rmin_factor"])):
         with sw("smooth"):
             kap, psi, lens, f0 = arcs_to_profile(arcs, start.direction)
