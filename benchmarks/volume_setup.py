@@ -14,8 +14,9 @@ distance transforms, the signed clearance — ``Volume.__init__``), ``fields`` (
 smoothed risk and the CasADi cubic B-splines, ``Volume.casadi_fields``) and ``query``
 (clearance and risk of 10 000 points plus one CasADi evaluation).  Timings on a shared
 machine mean little alone, so every run also times a baseline in the same process —
-one ``scipy.ndimage.distance_transform_edt`` of a 197×233×189 ball — and prints each
-set-up as a ratio to it, and each ×2 case as a ratio to its ×1 case.
+one ``scipy.ndimage.distance_transform_edt`` of a 197×233×189 ball, the mean of one run
+before and one after the set-up — and prints each set-up as a ratio to it, and each ×2
+case as a ratio to its ×1 case.
 
 Aim (issue 11): ≤ 5 s and ≤ 2 GiB for 197×233×189.
 """
@@ -105,6 +106,7 @@ def measure(name: str) -> dict:
     float(clear_fn(0.5 * (lo + hi)))
     t_query = time.perf_counter() - t2
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    base = 0.5 * (base + _baseline())  # before and after: the machine's load drifts
     setup = t_total + t_fields
     return {
         "case": name, "shape": list(vol.shape), "voxels": int(np.prod(vol.shape)),
@@ -147,7 +149,8 @@ def report(rows) -> str:
             lines.append(f"{two} / {one}: voxels ×{b['voxels'] / a['voxels']:.0f}, set-up ×"
                          f"{b['setup_over_baseline'] / a['setup_over_baseline']:.2f} (in baseline units), "
                          f"peak memory ×{b['peak_mib'] / a['peak_mib']:.2f}")
-    lines.append("'/EDT': set-up time over one distance transform of a 197x233x189 ball in the same process")
+    lines.append("'/EDT': set-up time over one distance transform of a 197x233x189 ball in the same process "
+                 "(mean of one before and one after)")
     return "\n".join(lines)
 
 
