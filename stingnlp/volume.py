@@ -26,6 +26,13 @@ Configuration space (set up once per volume, in :meth:`Volume.__init__`):
   on a grid of step :data:`FIELD_STEP_MM` (≈ the probe's and the curvature's scale:
   a 2 mm probe, radii of curvature ≥ 20 mm), not at the full voxel resolution, so a
   volume twice as fine costs the same to set up for the NLP.
+
+Measured (``benchmarks/volume_setup.py``, results in ``benchmarks/results/``; 2 cores
+shared with other jobs, load ≈ 6): the bundled volume (151×187×158) and the same anatomy
+in the full MNI grid (197×233×189) set up in ≈ 4 s wall (0.6–0.7 of one scipy EDT of that
+grid in the same process: ≈ 1.7 s configuration space, ≈ 2.2 s CasADi fields) at 525 MiB
+peak; twice as fine (×8 voxels) ×7–8 the time in the same units and ×2 the memory
+(≈ 23 s, 1.1 GiB), the exact distance transform at full resolution being the cost.
 """
 
 from __future__ import annotations
