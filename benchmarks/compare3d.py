@@ -2,13 +2,13 @@
 
 Usage::
 
-    PYTHONPATH=. python benchmarks/compare3d.py [--quick] [--time-limit 10] [--no-ompl]
+    PYTHONPATH=. python benchmarks/compare3d.py [--quick] [--time-limit 10] [--ompl RRT,RRTstar | --no-ompl]
 
 On the frozen cases of ``benchmarks/cases3d.json`` (made by ``benchmarks/cases3d.py``
 on ``maps/mni_brain.nii.gz``), one run, the same machine load for all:
 
 * ``rgrrt3d`` and ``smooth3d`` (stingnlp), seed = case index;
-* OMPL ``RRT`` on ``ob.VanaOwenStateSpace(R)`` (3-D Dubins airplane: bounded turning
+* OMPL ``RRT`` and ``RRTstar`` (length objective) on ``ob.VanaOwenStateSpace(R)`` (3-D Dubins airplane: bounded turning
   radius and pitch), in a frame where the start direction is level (x′ along it) and
   the target lies in the level plane (the plane of the start direction and the target
   is z′ = 0, so the planar optimum needs no pitch).  Validity: clearance ≥ 0 on the
@@ -62,6 +62,7 @@ OMPL_CHECK_MM = 0.2
 #: Turning-radius widening factor when an OMPL path breaks the κ bound, and how often.
 WIDEN = 1.15
 MAX_WIDEN = 3
+MAX_WIDEN_STAR = 1
 #: Margin (mm) of OMPL's position bounds around the start–target box.
 OMPL_MARGIN = 40.0
 #: OMPL RRT's range (mm; its default, a fifth of the space's extent, makes every
@@ -127,7 +128,7 @@ class FastField:
         return out
 
 
-def run_ompl(vol, probe, start, target, *, radius, time_limit, seed, field=None):
+def run_ompl(vol, probe, start, target, *, radius, time_limit, seed, field=None, planner="RRT"):
     """One OMPL RRT query on ``VanaOwenStateSpace(radius)``; the solution's positions
     (world mm, dense) or None, and the solve time (s)."""
     from ompl import base as ob
@@ -190,7 +191,13 @@ def run_ompl(vol, probe, start, target, *, radius, time_limit, seed, field=None)
     pdef.addStartState(s0)
     goal = Goal()
     pdef.setGoal(goal)
-    pl = og.RRT(si)
+    if planner == "RRT":
+        pl = og.RRT(si)
+    elif planner == "RRTstar":
+        pl = og.RRTstar(si)
+        pdef.setOptimizationObjective(ob.PathLengthOptimizationObjective(si))
+    else:
+        raise ValueError(f"planner: expected 'RRT' or 'RRTstar', got {planner!r}")
     pl.setRange(OMPL_RANGE)
     pl.setProblemDefinition(pdef)
     pl.setup()
@@ -207,24 +214,28 @@ def run_ompl(vol, probe, start, target, *, radius, time_limit, seed, field=None)
     return pts, dt
 
 
-def ompl_case(vol, probe, start, target, *, time_limit, seed, field=None):
-    """OMPL RRT with radius widening; a result dict like :func:`stingnlp_case`'s."""
+def ompl_case(vol, probe, start, target, *, time_limit, seed, field=None, planner="RRT"):
+    """OMPL RRT (stops at its first solution; the widened re-plans share ``time_limit``)
+    or RRT* (runs ``time_limit`` per attempt, at most :data:`MAX_WIDEN_STAR` widenings)
+    with radius widening; a result dict like :func:`stingnlp_case`'s."""
     radius, total = probe.rmin, 0.0
     rec = {"found": False, "valid": False, "kappa_ok": False}
-    for k in range(MAX_WIDEN + 1):
-        pts, dt = run_ompl(vol, probe, start, target, radius=radius, time_limit=max(0.1, time_limit - total), seed=seed,
-                           field=field)
+    star = planner == "RRTstar"
+    for k in range((MAX_WIDEN_STAR if star else MAX_WIDEN) + 1):
+        budget = time_limit if star else max(0.1, time_limit - total)
+        pts, dt = run_ompl(vol, probe, start, target, radius=radius, time_limit=budget, seed=seed, field=field,
+                           planner=planner)
         total += dt
         if pts is None:
             break
         rec["found"] = True
-        path = Path3D.from_positions(pts, ds=DS, method="ompl-rrt", start=start, target=target, probe=probe,
+        path = Path3D.from_positions(pts, ds=DS, method=f"ompl-{planner.lower()}", start=start, target=target, probe=probe,
                                      waived=("kappa_rate",))
         rep = validate3d(path, vol, probe, start, target, waive=("kappa_rate",))
         kinds = sorted(rep.kinds())
         rec.update(valid=rep.ok, kappa_ok="kappa" not in kinds, violations=kinds, radius=radius,
                    length=path.length, max_kappa_ratio=float(rep.measured.get("max_kappa", float("nan")) * probe.rmin))
-        if rep.ok or "kappa" not in kinds or total >= time_limit:
+        if rep.ok or "kappa" not in kinds or (not star and total >= time_limit):
             break
         radius *= WIDEN
     rec["time"] = total
@@ -281,6 +292,7 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true", help="first 4 cases, short OMPL budget")
     ap.add_argument("--time-limit", type=float, default=10.0, help="OMPL budget per query (s)")
     ap.add_argument("--no-ompl", action="store_true")
+    ap.add_argument("--ompl", default="RRT,RRTstar", help="OMPL planners, comma-separated (RRT, RRTstar)")
     ap.add_argument("--out", default=str(RESULTS))
     ap.add_argument("--table", metavar="RESULTS.json", help="only re-summarise a saved run and print its table")
     args = ap.parse_args(argv)
@@ -307,7 +319,12 @@ def main(argv=None):
             ou.RNG.setSeed(1)
         except ImportError:
             use_ompl = False
-    names = list(METHODS) + (["ompl-rrt"] if use_ompl else [])
+    ompl_names = {"RRT": "ompl-rrt", "RRTstar": "ompl-rrtstar"}
+    ompl_planners = [p for p in args.ompl.split(",") if p] if use_ompl else []
+    for p in ompl_planners:
+        if p not in ompl_names:
+            ap.error(f"--ompl: expected RRT and/or RRTstar, got {p!r}")
+    names = list(METHODS) + [ompl_names[p] for p in ompl_planners]
     field = FastField(vol) if use_ompl else None
     rows = []
     for i, c in enumerate(cases):
@@ -318,9 +335,9 @@ def main(argv=None):
                "planners": {}}
         for m in METHODS:
             row["planners"][m] = stingnlp_case(vol, probe, start, target, m, i)
-        if use_ompl:
-            row["planners"]["ompl-rrt"] = ompl_case(vol, probe, start, target, time_limit=args.time_limit, seed=i,
-                                                   field=field)
+        for p in ompl_planners:
+            row["planners"][ompl_names[p]] = ompl_case(vol, probe, start, target, time_limit=args.time_limit,
+                                                       seed=i, field=field, planner=p)
         rows.append(row)
         print(c["name"], {k: (v["valid"], round(v["time"], 2)) for k, v in row["planners"].items()}, flush=True)
     summary = summarise(rows, names)
