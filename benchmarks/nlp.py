@@ -70,15 +70,14 @@ def measure(case, repeat):
 def defect(planner, res):
     """Largest position error (mm) of the NLP's own quadrature over one interval,
     against a 12-point Gauss–Legendre integration of the same exact θ(s)."""
-    sol = res.info["_solution"]
-    n = sol["n"]
-    v = planner.transcription(n).unpack(sol["w"])
+    att = res.info["attempt"]
+    v, n = att.values, att.n
     h = v["L"][0] / n
     x, w = np.polynomial.legendre.leggauss(12)
     sig = 0.5 * (x + 1.0) * h
-    th = v["T"][:-1, None] + v["K"][:-1, None] * sig + 0.5 * v["U"][:, None] * sig ** 2
-    ex = v["X"][:-1] + 0.5 * h * (np.cos(th) @ w) - v["X"][1:]
-    ey = v["Y"][:-1] + 0.5 * h * (np.sin(th) @ w) - v["Y"][1:]
+    th = v["theta"][:-1, None] + v["kappa"][:-1, None] * sig + 0.5 * v["u"][:, None] * sig ** 2
+    ex = v["x"][:-1] + 0.5 * h * (np.cos(th) @ w) - v["x"][1:]
+    ey = v["y"][:-1] + 0.5 * h * (np.sin(th) @ w) - v["y"][1:]
     return float(np.max(np.hypot(ex, ey)))
 
 

@@ -52,7 +52,7 @@ DEFAULT_RMIN = 35.0
 DEFAULT_DIAMETER = 2.0
 #: ``select`` defaults: number of seeded runs and eq. 3.12's (α, β, γ) (that of select_paths: the shortest).
 DEFAULT_RUNS = 5
-DEFAULT_WEIGHTS = (1.0, 0.0, 0.0)
+SELECT_WEIGHTS = (1.0, 0.0, 0.0)
 
 
 class _UsageError(Exception):
@@ -137,7 +137,7 @@ def build_parser() -> argparse.ArgumentParser:
     pn.add_argument("--runs", type=int, default=DEFAULT_RUNS, metavar="N",
                     help=f"number of seeded runs (default {DEFAULT_RUNS})")
     pn.add_argument("--seed", type=_seed, default=0, help="seed of the first run, >= 0 (default 0)")
-    pn.add_argument("--weights", metavar="A,B,G", default=",".join(f"{w:g}" for w in DEFAULT_WEIGHTS),
+    pn.add_argument("--weights", metavar="A,B,G", default=",".join(f"{w:g}" for w in SELECT_WEIGHTS),
                     help="eq. 3.12's (alpha, beta, gamma) for length, clearance and risk: non-negative, "
                          "summing to 1 (default %(default)s, the shortest)")
     _add_output_arguments(sl, "the selected path")

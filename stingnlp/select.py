@@ -15,13 +15,13 @@ from obstacles, (0, 0, 1) the least risky.  Ties keep the input order.
 
 from __future__ import annotations
 
-import math
 import sys
 from dataclasses import dataclass, field
 
 from .errors import InputError
 from .path import Path, path_costs
 from .result import PlanResult
+from .weights import check_weights
 
 #: Cost keys of :func:`stingnlp.path_costs` for the thesis' five costs.
 COSTS = {"Cpath": "length", "Cobstacle": "min_clearance", "Crisk": "risk", "Ca": "Ca", "Ca_prime": "Ca_prime"}
@@ -71,21 +71,6 @@ class Selection:
             rows.append(f"{r:>4} {i:>3} {c.total:8.4f} {k['Cpath']:8.2f} {k['Cobstacle']:7.2f} {k['Crisk']:8.2f} "
                         f"{k['Ca']:10.3g} {k['Ca_prime']:10.3g}")
         return "\n".join(rows)
-
-
-def check_weights(weights) -> tuple:
-    """``(α, β, γ)``: three finite non-negative numbers summing to 1 (within 1e-9)."""
-    try:
-        w = tuple(float(v) for v in weights)
-    except (TypeError, ValueError):
-        raise InputError(f"weights: expected three numbers (alpha, beta, gamma), got {weights!r}") from None
-    if len(w) != 3:
-        raise InputError(f"weights: expected three numbers (alpha, beta, gamma), got {len(w)}")
-    if not all(math.isfinite(v) and v >= 0 for v in w):
-        raise InputError(f"weights: expected non-negative finite numbers, got {w!r}")
-    if abs(sum(w) - 1.0) > 1e-9:
-        raise InputError(f"weights: expected alpha + beta + gamma = 1, got {w!r} (sum {sum(w):g})")
-    return w
 
 
 def select_paths(results_or_paths, weights=(1.0, 0.0, 0.0), *, cspace=None, probe=None) -> Selection:

@@ -1,0 +1,244 @@
+"""Kinematic models of the probe for the NLP: state, control, exact per-interval propagation.
+
+A model tells the transcription (:mod:`stingnlp.nlp.transcription`) what a node holds and
+how one mesh interval carries it on; it knows nothing of costs, constraints or solvers.
+Its interface (what :class:`PlanarModel` implements, and a spatial model would too):
+
+``states``, ``controls``
+    names of the node (N + 1 values each) and interval (N values each) quantities,
+    which are also the names of the decision blocks;
+``bounds(name)``
+    the box of a state or control;
+``propagate(nodes, controls, h, frac)``
+    the states at fraction ``frac`` of every interval, from the nodes at its start
+    (symbolic; the interval-end values give the continuity defects);
+``position(values)``
+    the coordinates at which the map's fields are evaluated (a list, one per axis);
+``start_residual``, ``target_residual``, ``pinned``
+    the boundary conditions (start pose fixed, target position fixed, heading and
+    entry curvature bounds) in terms of the parameters ``start`` and ``target``;
+``guess(path, n)``, ``resize(values, n)``, ``curve(values)``
+    numeric: a mesh initial point from a path, onto another mesh, and the dense
+    evaluator of a solution.
+
+A non-twisting spatial model (position p, frame (T, M1, M2), curvatures (κ1, κ2),
+controls (κ1', κ2')) is another class with the same members; the problem and the
+transcription do not change.
+
+The planar model
+----------------
+State (x, y, θ, κ) at nodes, control κ' = u_i piecewise constant, so on interval i
+
+    κ(σ) = κ_i + u_i σ,    θ(σ) = θ_i + κ_i σ + u_i σ²/2      (exact),
+
+and x(σ) = x_i + ∫₀^σ cos θ, y likewise, by ``quadrature``-point Gauss–Legendre on the
+exact quadratic θ (3 points: position defect ≤ 1e-6 mm against a 12-point integration,
+``python benchmarks/nlp.py --transcription``).
+"""
+
+from __future__ import annotations
+
+import math
+
+import casadi as ca
+import numpy as np
+
+from ..geometry import wrap_angle
+
+#: Gauss–Legendre points of the NLP's position quadrature per interval (see above).
+GAUSS_POINTS = 3
+#: Gauss–Legendre points of the dense evaluator (:class:`PlanarCurve`): exact to
+#: rounding for the quadratic θ over one interval at the mesh sizes used.
+DENSE_GAUSS_POINTS = 6
+#: Dense samples per mesh interval handed to the validator.
+SAMPLES_PER_INTERVAL = 8
+#: Sampling step (mm) of a warm start's κ before smoothing it (:meth:`PlanarModel.guess`).
+GUESS_KAPPA_STEP = 0.25
+
+
+def gauss(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Gauss–Legendre nodes and weights on [0, 1]."""
+    x, w = np.polynomial.legendre.leggauss(n)
+    return 0.5 * (x + 1.0), 0.5 * w
+
+
+class PlanarModel:
+    """The planar probe: state (x, y, θ, κ), control κ' (see the module docstring).
+
+    Parameters
+    ----------
+    probe : Probe
+        κmax = 1/rmin (1/mm) and κ'max (1/mm²) bound κ and the control.
+    extent : (xmin, xmax, ymin, ymax)
+        The map's box (mm); the positions stay inside it.
+    quadrature : int
+        Gauss–Legendre points per interval for the positions.
+    """
+
+    states = ("x", "y", "theta", "kappa")
+    controls = ("u",)
+    #: sizes of the boundary-condition parameter blocks
+    start_size, target_size = 3, 2
+
+    def __init__(self, probe, extent, quadrature: int = GAUSS_POINTS):
+        self.kappa_max = probe.kappa_max
+        self.kappa_rate_max = probe.kappa_rate_max
+        self.extent = tuple(float(v) for v in extent)
+        self.quadrature = int(quadrature)
+
+    # ------------------------------------------------------------------ symbolic
+    def bounds(self, name: str) -> tuple[float, float]:
+        """The box of a state or control (mm, rad, 1/mm, 1/mm²)."""
+        xmin, xmax, ymin, ymax = self.extent
+        return {"x": (xmin, xmax), "y": (ymin, ymax), "theta": (-math.inf, math.inf),
+                "kappa": (-self.kappa_max, self.kappa_max),
+                "u": (-self.kappa_rate_max, self.kappa_rate_max)}[name]
+
+    def propagate(self, nodes: dict, controls: dict, h, frac: float) -> dict:
+        """States at ``frac`` · h into every interval (vectors of N), exact in θ and κ."""
+        x, y, th, k = (nodes[n][:-1] for n in self.states)
+        u = controls["u"]
+        sig_end = frac * h
+        sx = sy = 0
+        for tj, wj in zip(*gauss(self.quadrature)):
+            sig = sig_end * tj
+            t = th + k * sig + 0.5 * u * sig * sig
+            sx = sx + wj * ca.cos(t)
+            sy = sy + wj * ca.sin(t)
+        return {"x": x + sig_end * sx, "y": y + sig_end * sy,
+                "theta": th + k * sig_end + 0.5 * u * sig_end * sig_end, "kappa": k + u * sig_end}
+
+    def position(self, values: dict) -> list:
+        """Where the fields are evaluated: ``[x, y]``."""
+        return [values["x"], values["y"]]
+
+    def start_residual(self, nodes: dict, start) -> list:
+        """Start pose fixed: (x, y, θ) at node 0 minus the ``start`` parameters."""
+        return [nodes["x"][0] - start[0], nodes["y"][0] - start[1], nodes["theta"][0] - start[2]]
+
+    def target_residual(self, nodes: dict, target) -> list:
+        """Target position fixed at the last node."""
+        return [nodes["x"][-1] - target[0], nodes["y"][-1] - target[1]]
+
+    # ------------------------------------------------------------------ numeric
+    @staticmethod
+    def distance(start, target) -> float:
+        """Straight-line distance (mm) from the start to the target."""
+        return math.hypot(target.x - start.x, target.y - start.y)
+
+    @staticmethod
+    def rates(controls: dict) -> dict:
+        """Control-derived quantities an integrand may use: ``kappa_rate`` (1/mm²)."""
+        return {"kappa_rate": controls["u"]}
+
+    @staticmethod
+    def start_values(pose) -> np.ndarray:
+        return np.array([pose.x, pose.y, pose.theta])
+
+    @staticmethod
+    def target_values(target) -> np.ndarray:
+        return np.array([target.x, target.y])
+
+    def pinned(self, target, kappa0, guess: dict) -> list[tuple[str, int, float, float]]:
+        """Bounds on single node values: ``(block, index, lower, upper)``.
+
+        κ(0) = ``kappa0`` when given; the arrival heading fixed or within a range, on the
+        branch of θ nearest the guess's final heading (θ is not wrapped along a path).
+        """
+        out = []
+        if kappa0 is not None:
+            out.append(("kappa", 0, kappa0, kappa0))
+        th_end = float(guess["theta"][-1])
+        if target.heading is not None:
+            th = th_end + float(wrap_angle(target.heading - th_end))
+            out.append(("theta", -1, th, th))
+        elif target.heading_range is not None:
+            lo, hi = target.heading_range
+            mid = 0.5 * (lo + hi)
+            shift = th_end + float(wrap_angle(mid - th_end)) - mid
+            out.append(("theta", -1, lo + shift, hi + shift))
+        return out
+
+    def guess(self, path, n: int) -> dict:
+        """A path resampled onto an N-interval mesh as a consistent initial point.
+
+        κ is smoothed over the length a rate-limited probe needs to change curvature (so
+        that u = Δκ/h respects κ'max where possible), then clipped; θ and (x, y) are
+        taken from the path.  Returns ``{"L", "x", "y", "theta", "kappa", "u"}``.
+        """
+        L = path.length
+        s = np.linspace(0.0, L, n + 1)
+        sd = np.linspace(0.0, L, max(2, int(L / GUESS_KAPPA_STEP)) + 1)
+        kd = np.interp(sd, path.s, path.kappa)
+        ramp = 2 * self.kappa_max / self.kappa_rate_max
+        win = max(1, int(round(min(ramp, 0.5 * L) / (sd[1] - sd[0]))))
+        kd = np.convolve(np.pad(kd, win, mode="edge"), np.ones(2 * win + 1) / (2 * win + 1), mode="same")[win:-win]
+        k = np.clip(np.interp(s, sd, kd), -self.kappa_max, self.kappa_max)
+        return {"L": L, "x": np.interp(s, path.s, path.x), "y": np.interp(s, path.s, path.y),
+                "theta": np.interp(s, path.s, np.unwrap(path.theta)), "kappa": k,
+                "u": self._rate(k, L / n)}
+
+    def resize(self, values: dict, n_new: int) -> dict:
+        """A solution interpolated onto an ``n_new``-interval mesh (same L)."""
+        n_old = len(values["x"]) - 1
+        so, sn = np.linspace(0, 1, n_old + 1), np.linspace(0, 1, n_new + 1)
+        out = {k: np.interp(sn, so, values[k]) for k in self.states}
+        out["u"] = self._rate(out["kappa"], float(np.ravel(values["L"])[0]) / n_new)
+        return out
+
+    def _rate(self, k, h):
+        return np.clip(np.diff(k) / h, -self.kappa_rate_max, self.kappa_rate_max)
+
+    def curve(self, values: dict) -> "PlanarCurve":
+        return PlanarCurve(values)
+
+
+class PlanarCurve:
+    """The solved curve: κ(s) piecewise linear, θ(s) piecewise quadratic, exact.
+
+    Evaluate at any arc length (mm) with ``curve(s) -> (x, y, θ, κ)``; positions by
+    Gauss–Legendre quadrature from the interval's start node.
+
+    Parameters
+    ----------
+    values : dict
+        ``L`` and the node values ``x, y, theta, kappa`` (N + 1) and ``u`` (N).
+    """
+
+    def __init__(self, values: dict):
+        self.length = float(np.ravel(values["L"])[0])
+        self.x, self.y, self.theta, self.kappa, self.u = (np.asarray(values[k], float).copy()
+                                                         for k in ("x", "y", "theta", "kappa", "u"))
+        self.n = len(self.u)
+        self.h = self.length / self.n
+        self._tau, self._w = gauss(DENSE_GAUSS_POINTS)
+
+    def kappa_rate(self, s) -> np.ndarray:
+        """κ'(s) (1/mm²), piecewise constant."""
+        return self.u[self._interval(np.asarray(s, float))]
+
+    def _interval(self, s):
+        return np.clip((s // self.h).astype(int), 0, self.n - 1)
+
+    def __call__(self, s):
+        """``(x, y, θ, κ)`` at arc lengths ``s`` (mm, clipped to [0, L])."""
+        s = np.clip(np.atleast_1d(np.asarray(s, float)), 0.0, self.length)
+        i = self._interval(s)
+        return self._eval(i, s - i * self.h)
+
+    def _eval(self, i, sig):
+        q = sig[:, None] * self._tau[None, :]
+        thq = self.theta[i, None] + self.kappa[i, None] * q + 0.5 * self.u[i, None] * q ** 2
+        x = self.x[i] + sig * (np.cos(thq) @ self._w)
+        y = self.y[i] + sig * (np.sin(thq) @ self._w)
+        th = self.theta[i] + self.kappa[i] * sig + 0.5 * self.u[i] * sig ** 2
+        return x, y, th, self.kappa[i] + self.u[i] * sig
+
+    def samples(self, per_interval: int = SAMPLES_PER_INTERVAL):
+        """Dense ``(s, x, y, θ, κ)``: ``per_interval`` points per interval from each node, and the end node."""
+        i = np.repeat(np.arange(self.n), per_interval)
+        sig = np.tile(np.arange(per_interval) / per_interval * self.h, self.n)
+        x, y, th, k = self._eval(i, sig)
+        # the end node itself (not re-integrated), as the NLP's last node
+        return (np.append(i * self.h + sig, self.length), np.append(x, self.x[-1]), np.append(y, self.y[-1]),
+                np.append(th, self.theta[-1]), np.append(k, self.kappa[-1]))

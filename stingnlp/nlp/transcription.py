@@ -1,0 +1,265 @@
+"""Multiple shooting on a uniform mesh of the free length: a :class:`Problem` and a model
+become one CasADi ``nlpsol``.
+
+The mesh has N intervals of h = L/N with L a decision variable.  The transcription owns
+the three layouts (:class:`~stingnlp.nlp.layout.Layout`): the decision vector (the
+problem's variables, then the model's states at the N + 1 nodes and controls on the N
+intervals), the parameter vector (the problem's parameters; per-point ones have 2N + 1
+entries) and the constraint vector (the model's continuity defects, then every
+constraint block with the bounds it declares).  It knows no particular cost or
+constraint: those come from the problem.
+
+The model's propagation is built in SX (fast derivatives) and called from the MX graph
+that holds the map's B-spline fields, evaluated once per field point (nodes, then
+interval midpoints).  Two solvers are built for each N: a cold one and one started from
+primal and dual values (refinements, replanning), so that a replan builds nothing.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from .layout import Block, Layout
+from .problem import PathConstraint, Points, Problem, Query
+
+#: IPOPT settings of every solve (besides ``max_iter`` and ``tol`` from the options):
+#: quiet, stop at an acceptable point after 10 iterations at tolerance 1e-4 (of the
+#: scaled NLP error), adaptive barrier.
+IPOPT_OPTIONS = {"print_level": 0, "acceptable_tol": 1e-4, "acceptable_iter": 10,
+                 "mu_strategy": "adaptive", "sb": "yes"}
+#: Added for a solve started from primal and dual values: keep the start (push 1e-6 off
+#: the bounds) and start the barrier small.
+IPOPT_WARM_OPTIONS = {"warm_start_init_point": "yes", "warm_start_bound_push": 1e-6,
+                      "warm_start_mult_bound_push": 1e-6, "mu_init": 1e-4}
+
+
+@dataclass(frozen=True, eq=False)
+class Attempt:
+    """One IPOPT solve: its outcome, its primal and dual values, and its mesh.
+
+    Attributes
+    ----------
+    n : int
+        Mesh intervals.
+    status : str
+        IPOPT's return status; ``success`` its success flag.
+    iterations : int
+    solve_time : float
+        Seconds in IPOPT.
+    margin : float
+        The hard clearance margin of this solve (mm).
+    w, lam_x, lam_g, p : ndarray
+        Primal solution, bound and constraint multipliers, parameters.
+    objective : float
+        The NLP's objective J at ``w``; ``terms`` its named weighted terms.
+    values : dict
+        ``w`` unpacked by block name.
+    """
+
+    n: int
+    status: str
+    success: bool
+    iterations: int
+    solve_time: float
+    margin: float
+    w: np.ndarray
+    lam_x: np.ndarray
+    lam_g: np.ndarray
+    p: np.ndarray
+    objective: float
+    terms: dict = field(default_factory=dict)
+    values: dict = field(default_factory=dict)
+
+    @property
+    def duals(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.lam_x, self.lam_g
+
+
+class Stage:
+    """The symbolic quantities of one transcription, for constraint and cost functions.
+
+    Attributes: ``model``, ``n``, ``h`` (mm), ``var`` (every decision block by name),
+    ``nodes`` and ``controls`` (the model's blocks), ``param`` (parameter blocks),
+    ``points`` (:class:`Points` at the field points).
+    """
+
+    def __init__(self, model, n, var, param, point_values):
+        self.model, self.n = model, n
+        self.var, self.param = var, param
+        self.nodes = {k: var[k] for k in model.states}
+        self.controls = {k: var[k] for k in model.controls}
+        self.h = var["L"] / n
+        self.points = Points(point_values, var, param)
+
+    def integral(self, integrand) -> ca.MX:
+        """∫ integrand ds over the path: Simpson's rule on every interval (nodes and
+        midpoint), exact for the quadratic and piecewise-constant quantities here."""
+        n = self.n
+        pv = {k: v for k, v in self.points.__dict__.items() if k not in ("var", "param")}
+        rates = self.model.rates(self.controls)
+
+        def at(sl):
+            return _vec(integrand(Points(dict({k: v[sl] for k, v in pv.items()}, **rates), self.var, self.param)), n)
+
+        left, right, mid = at(slice(0, n)), at(slice(1, n + 1)), at(slice(n + 1, 2 * n + 1))
+        return ca.sum1(self.h / 6.0 * (left + 4 * mid + right))
+
+
+def _vec(e, size):
+    e = ca.MX(e) if not isinstance(e, (ca.MX, ca.SX, ca.DM)) else e
+    return e * ca.DM.ones(size) if e.numel() == 1 else e
+
+
+class Transcription:
+    """One NLP, its solvers and its layouts for a fixed mesh size N.
+
+    Parameters
+    ----------
+    problem : Problem
+    model : a kinematic model (:mod:`stingnlp.nlp.models`)
+    fields : casadi.Function
+        ``[position] -> [clearance, risk]`` of the map.
+    n : int
+        Mesh intervals.
+    max_iter : int
+    tol : float
+        IPOPT's iteration limit and tolerance.
+    """
+
+    def __init__(self, problem: Problem, model, fields, n: int, *, max_iter: int, tol: float):
+        self.problem, self.model, self.n = problem, model, n
+        m = self.n_points = 2 * n + 1
+        blocks = [Block(v.name, v.size, v.lower, v.upper) for v in problem.variables]
+        blocks += [Block(k, n + 1, *model.bounds(k)) for k in model.states]
+        blocks += [Block(k, n, *model.bounds(k)) for k in model.controls]
+        self.x = Layout(blocks)
+        self.p = Layout([Block(q.name, m if q.size == "points" else q.size) for q in problem.parameters])
+
+        # the model's propagation in SX: continuity defects and the states at the field points
+        ws = ca.SX.sym("w", self.x.size)
+        vs = self.x.split(ws)
+        nodes = {k: vs[k] for k in model.states}
+        controls = {k: vs[k] for k in model.controls}
+        h = vs["L"] / n
+        end = model.propagate(nodes, controls, h, 1.0)
+        mid = model.propagate(nodes, controls, h, 0.5)
+        defects = ca.vertcat(*(nodes[k][1:] - end[k] for k in model.states))
+        at_points = ca.horzcat(*(ca.vertcat(nodes[k], mid[k]) for k in model.states)).T
+        kin = ca.Function("kinematics", [ws], [defects, at_points])
+
+        w = ca.MX.sym("w", self.x.size)
+        P = ca.MX.sym("P", self.p.size)
+        var, param = self.x.split(w), self.p.split(P)
+        g_dyn, pts = kin(w)
+        values = {k: pts[j, :].T for j, k in enumerate(model.states)}
+        f = fields.map(m)(ca.vertcat(*(ca.reshape(c, 1, m) for c in model.position(values))))
+        values["clearance"], values["risk"] = f[0, :].T, f[1, :].T
+        values["s"] = ca.DM(np.concatenate([np.arange(n + 1), np.arange(n) + 0.5])) * var["L"] / n
+        values.update({q.name: param[q.name] for q in problem.parameters if q.size == "points"})
+        stage = self.stage = Stage(model, n, var, param, values)
+
+        g_blocks, g_exprs = [Block("dynamics", g_dyn.numel(), 0.0, 0.0)], [g_dyn]
+        for c in problem.constraints:
+            e = c.fn(stage)
+            e = ca.vertcat(*e) if isinstance(e, (list, tuple)) else e
+            g_blocks.append(Block(c.name, e.numel(), c.lower, c.upper))
+            g_exprs.append(e)
+        for c in problem.path_constraints:
+            e = _vec(c.fn(stage.points), m)
+            g_blocks.append(Block(c.name, m, c.lower, c.upper))
+            g_exprs.append(e)
+        self.g = Layout(g_blocks)
+
+        terms = [(param[t.weight] if isinstance(t.weight, str) else t.weight) * t.fn(stage)
+                 for t in problem.costs]
+        J = terms[0]
+        for t in terms[1:]:
+            J = J + t
+        self.term_names = tuple(t.name for t in problem.costs)
+        self.cost = ca.Function("costs", [w, P], [J, ca.vertcat(*terms)])
+        nlp = {"x": w, "p": P, "f": J, "g": ca.vertcat(*g_exprs)}
+        ipopt = dict(IPOPT_OPTIONS, max_iter=max_iter, tol=tol)
+        t0 = time.perf_counter()
+        self.solver = ca.nlpsol("stingnlp_nlp", "ipopt", nlp, {"ipopt": ipopt, "print_time": False})
+        self.solver_warm = ca.nlpsol("stingnlp_nlp_warm", "ipopt", nlp,
+                                     {"ipopt": dict(ipopt, **IPOPT_WARM_OPTIONS), "print_time": False})
+        self.build_time = time.perf_counter() - t0
+
+    # ------------------------------------------------------------------ packing
+    def point_s(self, length: float) -> np.ndarray:
+        """Arc length (mm) of every field point on a path of ``length`` mm."""
+        n = self.n
+        return np.concatenate([np.arange(n + 1), np.arange(n) + 0.5]) * length / n
+
+    def params(self, query: Query) -> np.ndarray:
+        """The parameter vector of a query (masks laid out on the guess's length)."""
+        s = self.point_s(query.length)
+        return self.p.pack({q.name: q.value(query, s) for q in self.problem.parameters})
+
+    def pack(self, values: dict) -> np.ndarray:
+        return self.x.pack(values)
+
+    def bounds(self, settings: dict, pinned=()) -> tuple:
+        """``(lbx, ubx, lbg, ubg)``: the declared bounds with ``settings`` resolved and
+        the model's ``pinned`` single values ``(block, index, lower, upper)`` applied."""
+        lbx, ubx = self.x.bounds(settings)
+        for name, i, lo, hi in pinned:
+            j = range(self.x.slices[name].start, self.x.slices[name].stop)[i]
+            lbx[j], ubx[j] = lo, hi
+        lbg, ubg = self.g.bounds(settings)
+        return lbx, ubx, lbg, ubg
+
+    def terms(self, w, p) -> tuple[float, dict]:
+        """The objective and its named weighted terms at ``w`` for parameters ``p``."""
+        J, t = self.cost(w, p)
+        return float(J), dict(zip(self.term_names, np.asarray(t).ravel().tolist()))
+
+    # ------------------------------------------------------------------ solving
+    def solve(self, w0, p, bounds, settings: dict, lam=None) -> Attempt:
+        """Solve from ``w0`` (clipped into the box); from multipliers ``lam = (lam_x,
+        lam_g)`` with the warm solver when given."""
+        lbx, ubx, lbg, ubg = bounds
+        args = dict(x0=np.clip(w0, lbx, ubx), p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+        solver = self.solver
+        if lam is not None:
+            args.update(lam_x0=lam[0], lam_g0=lam[1])
+            solver = self.solver_warm
+        t0 = time.perf_counter()
+        out = solver(**args)
+        dt = time.perf_counter() - t0
+        st = solver.stats()
+        w = np.asarray(out["x"]).ravel()
+        J, terms = self.terms(w, p)
+        return Attempt(self.n, st.get("return_status", "?"), bool(st.get("success", False)),
+                       int(st.get("iter_count", -1)), dt, float(settings.get("margin", np.nan)), w,
+                       np.asarray(out["lam_x"]).ravel(), np.asarray(out["lam_g"]).ravel(), np.asarray(p),
+                       J, terms, self.x.unpack(w))
+
+    def dense_violations(self, attempt: Attempt, query: Query, samples, fields) -> list[str]:
+        """Names of the ``dense`` path constraints that a solution's dense samples
+        ``(s, *states)`` break by more than their ``tol``."""
+        checks = [c for c in self.problem.path_constraints if isinstance(c, PathConstraint) and c.dense]
+        if not checks:
+            return []
+        s, *states = samples
+        values = {k: ca.DM(v) for k, v in zip(self.model.states, states)}
+        pos = np.vstack([np.ravel(c) for c in self.model.position({k: np.asarray(v) for k, v in zip(
+            self.model.states, states)})])
+        f = np.asarray(fields.map(pos.shape[1])(pos))
+        values.update(s=ca.DM(s), clearance=ca.DM(f[0]), risk=ca.DM(f[1]))
+        values.update({q.name: ca.DM(np.broadcast_to(q.value(query, s), s.shape).astype(float))
+                       for q in self.problem.parameters if q.size == "points"})
+        var = {k: ca.DM(v) for k, v in attempt.values.items()}
+        param = {k: ca.DM(v) for k, v in self.p.unpack(attempt.p).items()}
+        settings = {"margin": attempt.margin}
+        bad = []
+        for c in checks:
+            e = np.asarray(_vec(ca.DM(c.fn(Points(values, var, param))), len(s))).ravel()
+            lo, hi = (settings[b] if isinstance(b, str) else b for b in (c.lower, c.upper))
+            if np.any(e < lo - c.tol) or np.any(e > hi + c.tol):
+                bad.append(c.name)
+        return bad
