@@ -211,6 +211,10 @@ class Transcription:
             j = range(self.x.slices[name].start, self.x.slices[name].stop)[i]
             lbx[j], ubx[j] = lo, hi
         lbg, ubg = self.g.bounds(settings)
+        for name, b in settings.get("backoff", {}).items():   # tightened after a dense violation
+            sl = self.g.slices[name]
+            lbg[sl] += b
+            ubg[sl] -= b
         return lbx, ubx, lbg, ubg
 
     def terms(self, w, p) -> tuple[float, dict]:
@@ -239,27 +243,27 @@ class Transcription:
                        np.asarray(out["lam_x"]).ravel(), np.asarray(out["lam_g"]).ravel(), np.asarray(p),
                        J, terms, self.x.unpack(w))
 
-    def dense_violations(self, attempt: Attempt, query: Query, samples, fields) -> list[str]:
-        """Names of the ``dense`` path constraints that a solution's dense samples
-        ``(s, *states)`` break by more than their ``tol``."""
-        checks = [c for c in self.problem.path_constraints if isinstance(c, PathConstraint) and c.dense]
+    def dense_violations(self, attempt: Attempt, query: Query, states: dict, fields) -> dict[str, float]:
+        """The ``dense`` path constraints that a solution breaks between the field points:
+        name → largest violation, on dense ``states`` (name → samples, ``s`` included)
+        by more than the constraint's ``tol``."""
+        checks = [c for c in self.problem.path_constraints if c.dense]
         if not checks:
-            return []
-        s, *states = samples
-        values = {k: ca.DM(v) for k, v in zip(self.model.states, states)}
-        pos = np.vstack([np.ravel(c) for c in self.model.position({k: np.asarray(v) for k, v in zip(
-            self.model.states, states)})])
+            return {}
+        s = np.asarray(states["s"], float)
+        pos = np.vstack([np.ravel(c) for c in self.model.position(states)])
         f = np.asarray(fields.map(pos.shape[1])(pos))
-        values.update(s=ca.DM(s), clearance=ca.DM(f[0]), risk=ca.DM(f[1]))
+        values = {k: ca.DM(np.asarray(states[k], float)) for k in (*self.model.states, "s")}
+        values.update(clearance=ca.DM(f[0]), risk=ca.DM(f[1]))
         values.update({q.name: ca.DM(np.broadcast_to(q.value(query, s), s.shape).astype(float))
                        for q in self.problem.parameters if q.size == "points"})
         var = {k: ca.DM(v) for k, v in attempt.values.items()}
         param = {k: ca.DM(v) for k, v in self.p.unpack(attempt.p).items()}
-        settings = {"margin": attempt.margin}
-        bad = []
+        bad = {}
         for c in checks:
             e = np.asarray(_vec(ca.DM(c.fn(Points(values, var, param))), len(s))).ravel()
-            lo, hi = (settings[b] if isinstance(b, str) else b for b in (c.lower, c.upper))
-            if np.any(e < lo - c.tol) or np.any(e > hi + c.tol):
-                bad.append(c.name)
+            lo, hi = (attempt.margin if isinstance(b, str) else b for b in (c.lower, c.upper))
+            worst = float(max(np.max(lo - e), np.max(e - hi)))
+            if worst > c.tol:
+                bad[c.name] = worst
         return bad

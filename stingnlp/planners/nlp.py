@@ -186,36 +186,42 @@ class NLPPlanner:
 
     def _optimise(self, start, target, guess, n, weights, kappa0, ds, sw, lam=None):
         """Solve from ``guess`` (block values), then refine until the dense path passes
-        the validator (and the dense extra constraints).
+        the validator and the dense extra constraints.
 
-        Returns ``(path, report, attempt)``; ``path`` is None when IPOPT failed.
+        Returns ``(path, report, attempt, broken)``: ``path`` is None when IPOPT failed;
+        ``broken`` maps the dense extra constraints the path still breaks to how much.
         """
-        margin_extra = 0.0
         opts = self.options
+        margin_extra = 0.0
+        backoff: dict[str, float] = {}
         last = None
         for k in range(opts.refinements + 1):
             with sw("build"):
                 tr = self.transcription(n)
             query = self._query(start, target, weights, float(np.ravel(guess["L"])[0]))
-            settings = {"margin": opts.margin + margin_extra}
+            settings = {"margin": opts.margin + margin_extra, "backoff": dict(backoff)}
             with sw("solve"):
                 att = tr.solve(tr.pack(guess), tr.params(query), tr.bounds(settings, self.model.pinned(
                     target, kappa0, guess)), settings, lam)
             if not att.success:
-                return None, None, att
+                return None, None, att, {}
             with sw("validate"):
-                samples = self.model.curve(att.values).samples()
-                path, report = finish(samples, self.cspace, self.probe, start, target, ds=ds, method="nlp")
-                broken = tr.dense_violations(att, query, samples, self.cspace.fields_function)
-            last = (path, report, att)
+                path, report = finish(self.model.curve(att.values).samples(), self.cspace, self.probe, start,
+                                      target, ds=ds, method="nlp")
+                dense = {k: getattr(path, k) for k in (*self.model.states, "s")}
+                broken = tr.dense_violations(att, query, dense, self.cspace.fields_function)
+            last = (path, report, att, broken)
             if report.ok and not broken:
                 return last
+            # an extra constraint broken between the field points: tighten it by twice as much
+            for name, v in broken.items():
+                backoff[name] = backoff.get(name, 0.0) + 2.0 * v
             # refine: larger margin where collision, finer mesh otherwise
-            kinds = report.kinds() | set(broken)
+            kinds = report.kinds()
             if "collision" in kinds:
                 margin_extra = 2 * margin_extra + MARGIN_STEP_MM
             values = att.values
-            if kinds - {"collision"} or k >= 1:
+            if kinds - {"collision"} or (k >= 1 and not report.ok):
                 n = max(n, min(2 * n, opts.n_max))
                 values = dict(values, **self.model.resize(values, n))
                 lam = None
@@ -333,10 +339,10 @@ class NLPPlanner:
                 continue
             n = n_fixed or self._n_for(gpath.length)
             guess = self.model.guess(gpath, n)
-            path, report, att = self._optimise(start, target, guess, n, weights, kappa0, ds, sw, lam)
-            attempts.append(att.status if path is None or report.ok
-                            else f"{att.status} but invalid ({', '.join(sorted(report.kinds()))})")
-            if path is None or not report.ok:
+            path, report, att, broken = self._optimise(start, target, guess, n, weights, kappa0, ds, sw, lam)
+            bad = sorted(report.kinds() | set(broken)) if path is not None else []
+            attempts.append(f"{att.status} but invalid ({', '.join(bad)})" if bad else att.status)
+            if path is None or bad:
                 failures.add("infeasible" if "Infeasible" in att.status else "failed")
                 continue
             solutions.append((path, report, att, g))
