@@ -5,13 +5,15 @@
 # rate κ' is piecewise constant on a mesh of the free length L, so κ is continuous and
 # |κ| ≤ 1/rmin, |κ'| ≤ kappa_rate_max hold everywhere, and the cost
 # J = α·L/D − β·c_min/C + γ·∫risk ds/D (+ a small ∫κ'² regulariser) trades length,
-# clearance and risk (`stingnlp/planners/nlp.py` has the details). It is warm-started by
+# clearance and risk. The problem is declared once, as data, in `stingnlp/nlp/` (problem,
+# kinematic model, transcription); `stingnlp/planners/nlp.py` plans with it. It is warm-started by
 # a sampling planner (RG-RRT by default) and every path it returns has passed the
 # independent validator.
 #
 # This notebook, on the bundled coronal map's default case: the warm start and the
 # optimised path, κ(s), κ'(s) and the risk along s; the effect of the weights (α, β, γ);
-# and replanning from a perturbed tip pose during insertion.
+# a cost term and a constraint of one's own; and replanning from a perturbed tip pose
+# during insertion.
 #
 # Generated from `notebooks/nlp_planner.py`; edit that and run `python tests/test_notebooks.py`.
 
@@ -80,8 +82,8 @@ for r in (initial, result):
 
 # %% [markdown]
 # ## The weights (α, β, γ)
-# α weights the length, β the clearance, γ the risk; they sum to 1, and (0.3, 0.1, 0.6)
-# is the default. Every run below starts from the same warm start, so only the weights
+# α weights the length, β the clearance, γ the risk; they sum to 1, and
+# `stingnlp.planners.nlp.NLP_WEIGHTS` = (0.25, 0.02, 0.73) is the default. Every run below starts from the same warm start, so only the weights
 # differ.
 
 # %%
@@ -117,6 +119,59 @@ for w, r, _ in by_weights:
     j = int(np.argmin(np.where(held, cspace.clearance_at(p.x, p.y), np.inf)))
     at_bound = np.mean(np.abs(p.kappa) > 0.99 * probe.kappa_max)
     print(f"{w}: min clearance at s = {p.s[j]:5.2f} mm; |κ| within 1 % of κmax on {100 * at_bound:3.0f} % of the path")
+
+# %% [markdown]
+# ## A cost term and a constraint of one's own
+# `NLPOptions(extra_costs=[...], extra_constraints=[...])` adds terms to the NLP without
+# touching the package. A cost term is `weight · ∫ f ds / D` (`stingnlp.nlp.integral`) or
+# any `CostTerm(name, weight, fn(stage))`; a path constraint `lower ≤ fn(points) ≤ upper`
+# holds at every node and interval midpoint *and* is checked on the dense returned path
+# (where it dips between the points, the NLP is solved again with the bound tightened by
+# twice the dip). `fn` gets the states `pt.x, pt.y, pt.theta, pt.kappa`, the arc length
+# `pt.s`, the map's `pt.clearance` (mm) and smoothed `pt.risk`; write it with operators and
+# `casadi` functions so that it applies to symbols and numbers alike.
+#
+# Say an eloquent area that the risk map does not show sits 1 mm to the right of the
+# optimised path, 30 mm in. First as an extra risk bump (a Gaussian of σ = 3 mm), then as a
+# hard rule: stay at least 3 mm from it. (`stingnlp.nlp.near_point_cost` and
+# `stingnlp.nlp.keep_away` are these two, ready-made.)
+
+# %%
+import casadi as ca
+
+from stingnlp.nlp import PathConstraint, integral
+
+j = int(np.searchsorted(result.path.s, 30.0))
+th = result.path.theta[j]
+area = (result.path.x[j] + np.sin(th), result.path.y[j] - np.cos(th))     # 1 mm to the right
+bump = integral("eloquent_area", 0.5,
+                lambda pt: ca.exp(-((pt.x - area[0]) ** 2 + (pt.y - area[1]) ** 2) / (2 * 3.0 ** 2)))
+keep_out = PathConstraint("keep_out", lambda pt: (pt.x - area[0]) ** 2 + (pt.y - area[1]) ** 2, lower=3.0 ** 2)
+extended = {}
+for label, opts in (("extra cost term", sn.NLPOptions(extra_costs=[bump])),
+                    ("extra constraint ≥ 3 mm", sn.NLPOptions(extra_constraints=[keep_out]))):
+    r = sn.plan_nlp(cspace, probe, start, target, initial=initial, options=opts)
+    assert r.ok and sn.validate(r.path, cspace, probe, start, target).ok
+    extended[label] = r
+for label, r in {"as planned": result, **extended}.items():
+    d = np.min(np.hypot(r.path.x - area[0], r.path.y - area[1]))
+    print(f"{label:24s} closest approach {d:5.3f} mm   length {r.costs['length']:6.2f} mm   "
+          f"risk {r.costs['risk']:6.2f} mm   J terms {', '.join(f'{k} {v:.4f}' for k, v in r.info['terms'].items())}")
+assert np.min(np.hypot(extended["extra constraint ≥ 3 mm"].path.x - area[0],
+                       extended["extra constraint ≥ 3 mm"].path.y - area[1])) >= 3.0 - 1e-6
+
+# %%
+fig, ax = plt.subplots(figsize=(6, 6), layout="constrained")
+plot.cspace(cspace, ax)
+plot.path(result.path, ax, color="0.3", ls="--", lw=1.2, label="as planned")
+for (label, r), c in zip(extended.items(), ("tab:orange", "tab:blue")):
+    plot.path(r.path, ax, color=c, label=label)
+ax.add_patch(plt.Circle(area, 3.0, fill=False, color="tab:red", lw=1.2, label="3 mm around the area"))
+ax.plot(*area, "x", color="tab:red")
+ax.set_xlim(area[0] - 15, area[0] + 15)
+ax.set_ylim(area[1] + 15, area[1] - 15)
+ax.legend(fontsize="small")
+ax.set_title("an extra cost term and an extra constraint (zoomed)")
 
 # %% [markdown]
 # ## Replanning during insertion
