@@ -238,3 +238,29 @@ def test_fresh_replan_is_determined_by_the_callers_rng(coronal_map, base, monkey
     b = planner.replan(base, tip, rng=11)
     assert a.ok and b.ok
     assert np.array_equal(a.path.x, b.path.x) and a.info["initial"].path.length == b.info["initial"].path.length
+
+
+def test_solutions_are_ranked_by_the_nlps_own_objective(coronal_map, base):
+    """With several solutions the one of lowest J (the NLP's objective, extra terms and
+    regulariser included) is returned."""
+    probe = sn.Probe(rmin=35.0)
+    region = _beside(base.path, 30.0, -1.0)
+    opts = NLPOptions(n_solutions=2, extra_costs=[near_point_cost(region, sigma=3.0, weight=0.5)])
+    planner = NLPPlanner(coronal_map, probe, options=opts)
+    detour = NLPPlanner(coronal_map, probe, options=NLPOptions(extra_constraints=[keep_away(region, 3.0)])).plan(
+        START, TARGET, initial=base.info["initial"])
+    singles = [planner.plan(START, TARGET, initial=g) for g in (detour.path, base.info["initial"])]
+    both = planner.plan(START, TARGET, initial=[detour.path, base.info["initial"]])
+    assert both.ok and both.info["solutions"] == 2
+    j = sorted(r.info["objective"] for r in singles)
+    assert j[1] - j[0] > 1e-4 * j[0]                  # two different local optima to choose from
+    assert both.info["objective"] == pytest.approx(min(r.info["objective"] for r in singles), rel=1e-6)
+
+
+def test_planner_for_shares_the_default_options(coronal_map):
+    from stingnlp.planners.nlp import planner_for
+
+    probe = sn.Probe(rmin=35.0)
+    assert planner_for(coronal_map, probe) is planner_for(coronal_map, probe, NLPOptions())
+    extra = NLPOptions(extra_constraints=[keep_away((50.0, 70.0), 3.0)])
+    assert planner_for(coronal_map, probe, extra) is not planner_for(coronal_map, probe)

@@ -19,21 +19,22 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from typing import Any
 
 import casadi as ca
 import numpy as np
 
 from .layout import Block, Layout
-from .problem import PathConstraint, Points, Problem, Query
+from .problem import Points, Problem, Query
 
 #: IPOPT settings of every solve (besides ``max_iter`` and ``tol`` from the options):
 #: quiet, stop at an acceptable point after 10 iterations at tolerance 1e-4 (of the
 #: scaled NLP error), adaptive barrier.
-IPOPT_OPTIONS = {"print_level": 0, "acceptable_tol": 1e-4, "acceptable_iter": 10,
+IPOPT_OPTIONS: dict[str, Any] = {"print_level": 0, "acceptable_tol": 1e-4, "acceptable_iter": 10,
                  "mu_strategy": "adaptive", "sb": "yes"}
 #: Added for a solve started from primal and dual values: keep the start (push 1e-6 off
 #: the bounds) and start the barrier small.
-IPOPT_WARM_OPTIONS = {"warm_start_init_point": "yes", "warm_start_bound_push": 1e-6,
+IPOPT_WARM_OPTIONS: dict[str, Any] = {"warm_start_init_point": "yes", "warm_start_bound_push": 1e-6,
                       "warm_start_mult_bound_push": 1e-6, "mu_init": 1e-4}
 
 
@@ -162,7 +163,8 @@ class Transcription:
         values.update({q.name: param[q.name] for q in problem.parameters if q.size == "points"})
         stage = self.stage = Stage(model, n, var, param, values)
 
-        g_blocks, g_exprs = [Block("dynamics", g_dyn.numel(), 0.0, 0.0)], [g_dyn]
+        g_blocks: list[Block] = [Block("dynamics", g_dyn.numel(), 0.0, 0.0)]
+        g_exprs: list[Any] = [g_dyn]
         for c in problem.constraints:
             e = c.fn(stage)
             e = ca.vertcat(*e) if isinstance(e, (list, tuple)) else e
@@ -182,7 +184,7 @@ class Transcription:
         self.term_names = tuple(t.name for t in problem.costs)
         self.cost = ca.Function("costs", [w, P], [J, ca.vertcat(*terms)])
         nlp = {"x": w, "p": P, "f": J, "g": ca.vertcat(*g_exprs)}
-        ipopt = dict(IPOPT_OPTIONS, max_iter=max_iter, tol=tol)
+        ipopt: dict[str, Any] = dict(IPOPT_OPTIONS, max_iter=max_iter, tol=tol)
         t0 = time.perf_counter()
         self.solver = ca.nlpsol("stingnlp_nlp", "ipopt", nlp, {"ipopt": ipopt, "print_time": False})
         self.solver_warm = ca.nlpsol("stingnlp_nlp_warm", "ipopt", nlp,
