@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import stingnlp as sn
-from stingnlp.nlp import (Attempt, Block, CostTerm, Layout, PathConstraint, PlanarModel, Transcription, integral,
+from stingnlp.nlp import (Attempt, Block, Constraint, CostTerm, Layout, PathConstraint, PlanarModel, Transcription, integral,
                           keep_away, near_point_cost, standard_problem)
 from stingnlp.nlp.problem import MAX_LENGTH_MM, MIN_LENGTH_MM
 from stingnlp.planners.nlp import NLPOptions, NLPPlanner
@@ -86,8 +86,9 @@ def small(make_skull_map_module):
     cs = make_skull_map_module
     probe = sn.Probe(rmin=35.0)
     extra = PathConstraint("band", lambda pt: pt.y, lower=10.0, upper=140.0)
+    depth = Constraint("depth", lambda st: st.var["L"], lower=0.0, upper=90.0)      # a maximum insertion depth
     prob = standard_problem(clearance_cap=8.0, clearance_from=10.0, regulariser=1e-3,
-                            kappa_rate_max=probe.kappa_rate_max, max_length=None).extended(constraints=[extra])
+                            kappa_rate_max=probe.kappa_rate_max, max_length=None).extended(constraints=[extra, depth])
     model = PlanarModel(probe, cs.extent)
     return cs, probe, Transcription(prob, model, cs.fields_function, 8, max_iter=50, tol=1e-6)
 
@@ -120,14 +121,15 @@ def test_decision_blocks_carry_their_bounds(small):
 def test_constraint_blocks_carry_their_bounds(small):
     _, _, tr = small
     n, m = tr.n, 2 * tr.n + 1
-    assert tr.g.names == ("dynamics", "start", "target", "margin", "reward", "band")
-    assert [tr.g[k].size for k in tr.g.names] == [4 * n, 3, 2, m, m, m]
+    assert tr.g.names == ("dynamics", "start", "target", "depth", "margin", "reward", "band")
+    assert [tr.g[k].size for k in tr.g.names] == [4 * n, 3, 2, 1, m, m, m]
     _, _, lbg, ubg = tr.bounds({"margin": 0.7, "backoff": {"band": 0.5}})
     b = {k: (lbg[s], ubg[s]) for k, s in tr.g.slices.items()}
     for k in ("dynamics", "start", "target"):
         assert np.all(b[k][0] == 0) and np.all(b[k][1] == 0), k
     assert np.all(b["margin"][0] == 0.7) and np.all(np.isinf(b["margin"][1]))
     assert np.all(b["reward"][0] == 0) and np.all(np.isinf(b["reward"][1]))
+    assert (b["depth"][0][0], b["depth"][1][0]) == (0.0, 90.0)
     assert np.all(b["band"][0] == 10.5) and np.all(b["band"][1] == 139.5)   # declared, tightened by the backoff
 
 
@@ -199,6 +201,14 @@ def test_the_result_carries_its_attempt_and_a_dense_curve(base):
     assert np.max(np.abs(curve.kappa_rate(p.s[:-1]))) <= sn.Probe(rmin=35.0).kappa_rate_max * (1 + BOUND_RTOL)
     fine = np.linspace(0.0, curve.length, 5001)                      # any resolution
     assert len(curve(fine)[0]) == 5001
+
+
+def test_a_failed_plan_keeps_its_last_attempt_for_inspection(coronal_map, base):
+    starved = NLPPlanner(coronal_map, sn.Probe(rmin=35.0), options=NLPOptions(max_iter=1, refinements=0))
+    res = starved.plan(START, TARGET, initial=base.info["initial"])
+    assert not res.ok and "attempt" not in res.info
+    last = res.info["last_attempt"]
+    assert isinstance(last, Attempt) and not last.success and last.iterations == 1
 
 
 def test_replan_reads_the_attempt(coronal_map, base, monkeypatch):

@@ -13,6 +13,14 @@ The model's propagation is built in SX (fast derivatives) and called from the MX
 that holds the map's B-spline fields, evaluated once per field point (nodes, then
 interval midpoints).  Two solvers are built for each N: a cold one and one started from
 primal and dual values (refinements, replanning), so that a replan builds nothing.
+
+Why this transcription (``python benchmarks/nlp.py --transcription``): with h = 1, 2 or
+3 mm and 2, 3 or 4 quadrature points the position defect against a 12-point integration
+is at IPOPT's constraint tolerance (≤ 1e-6 mm), and lengths and risks agree to 0.02 mm
+between meshes; solve time grows with N (default case: 0.023 s at h = 3 mm, 0.055 s at
+h = 1 mm).  The planner keeps h ≈ 2 mm — the smoothing scale of the risk field — and 3
+points.  Legendre/Radau collocation of the planar states was not implemented: θ and κ are
+exact polynomials here, so it would only add variables.
 """
 
 from __future__ import annotations
@@ -261,10 +269,11 @@ class Transcription:
                        for q in self.problem.parameters if q.size == "points"})
         var = {k: ca.DM(v) for k, v in attempt.values.items()}
         param = {k: ca.DM(v) for k, v in self.p.unpack(attempt.p).items()}
+        settings = {"margin": attempt.margin}       # the string bounds a solve resolves
         bad = {}
         for c in checks:
             e = np.asarray(_vec(ca.DM(c.fn(Points(values, var, param))), len(s))).ravel()
-            lo, hi = (attempt.margin if isinstance(b, str) else b for b in (c.lower, c.upper))
+            lo, hi = (settings[b] if isinstance(b, str) else b for b in (c.lower, c.upper))
             worst = float(max(np.max(lo - e), np.max(e - hi)))
             if worst > c.tol:
                 bad[c.name] = worst

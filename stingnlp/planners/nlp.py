@@ -326,6 +326,7 @@ class NLPPlanner:
         solutions = []          # (path, report, attempt, initial)
         fallbacks = []          # valid warm starts for this query
         failures = set()
+        last = None             # the last IPOPT attempt, for inspection when nothing was found
 
         for g in self._candidates(guesses, provided, rng, start, target, ds, sw, attempts):
             gpath = g.path if isinstance(g, PlanResult) else g
@@ -340,6 +341,7 @@ class NLPPlanner:
             n = n_fixed or self._n_for(gpath.length)
             guess = self.model.guess(gpath, n)
             path, report, att, broken = self._optimise(start, target, guess, n, weights, kappa0, ds, sw, lam)
+            last = att
             bad = sorted(report.kinds() | set(broken)) if path is not None else []
             attempts.append(f"{att.status} but invalid ({', '.join(bad)})" if bad else att.status)
             if path is None or bad:
@@ -356,6 +358,8 @@ class NLPPlanner:
                         initial=g, solutions=len(solutions), attempt=att, curve=self.model.curve(att.values))
             return result(Status.SOLVED, path, report, "nlp", start, target, sw, info,
                           f"IPOPT {att.status} in {att.iterations} iterations")
+        if last is not None:
+            base_info["last_attempt"] = last
         if fallbacks:
             g = min(fallbacks, key=lambda f: self._score(f.path, start, target, weights))
             return result(Status.SOLVER_FAILURE, g.path, g.report, "nlp", start, target, sw, base_info,
