@@ -87,9 +87,9 @@ def small(make_skull_map_module):
     probe = sn.Probe(rmin=35.0)
     extra = PathConstraint("band", lambda pt: pt.y, lower=10.0, upper=140.0)
     depth = Constraint("depth", lambda st: st.var["L"], lower=0.0, upper=90.0)      # a maximum insertion depth
-    prob = standard_problem(clearance_cap=8.0, clearance_from=10.0, regulariser=1e-3,
-                            kappa_rate_max=probe.kappa_rate_max, max_length=None).extended(constraints=[extra, depth])
     model = PlanarModel(probe, cs.extent)
+    prob = standard_problem(model, clearance_cap=8.0, clearance_from=10.0, regulariser=1e-3,
+                            kappa_rate_max=probe.kappa_rate_max, max_length=None).extended(constraints=[extra, depth])
     return cs, probe, Transcription(prob, model, cs.fields_function, 8, max_iter=50, tol=1e-6)
 
 

@@ -16,7 +16,11 @@ Its interface (what :class:`PlanarModel` implements, and a spatial model would t
     the coordinates at which the map's fields are evaluated (a list, one per axis);
 ``start_residual``, ``target_residual``, ``pinned``
     the boundary conditions (start pose fixed, target position fixed, heading and
-    entry curvature bounds) in terms of the parameters ``start`` and ``target``;
+    entry curvature bounds) in terms of the parameters ``start`` and ``target``
+    (``start_size``, ``target_size`` values, from ``start_values``, ``target_values``);
+``distance``, ``rates``
+    the straight-line start–target distance D (mm) that normalises the cost, and the
+    control-derived quantities an integrand may use (``kappa_rate``);
 ``guess(path, n)``, ``resize(values, n)``, ``curve(values)``
     numeric: a mesh initial point from a path, onto another mesh, and the dense
     evaluator of a solution.

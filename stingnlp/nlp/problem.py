@@ -189,9 +189,10 @@ def _entry_mask(q: Query, s):
     return (s < q.entry_length).astype(float)
 
 
-def standard_problem(*, clearance_cap: float, clearance_from: float, regulariser: float,
+def standard_problem(model, *, clearance_cap: float, clearance_from: float, regulariser: float,
                      kappa_rate_max: float, max_length: float | None) -> Problem:
-    """The planar NLP of the module docstring (units: mm, 1/mm²)."""
+    """The NLP of the module docstring (units: mm, 1/mm²) for a kinematic ``model``
+    (which sets the sizes of the ``start`` and ``target`` parameters)."""
     cap = clearance_cap
 
     def unrewarded(q: Query, s):
@@ -203,8 +204,8 @@ def standard_problem(*, clearance_cap: float, clearance_from: float, regulariser
         variables=(Variable("L", MIN_LENGTH_MM, max_length if max_length is not None else MAX_LENGTH_MM),
                    Variable("cmin", -cap, cap)),
         parameters=(
-            Parameter("start", lambda q, s: q.model.start_values(q.start), 3),
-            Parameter("target", lambda q, s: q.model.target_values(q.target), 2),
+            Parameter("start", lambda q, s: q.model.start_values(q.start), model.start_size),
+            Parameter("target", lambda q, s: q.model.target_values(q.target), model.target_size),
             Parameter("alpha", lambda q, s: q.weights[0]),
             Parameter("beta", lambda q, s: q.weights[1]),
             Parameter("gamma", lambda q, s: q.weights[2]),

@@ -161,7 +161,7 @@ class NLPPlanner:
         self.model = PlanarModel(probe, cspace.extent, o.quadrature)
         try:
             self.problem = standard_problem(
-                clearance_cap=o.clearance_cap, clearance_from=o.clearance_from, regulariser=o.regulariser,
+                self.model, clearance_cap=o.clearance_cap, clearance_from=o.clearance_from, regulariser=o.regulariser,
                 kappa_rate_max=probe.kappa_rate_max, max_length=probe.max_length,
             ).extended(o.extra_costs, o.extra_constraints)
         except ValueError as exc:
