@@ -38,6 +38,7 @@ import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Callable, Union
 
+import casadi as ca
 import numpy as np
 
 if TYPE_CHECKING:
@@ -63,17 +64,31 @@ class Points:
     Attributes are the model's states, ``s`` (mm), ``clearance`` (mm), ``risk`` (0..1),
     the per-point parameters (e.g. ``waive``), ``kappa_rate`` (only inside
     :meth:`Stage.integral`), and ``var`` / ``param``: the stage's decision blocks and
-    parameters by name.
+    parameters by name.  ``lazy`` values (name → function of no arguments) are made on
+    first use, so that the NLP holds only the expressions its terms use.
     """
 
-    def __init__(self, values: dict, var: dict | None = None, param: dict | None = None):
+    def __init__(self, values: dict, var: dict | None = None, param: dict | None = None,
+                 lazy: dict | None = None):
         self.__dict__.update(values)
         self.var = var or {}
         self.param = param or {}
+        self._lazy = dict(lazy or {})
 
     def __getattr__(self, name):   # only called for a missing attribute
-        raise AttributeError(f"the NLP's points have no {name!r}; they have "
-                             f"{sorted(k for k in self.__dict__ if k not in ('var', 'param'))}")
+        lazy = self.__dict__.get("_lazy", {})
+        if name in lazy:
+            v = self.__dict__[name] = lazy[name]()
+            return v
+        raise AttributeError(f"the NLP's points have no {name!r}; they have {sorted(self.names())}")
+
+    def names(self) -> set:
+        return {k for k in self.__dict__ if k not in ("var", "param", "_lazy")} | set(self.__dict__["_lazy"])
+
+    def sliced(self, sl: slice, extra: dict) -> "Points":
+        """The points ``sl`` of these (and ``extra`` values), lazily."""
+        return Points(dict(extra), self.var, self.param,
+                      {k: (lambda k=k: getattr(self, k)[sl]) for k in self.names() if k not in extra})
 
 
 @dataclass(frozen=True)
@@ -229,6 +244,9 @@ def standard_problem(model, *, clearance_cap: float, clearance_from: float, regu
             CostTerm("length", "alpha", lambda st: st.var["L"] / st.param["D"]),
             CostTerm("clearance", "beta", lambda st: -st.var["cmin"] / cap),
             integral("risk", "gamma", lambda pt: pt.risk),
-            integral("regulariser", regulariser, lambda pt: (pt.kappa_rate / kappa_rate_max) ** 2),
+            # ∫ (κ'/κ'max)² ds / D, exact for the piecewise-constant control
+            CostTerm("regulariser", regulariser,
+                     lambda st: st.h * ca.sumsqr(st.model.rates(st.controls)["kappa_rate"] / kappa_rate_max)
+                     / st.param["D"]),
         ),
     )

@@ -96,23 +96,22 @@ class Stage:
     ``points`` (:class:`Points` at the field points).
     """
 
-    def __init__(self, model, n, var, param, point_values):
+    def __init__(self, model, n, var, param, point_values, lazy):
         self.model, self.n = model, n
         self.var, self.param = var, param
         self.nodes = {k: var[k] for k in model.states}
         self.controls = {k: var[k] for k in model.controls}
         self.h = var["L"] / n
-        self.points = Points(point_values, var, param)
+        self.points = Points(point_values, var, param, lazy)
 
     def integral(self, integrand) -> ca.MX:
         """∫ integrand ds over the path: Simpson's rule on every interval (nodes and
         midpoint), exact for the quadratic and piecewise-constant quantities here."""
         n = self.n
-        pv = {k: v for k, v in self.points.__dict__.items() if k not in ("var", "param")}
         rates = self.model.rates(self.controls)
 
         def at(sl):
-            return _vec(integrand(Points(dict({k: v[sl] for k, v in pv.items()}, **rates), self.var, self.param)), n)
+            return _vec(integrand(self.points.sliced(sl, rates)), n)
 
         left, right, mid = at(slice(0, n)), at(slice(1, n + 1)), at(slice(n + 1, 2 * n + 1))
         return ca.sum1(self.h / 6.0 * (left + 4 * mid + right))
@@ -148,7 +147,8 @@ class Transcription:
         self.x = Layout(blocks)
         self.p = Layout([Block(q.name, m if q.size == "points" else q.size) for q in problem.parameters])
 
-        # the model's propagation in SX: continuity defects and the states at the field points
+        # the model's propagation in SX: the continuity defects and the field positions
+        # (what every NLP needs), and the states at the field points (made when used)
         ws = ca.SX.sym("w", self.x.size)
         vs = self.x.split(ws)
         nodes = {k: vs[k] for k in model.states}
@@ -157,19 +157,27 @@ class Transcription:
         end = model.propagate(nodes, controls, h, 1.0)
         mid = model.propagate(nodes, controls, h, 0.5)
         defects = ca.vertcat(*(nodes[k][1:] - end[k] for k in model.states))
-        at_points = ca.horzcat(*(ca.vertcat(nodes[k], mid[k]) for k in model.states)).T
-        kin = ca.Function("kinematics", [ws], [defects, at_points])
+        at_points = {k: ca.vertcat(nodes[k], mid[k]) for k in model.states}
+        kin = ca.Function("kinematics", [ws], [defects, ca.horzcat(*model.position(at_points)).T])
+        states = ca.Function("states_at_points", [ws], [ca.horzcat(*at_points.values()).T])
 
         w = ca.MX.sym("w", self.x.size)
         P = ca.MX.sym("P", self.p.size)
         var, param = self.x.split(w), self.p.split(P)
-        g_dyn, pts = kin(w)
-        values = {k: pts[j, :].T for j, k in enumerate(model.states)}
-        f = fields.map(m)(ca.vertcat(*(ca.reshape(c, 1, m) for c in model.position(values))))
-        values["clearance"], values["risk"] = f[0, :].T, f[1, :].T
-        values["s"] = ca.DM(np.concatenate([np.arange(n + 1), np.arange(n) + 0.5])) * var["L"] / n
+        g_dyn, pos = kin(w)
+        f = fields.map(m)(pos)
+        values = {"clearance": f[0, :].T, "risk": f[1, :].T,
+                  "s": ca.DM(np.concatenate([np.arange(n + 1), np.arange(n) + 0.5])) * var["L"] / n}
         values.update({q.name: param[q.name] for q in problem.parameters if q.size == "points"})
-        stage = self.stage = Stage(model, n, var, param, values)
+        lazy_states: list = []
+
+        def state(j):
+            if not lazy_states:
+                lazy_states.append(states(w))
+            return lazy_states[0][j, :].T
+
+        lazy = {k: (lambda j=j: state(j)) for j, k in enumerate(model.states)}
+        stage = self.stage = Stage(model, n, var, param, values, lazy)
 
         g_blocks: list[Block] = [Block("dynamics", g_dyn.numel(), 0.0, 0.0)]
         g_exprs: list[Any] = [g_dyn]
