@@ -64,7 +64,7 @@ class Attempt:
     w, lam_x, lam_g, p : ndarray
         Primal solution, bound and constraint multipliers, parameters.
     objective : float
-        The NLP's objective J at ``w``; ``terms`` its named weighted terms.
+        The NLP's objective J at ``w`` (its named terms: :meth:`Transcription.terms`).
     values : dict
         ``w`` unpacked by block name.
     """
@@ -80,7 +80,6 @@ class Attempt:
     lam_g: np.ndarray
     p: np.ndarray
     objective: float
-    terms: dict = field(default_factory=dict)
     values: dict = field(default_factory=dict)
 
     @property
@@ -255,11 +254,10 @@ class Transcription:
         dt = time.perf_counter() - t0
         st = solver.stats()
         w = np.asarray(out["x"]).ravel()
-        J, terms = self.terms(w, p)
         return Attempt(self.n, st.get("return_status", "?"), bool(st.get("success", False)),
                        int(st.get("iter_count", -1)), dt, float(settings.get("margin", np.nan)), w,
                        np.asarray(out["lam_x"]).ravel(), np.asarray(out["lam_g"]).ravel(), np.asarray(p),
-                       J, terms, self.x.unpack(w))
+                       float(out["f"]), self.x.unpack(w))
 
     def dense_violations(self, attempt: Attempt, query: Query, states: dict, fields) -> dict[str, float]:
         """The ``dense`` path constraints that a solution breaks between the field points:

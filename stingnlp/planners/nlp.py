@@ -354,7 +354,8 @@ class NLPPlanner:
         if solutions:
             path, report, att, g = min(solutions, key=lambda s: s[2].objective)
             info = dict(base_info, ipopt_status=att.status, iterations=att.iterations, n_intervals=att.n,
-                        margin=att.margin, solve_time=att.solve_time, objective=att.objective, terms=att.terms,
+                        margin=att.margin, solve_time=att.solve_time, objective=att.objective,
+                        terms=self.transcription(att.n).terms(att.w, att.p)[1],
                         initial=g, solutions=len(solutions), attempt=att, curve=self.model.curve(att.values))
             return result(Status.SOLVED, path, report, "nlp", start, target, sw, info,
                           f"IPOPT {att.status} in {att.iterations} iterations")
