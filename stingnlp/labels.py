@@ -3,7 +3,7 @@
 Clinicians have segmentations (ventricles, vessels, nuclei, cortex …), not six-level
 maps.  A table maps each label to one of the six levels of CONVENTIONS; a label present
 in the volume but missing from the table is bad input (no silent default).
-``data/labels/aseg.json`` is one for FreeSurfer's ``aseg`` labelling, each entry with
+``stingnlp/data/labels/aseg.json`` is one for FreeSurfer's ``aseg`` labelling, each entry with
 the reason for its level.
 """
 
@@ -21,7 +21,7 @@ AVOID = 5
 #: Format tag of label tables.
 LABELS_FORMAT = "stingnlp.labels/1"
 #: The shipped table for FreeSurfer's ``aseg`` labelling (``labels="aseg"`` selects it).
-ASEG_TABLE = _FsPath(__file__).resolve().parent.parent / "data" / "labels" / "aseg.json"
+ASEG_TABLE = _FsPath(__file__).resolve().parent / "data" / "labels" / "aseg.json"
 
 
 def load_label_table(table) -> dict[int, int]:
@@ -29,7 +29,7 @@ def load_label_table(table) -> dict[int, int]:
 
     Accepted forms: ``"aseg"`` (the shipped :data:`ASEG_TABLE`), ``{label: level}`` (keys may be strings), or a
     ``stingnlp.labels/1`` document ``{"format": ..., "labels": [{"label": 4,
-    "name": "...", "level": 5, "why": "..."}, ...]}`` (see ``data/labels/aseg.json``).
+    "name": "...", "level": 5, "why": "..."}, ...]}`` (see ``stingnlp/data/labels/aseg.json``).
 
     Returns
     -------

@@ -3,7 +3,7 @@
 A volume holds the six risk levels of CONVENTIONS per voxel, either from 8-bit gray
 values (0, 51, …, 255, rounded to the nearest level) or from a *label* volume (a
 segmentation) and a table label → level (:func:`load_label_table`;
-``data/labels/aseg.json`` is one for FreeSurfer's ``aseg``).
+``stingnlp/data/labels/aseg.json`` is one for FreeSurfer's ``aseg``).
 
 Frame: voxel (i, j, k) has its centre at world point ``affine @ (i, j, k, 1)``, RAS+ mm
 (the NIfTI sform, else the qform).  The affine may rotate, reflect and scale
