@@ -75,6 +75,9 @@ register("cubic", ("gradient",), "plan_cubic",
          "one cubic curvature spiral from start to target, no obstacle term (thesis 3.1)")
 register("quartic", ("gradient",), "plan_quartic",
          "quartic spiral with an obstacle cost, initialised by the cubic (thesis 3.1)")
+register("search", ("search",), "plan_search",
+         "risk-weighted lattice search of circular arcs (hybrid A*, fast-marching heuristic); κ' check waived",
+         waives=("kappa_rate",))
 register("nlp", ("nlp",), "plan_nlp",
          "CasADi/IPOPT risk-optimising NLP with hard κ and κ' bounds, warm-started by RG-RRT")
 

@@ -1,0 +1,382 @@
+"""Curvature-aware, risk-aware global search: a hybrid-A* lattice of circular arcs.
+
+The search runs over poses (x, y, θ).  From a pose it applies ``options.curvatures``
+arc primitives of length ``options.step`` with curvatures evenly spaced in
+[−κmax, κmax] (so every path it returns holds |κ| ≤ 1/rmin exactly; κ jumps between
+arcs, so the κ' bound is waived as for RG-RRT).  An edge costs ∫ (α + γ·risk) ds along
+its samples — the NLP's objective without the clearance term, in weighted mm (see
+:mod:`stingnlp.planners.cost_to_go`) — and must be free on a quarter-pixel sampling,
+with CONVENTIONS' entry rule for the first ``diameter`` mm.  The heuristic is the
+risk-weighted cost-to-go field of the target (fast marching), which ignores curvature
+and so bounds the remaining cost from below.  From every expanded pose within
+``options.shot_radius`` of the target, the one arc through the target tangent to the
+pose (RG-RRT's SOLVE PARAMETERS) is tried as a goal edge if its |κ| ≤ κmax and it is
+free; goal edges enter the queue like any other node, so the first goal popped is the
+cheapest goal in the graph.
+
+What "resolution-complete" covers here
+--------------------------------------
+Poses are kept continuous; two poses are the same *class* when they fall in the same
+``cell`` × ``cell`` square and the same 2π/``headings`` heading bin, and only the
+cheapest pose found of each class is expanded (hybrid A*).  The graph G searched is
+therefore: classes as nodes, each represented by its cheapest pose found, edges the
+free primitives and goal arcs.  The search is *exhaustive over G*: it returns NO_PATH
+only after every class reachable in G with a finite heuristic (pixels connected to the
+target) has been expanded, so whenever G holds a κ-feasible path to the target, it
+returns one — the cheapest in G.  This is weaker than the resolution completeness of a
+state lattice with exact end points (Pivtoraiko & Kelly): which pose represents a class
+depends on the search order, so a path of primitive sequences that passes through a
+class by a pose other than its representative may be missed; refining ``cell``,
+``headings`` and ``step`` refines G.  A budget (``max_expansions``, ``time_limit``)
+ends the search with NO_PATH and says so in the message.
+
+Primitives are precomputed once per (probe, options) in the local frame and rotated per
+expansion (numpy, all primitives at once).
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+import time
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from ..errors import InputError
+from ..result import Status
+from ._common import Stopwatch, check_ds, check_inputs, finish, result
+from .cost_to_go import DEFAULT_WEIGHTS, cost_per_mm, cost_to_go
+from .rgrrt import DENSE_STEP, arc_edge, solve_arc
+from .rrt import chain_samples
+
+METHOD = "search"
+
+
+@dataclass(frozen=True)
+class SearchOptions:
+    """Settings of the lattice search."""
+
+    #: arc primitive length (mm)
+    step: float = 3.0
+    #: number of primitive curvatures, evenly spaced in [−κmax, κmax] (odd: includes 0)
+    curvatures: int = 5
+    #: heading bins of the class grid
+    headings: int = 64
+    #: side of the class grid's cells (mm); None: step / 3 (a primitive always leaves its cell)
+    cell: float | None = None
+    #: goal arcs are tried from poses closer than this to the target (mm); None: 3·rmin
+    shot_radius: float | None = None
+    #: weight on the heuristic (1: cheapest path in the graph; > 1: faster, within that factor)
+    heuristic_weight: float = 1.0
+    #: when G holds no path (every class expanded), search again this many times, each
+    #: time with half the cell and twice the heading bins
+    refinements: int = 2
+    #: budget per search: poses expanded, seconds
+    max_expansions: int = 100_000
+    time_limit: float = 5.0
+
+    def __post_init__(self):
+        for name in ("step", "time_limit", "heuristic_weight"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise InputError(f"{name}: expected a finite number > 0, got {v!r}")
+        if self.heuristic_weight < 1:
+            raise InputError(f"heuristic_weight: expected >= 1, got {self.heuristic_weight!r}")
+        if not (isinstance(self.curvatures, int) and self.curvatures >= 3 and self.curvatures % 2 == 1):
+            raise InputError(f"curvatures: expected an odd integer >= 3, got {self.curvatures!r}")
+        if not (isinstance(self.headings, int) and self.headings >= 8):
+            raise InputError(f"headings: expected an integer >= 8, got {self.headings!r}")
+        if not (isinstance(self.refinements, int) and self.refinements >= 0):
+            raise InputError(f"refinements: expected an integer >= 0, got {self.refinements!r}")
+        for name in ("cell", "shot_radius"):
+            v = getattr(self, name)
+            if v is not None and not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise InputError(f"{name}: expected None or a finite number > 0, got {v!r}")
+
+
+def _check_options(options) -> SearchOptions:
+    if options is None:
+        return SearchOptions()
+    if not isinstance(options, SearchOptions):
+        raise InputError(f"options: expected a SearchOptions, got {type(options).__name__}")
+    return options
+
+
+def _arc_points(pose, kappa, t):
+    """Points at arc lengths ``t`` along the arc of curvature ``kappa`` from ``pose``."""
+    x0, y0, th0 = pose
+    if abs(kappa) < 1e-12:
+        return x0 + t * math.cos(th0), y0 + t * math.sin(th0)
+    th = th0 + kappa * t
+    return x0 + (np.sin(th) - math.sin(th0)) / kappa, y0 - (np.cos(th) - math.cos(th0)) / kappa
+
+
+class _Primitives:
+    """Local-frame samples of the arc primitives: ``t`` (m,), ``dx, dy`` (P, m), end ``dth`` (P,)."""
+
+    def __init__(self, kappas, step, spacing):
+        m = max(2, int(math.ceil(step / spacing)) + 1)
+        t = np.linspace(0.0, step, m)
+        k = np.asarray(kappas, float)[:, None]
+        half = 0.5 * k * t
+        chord = t * np.sinc(half / math.pi)
+        self.kappas = np.asarray(kappas, float)
+        self.t = t
+        self.dx = chord * np.cos(half)
+        self.dy = chord * np.sin(half)
+        self.dth = self.kappas * step
+        self.step = step
+
+
+class LatticeSearch:
+    """The search on one map and probe; reusable across queries (primitives built once)."""
+
+    def __init__(self, cspace, probe, options: SearchOptions | None = None):
+        self.cspace, self.probe = cspace, probe
+        self.options = opts = _check_options(options)
+        km = probe.kappa_max
+        self.kappas = np.linspace(-km, km, opts.curvatures)
+        self.prims = _Primitives(self.kappas, opts.step, 0.25 * cspace.resolution)
+        self.cell = opts.cell if opts.cell is not None else opts.step / 3
+        self.shot_radius = opts.shot_radius if opts.shot_radius is not None else 3.0 * probe.rmin
+
+    # ------------------------------------------------------------------ geometry
+    def _free(self, x, y, s, blocked):
+        """Per point: free under the entry rule (and not in ``blocked``)."""
+        cs = self.cspace
+        h, w = cs.shape
+        i = np.rint(y / cs.resolution).astype(np.int64)
+        j = np.rint(x / cs.resolution).astype(np.int64)
+        inside = (i >= 0) & (j >= 0) & (i < h) & (j < w)
+        i = np.where(inside, i, 0)
+        j = np.where(inside, j, 0)
+        bad = np.where(s < self.probe.diameter, cs.avoid[i, j], cs.obstacle[i, j])
+        if blocked is not None:
+            bad = bad | blocked[i, j]
+        if self.probe.max_length is not None:
+            bad = bad | (s > self.probe.max_length)
+        return inside & ~bad, i, j
+
+    def _shot(self, pose, s0, target, cost, blocked):
+        """The goal arc from ``pose`` through the target: (κ, length, cost) or None."""
+        kappa, phi, length = solve_arc(pose, (target.x, target.y))
+        if not (math.isfinite(length) and length > 1e-9) or abs(kappa) > self.probe.kappa_max * (1 - 1e-9):
+            return None
+        if target.has_heading and not target.heading_ok(pose[2] + phi, 1e-3):
+            return None
+        # a coarse pass (one sample per pixel) rejects most shots cheaply; then the quarter pixel
+        for spacing in (self.cspace.resolution, 0.25 * self.cspace.resolution):
+            t = np.linspace(0.0, length, max(2, int(math.ceil(length / spacing)) + 1))
+            x, y = _arc_points(pose, kappa, t)
+            ok, i, j = self._free(x, y, s0 + t, blocked)
+            if not ok.all():
+                return None
+        return kappa, length, float(np.mean(cost[i, j])) * length
+
+    # ------------------------------------------------------------------ search
+    def search(self, start, target, *, weights=None, blocked=None, field=None):
+        """Cheapest κ-feasible chain of arcs in the graph G (module doc).
+
+        Returns
+        -------
+        arcs : list of (κ, length) or None
+        info : dict
+            ``expansions``, ``cost`` (weighted mm), ``stopped`` (why it ended without a path).
+        """
+        opts = self.options
+        cs = self.cspace
+        cost = cost_per_mm(cs, weights)
+        if field is None:
+            field = cost_to_go(cs, target, weights, blocked=blocked)
+        alpha = float(np.min(cost))
+        eps = opts.heuristic_weight
+        P = self.prims
+        nbin = opts.headings
+        binw = 2 * math.pi / nbin
+        res = cs.resolution
+        h, w = cs.shape
+        tx, ty = target.x, target.y
+
+        def heur(x, y, entry=False):
+            i, j = int(round(y / res)), int(round(x / res))
+            v = field[i, j] if 0 <= i < h and 0 <= j < w else math.inf
+            if math.isinf(v) and entry:
+                return alpha * math.hypot(tx - x, ty - y)   # in the entry margin: a weaker bound
+            return v
+
+        def key(x, y, th):
+            return (int(math.floor(x / self.cell)), int(math.floor(y / self.cell)),
+                    int(math.floor((th % (2 * math.pi)) / binw + 0.5)) % nbin)
+
+        poses = [(start.x, start.y, start.theta)]
+        parent = [-1]
+        via = [None]                         # (κ, length) of the arc into the node
+        g = [0.0]
+        s = [0.0]
+        goal = [False]
+        best = {key(*poses[0]): 0.0}
+        heap = [(eps * heur(start.x, start.y, True), 0.0, 0)]
+        expansions = 0
+        t0 = time.perf_counter()
+        stopped = "every reachable class expanded"
+        while heap:
+            f, gn, n = heapq.heappop(heap)
+            if goal[n]:
+                return self._arcs(n, parent, via), {"expansions": expansions, "cost": gn, "nodes": len(poses)}
+            if gn > best.get(key(*poses[n]), math.inf) and not goal[n]:
+                continue                    # its class has a cheaper pose now
+            expansions += 1
+            if expansions > opts.max_expansions:
+                stopped = f"budget of {opts.max_expansions} expansions spent"
+                break
+            if (expansions & 255) == 0 and time.perf_counter() - t0 > opts.time_limit:
+                stopped = f"time limit of {opts.time_limit:g} s spent"
+                break
+            x, y, th = poses[n]
+            s0 = s[n]
+            # goal arc
+            if math.hypot(tx - x, ty - y) <= self.shot_radius:
+                sh = self._shot(poses[n], s0, target, cost, blocked)
+                if sh is not None:
+                    poses.append((tx, ty, th + sh[0] * sh[1]))
+                    parent.append(n)
+                    via.append((sh[0], sh[1]))
+                    g.append(gn + sh[2])
+                    s.append(s0 + sh[1])
+                    goal.append(True)
+                    heapq.heappush(heap, (gn + sh[2], gn + sh[2], len(poses) - 1))
+            c, sn_ = math.cos(th), math.sin(th)
+            X = x + c * P.dx - sn_ * P.dy
+            Y = y + sn_ * P.dx + c * P.dy
+            ok, I, J = self._free(X, Y, s0 + P.t[None, :], blocked)
+            good = ok.all(axis=1)
+            if not good.any():
+                continue
+            ecost = cost[I, J].mean(axis=1) * P.step
+            entry = s0 + P.step < self.probe.diameter
+            for p in np.flatnonzero(good):
+                xe, ye, the = float(X[p, -1]), float(Y[p, -1]), th + float(P.dth[p])
+                hv = heur(xe, ye, entry)
+                if not math.isfinite(hv):
+                    continue                # not connected to the target even ignoring curvature
+                gc = gn + float(ecost[p])
+                k = key(xe, ye, the)
+                if best.get(k, math.inf) <= gc:
+                    continue
+                best[k] = gc
+                poses.append((xe, ye, the))
+                parent.append(n)
+                via.append((float(P.kappas[p]), P.step))
+                g.append(gc)
+                s.append(s0 + P.step)
+                goal.append(False)
+                heapq.heappush(heap, (gc + eps * hv, gc, len(poses) - 1))
+        return None, {"expansions": expansions, "stopped": stopped, "nodes": len(poses)}
+
+    @staticmethod
+    def _arcs(n, parent, via):
+        out = []
+        while parent[n] >= 0:
+            out.append(via[n])
+            n = parent[n]
+        out.reverse()
+        merged = []                         # consecutive primitives of one curvature: one arc
+        for k, L in out:
+            if merged and merged[-1][0] == k:
+                merged[-1] = (k, merged[-1][1] + L)
+            else:
+                merged.append((k, L))
+        return merged
+
+
+def searcher_for(cspace, probe, options: SearchOptions | None = None) -> LatticeSearch:
+    """The cached :class:`LatticeSearch` of a map and probe."""
+    per_map = cspace.__dict__.setdefault("_lattice_searches", {})
+    key = (probe, _check_options(options))
+    if key not in per_map:
+        per_map[key] = LatticeSearch(cspace, probe, key[1])
+    return per_map[key]
+
+
+def search_refined(cspace, probe, start, target, *, weights=None, options=None, blocked=None, field=None):
+    """:meth:`LatticeSearch.search`, refined (cell / 2, headings × 2) up to
+    ``options.refinements`` times while the graph is exhausted without a path.
+
+    Returns ``(arcs, info)`` as :meth:`LatticeSearch.search`, with ``levels`` searched.
+    """
+    opts = _check_options(options)
+    cell = opts.cell if opts.cell is not None else opts.step / 3
+    if field is None:
+        field = cost_to_go(cspace, target, weights, blocked=blocked)
+    expansions = 0
+    for level in range(opts.refinements + 1):
+        o = replace(opts, cell=cell / 2 ** level, headings=opts.headings * 2 ** level)
+        arcs, info = searcher_for(cspace, probe, o).search(start, target, weights=weights, blocked=blocked,
+                                                           field=field)
+        expansions += info["expansions"]
+        info = dict(info, levels=level + 1, expansions=expansions, cell=o.cell, headings=o.headings)
+        if arcs is not None or not info["stopped"].startswith("every"):
+            break
+    return arcs, info
+
+
+def arcs_to_edges(start, arcs):
+    """Chain (κ, length) arcs from the start pose into exact arc edges."""
+    pose = (start.x, start.y, start.theta)
+    edges = []
+    for k, L in arcs:
+        e = arc_edge(pose, k, L)
+        edges.append(e)
+        pose = e.end
+    return edges
+
+
+def plan_search(cspace, probe, start, target, *, initial=None, rng=None, ds: float = 0.5, weights=None,
+                options: SearchOptions | None = None):
+    """Plan the cheapest chain of circular arcs on the lattice (see module doc).
+
+    Deterministic: ``rng`` is accepted for the common call shape and unused.  The path's
+    curvature is piecewise constant with |κ| ≤ 1/rmin; the κ' bound is waived.
+
+    Parameters
+    ----------
+    cspace, probe, start, target
+        As for every planner.
+    initial : ignored
+    rng : ignored
+    ds : float
+        Output spacing bound (mm).
+    weights : (α, β, γ), optional
+        Cost weights (default: the NLP's); β is unused.
+    options : SearchOptions, optional
+
+    Returns
+    -------
+    PlanResult
+        ``info``: ``arcs`` [(κ, length)], ``expansions``, ``cost`` (∫(α+γ·risk) ds, weighted mm).
+    """
+    sw = Stopwatch()
+    start, target = check_inputs(cspace, probe, start, target)
+    ds = check_ds(ds)
+    weights = DEFAULT_WEIGHTS if weights is None else weights
+    with sw("field"):
+        field = cost_to_go(cspace, target, weights)
+    with sw("search"):
+        arcs, info = search_refined(cspace, probe, start, target, weights=weights, options=options, field=field)
+    if arcs is None:
+        return result(Status.NO_PATH, None, None, METHOD, start, target, sw, info,
+                      f"no κ-feasible chain of arcs in the search graph ({info['stopped']}, "
+                      f"{info['expansions']} expansions over {info['levels']} refinement level(s))")
+    with sw("validate"):
+        path, report = finish(chain_samples(arcs_to_edges(start, arcs), DENSE_STEP), cspace, probe, start,
+                              target, ds=ds, method=METHOD, check_kappa_rate=False)
+    info["arcs"] = arcs
+    if not report.ok:
+        return result(Status.NO_PATH, None, report, METHOD, start, target, sw, info,
+                      f"arc path failed validation: {', '.join(sorted(report.kinds()))}")
+    return result(Status.SOLVED, path, report, METHOD, start, target, sw, info,
+                  f"{len(arcs)} arc(s), {path.length:.1f} mm, cost {info['cost']:.1f}; κ' bound waived")
+
+
+__all__ = ["SearchOptions", "LatticeSearch", "plan_search", "searcher_for", "search_refined", "arcs_to_edges"]
