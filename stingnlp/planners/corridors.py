@@ -19,6 +19,7 @@ out of the previous one's tube before the tube starts.
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import cv2
 import numpy as np
@@ -29,10 +30,14 @@ from ._common import check_ds, check_inputs, finish
 from .cost_to_go import DEFAULT_WEIGHTS, cost_per_mm
 from .rgrrt import DENSE_STEP
 from .rrt import chain_samples
-from .search import arcs_to_edges, search_refined
+from .search import _check_options, arcs_to_edges, search_refined
 
 #: Default radius (mm) of the tube blocked around a found path.
 TUBE_MM = 3.0
+#: Searches after the first look for alternatives only: at most this many refinements
+#: and seconds each (the first search keeps the options given).
+LATER_REFINEMENTS = 1
+LATER_TIME_LIMIT = 2.0
 
 
 def same_class(cspace, a: Path, b: Path) -> bool:
@@ -120,8 +125,11 @@ def corridor_warm_starts(cspace, probe, start, target, *, k: int = 3, weights=No
         _disc(cspace, target.x, target.y, 2 * tube)
     blocked = np.zeros(cspace.shape, bool)
     kept: list[Path] = []
+    first = _check_options(options)
+    later = replace(first, refinements=min(first.refinements, LATER_REFINEMENTS),
+                    time_limit=min(first.time_limit, LATER_TIME_LIMIT))
     for n in range(max_searches):
-        arcs, _ = search_refined(cspace, probe, start, target, weights=weights, options=options,
+        arcs, _ = search_refined(cspace, probe, start, target, weights=weights, options=later if n else first,
                                  blocked=blocked if n else None)
         if arcs is None:
             break

@@ -51,6 +51,10 @@ from .rgrrt import DENSE_STEP, arc_edge, solve_arc
 from .rrt import chain_samples
 
 METHOD = "search"
+#: Half-side (pixels) of the square checked around each quarter-pixel sample: above half
+#: the sample spacing (0.125 px), with room for the resampled path's chord and
+#: interpolation error (≤ 0.002 px at ds = 0.5 mm, rmin ≥ 15 mm).
+CHECK_MARGIN_PX = 0.15
 
 
 @dataclass(frozen=True)
@@ -63,11 +67,13 @@ class SearchOptions:
     curvatures: int = 5
     #: heading bins of the class grid
     headings: int = 64
-    #: side of the class grid's cells (mm); None: step / 3 (a primitive always leaves its cell)
+    #: side of the class grid's cells (mm); None: step / 1.5 (a primitive always leaves its cell)
     cell: float | None = None
     #: goal arcs are tried from poses closer than this to the target (mm); None: 3·rmin
     shot_radius: float | None = None
-    #: weight on the heuristic (1: cheapest path in the graph; > 1: faster, within that factor)
+    #: weight ε on the heuristic (weighted A*): the path costs at most ε × the cheapest in the
+    #: graph; 1.2 was 20× faster than 1.0 on a 1 m maze at 1 % more cost, but on the
+    #: benchmark cases it returns the first goal arc where 1.0 finds half the risk
     heuristic_weight: float = 1.0
     #: when G holds no path (every class expanded), search again this many times, each
     #: time with half the cell and twice the heading bins
@@ -138,24 +144,45 @@ class LatticeSearch:
         km = probe.kappa_max
         self.kappas = np.linspace(-km, km, opts.curvatures)
         self.prims = _Primitives(self.kappas, opts.step, 0.25 * cspace.resolution)
-        self.cell = opts.cell if opts.cell is not None else opts.step / 3
+        self.cell = opts.cell if opts.cell is not None else opts.step / 1.5
         self.shot_radius = opts.shot_radius if opts.shot_radius is not None else 3.0 * probe.rmin
 
     # ------------------------------------------------------------------ geometry
     def _free(self, x, y, s, blocked):
-        """Per point: free under the entry rule (and not in ``blocked``)."""
+        """Per point: free under the entry rule (and not in ``blocked``), conservatively.
+
+        A point is free only if every pixel touched by the square of half-side
+        :data:`CHECK_MARGIN_PX` pixels around it is free.  The samples are a quarter pixel
+        apart, so every point of the curve lies within that square of a sample: a curve
+        passed by the search has no point in an obstacle pixel (the validator's own
+        quarter-pixel samples, of the resampled path, cannot find one it missed).
+
+        Returns ``free, i, j`` (the nearest pixel's indices, for the cost lookup).
+        """
         cs = self.cspace
         h, w = cs.shape
-        i = np.rint(y / cs.resolution).astype(np.int64)
-        j = np.rint(x / cs.resolution).astype(np.int64)
-        inside = (i >= 0) & (j >= 0) & (i < h) & (j < w)
-        i = np.where(inside, i, 0)
-        j = np.where(inside, j, 0)
-        bad = np.where(s < self.probe.diameter, cs.avoid[i, j], cs.obstacle[i, j])
+        fy = y / cs.resolution
+        fx = x / cs.resolution
+        d = CHECK_MARGIN_PX
+        i0, i1 = np.rint(fy - d).astype(np.int64), np.rint(fy + d).astype(np.int64)
+        j0, j1 = np.rint(fx - d).astype(np.int64), np.rint(fx + d).astype(np.int64)
+        inside = (i0 >= 0) & (j0 >= 0) & (i1 < h) & (j1 < w)
+        i0, i1 = np.clip(i0, 0, h - 1), np.clip(i1, 0, h - 1)
+        j0, j1 = np.clip(j0, 0, w - 1), np.clip(j1, 0, w - 1)
+
+        def hit(grid):
+            return grid[i0, j0] | grid[i0, j1] | grid[i1, j0] | grid[i1, j1]
+
+        bad = hit(cs.obstacle)
+        entry = s < self.probe.diameter
+        if np.any(entry):
+            bad = np.where(entry, hit(cs.avoid), bad)
         if blocked is not None:
-            bad = bad | blocked[i, j]
+            bad = bad | hit(blocked)
         if self.probe.max_length is not None:
             bad = bad | (s > self.probe.max_length)
+        i = np.clip(np.rint(fy).astype(np.int64), 0, h - 1)
+        j = np.clip(np.rint(fx).astype(np.int64), 0, w - 1)
         return inside & ~bad, i, j
 
     def _shot(self, pose, s0, target, cost, blocked):
@@ -306,7 +333,7 @@ def search_refined(cspace, probe, start, target, *, weights=None, options=None, 
     Returns ``(arcs, info)`` as :meth:`LatticeSearch.search`, with ``levels`` searched.
     """
     opts = _check_options(options)
-    cell = opts.cell if opts.cell is not None else opts.step / 3
+    cell = opts.cell if opts.cell is not None else opts.step / 1.5
     if field is None:
         field = cost_to_go(cspace, target, weights, blocked=blocked)
     expansions = 0
