@@ -19,7 +19,18 @@ Each map contributes
   larger radius ``FEASIBILITY_SLACK·rmin`` exists (so a κ'-bounded path very likely
   exists too): ``"dubins_check": true``;
 * one infeasible case: a target in a free pocket of the configuration space not
-  connected to the entry (``"feasible": false``).
+  connected to the entry (``"feasible": false``);
+* held-out cases (origin ``"held-out"``, :func:`held_out`), picked the way a user would
+  and never tuned on: entries on the surface as above (inward heading), deep targets
+  (clearance ≥ :data:`TARGET_CLEARANCE` mm, depth ≥ :data:`TARGET_DEPTH` mm) of two kinds —
+  ``detour``: the straight line is blocked (by a ventricle or a sulcus: on the bundled
+  maps few straight lines cross an obstacle component that does not touch the border, so
+  that is not required) and the shortest collision-free path ignoring curvature (fast
+  marching) is ≥ :data:`DETOUR_RATIO` × the straight distance, rmin 35 mm; ``narrow``: rmin 80 mm, straight line blocked, target clearance ≤
+  :data:`NARROW_CLEARANCE` mm.  A candidate is kept when OMPL's RRT on the Dubins space
+  (an independent planner; seeded, :data:`HELD_OUT_RRT_TIME` s) finds a path
+  (``"feasibility_check": "ompl-rrt"``).  ``python benchmarks/cases.py --append-held-out``
+  adds them to the frozen file without touching the other cases.
 """
 
 from __future__ import annotations
@@ -55,6 +66,18 @@ N_STARTS = 5
 #: Random targets tried per (entry, rmin).
 TRIES = 150
 SEED = 20240531
+#: Held-out cases: seed, kinds, counts and thresholds (see the module doc).
+HELD_OUT_SEED = 20261216
+HELD_OUT_PER_KIND = 3
+DETOUR_RATIO = 1.5
+DETOUR_RMIN = 35.0
+NARROW_RMIN = 80.0
+NARROW_CLEARANCE = 4.0
+HELD_OUT_DIST = (40.0, 100.0)
+HELD_OUT_TRIES = 3
+#: Entries (in the spread-out order) looked at per map.
+HELD_OUT_ENTRIES = 12
+HELD_OUT_RRT_TIME = 3.0
 CASES_FILE = HERE / "cases.json"
 
 
@@ -296,6 +319,93 @@ def generate(maps=MAPS) -> list[dict]:
     return cases
 
 
+def _holes(cspace):
+    """Obstacle pixels of components that do not touch the map's border (ventricles)."""
+    lab, n = ndimage.label(cspace.obstacle)
+    border = set(np.unique(np.concatenate([lab[0], lab[-1], lab[:, 0], lab[:, -1]]))) - {0}
+    return (lab > 0) & ~np.isin(lab, list(border))
+
+
+def _crosses(mask, cspace, p, q):
+    n = int(math.ceil(math.hypot(q[0] - p[0], q[1] - p[1]) / (0.25 * cspace.resolution))) + 1
+    t = np.linspace(0, 1, n)
+    i = np.rint((p[1] + t * (q[1] - p[1])) / cspace.resolution).astype(int)
+    j = np.rint((p[0] + t * (q[0] - p[0])) / cspace.resolution).astype(int)
+    return bool(mask[i, j].any())
+
+
+def _rrt_solves(cspace, start, target, rmin, seed):
+    try:
+        import ompl_planners as om
+    except Exception:  # noqa: BLE001 - no OMPL: no certificate
+        return False
+    import stingnlp as sn
+
+    probe = sn.Probe(rmin=rmin, diameter=PROBE_DIAMETER, kappa_rate_max=KAPPA_RATE_MAX)
+    out = om.OMPLSetup(cspace, probe).solve("RRT", sn.Pose(*start), sn.Target(*target),
+                                            time_limit=HELD_OUT_RRT_TIME, rng_seed=seed)
+    return out["exact"]
+
+
+def held_out(maps=MAPS) -> list[dict]:
+    """The held-out cases (module doc); deterministic up to OMPL RRT's time limit."""
+    import stingnlp as sn
+    from stingnlp.planners.cost_to_go import cost_to_go
+
+    try:
+        import ompl_planners as om
+
+        om.seed(HELD_OUT_SEED)
+    except Exception:  # noqa: BLE001
+        pass
+    cases = []
+    for mi, name in enumerate(maps):
+        cspace = sn.ConfigurationSpace.from_image(map_path(name), probe_diameter=PROBE_DIAMETER)
+        rng = np.random.default_rng(HELD_OUT_SEED + mi)
+        entries = surface_entries(cspace, max_sin=MAX_RAY_SIN.get(name, 1.0))
+        order_e = sorted(range(len(entries)), key=lambda e: (_spread_rank(e, len(entries)), e))
+        targets = _targets(cspace)
+        holes = _holes(cspace)
+        tclear = cspace.clearance[np.rint(targets[:, 1] / cspace.resolution).astype(int),
+                                  np.rint(targets[:, 0] / cspace.resolution).astype(int)]
+        count = {"detour": 0, "narrow": 0}
+        for ei in order_e[:HELD_OUT_ENTRIES]:
+            if all(v >= HELD_OUT_PER_KIND for v in count.values()):
+                break
+            x, y, th, ray = entries[ei]
+            start = (x, y, th)
+            inside = (x + 3.0 * math.cos(th), y + 3.0 * math.sin(th))
+            geo = cost_to_go(cspace, inside, (1.0, 0.0, 0.0))        # shortest free-path length
+            gi = np.rint(targets[:, 1] / cspace.resolution).astype(int)
+            gj = np.rint(targets[:, 0] / cspace.resolution).astype(int)
+            d = np.hypot(targets[:, 0] - x, targets[:, 1] - y)
+            near = (d >= HELD_OUT_DIST[0]) & (d <= HELD_OUT_DIST[1]) & np.isfinite(geo[gi, gj])
+            for kind in ("detour", "narrow"):
+                if count[kind] >= HELD_OUT_PER_KIND:
+                    continue
+                if kind == "detour":
+                    pool = np.flatnonzero(near & (geo[gi, gj] >= DETOUR_RATIO * d))
+                    rmin = DETOUR_RMIN
+                else:
+                    pool = np.flatnonzero(near & (tclear <= NARROW_CLEARANCE))
+                    rmin = NARROW_RMIN
+                for t in rng.permutation(pool)[:HELD_OUT_TRIES]:
+                    tgt = targets[t]
+                    if not _segment_blocked(cspace, start, tgt, PROBE_DIAMETER):
+                        continue
+                    if not _rrt_solves(cspace, start, tgt, rmin, int(t)):
+                        continue
+                    count[kind] += 1
+                    rec = _record(name, f"held{count[kind]:02d}_{kind}_r{int(rmin)}", "held-out", start, tgt, rmin,
+                                  True, f"ray {math.degrees(ray):.0f} deg; {kind}: free path "
+                                  f"{geo[gi[t], gj[t]]:.0f} mm vs straight {d[t]:.0f} mm", cspace)
+                    rec["feasibility_check"] = "ompl-rrt"
+                    rec["crosses_enclosed_obstacle"] = _crosses(holes, cspace, start, tgt)
+                    cases.append(rec)
+                    break
+    return cases
+
+
 def load(file=CASES_FILE) -> list[dict]:
     """The frozen cases (run this module to create them)."""
     file = FsPath(file)
@@ -309,8 +419,15 @@ def main(argv=None):
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--out", default=str(CASES_FILE))
+    ap.add_argument("--append-held-out", action="store_true",
+                    help="keep the frozen non-held-out cases of --out as they are; (re)generate the held-out ones")
     args = ap.parse_args(argv)
-    cases = generate()
+    if args.append_held_out:
+        old = json.loads(FsPath(args.out).read_text())
+        EXCLUDED[:] = old.get("excluded", [])
+        cases = [c for c in old["cases"] if c.get("origin") != "held-out"] + held_out()
+    else:
+        cases = generate() + held_out()
     doc = {
         "format": "stingnlp.bench-cases/1",
         "generator": "benchmarks/cases.py",

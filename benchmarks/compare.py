@@ -56,8 +56,13 @@ RRT_TIME_LIMIT = 5.0
 #: Budget for BIT* if nlp produced no timing (e.g. --no-nlp).
 DEFAULT_BIT_BUDGET = 1.0
 #: Order of the stingnlp planners in tables (others that the registry knows follow).
-SN_ORDER = ("nlp", "globally-smooth", "rgrrt", "locally-smooth", "cubic", "quartic")
-OMPL_PLANNERS = (("ompl-rrt", "RRT"), ("ompl-bitstar", "BITstar"))
+SN_ORDER = ("nlp", "nlp-corridors", "search", "globally-smooth", "rgrrt", "locally-smooth", "cubic", "quartic")
+OMPL_PLANNERS = (("ompl-rrt", "RRT"), ("ompl-bitstar", "BITstar"), ("ompl-bitstar-risk", "BITstar-risk"))
+#: Budget (s) of BIT* with the risk objective (the issue's anchor: 5 s).
+BIT_RISK_BUDGET = 5.0
+#: Extra stingnlp rows: nlp warm-started by the lattice search's corridors
+#: (``corridor_warm_starts``, k = 3; its time is in the query time).
+EXTRA_SN = ("nlp-corridors",)
 #: nlp queries profiled (separately, after the timed runs).
 PROFILE_QUERIES = 6
 #: Cases of the --quick mode.
@@ -161,8 +166,10 @@ def sn_methods(skip_notes):
             out.append(m)
         except sn.InputError as exc:
             skip_notes.append(f"stingnlp `{m}` skipped: {exc}")
+    if "nlp" in out and "search" in out:
+        out.insert(out.index("nlp") + 1, "nlp-corridors")
     for m in SN_ORDER:
-        if m not in names:
+        if m not in names and m not in EXTRA_SN:
             skip_notes.append(f"stingnlp `{m}` skipped: not registered")
     return out
 
@@ -216,18 +223,29 @@ def run_sn(env, case, method, seed, profiler=None):
     start, target = sn.Pose(*case["start"]), sn.Target(*case["target"])
     extra = {}
     try:
-        if method == "nlp":
+        if method in ("nlp", "nlp-corridors"):
             pl = env.nlp_planner(case, cs, probe, seed)
             if profiler is not None:
                 profiler.enable()
             t0 = time.perf_counter()
-            r = pl.plan(start, target, rng=seed, ds=DS)
+            if method == "nlp":
+                r = pl.plan(start, target, rng=seed, ds=DS)
+            else:
+                from stingnlp.planners.corridors import corridor_warm_starts
+
+                guesses = corridor_warm_starts(cs, probe, start, target, k=3, ds=DS)
+                t_search = time.perf_counter() - t0
+                # no corridor found: plan_nlp falls back to its RG-RRT warm starts
+                r = pl.plan(start, target, initial=guesses or None, rng=seed, ds=DS)
+                extra_c = {"corridors": len(guesses), "corridor_time": t_search}
             wall = time.perf_counter() - t0
             if profiler is not None:
                 profiler.disable()
             build = float(r.timings.get("build", 0.0))
             extra = {"build_in_query": build, "timings": {k: float(v) for k, v in r.timings.items()},
                      "fallback": r.fallback, "message": r.message[:300]}
+            if method == "nlp-corridors":
+                extra.update(extra_c)
             wall -= build
             env.nlp_setup.setdefault((case["map"], case["rmin"]), {}).setdefault("solver_build_later", 0.0)
             env.nlp_setup[(case["map"], case["rmin"])]["solver_build_later"] += build
@@ -254,13 +272,14 @@ def run_ompl(om, setups, env, case, name, planner, seed, budget):
         setups[key] = om.OMPLSetup(cs, probe)
     st = setups[key]
     start, target = sn.Pose(*case["start"]), sn.Target(*case["target"])
-    limit = RRT_TIME_LIMIT if planner == "RRT" else budget
+    limit = RRT_TIME_LIMIT if planner == "RRT" else BIT_RISK_BUDGET if planner == "BITstar-risk" else budget
     out = st.solve(planner, start, target, time_limit=limit, rng_seed=seed)
     path = None
     if out["poses"]:
         path = Path.from_samples(*st.samples(out["poses"]), ds=DS, method=name)
     return make_record(case, name, seed, path, cs, probe, time_s=out["time"], claimed=out["exact"],
-                       status=out["status"], extra={"ompl_length": out["length"], "time_limit": limit}), path
+                       status=out["status"], extra={"ompl_length": out["length"], "ompl_cost": out.get("cost"),
+                                                    "time_limit": limit}), path
 
 
 # ---------------------------------------------------------------------------- summary
@@ -274,6 +293,7 @@ def summarise(records, planners):
     inf = [r for r in records if not r["feasible"]]
     base = {(r["case"], r["seed"]): r for r in records if r["planner"] == "ompl-rrt"}
     bit = {(r["case"], r["seed"]): r for r in records if r["planner"] == "ompl-bitstar"}
+    bitr = {(r["case"], r["seed"]): r for r in records if r["planner"] == "ompl-bitstar-risk"}
     rows = []
     for p in planners:
         R = [r for r in feas if r["planner"] == p]
@@ -297,13 +317,23 @@ def summarise(records, planners):
             "max_kappa_rel": max([r["max_kappa"] / r["kappa_max"] for r in ok], default=float("nan")),
             "max_kappa_rate_rel": _med([r["max_kappa_rate"] / r["kappa_rate_max"] for r in ok]),
         }
-        for tag, ref in (("rrt", base), ("bit", bit)):
+        for tag, ref in (("rrt", base), ("bit", bit), ("bitrisk", bitr)):
             pairs = [(r, ref[(r["case"], r["seed"])]) for r in ok if (r["case"], r["seed"]) in ref
                      and ref[(r["case"], r["seed"])]["valid_no_rate"]]
             row[f"time_vs_{tag}"] = _med([a["time"] / b["time"] for a, b in pairs if b["time"] > 0])
             row[f"len_vs_{tag}"] = _med([a["length"] / b["length"] for a, b in pairs])
-            row[f"risk_vs_{tag}"] = _med([a["risk"] / b["risk"] for a, b in pairs if b["risk"] > 0])
+            risk_ratios = [a["risk"] / b["risk"] for a, b in pairs if b["risk"] > 0]
+            row[f"risk_vs_{tag}"] = _med(risk_ratios)
+            row[f"risk_vs_{tag}_max"] = max(risk_ratios, default=float("nan"))
             row[f"pairs_{tag}"] = len(pairs)
+        # runs on (case, seed)s that some OMPL planner solved (valid with κ' off): solved here?
+        solved_by_ompl = {(r["case"], r["seed"]) for r in feas if r["planner"].startswith("ompl")
+                          and r["valid_no_rate"]}
+        mine = [r for r in R if (r["case"], r["seed"]) in solved_by_ompl]
+        row["ompl_solved_runs"] = len(mine)
+        # the NLP's paths must hold the κ' bound; the others are held to κ only
+        ok_key = "valid" if p.startswith("nlp") else "valid_no_rate"
+        row["solved_where_ompl"] = sum(bool(r[ok_key] and not r.get("fallback")) for r in mine)
         rows.append(row)
     return rows
 
@@ -317,7 +347,8 @@ def _f(v, fmt="{:.2f}"):
 def table(rows) -> str:
     head = ("| planner | runs | success | valid (κ′ on) | valid (κ′ off) | infeasible → no path | "
             "median time s | len / Dubins LB | risk ∫r ds | min clear mm | max κ/κmax | med max κ′/κ′max | "
-            "time / RRT | len / RRT | risk / RRT | risk / BIT* |")
+            "time / RRT | len / RRT | risk / RRT | risk / BIT* | risk / BIT*-risk (med, max) | "
+            "solved where OMPL solved |")
     sep = "|" + "|".join(["---"] * (head.count("|") - 1)) + "|"
     lines = [head, sep]
     for r in rows:
@@ -327,6 +358,8 @@ def table(rows) -> str:
             _f(r["time"], "{:.3f}"), _f(r["len_ratio"], "{:.3f}"), _f(r["risk"], "{:.1f}"),
             _f(r["min_clearance"]), _f(r["max_kappa_rel"], "{:.3f}"), _f(r["max_kappa_rate_rel"], "{:.2f}"),
             _f(r["time_vs_rrt"]), _f(r["len_vs_rrt"], "{:.3f}"), _f(r["risk_vs_rrt"]), _f(r["risk_vs_bit"]),
+            f"{_f(r['risk_vs_bitrisk'])}, {_f(r['risk_vs_bitrisk_max'])}",
+            f"{r['solved_where_ompl']}/{r['ompl_solved_runs']}",
         ]) + " |")
     return "\n".join(lines)
 
@@ -370,6 +403,17 @@ def goals(rows) -> list[str]:
     if bit is not None:
         ratio_goal("nlp median risk ≤ 0.8× OMPL BIT*'s", nlp["risk_vs_bit"], 0.8,
                    f"median per-(case, seed) ratio over {nlp['pairs_bit']} pairs:")
+    for name in ("nlp", "nlp-corridors"):
+        row = by.get(name)
+        if row is None or by.get("ompl-bitstar-risk") is None:
+            continue
+        ratio_goal(f"{name} median risk ≤ 0.90× OMPL BIT*-risk's ({BIT_RISK_BUDGET:g} s)", row["risk_vs_bitrisk"],
+                   0.90, f"median per-(case, seed) ratio over {row['pairs_bitrisk']} pairs:")
+        ratio_goal(f"{name} risk ≤ 1.05× OMPL BIT*-risk's on every case", row["risk_vs_bitrisk_max"], 1.05,
+                   "max ratio")
+        line(f"{name} solves every run that some OMPL planner solves",
+             row["solved_where_ompl"] == row["ompl_solved_runs"],
+             f"{row['solved_where_ompl']} of {row['ompl_solved_runs']} runs valid (κ′ on, no fallback)")
     return out
 
 
@@ -644,7 +688,8 @@ def render_md(mach, notes, cases, seeds, rows, records, env, ompl_setup, scaling
              f"{len(cases) - nf} infeasible) × {len(seeds)} seed(s); run time {t_run:.0f} s. "
              f"Rates are over feasible runs; *infeasible → no path* is over the infeasible ones. "
              f"Medians are over runs that are valid with κ′ off. Ratios are medians of per-(case, seed) "
-             f"ratios where both planners produced a valid (κ′ off) path. BIT* budget {budget:.3f} s.\n")
+             f"ratios where both planners produced a valid (κ′ off) path. BIT* budget {budget:.3f} s; "
+             f"BIT*-risk budget {BIT_RISK_BUDGET:g} s.\n")
     for n in notes:
         L.append(f"- {n}")
     L.append("")

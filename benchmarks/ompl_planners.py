@@ -23,6 +23,16 @@ Known limits of OMPL 2.0.1's Python bindings (checked while writing this): RRTCo
 finds nothing on Dubins spaces, PRM* deadlocks (its thread calls back into Python),
 AORRTC crashes on a second ``solve()``; RRT* variants warn about the asymmetric space.
 So: RRT for feasibility / first solution, BIT* as the asymptotically optimal planner.
+
+BIT* runs with two objectives: ``BITstar`` minimises path length
+(``PathLengthOptimizationObjective``); ``BITstar-risk`` minimises the NLP's cost without
+its clearance term, α·length + γ·∫ risk ds (raw risk = level/5, the NLP's default α, γ;
+the NLP divides both by the straight distance D, a per-query constant that does not
+change the optimum) with :class:`RiskObjective`, a Python ``OptimizationObjective``
+whose ``motionCost`` integrates α + γ·risk along ``space.interpolate`` (one sample per
+pixel, trapezoid rule) and whose ``motionCostHeuristic`` is α·``space.distance``
+(admissible: risk ≥ 0).  Overriding ``stateCost`` of ``StateCostIntegralObjective``
+instead is not honoured by BIT* in these bindings (its costs come out as plain length).
 """
 
 from __future__ import annotations
@@ -85,6 +95,50 @@ class _PositionGoal(ob.GoalSampleableRegion):
         return True
 
 
+class RiskObjective(ob.OptimizationObjective):
+    """α·length + γ·∫ risk ds along the Dubins motions (see the module doc).
+
+    Parameters
+    ----------
+    si : ob.SpaceInformation
+    space : ob.DubinsStateSpace
+    cspace : stingnlp.ConfigurationSpace
+    weights : (α, β, γ)
+        β is unused.
+    """
+
+    def __init__(self, si, space, cspace, weights):
+        super().__init__(si)
+        self.space = space
+        a, _, g = weights
+        self.alpha = float(a)
+        self.cost = (a + g * np.asarray(cspace.risk, float)).ravel().tolist()
+        self.h, self.w = cspace.shape
+        self.res = cspace.resolution
+        self.tmp = space.allocState()
+        self.setCostThreshold(ob.Cost(0.0))     # never "satisfied": BIT* uses its whole budget
+
+    def _c(self, st):
+        i = min(max(round(st.getY() / self.res), 0), self.h - 1)
+        j = min(max(round(st.getX() / self.res), 0), self.w - 1)
+        return self.cost[i * self.w + j]
+
+    def stateCost(self, s):
+        return ob.Cost(self._c(s))
+
+    def motionCost(self, s1, s2):
+        L = self.space.distance(s1, s2)
+        n = max(1, math.ceil(L / self.res))
+        total = 0.5 * (self._c(s1) + self._c(s2))
+        for k in range(1, n):
+            self.space.interpolate(s1, s2, k / n, self.tmp)
+            total += self._c(self.tmp)
+        return ob.Cost(total * L / n)
+
+    def motionCostHeuristic(self, s1, s2):
+        return ob.Cost(self.alpha * self.space.distance(s1, s2))
+
+
 class OMPLSetup:
     """The Dubins space and validity checker of one map and probe (built once).
 
@@ -143,14 +197,14 @@ class OMPLSetup:
         s.setYaw(float(theta))
         return s
 
-    def solve(self, planner: str, start, target, *, time_limit: float, rng_seed: int = 0):
+    def solve(self, planner: str, start, target, *, time_limit: float, rng_seed: int = 0, weights=None):
         """One query.
 
         Parameters
         ----------
-        planner : {"RRT", "BITstar"}
+        planner : {"RRT", "BITstar", "BITstar-risk"}
             RRT stops at its first solution; BIT* runs for the whole ``time_limit``
-            and returns its best path.
+            and returns its best path (shortest, or least α·length + γ·∫risk ds).
         start : stingnlp.Pose
         target : stingnlp.Target
         time_limit : float
@@ -158,12 +212,15 @@ class OMPLSetup:
         rng_seed : int
             Seeds the goal region's heading sampler (OMPL's own RNG is seeded once
             per process with :func:`seed`).
+        weights : (α, β, γ), optional
+            Of the ``BITstar-risk`` objective (default: the NLP's).
 
         Returns
         -------
         dict with ``status`` (OMPL's status string), ``exact`` (bool), ``time`` (s,
         solve only; the planner's set-up is excluded as OMPL's benchmark does),
-        ``poses`` (list of (x, y, θ) or None), ``length`` (OMPL's path length).
+        ``poses`` (list of (x, y, θ) or None), ``length`` (OMPL's path length),
+        ``cost`` (the objective's cost of the path).
         """
         self._entry[:] = [start.x, start.y, self.probe.diameter ** 2]
         pdef = ob.ProblemDefinition(self.si)
@@ -176,8 +233,14 @@ class OMPLSetup:
         elif planner == "BITstar":
             pl = og.BITstar(self.si)
             pdef.setOptimizationObjective(ob.PathLengthOptimizationObjective(self.si))
+        elif planner == "BITstar-risk":
+            from stingnlp.planners.cost_to_go import DEFAULT_WEIGHTS
+
+            pl = og.BITstar(self.si)
+            objective = RiskObjective(self.si, self.space, self.cspace, weights or DEFAULT_WEIGHTS)
+            pdef.setOptimizationObjective(objective)
         else:
-            raise ValueError(f"planner: expected 'RRT' or 'BITstar', got {planner!r}")
+            raise ValueError(f"planner: expected 'RRT', 'BITstar' or 'BITstar-risk', got {planner!r}")
         pl.setProblemDefinition(pdef)
         pl.setup()
         t0 = time.perf_counter()
@@ -190,9 +253,11 @@ class OMPLSetup:
             p = pdef.getSolutionPath()
             poses = [(st.getX(), st.getY(), st.getYaw()) for st in p.getStates()]
             length = float(p.length())
+            cost = float(p.cost(pdef.getOptimizationObjective()).value()) if planner != "RRT" else length
         # keep references until the planner is gone
         del pl, pdef, goal, s0
-        return {"status": str(status), "exact": exact, "time": dt, "poses": poses, "length": length}
+        return {"status": str(status), "exact": exact, "time": dt, "poses": poses, "length": length,
+                "cost": cost if exact else float("nan")}
 
     def samples(self, poses):
         """Dense ``(s, x, y, θ, κ)`` of an OMPL Dubins solution (exact segments)."""
