@@ -7,7 +7,7 @@ import pytest
 
 import stingnlp as sn
 from stingnlp.planners.corridors import corridor_warm_starts, path_cost, same_class
-from stingnlp.planners.cost_to_go import DEFAULT_WEIGHTS, cost_to_go, lookup
+from stingnlp.planners.cost_to_go import DEFAULT_WEIGHTS, cost_to_go, descent, lookup
 from stingnlp.planners.registry import plan, spec
 from stingnlp.planners.search import SearchOptions, plan_search
 
@@ -84,6 +84,13 @@ def test_cheaper_longer_corridor_is_taken_for_every_seed():
         check_valid(res, cs, probe)
         assert res.path.y.max() > 100.0          # below the block (rows 40..100)
         assert res.path.y.min() > 40.0 - 1.0     # never in the upper corridor
+
+
+def test_field_descent_follows_the_cheap_corridor():
+    cs, probe, start, target = two_corridors()
+    line = descent(cost_to_go(cs, target), cs, (start.x, start.y))
+    assert np.hypot(*(line[-1] - (target.x, target.y))) <= cs.resolution
+    assert line[:, 1].max() > 100.0 and line[:, 1].min() > 40.0
 
 
 def test_corridors_are_distinct_and_ordered_by_cost():

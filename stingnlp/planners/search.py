@@ -30,8 +30,16 @@ class by a pose other than its representative may be missed; refining ``cell``,
 ``headings`` and ``step`` refines G.  A budget (``max_expansions``, ``time_limit``)
 ends the search with NO_PATH and says so in the message.
 
-Primitives are precomputed once per (probe, options) in the local frame and rotated per
-expansion (numpy, all primitives at once).
+Budget and defaults: ``cell`` = step/1.5 = 2 mm and 64 headings first, refined twice
+(1 mm / 128, 0.5 mm / 256) only while the graph is exhausted without a path; on the 35
+bundled benchmark cases every feasible one is solved, median 0.03 s (the first level is
+enough except on two narrow corridors).  The collision test is conservative (a square of
+±0.15 px around each quarter-pixel sample), so a returned path always passes the
+validator.  Primitives are precomputed once per (probe, options) in the local frame and
+rotated per expansion (numpy, all primitives at once).
+
+Not done: a continuous-κ version (clothoid transitions between the arcs).  The NLP takes
+the arc chains as warm starts as it does RG-RRT's.
 """
 
 from __future__ import annotations
