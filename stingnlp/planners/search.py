@@ -32,9 +32,10 @@ ends the search with NO_PATH and says so in the message.
 
 Budget and defaults: ``cell`` = step/1.5 = 2 mm and 64 headings first, refined twice
 (1 mm / 128, 0.5 mm / 256) only while the graph is exhausted without a path; on the 35
-bundled benchmark cases every feasible one is solved, median 0.03 s (the first level is
-enough except on two narrow corridors).  The collision test is conservative (a square of
-±0.15 px around each quarter-pixel sample), so a returned path always passes the
+bundled benchmark cases every feasible one is solved (the first level is
+enough except on two narrow corridors; median 0.05 s per query in benchmarks/compare.py).
+The collision test is conservative (a square of ±0.15 px around each quarter-pixel
+sample), so a returned path always passes the
 validator.  Primitives are precomputed once per (probe, options) in the local frame and
 rotated per expansion (numpy, all primitives at once).
 
