@@ -10,6 +10,13 @@ from .errors import InputError
 #: How far (absolute) α + β + γ may be from 1.
 WEIGHTS_SUM_TOL = 1e-9
 
+#: The NLP's default weights (α length, β clearance, γ risk); they sum to 1 as in the
+#: thesis.  Risk first, then length; the hard margin already keeps the probe off `avoid`,
+#: so clearance beyond it gets a small weight (with β = 0.1 the ventricle regression case
+#: took half as much risk again, 4.3 → 6.6, for about 1 mm more clearance).  The global
+#: search's cost-to-go field uses the same α and γ.
+NLP_WEIGHTS = (0.25, 0.02, 0.73)
+
 
 def check_weights(weights) -> tuple:
     """``(α, β, γ)``: three finite non-negative numbers summing to 1 (within 1e-9)."""

@@ -44,11 +44,8 @@ import math
 import numpy as np
 
 from ..errors import InputError
-from ..select import check_weights
-
-#: The NLP's default weights (α length, β clearance, γ risk): planners/nlp.py's
-#: DEFAULT_WEIGHTS (a test checks they agree).
-DEFAULT_WEIGHTS = (0.25, 0.02, 0.73)
+from ..weights import NLP_WEIGHTS as DEFAULT_WEIGHTS
+from ..weights import check_weights
 
 #: Cache of fields per map (kept on the map object, so it goes when the map goes).
 _CACHE_ATTR = "_cost_to_go"

@@ -43,14 +43,9 @@ from ..nlp.transcription import Attempt, Transcription
 from ..path import Path
 from ..result import PlanResult, Status
 from ..validate import validate
-from ..weights import check_weights
+from ..weights import NLP_WEIGHTS, check_weights
 from ._common import Stopwatch, as_rng, check_ds, check_inputs, finish, result
 
-#: The NLP's default weights (α length, β clearance, γ risk); they sum to 1 as in the
-#: thesis.  Risk first, then length; the hard margin already keeps the probe off `avoid`,
-#: so clearance beyond it gets a small weight (with β = 0.1 the ventricle regression case
-#: took half as much risk again, 4.3 → 6.6, for about 1 mm more clearance).
-NLP_WEIGHTS = (0.25, 0.02, 0.73)
 #: Mesh sizes are rounded up to a multiple of this many intervals, so that nearby
 #: queries share a solver.
 MESH_BUCKET = 8
