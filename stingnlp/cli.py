@@ -9,7 +9,11 @@
                   [--method M] [--runs 5] [--seed 0] [--weights A,B,G] [--ds 0.5]
                   --out PATH.json [--csv PATH.csv] [--plot PATH.png]
 
-``stingnlp --version`` prints the version.
+    stingnlp batch QUERIES.json --out DIR [--workers N | --scheduler tcp://HOST:PORT] [--chunk-size N]
+                  [--no-resume]
+
+``stingnlp --version`` prints the version.  ``batch`` is :func:`stingnlp.batch.plan_many`
+(exit 0 all solved, 2 a malformed QUERIES.json, 3 some query not solved).
 
 ``select`` is the thesis' path selection (3.5, eq. 3.12): it runs the planner with
 seeds ``seed … seed + runs − 1`` (:func:`stingnlp.run_many`; a progress bar on stderr
@@ -153,6 +157,21 @@ def build_parser() -> argparse.ArgumentParser:
                     help="eq. 3.12's (alpha, beta, gamma) for length, clearance and risk: non-negative, "
                          "summing to 1 (default %(default)s, the shortest)")
     _add_output_arguments(sl, "the selected path")
+
+    bt = sub.add_parser(
+        "batch", help="plan many queries on a process pool or a Dask cluster",
+        description="Plan every query of QUERIES.json (format stingnlp.batch/1, see the README) and write one "
+                    "record per query (DIR/q00000.json, its path DIR/q00000.path.json) and DIR/index.jsonl as "
+                    "they complete. Running it again resumes: queries with a record of the same query hash are "
+                    "skipped.",
+        epilog="A progress bar goes to stderr when it is a terminal. Exit status: 0 every query solved, "
+               "2 bad input (a malformed QUERIES.json), 3 some query not solved (their number is printed).")
+    bt.add_argument("queries", metavar="QUERIES.json", help="the queries (a list, or an object with 'queries')")
+    bt.add_argument("--out", required=True, metavar="DIR", help="folder for the records (created if missing)")
+    bt.add_argument("--workers", type=int, metavar="N", help="worker processes (default: the number of cores)")
+    bt.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="run on this Dask scheduler (stingnlp[dask])")
+    bt.add_argument("--chunk-size", type=int, metavar="N", help="queries per task (default: automatic)")
+    bt.add_argument("--no-resume", action="store_true", help="plan every query again")
     return p
 
 
@@ -251,6 +270,17 @@ def _query(args):
     if args.plot is not None:
         _check_plot_format(args.plot)
     meta = read_sidecar(args.map)
+    probe, start, target, case_name, resolution, method = query_parts(args, meta)
+    cs = ConfigurationSpace.from_image(args.map, resolution=resolution, probe_diameter=probe.diameter)
+    spec = registry.spec(method)
+    start, target = check_inputs(cs, probe, start, target)
+    return cs, probe, start, target, case_name, method, spec
+
+
+def query_parts(args, meta: dict):
+    """The query of ``args`` (the flags of ``plan``, or a batch query in that shape) and
+    the map's checked sidecar ``meta``, without reading the map:
+    ``(probe, start, target, case_name, resolution, method)``.  Raises :class:`InputError`."""
     case, case_name = _resolve_case(args, meta)
     if args.start is not None:
         sx, sy, st = _numbers(args.start, 3, "X,Y,THETA", "--start")
@@ -271,11 +301,9 @@ def _query(args):
     if args.resolution is not None and not (math.isfinite(args.resolution) and args.resolution > 0):
         raise InputError(f"--resolution: expected a finite number > 0 mm/px, got {args.resolution!r}")
     resolution = args.resolution if args.resolution is not None else meta.get("resolution", 1.0)
-    cs = ConfigurationSpace.from_image(args.map, resolution=resolution, probe_diameter=probe.diameter)
     method = args.method or registry.default_method()
-    spec = registry.spec(method)
-    start, target = check_inputs(cs, probe, start, target)
-    return cs, probe, start, target, case_name, method, spec
+    registry.spec(method)
+    return probe, start, target, case_name, resolution, method
 
 
 def _outputs(args) -> list:
@@ -307,14 +335,20 @@ def _warn_waived(method, waived) -> None:
               "(its paths' curvature jumps; use globally-smooth or nlp for a continuous-curvature path)")
 
 
-def _write_outputs(args, result, cs, probe, start, target, case_name, report, waived, seed, more=None) -> None:
-    extra = {"status": result.status.value, "waived": waived, "map": args.map,
+def path_extra(result, cs, report, waived, seed, map_name, case_name=None, more=None) -> dict:
+    """The fields a path file carries beside the path (``plan``, ``select`` and ``batch``)."""
+    extra = {"status": result.status.value, "waived": waived, "map": map_name,
              "seed": seed, "resolution": cs.resolution, "measured": dict(report.measured),
              "timings": {k: float(v) for k, v in result.timings.items()}}
     if case_name:
         extra["case"] = case_name
     if more:
         extra.update(more)
+    return extra
+
+
+def _write_outputs(args, result, cs, probe, start, target, case_name, report, waived, seed, more=None) -> None:
+    extra = path_extra(result, cs, report, waived, seed, args.map, case_name, more)
     def picture(f):
         from . import plot
 
@@ -326,28 +360,37 @@ def _write_outputs(args, result, cs, probe, start, target, case_name, report, wa
                                                               valid=True, extra=extra))])
 
 
+def plan_validated(cs, probe, start, target, method, spec, seed, ds):
+    """Plan once and validate the path again, independently (never trust the planner).
+
+    Returns ``(result, report, waived, why)``: ``report`` is ``None`` and ``why`` says why
+    when there is no valid path; ``result`` has the validator's min clearance otherwise.
+    Raises :class:`InputError` for a query the planner calls bad input."""
+    result = registry.plan(cs, probe, start, target, method=method, rng=seed, ds=ds)
+    if result.status is Status.BAD_INPUT:
+        raise InputError(result.message or "bad input")
+    if not result.ok or result.path is None:
+        why = f"no valid path found by {method} ({result.status.value})"
+        why += f": {result.message}" if result.message else ""
+        if result.fallback and result.path is not None:
+            why += f" (its valid fallback, a {result.path.method or 'warm start'} path, is not written)"
+        return result, None, None, why
+    report, waived = _revalidate(result, spec, cs, probe, start, target, ds)
+    if not report.ok:
+        first = str(report.violations[0]) if report.violations else "?"
+        return result, None, None, f"{method} returned a path that fails the validator ({first})"
+    return _measured_clearance(result, report), report, waived, ""
+
+
 def _plan_checked(args, t0, cs, probe, start, target, case_name, method, spec):
     """Plan once and validate the path again, independently.  Returns
     ``(result, report, waived)``, or ``(None, exit_code, None)`` after saying why."""
-    result = registry.plan(cs, probe, start, target, method=method, rng=args.seed, ds=args.ds)
-    if result.status is Status.BAD_INPUT:
-        raise InputError(result.message or "bad input")
-    total = time.perf_counter() - t0
-    if not result.ok or result.path is None:
-        _summary(result, method, case_name, total)
-        why = f": {result.message}" if result.message else ""
-        if result.fallback and result.path is not None:
-            why += f" (its valid fallback, a {result.path.method or 'warm start'} path, is not written)"
-        _err(f"no valid path found by {method} ({result.status.value}){why}; nothing written to {args.out}")
+    result, report, waived, why = plan_validated(cs, probe, start, target, method, spec, args.seed, args.ds)
+    if report is None:
+        _summary(result, method, case_name, time.perf_counter() - t0)
+        _err(f"{why}; nothing written to {args.out}")
         return None, EXIT_NO_PATH, None
-    # never write an invalid path as a success
-    report, waived = _revalidate(result, spec, cs, probe, start, target, args.ds)
-    if not report.ok:
-        _summary(result, method, case_name, total)
-        first = str(report.violations[0]) if report.violations else "?"
-        _err(f"{method} returned a path that fails the validator ({first}); nothing written to {args.out}")
-        return None, EXIT_NO_PATH, None
-    return _measured_clearance(result, report), report, waived
+    return result, report, waived
 
 
 def _cmd_plan(args) -> int:
@@ -443,6 +486,36 @@ def _cmd_select(args) -> int:
     return EXIT_OK
 
 
+def _cmd_batch(args) -> int:
+    from .batch import plan_many, read_queries, summary
+
+    queries = read_queries(args.queries)
+    if os.path.exists(args.out) and not os.path.isdir(args.out):
+        raise InputError(f"--out: expected a folder, got a file {args.out!r}")
+    if args.workers is not None and args.workers < 1:
+        raise InputError(f"--workers: expected an integer >= 1, got {args.workers}")
+    if args.scheduler is not None and args.workers is not None:
+        raise InputError("--workers: expected either --workers or --scheduler, got both")
+    t0 = time.perf_counter()
+    records = plan_many(queries, workers=args.workers, scheduler=args.scheduler, chunk_size=args.chunk_size,
+                        out_dir=args.out, resume=not args.no_resume)
+    print(f"{'#':>5} {'name':<20} {'status':<14} {'length':>8} {'risk':>8} {'time_s':>7}  message")
+    for r in records:
+        c = r.get("costs") or {}
+        num = (lambda key, spec: format(c[key], spec) if key in c else "-")
+        t = "resumed" if r.get("resumed") else f"{(r.get('time') or {}).get('total', 0.0):.2f}"
+        print(f"{r['index']:>5} {str(r['name'])[:20]:<20} {r['status']:<14} {num('length', '8.2f'):>8} "
+              f"{num('risk', '8.3f'):>8} {t:>7}  {' '.join(str(r.get('message') or '').split())[:100]}")
+    s = summary(records)
+    print(f"solved:        {s['solved']} of {s['queries']} "
+          f"({', '.join(f'{k} {v}' for k, v in sorted(s['by_status'].items()))}) "
+          f"in {time.perf_counter() - t0:.2f} s; records in {args.out}")
+    if s["not_solved"]:
+        _err(f"{s['not_solved']} of {s['queries']} queries not solved (see {os.path.join(args.out, 'index.jsonl')})")
+        return EXIT_NO_PATH
+    return EXIT_OK
+
+
 def _err(msg: str) -> None:
     print(f"{PROG}: error: {' '.join(str(msg).split())}", file=sys.stderr)
 
@@ -456,7 +529,7 @@ def main(argv=None) -> int:
     try:
         args = build_parser().parse_args(argv)
     except _UsageError as exc:
-        cmd = next((a for a in (argv if argv is not None else sys.argv[1:]) if a in ("plan", "select")), "plan")
+        cmd = next((a for a in (argv if argv is not None else sys.argv[1:]) if a in ("plan", "select", "batch")), "plan")
         _err(f"{exc} (see '{PROG} {cmd} --help')")
         return EXIT_BAD_INPUT
     try:
@@ -464,6 +537,8 @@ def main(argv=None) -> int:
             return _cmd_plan(args)
         if args.command == "select":
             return _cmd_select(args)
+        if args.command == "batch":
+            return _cmd_batch(args)
         raise _UsageError(f"unknown command {args.command!r}")
     except (InputError, _UsageError) as exc:
         _err(exc)

@@ -187,9 +187,9 @@ def _rank(cands) -> tuple[tuple, tuple]:
     return tuple(ranking), tuple(ranks)
 
 
-def _bar(done, n, ok, stream, width=30):
+def _bar(done, n, ok, stream, width=30, unit="runs"):
     fill = int(round(width * done / n)) if n else width
-    stream.write(f"\r[{'#' * fill}{'.' * (width - fill)}] {done}/{n} runs, {ok} solved")
+    stream.write(f"\r[{'#' * fill}{'.' * (width - fill)}] {done}/{n} {unit}, {ok} solved")
     if done == n:
         stream.write("\n")
     stream.flush()
