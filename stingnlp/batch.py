@@ -141,8 +141,10 @@ def _is_object(v) -> bool:
 
 def _map_digest(query, objects) -> str:
     m = query.get("map")
-    if _is_object(m):
-        return f"object:{objects.index(m)}"
+    if _is_object(m):                       # a map object: its levels, resolution and diameter
+        h = hashlib.sha256(getattr(m, "levels", b"").tobytes() if hasattr(m, "levels") else repr(m).encode())
+        h.update(repr((getattr(m, "resolution", None), getattr(m, "probe_diameter", None))).encode())
+        return "object:" + h.hexdigest()[:16]
     if not isinstance(m, str):
         return ""
     from .sidecar import sidecar_path

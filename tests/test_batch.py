@@ -140,7 +140,9 @@ def run(*args):
                           timeout=TIMEOUT, env=dict(os.environ, MPLBACKEND="Agg"))
 
 
-def test_cli_batch_exit_codes(tmp_path):
+def test_cli_batch_exit_codes(tmp_path, capsys):
+    from stingnlp.cli import main
+
     good = tmp_path / "good.json"
     good.write_text(json.dumps({"defaults": {"map": os.path.relpath(CORONAL, tmp_path), "method": "rgrrt"},
                                 "queries": [{"seed": 0}, {"seed": 1, "name": "second"}]}))
@@ -157,6 +159,7 @@ def test_cli_batch_exit_codes(tmp_path):
                           ({"defaults": {}}, "queries: expected a value"), ("[", "expected valid JSON")):
         f = tmp_path / "malformed.json"
         f.write_text(doc if isinstance(doc, str) else json.dumps(doc))
-        proc = run("batch", f, "--out", tmp_path / "o3")
-        assert proc.returncode == 2 and fragment in proc.stderr, (doc, proc.stderr)
-        assert len(proc.stderr.strip().splitlines()) == 1
+        code = main(["batch", str(f), "--out", str(tmp_path / "o3")])
+        err = capsys.readouterr().err
+        assert code == 2 and fragment in err, (doc, err)
+        assert len(err.strip().splitlines()) == 1
