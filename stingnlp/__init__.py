@@ -18,7 +18,9 @@ that passed :func:`validate`.  ``plan(..., method=...)`` picks one by name.
 """
 
 from . import plot
+from .batch import plan_many
 from .cspace import LEVEL_NAMES, LEVEL_VALUES, ConfigurationSpace, quantise
+from .entries import search_entries
 from .errors import InputError
 from .geometry import Pose, Target
 from .path import Path, path_costs
@@ -41,5 +43,5 @@ __all__ = [
     "PlanResult", "Status", "ValidationReport", "Violation", "validate",
     "plan", "available_methods", "plan_rgrrt", "plan_globally_smooth", "plan_locally_smooth",
     "plan_cubic", "plan_quartic", "heading_sweep", "plan_nlp", "planner_for", "NLPPlanner", "NLPOptions",
-    "select_paths", "run_many", "plot",
+    "select_paths", "run_many", "plot", "plan_many", "search_entries",
 ]

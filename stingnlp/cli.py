@@ -45,6 +45,7 @@ import os
 import sys
 import time
 
+from .cli_many import add_batch_parsers, cmd_batch, cmd_entries
 from .cspace import ConfigurationSpace
 from .errors import InputError
 from .geometry import Pose, Target
@@ -161,20 +162,7 @@ def build_parser() -> argparse.ArgumentParser:
                          "summing to 1 (default %(default)s, the shortest)")
     _add_output_arguments(sl, "the selected path")
 
-    bt = sub.add_parser(
-        "batch", help="plan many queries on a process pool or a Dask cluster",
-        description="Plan every query of QUERIES.json (format stingnlp.batch/1, see the README) and write one "
-                    "record per query (DIR/q00000.json, its path DIR/q00000.path.json) and DIR/index.jsonl as "
-                    "they complete. Running it again resumes: queries with a record of the same query hash are "
-                    "skipped.",
-        epilog="A progress bar goes to stderr when it is a terminal. Exit status: 0 every query solved, "
-               "2 bad input (a malformed QUERIES.json), 3 some query not solved (their number is printed).")
-    bt.add_argument("queries", metavar="QUERIES.json", help="the queries (a list, or an object with 'queries')")
-    bt.add_argument("--out", required=True, metavar="DIR", help="folder for the records (created if missing)")
-    bt.add_argument("--workers", type=int, metavar="N", help="worker processes (default: the number of cores)")
-    bt.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="run on this Dask scheduler (stingnlp[dask])")
-    bt.add_argument("--chunk-size", type=int, metavar="N", help="queries per task (default: automatic)")
-    bt.add_argument("--no-resume", action="store_true", help="plan every query again")
+    add_batch_parsers(sub, methods)
     return p
 
 
@@ -505,36 +493,6 @@ def _cmd_select(args) -> int:
     return EXIT_OK
 
 
-def _cmd_batch(args) -> int:
-    from .batch import plan_many, read_queries, summary
-
-    queries = read_queries(args.queries)
-    if os.path.exists(args.out) and not os.path.isdir(args.out):
-        raise InputError(f"--out: expected a folder, got a file {args.out!r}")
-    if args.workers is not None and args.workers < 1:
-        raise InputError(f"--workers: expected an integer >= 1, got {args.workers}")
-    if args.scheduler is not None and args.workers is not None:
-        raise InputError("--workers: expected either --workers or --scheduler, got both")
-    t0 = time.perf_counter()
-    records = plan_many(queries, workers=args.workers, scheduler=args.scheduler, chunk_size=args.chunk_size,
-                        out_dir=args.out, resume=not args.no_resume)
-    print(f"{'#':>5} {'name':<20} {'status':<14} {'length':>8} {'risk':>8} {'time_s':>7}  message")
-    for r in records:
-        c = r.get("costs") or {}
-        num = (lambda key, spec: format(c[key], spec) if key in c else "-")
-        t = "resumed" if r.get("resumed") else f"{(r.get('time') or {}).get('total', 0.0):.2f}"
-        print(f"{r['index']:>5} {str(r['name'])[:20]:<20} {r['status']:<14} {num('length', '8.2f'):>8} "
-              f"{num('risk', '8.3f'):>8} {t:>7}  {' '.join(str(r.get('message') or '').split())[:100]}")
-    s = summary(records)
-    print(f"solved:        {s['solved']} of {s['queries']} "
-          f"({', '.join(f'{k} {v}' for k, v in sorted(s['by_status'].items()))}) "
-          f"in {time.perf_counter() - t0:.2f} s; records in {args.out}")
-    if s["not_solved"]:
-        _err(f"{s['not_solved']} of {s['queries']} queries not solved (see {os.path.join(args.out, 'index.jsonl')})")
-        return EXIT_NO_PATH
-    return EXIT_OK
-
-
 def _err(msg: str) -> None:
     print(f"{PROG}: error: {' '.join(str(msg).split())}", file=sys.stderr)
 
@@ -548,7 +506,7 @@ def main(argv=None) -> int:
     try:
         args = build_parser().parse_args(argv)
     except _UsageError as exc:
-        cmd = next((a for a in (argv if argv is not None else sys.argv[1:]) if a in ("plan", "select", "batch")), "plan")
+        cmd = next((a for a in (argv if argv is not None else sys.argv[1:]) if a in ("plan", "select", "batch", "entries")), "plan")
         _err(f"{exc} (see '{PROG} {cmd} --help')")
         return EXIT_BAD_INPUT
     try:
@@ -557,7 +515,9 @@ def main(argv=None) -> int:
         if args.command == "select":
             return _cmd_select(args)
         if args.command == "batch":
-            return _cmd_batch(args)
+            return cmd_batch(args)
+        if args.command == "entries":
+            return cmd_entries(args)
         raise _UsageError(f"unknown command {args.command!r}")
     except (InputError, _UsageError) as exc:
         _err(exc)

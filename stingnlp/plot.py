@@ -511,3 +511,39 @@ def save_figure(result, cs, probe, file, *, initial=None, dpi: int = 120) -> Non
     FigureCanvasAgg(fig)
     _fill(fig, result, cs, probe, initial)
     fig.savefig(file, dpi=dpi)
+
+
+def entries(search, cs, file=None, *, top: int = 5, dpi: int = 120):
+    """An entry search (:func:`stingnlp.entries.search_entries`): the map, every screened
+    candidate's surface point coloured by its bound (weighted mm; grey: not reachable),
+    the best ``top`` paths (rank 1 thickest) and the target.  Saves to ``file`` if given;
+    returns the figure."""
+    import matplotlib.pyplot as plt
+
+    from .path import Path
+
+    fig, ax = plt.subplots(figsize=(7, 6.5))
+    cspace(cs, ax, margin=False)
+    c = search.candidates
+    order = np.argsort(-np.where(np.isfinite(c["bound"]), c["bound"], np.inf))   # best drawn last
+    fin = np.isfinite(c["bound"][order])
+    ax.scatter(c["x"][order][~fin], c["y"][order][~fin], s=4, c="0.6", label="not reachable")
+    sc = ax.scatter(c["x"][order][fin], c["y"][order][fin], s=6, c=c["bound"][order][fin], cmap="viridis_r",
+                    label="candidate (screened)")
+    fig.colorbar(sc, ax=ax, fraction=0.046, pad=0.02, label="screening bound of W [weighted mm]")
+    for r in reversed(search.ranked[:top]):
+        doc = r["record"].get("path")
+        if not doc:
+            continue
+        pts = np.asarray(doc["points"])
+        ax.plot(pts[:, 0], pts[:, 1], lw=3.0 if r["rank"] == 1 else 1.4,
+                color="tab:red" if r["rank"] == 1 else "tab:orange",
+                label=f"rank {r['rank']}: W = {r['objective']:.2f}" if r["rank"] <= 3 else None)
+    ax.plot([search.target[0]], [search.target[1]], "x", color="tab:purple", ms=9, mew=2, label="target")
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=3, fontsize=8)
+    ax.set_title(f"entry search: {len(c['x'])} candidates, best {len(search.ranked)} planned")
+    fig.tight_layout()
+    if file is not None:
+        fig.savefig(file, dpi=dpi)
+        plt.close(fig)
+    return fig

@@ -1,0 +1,342 @@
+"""Entry-point search in 2-D: the safest entry pose on the brain surface for a target.
+
+:func:`search_entries` works in three steps.
+
+1. **Candidates.**  Every surface pixel of the brain — a pixel that is not ``avoid`` and
+   touches the ``avoid`` region connected to the image border (outside the head) — with
+   its inward normal (the gradient of the smoothed outside mask) as the entry heading.
+   ``region`` (a boolean pixel mask, or a box ``(x0, y0, x1, y1)`` in mm) restricts them;
+   ``max_angle`` > 0 adds headings up to that angle either side of the normal (steps of
+   at most :data:`ANGLE_STEP`).  Sulci open to the outside are closed first
+   (:data:`SULCUS_CLOSING_MM`), so entries are on the outer surface.  Poses that
+   :meth:`ConfigurationSpace.check_query` refuses (a heading that leaves through
+   ``avoid``) are not planned.
+2. **Screening** with a lower bound of the objective W = α·length + γ·∫risk ds (the
+   NLP's objective without its clearance term, in weighted mm; α, γ its default
+   weights): W ≥ max(T, α·L), where T is the risk-weighted cost-to-go field from the
+   target (:func:`stingnlp.planners.cost_to_go.cost_to_go`, one fast-marching
+   computation for all candidates) at the cheapest free pixel within ``diameter`` of
+   the entry (the entry margin is waived there), and L the length of the shortest
+   path under κmax to the target ignoring obstacles (turn on the turning circle, then a
+   straight line).  A target inside one of the entry's turning circles cannot be reached
+   without turning by more than π: that candidate is not reachable.  The bound is honest
+   up to the field's discretisation error (fast marching, a few per cent next to the
+   target).  Of candidates closer than ``spacing`` to a better-screened one, only the
+   better is kept (a dominated candidate: nearly the same entry and no better bound).
+3. **Planning**: the NLP (``method``) on the best ``top`` candidates, in parallel with
+   :func:`stingnlp.batch.plan_many`, each path validated again.  The solved ones are
+   ranked by W; the Pareto front is over (∫risk ds, length).  ``certified`` says whether
+   the best planned W is no more than the bound of every candidate that was neither
+   planned nor dominated (within ``spacing`` of a better-screened one): then no such
+   candidate can do better (up to the NLP's local optimality and the field's error).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .errors import InputError
+
+#: Heading step (rad) between the extra headings of a ``max_angle`` search.
+ANGLE_STEP = math.radians(5.0)
+#: Smoothing (pixels) of the outside mask whose gradient gives the surface normal.
+NORMAL_SIGMA_PX = 2.0
+#: Radius (mm) of the closing that shuts sulci open to the outside before the surface is taken.
+SULCUS_CLOSING_MM = 6.0
+#: Default number of candidates planned with the NLP.
+DEFAULT_TOP = 20
+#: Default minimum distance (mm) between planned candidates.
+DEFAULT_SPACING = 2.0
+
+
+@dataclass
+class EntrySearch:
+    """What :func:`search_entries` returns.
+
+    Attributes
+    ----------
+    candidates : dict of arrays
+        Every candidate: ``x, y, theta`` (mm, rad), ``angle`` (to the normal, rad),
+        ``bound`` (the screening bound of W, weighted mm; ``inf`` if not reachable),
+        ``reachable``, ``kept`` (survived screening), ``planned``.
+    ranked : list of dict
+        The planned candidates with a valid path, best W first: ``rank``, ``entry``
+        ``[x, y, theta]``, ``angle``, ``bound``, ``objective`` (W), ``risk``, ``length``,
+        ``max_kappa``, ``min_clearance``, ``record`` (the batch record).
+    failed : list of dict
+        Planned candidates without a valid path (entry, status, message).
+    pareto : list of int
+        Ranks (1-based) of the ranked entries on the (risk, length) Pareto front.
+    certified : bool
+    timings : dict
+        Seconds: ``candidates``, ``screen``, ``plan``.
+    """
+
+    target: tuple
+    weights: tuple
+    candidates: dict
+    ranked: list
+    failed: list
+    pareto: list
+    certified: bool
+    timings: dict = field(default_factory=dict)
+
+    @property
+    def best(self):
+        return self.ranked[0] if self.ranked else None
+
+    def to_json_dict(self) -> dict:
+        c = self.candidates
+        return {"format": "stingnlp.entries/1", "target": list(self.target), "weights": list(self.weights),
+                "n_candidates": int(len(c["x"])), "n_reachable": int(np.sum(c["reachable"])),
+                "n_kept": int(np.sum(c["kept"])), "n_planned": int(np.sum(c["planned"])),
+                "certified": bool(self.certified), "timings": self.timings,
+                "ranked": [{k: v for k, v in r.items() if k != "record"} | {"path_file": r["record"].get("path_file")}
+                           for r in self.ranked],
+                "failed": self.failed, "pareto": self.pareto,
+                "screened": {k: [float(v) for v in c[k]] for k in ("x", "y", "theta", "angle", "bound")}}
+
+    def table(self) -> str:
+        rows = [f"{'rank':>4} {'x':>7} {'y':>7} {'theta':>7} {'angle':>6} {'bound':>8} {'objective':>9} "
+                f"{'risk':>8} {'length':>8} {'max_k':>7} {'min_clear':>9} {'pareto':>6}"]
+        for r in self.ranked:
+            x, y, th = r["entry"]
+            rows.append(f"{r['rank']:>4} {x:7.2f} {y:7.2f} {th:7.3f} {math.degrees(r['angle']):6.1f} "
+                        f"{r['bound']:8.3f} {r['objective']:9.3f} {r['risk']:8.3f} {r['length']:8.2f} "
+                        f"{r['max_kappa']:7.4f} {r['min_clearance']:9.3f} {'*' if r['rank'] in self.pareto else '':>6}")
+        return "\n".join(rows)
+
+
+# ---------------------------------------------------------------------- candidates
+def _outside(cs) -> np.ndarray:
+    """``avoid`` pixels connected to the image border (outside the head)."""
+    import cv2
+
+    avoid = np.asarray(cs.avoid, np.uint8)
+    n, lab = cv2.connectedComponents(avoid, connectivity=4)
+    border = np.unique(np.concatenate([lab[0], lab[-1], lab[:, 0], lab[:, -1]]))
+    border = border[border > 0]
+    out = np.isin(lab, border) & cs.avoid
+    if not out.any():
+        raise InputError("map: expected 'avoid' around the brain (outside the head), got a brain that "
+                         "touches the image border everywhere")
+    return out
+
+
+def surface(cs):
+    """Surface pixels and inward normals: ``(rows, cols, nx, ny)``.
+
+    The surface is that of the brain with its sulci closed (a morphological closing by
+    a disc of :data:`SULCUS_CLOSING_MM`): entries are on the outer surface, not on the
+    walls of a sulcus open to the outside."""
+    import cv2
+
+    out = _outside(cs)
+    r = max(1, int(round(SULCUS_CLOSING_MM / cs.resolution)))
+    disc = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+    head = cv2.morphologyEx((~out).astype(np.uint8), cv2.MORPH_CLOSE, disc, borderType=cv2.BORDER_CONSTANT,
+                            borderValue=0).astype(bool)
+    outer = ~head
+    grown = cv2.dilate(outer.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+    rows, cols = np.nonzero(~cs.avoid & grown)
+    smooth = cv2.GaussianBlur(outer.astype(float), (0, 0), NORMAL_SIGMA_PX)
+    gy, gx = np.gradient(smooth)                  # d/drow (= y), d/dcol (= x)
+    nx, ny = -gx[rows, cols], -gy[rows, cols]     # away from the outside
+    norm = np.hypot(nx, ny)
+    ok = norm > 1e-9
+    return rows[ok], cols[ok], nx[ok] / norm[ok], ny[ok] / norm[ok]
+
+
+def _region_mask(cs, region):
+    if region is None:
+        return None
+    if isinstance(region, np.ndarray) and region.dtype == bool:
+        if region.shape != cs.shape:
+            raise InputError(f"region: expected a mask of the map's shape {cs.shape}, got {region.shape}")
+        return region
+    try:
+        x0, y0, x1, y1 = (float(v) for v in region)
+    except (TypeError, ValueError):
+        raise InputError(f"region: expected a boolean mask or a box (x0, y0, x1, y1) in mm, got {region!r}") from None
+    if not (x0 < x1 and y0 < y1) or not all(map(math.isfinite, (x0, y0, x1, y1))):
+        raise InputError(f"region: expected a box with x0 < x1 and y0 < y1, got {region!r}")
+    ii, jj = np.mgrid[0:cs.shape[0], 0:cs.shape[1]]
+    x, y = cs.pixel_to_world(ii, jj)
+    return (x >= x0) & (x <= x1) & (y >= y0) & (y <= y1)
+
+
+def candidates(cs, probe, target, *, region=None, max_angle=0.0) -> dict:
+    """Candidate entry poses (see the module doc): arrays ``x, y, theta, angle``."""
+    if not (isinstance(max_angle, (int, float)) and math.isfinite(max_angle) and 0 <= max_angle < math.pi / 2):
+        raise InputError(f"max_angle: expected a number of radians in [0, π/2), got {max_angle!r}")
+    rows, cols, nx, ny = surface(cs)
+    mask = _region_mask(cs, region)
+    if mask is not None:
+        keep = mask[rows, cols]
+        rows, cols, nx, ny = rows[keep], cols[keep], nx[keep], ny[keep]
+    if len(rows) == 0:
+        raise InputError("region: expected some brain surface inside it, got none")
+    x, y = cs.pixel_to_world(rows, cols)
+    normal = np.arctan2(ny, nx)
+    n_side = int(math.ceil(max_angle / ANGLE_STEP)) if max_angle > 0 else 0
+    offsets = np.linspace(-max_angle, max_angle, 2 * n_side + 1) if n_side else np.zeros(1)
+    X = np.repeat(x, len(offsets))
+    Y = np.repeat(y, len(offsets))
+    A = np.tile(offsets, len(x))
+    TH = np.repeat(normal, len(offsets)) + A
+    return {"x": X, "y": Y, "theta": np.mod(TH + math.pi, 2 * math.pi) - math.pi, "angle": np.abs(A)}
+
+
+# ---------------------------------------------------------------------- screening
+def shortest_length(x, y, theta, tx, ty, rmin):
+    """Length (mm) of the shortest forward path under curvature 1/rmin from each pose to
+    the point (tx, ty), ignoring obstacles: the arc on the turning circle on the target's
+    side, then the tangent line; ``inf`` when the target is inside that circle."""
+    dx, dy = tx - np.asarray(x, float), ty - np.asarray(y, float)
+    c, s = np.cos(theta), np.sin(theta)
+    f = dx * c + dy * s                     # target ahead of the pose
+    lat = np.abs(-dx * s + dy * c)          # and to its side (mirrored onto the turning side)
+    ux, uy = f, lat - rmin                  # target seen from the turning centre (0, rmin)
+    d = np.hypot(ux, uy)
+    ok = d >= rmin
+    dd = np.where(ok, d, rmin)
+    sweep = np.mod(np.arctan2(uy, ux) + np.arcsin(np.clip(rmin / dd, -1.0, 1.0)), 2 * math.pi)
+    return np.where(ok, rmin * sweep + np.sqrt(np.maximum(dd * dd - rmin * rmin, 0.0)), np.inf)
+
+
+def _min_filter(field, radius_px):
+    """The minimum of ``field`` over a disc of ``radius_px`` around every pixel."""
+    import cv2
+
+    r = int(math.ceil(radius_px))
+    k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+    big = np.where(np.isfinite(field), field, 1e30).astype(np.float64)
+    out = cv2.erode(big, k, borderType=cv2.BORDER_CONSTANT, borderValue=1e30)
+    return np.where(out >= 1e29, np.inf, out)
+
+
+def screen(cs, probe, target, cand, weights=None) -> np.ndarray:
+    """The lower bound max(T, α·L) of W for every candidate (weighted mm)."""
+    from .planners.cost_to_go import DEFAULT_WEIGHTS, cost_to_go
+
+    a = (DEFAULT_WEIGHTS if weights is None else weights)[0]
+    T = cost_to_go(cs, target, weights)
+    Tmin = _min_filter(T, cs.probe_diameter / cs.resolution + 1.0)
+    rows, cols = cs.world_to_pixel(cand["x"], cand["y"])
+    t = Tmin[np.rint(rows).astype(int), np.rint(cols).astype(int)]
+    L = shortest_length(cand["x"], cand["y"], cand["theta"], target.x, target.y, probe.rmin)
+    return np.maximum(t, a * L)
+
+
+def _keep(cs, probe, target, cand, bound, spacing, top):
+    """Best bound first: a candidate within ``spacing`` of a kept one with a better bound
+    is dominated (nearly the same entry, no better bound) and dropped, and so is a pose
+    that :meth:`ConfigurationSpace.check_query` refuses (its heading leaves through
+    ``avoid``).  Returns the kept mask and the indices of the first ``top`` kept, best
+    first (the rest are kept without the pose check: only their bounds are used)."""
+    order = np.argsort(bound, kind="stable")
+    kept = np.zeros(len(bound), bool)
+    xs, ys = cand["x"], cand["y"]
+    chosen = []
+    for k in order:
+        if not math.isfinite(bound[k]):
+            break
+        if chosen and np.min(np.hypot(xs[chosen] - xs[k], ys[chosen] - ys[k])) < spacing:
+            continue
+        if len(chosen) < top:
+            try:
+                cs.check_query((xs[k], ys[k], cand["theta"][k]), target, probe)
+            except InputError:
+                continue
+        kept[k] = True
+        chosen.append(k)
+    return kept, [int(k) for k in chosen[:top]]
+
+
+def _pareto(rows):
+    front = []
+    for r in rows:
+        dominated = any(o["risk"] <= r["risk"] and o["length"] <= r["length"] and
+                        (o["risk"] < r["risk"] or o["length"] < r["length"]) for o in rows)
+        if not dominated:
+            front.append(r["rank"])
+    return front
+
+
+# ---------------------------------------------------------------------- the search
+def search_entries(cspace, probe, target, *, region=None, max_angle=0.0, top=DEFAULT_TOP, weights=None,
+                   method="nlp", seed=0, ds=0.5, spacing=DEFAULT_SPACING, workers=None, out_dir=None,
+                   progress=False) -> EntrySearch:
+    """Find the best entry poses on the brain surface for ``target`` (see the module doc).
+
+    Parameters
+    ----------
+    cspace : ConfigurationSpace
+    probe : Probe
+    target : Target or (x, y)
+    region : bool ndarray or (x0, y0, x1, y1), optional
+        Entry region: a pixel mask, or a box in mm.
+    max_angle : float
+        Largest angle (rad) between the entry heading and the inward surface normal.
+    top : int
+        Candidates planned with ``method`` (default 20).
+    weights : (α, β, γ), optional
+        Of W = α·length + γ·∫risk ds; default the NLP's.
+    method, seed, ds
+        The planner of each candidate (``plan_many`` query fields).
+    spacing : float
+        Minimum distance (mm) between planned entries.
+    workers, out_dir, progress
+        Passed to :func:`stingnlp.batch.plan_many`.
+    """
+    from .batch import plan_many
+    from .geometry import Target
+    from .planners.cost_to_go import DEFAULT_WEIGHTS
+
+    if not hasattr(target, "x"):
+        target = Target(*target)
+    w = tuple(DEFAULT_WEIGHTS if weights is None else weights)
+    if not (isinstance(top, int) and not isinstance(top, bool) and top >= 1):
+        raise InputError(f"top: expected an integer >= 1, got {top!r}")
+    cspace.check_probe(probe)
+    if not bool(cspace.is_free(target.x, target.y)):
+        raise InputError(f"target: expected a point in free space, got ({target.x:g}, {target.y:g})")
+    t0 = time.perf_counter()
+    cand = candidates(cspace, probe, target, region=region, max_angle=max_angle)
+    t1 = time.perf_counter()
+    bound = screen(cspace, probe, target, cand, w)
+    kept, chosen = _keep(cspace, probe, target, cand, bound, spacing, top)
+    t2 = time.perf_counter()
+    qs = [{"map": cspace, "start": [float(cand["x"][k]), float(cand["y"][k]), float(cand["theta"][k])],
+           "target": [target.x, target.y], "target_heading": target.heading, "rmin": probe.rmin,
+           "probe_diameter": probe.diameter, "kappa_rate_max": probe.kappa_rate_max, "method": method,
+           "seed": seed, "ds": ds, "name": f"entry{n + 1:02d}"} for n, k in enumerate(chosen)]
+    records = plan_many(qs, workers=workers, out_dir=out_dir, progress=progress) if qs else []
+    t3 = time.perf_counter()
+    rows, failed = [], []
+    for k, rec in zip(chosen, records):
+        entry = [float(cand["x"][k]), float(cand["y"][k]), float(cand["theta"][k])]
+        if not rec["ok"]:
+            failed.append({"entry": entry, "bound": float(bound[k]), "status": rec["status"], "message": rec["message"]})
+            continue
+        c = rec["costs"]
+        rows.append({"entry": entry, "angle": float(cand["angle"][k]), "bound": float(bound[k]),
+                     "objective": w[0] * c["length"] + w[2] * c["risk"], "risk": c["risk"], "length": c["length"],
+                     "max_kappa": c["max_kappa"], "min_clearance": c["min_clearance"], "record": rec})
+    rows.sort(key=lambda r: r["objective"])
+    for n, r in enumerate(rows):
+        r["rank"] = n + 1
+    planned = np.zeros(len(bound), bool)
+    planned[chosen] = True
+    rest = bound[kept & ~planned]
+    certified = bool(rows) and (rest.size == 0 or rows[0]["objective"] <= float(np.min(rest)))
+    cand.update(bound=bound, reachable=np.isfinite(bound), kept=kept, planned=planned)
+    return EntrySearch((target.x, target.y), w, cand, rows, failed, _pareto(rows), certified,
+                       {"candidates": t1 - t0, "screen": t2 - t1, "plan": t3 - t2})
+
+
+__all__ = ["search_entries", "EntrySearch", "candidates", "screen", "surface", "shortest_length"]
