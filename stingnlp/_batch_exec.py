@@ -204,7 +204,11 @@ def _drain(chunks: deque, n_workers, objects, specs, done) -> list:
         while chunks or inflight:
             while chunks and len(inflight) < n_workers:
                 ch = chunks.popleft()
-                inflight[ex.submit(run_chunk, ch)] = ch
+                try:
+                    inflight[ex.submit(run_chunk, ch)] = ch
+                except BrokenProcessPool:     # a worker died since the last wait
+                    chunks.appendleft(ch)
+                    return [job for c in inflight.values() for job in c]
             finished, _ = wait(inflight, return_when=FIRST_COMPLETED)
             broken = False
             for f in finished:

@@ -36,9 +36,10 @@ BUDGET = {
     "cubic": {},
     "quartic": {},
     "nlp": dict(options=NLPOptions(n_guesses=1)),
+    "search": {},
 }
 #: Examples per method (the whole file runs in about a minute on 2 cores).
-EXAMPLES = {"rgrrt": 20, "globally-smooth": 20, "locally-smooth": 12, "cubic": 20, "quartic": 12, "nlp": 10}
+EXAMPLES = {"rgrrt": 20, "globally-smooth": 20, "locally-smooth": 12, "cubic": 20, "quartic": 12, "nlp": 10, "search": 10}
 #: NLP solvers are built per probe: its probes come from a few rmin / κ'max values.
 NLP_RMIN, NLP_RATE = (20.0, 35.0), (0.002, 0.01)
 
