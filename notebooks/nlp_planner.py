@@ -139,9 +139,9 @@ assert again.ok and sn.validate(again.path, cspace, probe, tip, target).ok
 
 # %%
 fig, axs = plt.subplots(1, 2, figsize=(12, 5), layout="constrained")
-ax = plot.cspace(cspace, axs[0])
-plot.path(result.path, ax, color="0.4", ls="--", lw=1.2, label="original plan")
-plot.path(again.path, ax, color="tab:blue", label="replanned from the tip")
+ax = plot.plot_cspace(cspace, axs[0])
+plot.plot_path(result.path, ax, color="0.4", ls="--", lw=1.2, label="original plan")
+plot.plot_path(again.path, ax, color="tab:blue", label="replanned from the tip")
 plot.query(tip, target, ax)
 ax.set_xlim(0, 70)
 ax.set_ylim(110, 35)

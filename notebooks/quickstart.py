@@ -36,7 +36,7 @@ print(probe)
 print("start", start, "target", target)
 
 # %%
-ax = plot.cspace(cspace, colorbar=True)
+ax = plot.plot_cspace(cspace, colorbar=True)
 plot.query(start, target, ax)
 
 # %% [markdown]

@@ -10,28 +10,54 @@ A sketch of use::
     result = sn.plan_nlp(cspace, probe, start, target, initial=guess)
     result.status, result.path.costs
     sn.validate(result.path, cspace, probe, start, target).ok
-    sn.plot.plan(result, cspace)
+    sn.plot.plot_plan(result, cspace)
 
 Every planner has the call shape ``plan_x(cspace, probe, start, target, *, initial=None,
 rng=None, ds=0.5, ...) -> PlanResult`` and returns ``Status.SOLVED`` only with a path
 that passed :func:`validate`.  ``plan(..., method=...)`` picks one by name.
 """
 
-from . import plot
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
 from .cspace import LEVEL_NAMES, LEVEL_VALUES, ConfigurationSpace, quantise
 from .errors import InputError
 from .geometry import Pose, Target
 from .path import Path, path_costs
-from .planners.bezier import plan_globally_smooth
-from .planners.gradient import heading_sweep, plan_cubic, plan_quartic
-from .planners.locally_smooth import plan_locally_smooth
-from .planners.nlp import NLPOptions, NLPPlanner, plan_nlp, planner_for
-from .planners.registry import available_methods, plan
-from .planners.rgrrt import plan_rgrrt
 from .probe import DEFAULT_KAPPA_RATE_MAX, Probe
 from .result import PlanResult, Status
-from .select import run_many, select_paths
 from .validate import ValidationReport, Violation, validate
+
+#: Names imported from a submodule on first use (``module:attribute``), so that
+#: ``import stingnlp`` imports no planner (nor matplotlib) until one is used.
+_LAZY = {
+    "plan": "planners.registry", "available_methods": "planners.registry",
+    "plan_rgrrt": "planners.rgrrt", "plan_globally_smooth": "planners.bezier",
+    "plan_locally_smooth": "planners.locally_smooth",
+    "plan_cubic": "planners.gradient", "plan_quartic": "planners.gradient", "heading_sweep": "planners.gradient",
+    "plan_nlp": "planners.nlp", "planner_for": "planners.nlp", "NLPPlanner": "planners.nlp",
+    "NLPOptions": "planners.nlp",
+    "select_paths": "select", "run_many": "select",
+}
+_LAZY_MODULES = ("plot",)
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        value = getattr(importlib.import_module(f"{__name__}.{_LAZY[name]}"), name)
+    elif name in _LAZY_MODULES:
+        value = importlib.import_module(f"{__name__}.{name}")
+    else:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_LAZY) | set(_LAZY_MODULES))
+
 
 __version__ = "0.1.0"
 

@@ -40,7 +40,7 @@ def _axes(ax):
 
 
 # ---------------------------------------------------------------------- map
-def cspace(cs, ax=None, *, margin: bool = True, colorbar: bool = False):
+def plot_cspace(cs, ax=None, *, margin: bool = True, colorbar: bool = False):
     """The risk map in grey with the dilated obstacle margin overlaid.
 
     Parameters
@@ -96,7 +96,7 @@ def orientation(cs, ax=None):
 
 
 # ---------------------------------------------------------------------- curves on the map
-def path(p, ax=None, **style):
+def plot_path(p, ax=None, **style):
     """The path's centre line; ``style`` goes to ``ax.plot`` (default blue, 2 pt)."""
     ax = _axes(ax)
     kw = dict(PATH_STYLE, label=p.method or "path")
@@ -234,7 +234,7 @@ def query(start, target, ax=None, *, arrow: float = 8.0):
     return ax
 
 
-def plan(result, cs, ax=None, *, initial=None, legend: bool | str = True, colorbar: bool = False,
+def plot_plan(result, cs, ax=None, *, initial=None, legend: bool | str = True, colorbar: bool = False,
          orient: bool = True):
     """Map + tree + control points + path + start pose arrow + target of a PlanResult.
 
@@ -244,7 +244,7 @@ def plan(result, cs, ax=None, *, initial=None, legend: bool | str = True, colorb
     (it never covers the brain), ``False`` none.  ``colorbar`` adds the level names,
     ``orient`` the sidecar's patient directions (:func:`orientation`).
     """
-    ax = cspace(cs, ax, colorbar=colorbar)
+    ax = plot_cspace(cs, ax, colorbar=colorbar)
     if orient:
         orientation(cs, ax)
     info = result.info or {}
@@ -258,10 +258,10 @@ def plan(result, cs, ax=None, *, initial=None, legend: bool | str = True, colorb
         if src.get("control_points") is not None:
             control_points(src["control_points"], ax)
     if init_path is not None and hasattr(init_path, "x"):
-        path(init_path, ax, color="0.35", lw=1.2, ls="--",
+        plot_path(init_path, ax, color="0.35", lw=1.2, ls="--",
              label=f"initial ({getattr(initial, 'method', '') or init_path.method or 'warm start'})")
     if result.path is not None:
-        path(result.path, ax)
+        plot_path(result.path, ax)
     query(result.start, result.target, ax)
     title = f"{result.method}: {result.status.value}"
     if result.path is not None:
@@ -422,7 +422,7 @@ def profiles(items, probe=None, ax=None, *, quantity: str = "kappa", cs=None, la
 def selection(sel, cs, ax=None, *, title: str | None = None, legend: bool = True):
     """A :class:`stingnlp.select.Selection` on the map: every candidate thin grey, the
     best (lowest C_total of eq. 3.12) bold, titled with the weights (α, β, γ)."""
-    ax = cspace(cs, ax)
+    ax = plot_cspace(cs, ax)
     best = sel.best
     for c in sel.candidates:
         if best is not None and c.index == best.index:
@@ -454,7 +454,7 @@ def comparison(items, cs, probe, fig=None, *, labels=None, cmap: str = "viridis"
     ax_map = fig.add_subplot(gs[:, 0])
     ax_k = fig.add_subplot(gs[0, 1])
     ax_r = fig.add_subplot(gs[1, 1], sharex=ax_k)
-    cspace(cs, ax_map)
+    plot_cspace(cs, ax_map)
     items = list(items)
     paths(items, ax_map, labels=labels, cmap=cmap)
     first = next((r for r in items if getattr(r, "start", None) is not None), None)
@@ -476,7 +476,7 @@ def _fill(fig, result, cs, probe, initial=None):
     ax_map = fig.add_subplot(gs[:, 0])
     ax_k = fig.add_subplot(gs[0, 1])
     ax_r = fig.add_subplot(gs[1, 1], sharex=ax_k)
-    plan(result, cs, ax_map, initial=initial, legend="outside", colorbar=True)
+    plot_plan(result, cs, ax_map, initial=initial, legend="outside", colorbar=True)
     if result.path is not None:
         curvature(result.path, probe, ax_k)
         curvature_rate(result.path, probe, ax_r)

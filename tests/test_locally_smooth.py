@@ -64,12 +64,13 @@ def test_tree_growth_on_an_obstructed_map():
 
 
 def test_every_edge_uses_the_one_cached_function(monkeypatch):
+    sp.cubic_function()           # built once per process (by whichever test comes first)
     built = []
     orig = sp.build_cubic_function
     monkeypatch.setattr(sp, "build_cubic_function", lambda: built.append(1) or orig())
     cs, probe, start, target = default_case()
-    lsm.plan_locally_smooth(cs, probe, start, target, rng=0, time_limit=1.0)
-    assert built == []
+    res = lsm.plan_locally_smooth(cs, probe, start, target, rng=0, time_limit=1.0)
+    assert res.info["steer_solves"] > 0 and built == []
 
 
 def test_kappa_node_must_be_within_the_bound():

@@ -51,7 +51,7 @@ def _close():
 
 
 def test_cspace_puts_world_mm_on_the_axes(cs):
-    ax = plot.cspace(cs)
+    ax = plot.plot_cspace(cs)
     assert len(ax.images) == 2                      # levels + dilated-margin overlay
     xmin, xmax, ymin, ymax = cs.extent
     assert ax.get_xlim() == pytest.approx((xmin, xmax))
@@ -61,13 +61,13 @@ def test_cspace_puts_world_mm_on_the_axes(cs):
 
 def test_cspace_on_given_axes_and_colorbar(cs):
     fig, ax = plt.subplots()
-    assert plot.cspace(cs, ax=ax, colorbar=True, margin=False) is ax
+    assert plot.plot_cspace(cs, ax=ax, colorbar=True, margin=False) is ax
     assert len(ax.images) == 1 and len(fig.axes) == 2
 
 
 def test_path_and_profiles(cs, straight):
     p = straight.path
-    ax = plot.path(p, color="k")
+    ax = plot.plot_path(p, color="k")
     assert len(ax.lines) == 1
     np.testing.assert_allclose(ax.lines[0].get_xdata(), p.x)
     for fn in (plot.curvature, plot.curvature_rate):
@@ -105,7 +105,7 @@ def test_control_points(straight):
 
 
 def test_plan_shows_everything(cs, straight):
-    ax = plot.plan(straight, cs)
+    ax = plot.plot_plan(straight, cs)
     assert len(ax.images) == 2
     assert len(ax.collections) == 1                 # the tree
     labels = {ln.get_label() for ln in ax.lines}
@@ -116,13 +116,13 @@ def test_plan_shows_everything(cs, straight):
 def test_plan_with_a_real_rgrrt_tree(cs):
     res = registry.get("rgrrt")(cs, PROBE, START, sn.Target(100.0, 40.0), rng=0)
     assert res.ok
-    ax = plot.plan(res, cs)
+    ax = plot.plot_plan(res, cs)
     assert len(ax.collections) == 1 and len(ax.collections[0].get_segments()) >= 1
 
 
 def test_plan_without_a_path(cs):
     res = sn.PlanResult(sn.Status.NO_PATH, None, None, "none", START, TARGET)
-    ax = plot.plan(res, cs)
+    ax = plot.plot_plan(res, cs)
     assert "no_path" in ax.get_title()
 
 
@@ -146,11 +146,11 @@ def test_pose_arrow_direction():
 
 def test_plan_draws_the_warm_start(cs, straight):
     res = sn.PlanResult(sn.Status.SOLVED, straight.path, straight.report, "nlp", START, TARGET)
-    ax = plot.plan(res, cs, initial=straight)
+    ax = plot.plot_plan(res, cs, initial=straight)
     labels = [ln.get_label() for ln in ax.lines]
     assert "initial (straight)" in labels and "straight" in labels
     assert len(ax.collections) == 1                 # the warm start's tree
-    ax = plot.plan(res, cs, initial=straight.path)  # a bare Path works too
+    ax = plot.plot_plan(res, cs, initial=straight.path)  # a bare Path works too
     assert any(lbl.startswith("initial") for lbl in (ln.get_label() for ln in ax.lines))
 
 
@@ -257,6 +257,6 @@ def test_orientation_without_a_sidecar_draws_nothing(cs):
 
 
 def test_plan_legend_inside_by_default(cs, straight):
-    ax = plot.plan(straight, cs)
+    ax = plot.plot_plan(straight, cs)
     frame, box = ax.get_window_extent(), ax.get_legend().get_window_extent()
     assert box.y0 >= frame.y0 - 1

@@ -18,6 +18,8 @@ from ..validate import KAPPA_RATE_RTOL, KAPPA_RTOL, dense_step, validate
 
 def check_inputs(cspace, probe, start, target, *, entry=True):
     """Validate a query; return ``(start, target)`` as Pose, Target (see ``check_query``)."""
+    if not callable(getattr(cspace, "check_query", None)):
+        raise InputError(f"cspace: expected a stingnlp.ConfigurationSpace, got {type(cspace).__name__}")
     if not isinstance(probe, Probe):
         raise InputError(f"probe: expected a stingnlp.Probe, got {type(probe).__name__}")
     check_distinct(as_pose(start), as_target(target))

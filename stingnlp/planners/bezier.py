@@ -20,16 +20,18 @@ from __future__ import annotations
 import math
 import time
 from collections import Counter
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.special import comb
 
 from ..errors import InputError
-from ..result import Status
+from ..result import PlanResult, Status
 from ..validate import HEADING_TOL
-from ._common import Stopwatch, as_rng, check_inputs, finish, result
+from ._common import Stopwatch, as_rng, check_ds, check_inputs, finish, result
 from .rgrrt import arc_sampler, solve_arc
 from .rrt import Edge, EdgeChecker, grow, reachable_local, to_local
+from .options import PlannerOptions, boolean, check_initial, choice, integer, opt, real, reals, unit_interval
 from .rrt import shortcut as prune_branch
 
 METHOD = "globally-smooth"
@@ -37,6 +39,10 @@ METHOD = "globally-smooth"
 #: Largest Bézier degree evaluated (the Bernstein basis in float64 is accurate far
 #: beyond it; high degrees only flatten the curve).
 MAX_DEGREE = 60
+#: Default longest tree segment (mm), also the spacing of the control polygon's vertices.
+MAX_SEGMENT_MM = 10.0
+#: Default control-point counts tried after the branch polygon itself.
+RESAMPLE_COUNTS = (12, 16, 20, 25, 30)
 
 
 # ---------------------------------------------------------------------- Bézier maths
@@ -348,10 +354,30 @@ def subdivide_chords(edges, max_chord: float) -> np.ndarray:
     return np.asarray(out, float)
 
 
-def plan_globally_smooth(cspace, probe, start, target, *, initial=None, rng=None, ds: float = 0.5,
-                         max_iter: int = 3000, time_limit: float = 3.0, goal_bias: float = 0.1,
-                         max_step: float = 10.0, heading: str = "chord", prune: bool = True,
-                         resample=(12, 16, 20, 25, 30), max_tries: int = 30):
+@dataclass(frozen=True)
+class BezierOptions(PlannerOptions):
+    """Settings of :func:`plan_globally_smooth`."""
+
+    #: points drawn per tree
+    max_iter: int = opt(3000, integer(1))
+    #: seconds for all tries together (s)
+    time_limit: float = opt(3.0, real(0.0, strict=True))
+    #: probability of drawing the target
+    goal_bias: float = opt(0.1, unit_interval())
+    #: longest segment (mm); also the target spacing of the polygon's vertices
+    max_step: float = opt(MAX_SEGMENT_MM, real(0.0, strict=True))
+    #: how a segment sets its node's heading, "chord" or "segment" (see make_line_steer)
+    heading: str = opt("chord", choice("chord", "segment"))
+    #: shortcut the branch before smoothing
+    prune: bool = opt(True, boolean())
+    #: control-point counts tried after the polygon itself
+    resample: tuple = opt(RESAMPLE_COUNTS, reals(2, integers=True, empty=True))
+    #: trees grown at most
+    max_tries: int = opt(30, integer(1))
+
+
+def plan_globally_smooth(cspace, probe, start, target, *, options: BezierOptions | None = None, initial=None,
+                         rng=None, ds: float = 0.5, **kw) -> PlanResult:
     """Plan a globally smooth path: RG-RRT of line segments, then one Bézier curve.
 
     1. Grow an RG-RRT (:func:`.rrt.grow`) whose edges are straight segments of at most
@@ -385,24 +411,13 @@ def plan_globally_smooth(cspace, probe, start, target, *, initial=None, rng=None
     ----------
     cspace, probe, start, target, ds
         As for every planner.
-    initial : ignored
+    options : BezierOptions, optional
+        The settings; keyword arguments of its field names (``max_iter``,
+        ``time_limit``, ``goal_bias``, ``max_step``, ``heading``, ``prune``,
+        ``resample``, ``max_tries``) replace its fields; any other is an InputError.
+    initial : None, PlanResult or Path
+        Checked and ignored.
     rng : numpy.random.Generator | int | None
-    max_iter : int
-        Points drawn per tree.
-    time_limit : float
-        Seconds for all tries together.
-    goal_bias : float
-        Probability of drawing the target.
-    max_step : float
-        Longest segment (mm); also the target spacing of the polygon's vertices.
-    heading : {"chord", "segment"}
-        How a segment sets its node's heading (see :func:`make_line_steer`).
-    prune : bool
-        Shortcut the branch before smoothing.
-    resample : sequence of int
-        Control-point counts tried after the polygon itself.
-    max_tries : int
-        Trees grown at most.
 
     Returns
     -------
@@ -413,13 +428,14 @@ def plan_globally_smooth(cspace, probe, start, target, *, initial=None, rng=None
         (m, 2), ``resampled`` (None or the count), ``tries``, ``iterations``,
         ``candidates``, ``failures`` (failed checks counted over all candidates).
     """
+    o = BezierOptions.from_call(options, kw)
+    max_iter, time_limit, goal_bias, max_step, heading, prune, resample, max_tries = (
+        o.max_iter, o.time_limit, o.goal_bias, o.max_step, o.heading, o.prune, o.resample, o.max_tries)
     sw = Stopwatch()
     start, target = check_inputs(cspace, probe, start, target)
+    ds = check_ds(ds)
+    check_initial(initial)
     gen = as_rng(rng)
-    if int(max_tries) < 1:
-        raise InputError(f"max_tries: expected an integer >= 1, got {max_tries!r}")
-    if not (max_step > 0 and math.isfinite(max_step)):
-        raise InputError(f"max_step: expected a finite length > 0 mm, got {max_step!r}")
     checker = EdgeChecker(cspace, probe)
     steer = make_line_steer(probe.rmin, start, heading=heading)
     reach = make_line_reach(probe.rmin, start, heading=heading)
@@ -429,7 +445,7 @@ def plan_globally_smooth(cspace, probe, start, target, *, initial=None, rng=None
     failures: Counter = Counter()
     report = None
     t0 = time.perf_counter()
-    for attempt in range(int(max_tries)):
+    for attempt in range(max_tries):
         left = time_limit - (time.perf_counter() - t0)
         if left <= 0:
             break

@@ -21,6 +21,7 @@ deterministic.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -29,7 +30,8 @@ from ..geometry import Target, wrap_angle
 from ..path import Path
 from ..result import PlanResult, Status
 from . import spiral as sp
-from ._common import Curve, Stopwatch, check_inputs, finish, result
+from ._common import Curve, Stopwatch, as_rng, check_ds, check_inputs, finish, result
+from .options import PlannerOptions, boolean, choice, integer, opt, real, reals
 
 #: The thesis' target headings for the sweep (4.2.1): −0.2 to 1.0 rad in steps of 0.2,
 #: absolute (world frame), with start θ = π/4 on the coronal map.
@@ -86,6 +88,8 @@ def _initial(initial, kappa0):
         raise InputError("initial: expected a PlanResult with a path or a spiral, got one with neither")
     if isinstance(initial, Path):
         return fit_cubic(initial, kappa0)
+    if isinstance(initial, (str, bytes)):
+        raise InputError(f"initial: expected a Spiral, PlanResult, Path or parameters, got {initial!r}")
     try:
         return tuple(float(v) for v in initial)
     except (TypeError, ValueError):
@@ -140,9 +144,36 @@ def _postures(start, target, heading, kappa_start, kappa_target):
     return ((start.x, start.y, start.theta, float(kappa_start)), (target.x, target.y, float(heading), float(kappa_target)))
 
 
-def plan_cubic(cspace, probe, start, target, *, initial=None, rng=None, ds: float = 0.5, kappa_start: float = 0.0,
-               kappa_target: float = 0.0, method: str = "newton", bounded: bool = False,
-               tol: sp.Tolerances = sp.PLANNER_TOLERANCES, max_iter: int | None = None) -> PlanResult:
+def _tolerances(name, v):
+    if not isinstance(v, sp.Tolerances):
+        raise InputError(f"{name}: expected a spiral.Tolerances, got {v!r}")
+    return v
+
+
+def _pair(name, v):
+    return None if v is None else reals(0.0, n=2)(name, v)
+
+
+@dataclass(frozen=True)
+class CubicOptions(PlannerOptions):
+    """Settings of :func:`plan_cubic` (and of each solve of :func:`heading_sweep`)."""
+
+    #: κ at the start and at the target (1/mm)
+    kappa_start: float = opt(0.0, real())
+    kappa_target: float = opt(0.0, real())
+    #: "newton": exact AD Jacobian; "thesis": the thesis' finite-difference update with
+    #: normalisation by the map's largest dimension (3.1.1)
+    method: str = opt("newton", choice("newton", "thesis"))
+    #: solve with |κ| ≤ κmax and |κ'| ≤ κ'max as IPOPT constraints (the end curvature gives way)
+    bounded: bool = opt(False, boolean())
+    #: termination tolerances (Table 2.1 is spiral.THESIS_TOLERANCES, too loose for the validator)
+    tol: sp.Tolerances = opt(sp.PLANNER_TOLERANCES, _tolerances)
+    #: iteration limit of the unbounded solve; None: the method's default
+    max_iter: int | None = opt(None, integer(1, none=True))
+
+
+def plan_cubic(cspace, probe, start, target, *, options: CubicOptions | None = None, initial=None, rng=None,
+               ds: float = 0.5, **kw) -> PlanResult:
     """The cubic-spiral planner (thesis 3.1, 2.3.2).
 
     Parameters
@@ -150,17 +181,10 @@ def plan_cubic(cspace, probe, start, target, *, initial=None, rng=None, ds: floa
     cspace, probe, start, target, initial, rng, ds
         The common planner call shape; ``initial`` may be a Spiral, a PlanResult, a Path
         (fitted by eq. 3.2) or (a, b, c, L); default the thesis' eq. 2.6.
-    kappa_start, kappa_target : float
-        κ at the start and the target (1/mm).
-    method : {"newton", "thesis"}
-        Exact AD Jacobian (default) or the thesis' finite-difference update with
-        normalisation by the map's largest dimension (3.1.1).
-    bounded : bool
-        Solve with |κ| ≤ κmax and |κ'| ≤ κ'max as IPOPT constraints (the end curvature
-        then gives way, see :func:`spiral.solve_bounded_cubic`).
-    tol : Tolerances
-        Termination tolerances (Table 2.1 is :data:`spiral.THESIS_TOLERANCES`; those are
-        too loose for the validator's 0.5 mm / 1e-3 rad).
+    options : CubicOptions, optional
+        The settings; keyword arguments of its field names (``kappa_start``,
+        ``kappa_target``, ``method``, ``bounded``, ``tol``, ``max_iter``) replace its
+        fields, any other is an InputError.
 
     Returns
     -------
@@ -169,9 +193,14 @@ def plan_cubic(cspace, probe, start, target, *, initial=None, rng=None, ds: floa
         ``heading_source``, ``max_kappa``, ``max_kappa_rate``, ``satisfies_kappa_bound``,
         ``satisfies_kappa_rate_bound``.
     """
+    o = CubicOptions.from_call(options, kw)
+    kappa_start, kappa_target, method, bounded, tol, max_iter = (
+        o.kappa_start, o.kappa_target, o.method, o.bounded, o.tol, o.max_iter)
     sw = Stopwatch()
     with sw("check"):
         start, target = check_inputs(cspace, probe, start, target)
+        ds = check_ds(ds)
+        as_rng(rng)
         heading, source = target_heading(start, target)
         init = _as_cubic(_initial(initial, kappa_start))
         st, tg = _postures(start, target, heading, kappa_start, kappa_target)
@@ -187,16 +216,41 @@ def plan_cubic(cspace, probe, start, target, *, initial=None, rng=None, ds: floa
     return _outcome(sol, cspace, probe, start, target, ds, name, sw, info)
 
 
-def plan_quartic(cspace, probe, start, target, *, initial=None, rng=None, ds: float = 0.5, kappa_start: float = 0.0,
-                 kappa_target: float = 0.0, dc: float = 5.0, lam: float = 1.0, sigma: float | None = None,
-                 field: str = "window", skip=None, bounded: bool | None = None,
-                 tol: sp.Tolerances = sp.PLANNER_TOLERANCES) -> PlanResult:
+@dataclass(frozen=True)
+class QuarticOptions(PlannerOptions):
+    """Settings of :func:`plan_quartic`."""
+
+    #: κ at the start and at the target (1/mm)
+    kappa_start: float = opt(0.0, real())
+    kappa_target: float = opt(0.0, real())
+    #: window half width Dc of the obstacle cost (mm)
+    dc: float = opt(sp.DEFAULT_DC_MM, real(0.0, strict=True))
+    #: weight λ of the obstacle cost
+    lam: float = opt(1.0, real(0.0, strict=True))
+    #: the window Gaussian's standard deviation (mm); None: Dc/2
+    sigma: float | None = opt(None, real(0.0, strict=True, none=True))
+    #: the distance model of L_eff, see spiral.solve_quartic
+    field: str = opt("window", choice("window", "clearance"))
+    #: arc lengths (mm) left out of L_eff at the start and the end; None: (probe diameter + Dc, Dc)
+    skip: tuple | None = opt(None, _pair)
+    #: True: κ, κ' bounds as constraints; False: the thesis' unconstrained quartic; None:
+    #: unconstrained first, constrained only when that spiral exceeds the bounds
+    bounded: bool | None = opt(None, boolean(none=True))
+    #: termination tolerances
+    tol: sp.Tolerances = opt(sp.PLANNER_TOLERANCES, _tolerances)
+
+
+def plan_quartic(cspace, probe, start, target, *, options: QuarticOptions | None = None, initial=None, rng=None,
+                 ds: float = 0.5, **kw) -> PlanResult:
     """The quartic spiral with the obstacle cost L_eff (thesis 2.3.3, 3.1.2).
 
     Parameters
     ----------
     initial
         As for :func:`plan_cubic`; default the cubic solution (thesis), d = 0.
+    options : QuarticOptions, optional
+        The settings; keyword arguments of its field names replace its fields, any
+        other is an InputError.
     dc, lam, sigma, field
         Dc (mm), λ, the Gaussian's σ (default Dc/2) and the distance model, see
         :func:`spiral.solve_quartic`.
@@ -219,9 +273,14 @@ def plan_quartic(cspace, probe, start, target, *, initial=None, rng=None, ds: fl
         (L_eff ≤ 0.005), ``cost_initial`` (L_eff of the initial cubic) and
         ``bounded_retry``.
     """
+    o = QuarticOptions.from_call(options, kw)
+    kappa_start, kappa_target, dc, lam, sigma, field, skip, bounded, tol = (
+        o.kappa_start, o.kappa_target, o.dc, o.lam, o.sigma, o.field, o.skip, o.bounded, o.tol)
     sw = Stopwatch()
     with sw("check"):
         start, target = check_inputs(cspace, probe, start, target)
+        ds = check_ds(ds)
+        as_rng(rng)
         heading, source = target_heading(start, target)
         init = _initial(initial, kappa_start)
         st, tg = _postures(start, target, heading, kappa_start, kappa_target)
@@ -255,15 +314,30 @@ def plan_quartic(cspace, probe, start, target, *, initial=None, rng=None, ds: fl
     return _outcome(sol, cspace, probe, start, target, ds, "quartic-bounded" if bounded else "quartic", sw, info)
 
 
-def heading_sweep(cspace, probe, start, target, headings=THESIS_HEADINGS, *, relative: bool = False,
-                  bounded: bool = False, rng=None, ds: float = 0.5, kappa_start: float = 0.0,
-                  kappa_target: float = 0.0, method: str = "newton") -> list[PlanResult]:
+@dataclass(frozen=True)
+class SweepOptions(PlannerOptions):
+    """Settings of :func:`heading_sweep`."""
+
+    #: arrival headings (rad); default the thesis' absolute −0.2, 0.0, …, 1.0
+    headings: tuple = opt(tuple(float(h) for h in THESIS_HEADINGS), reals())
+    #: read headings as offsets from the circular-arc heading (carries over to other queries)
+    relative: bool = opt(False, boolean())
+    #: the options of each cubic solve (CubicOptions' fields)
+    kappa_start: float = opt(0.0, real())
+    kappa_target: float = opt(0.0, real())
+    method: str = opt("newton", choice("newton", "thesis"))
+    bounded: bool = opt(False, boolean())
+
+
+def heading_sweep(cspace, probe, start, target, headings=None, *, options: SweepOptions | None = None, rng=None,
+                  ds: float = 0.5, **kw) -> list[PlanResult]:
     """The cubic spiral for each of a set of target headings (thesis 4.2.1).
 
     Parameters
     ----------
-    headings : array_like of float
-        Arrival headings in rad; default the thesis' −0.2, 0.0, …, 1.0, which are
+    headings : array_like of float, optional
+        Arrival headings in rad (also an option, ``SweepOptions.headings``); default the
+        thesis' −0.2, 0.0, …, 1.0, which are
         absolute (world frame) headings in 4.2.1 ("the target posture θ in the range
         −0.2 to 1.0 rad" next to the start's θ = π/4).
     relative : bool
@@ -282,14 +356,18 @@ def heading_sweep(cspace, probe, start, target, headings=THESIS_HEADINGS, *, rel
         heading as a required arrival heading; unbounded solutions beyond κmax come back
         as NO_PATH with the validator's report.
     """
+    if headings is not None:
+        if "headings" in kw:
+            raise InputError("headings: expected it once, got it both positionally and as a keyword")
+        kw["headings"] = np.asarray(headings, float).ravel() if np.ndim(headings) else headings
+    o = SweepOptions.from_call(options, kw)
     start, target = check_inputs(cspace, probe, start, target)
-    hs = np.atleast_1d(np.asarray(headings, float))
-    if hs.ndim != 1 or hs.size == 0 or not np.all(np.isfinite(hs)):
-        raise InputError(f"headings: expected a non-empty 1-D array of finite angles, got {headings!r}")
-    base = arc_heading(start, target) if relative else 0.0
+    ds = check_ds(ds)
+    as_rng(rng)
+    cubic = CubicOptions(kappa_start=o.kappa_start, kappa_target=o.kappa_target, method=o.method, bounded=o.bounded)
+    base = arc_heading(start, target) if o.relative else 0.0
     out = []
-    for h in hs:
+    for h in o.headings:
         tg = Target(target.x, target.y, heading=float(base + h), tolerance=target.tolerance)
-        out.append(plan_cubic(cspace, probe, start, tg, ds=ds, kappa_start=kappa_start, kappa_target=kappa_target,
-                              method=method, bounded=bounded))
+        out.append(plan_cubic(cspace, probe, start, tg, ds=ds, options=cubic))
     return out

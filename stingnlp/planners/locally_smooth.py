@@ -21,22 +21,28 @@ All edges are solved by the one cached CasADi function of :mod:`.spiral`
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
 from ..errors import InputError
 from ..geometry import wrap_angle
-from ..result import Status
+from ..result import PlanResult, Status
 from ..validate import HEADING_TOL
 from . import rrt
 from . import spiral as sp
-from ._common import Curve, Stopwatch, as_rng, check_inputs, finish, result
+from .options import PlannerOptions, boolean, check_initial, integer, opt, real, reals, unit_interval
+from ._common import Curve, Stopwatch, as_rng, check_ds, check_inputs, finish, result
 
 #: Relative margin below κmax and κ'max that an edge must keep (the validator allows
 #: 1e-3 on κ and 1e-2 on κ'; keeping inside absorbs its chord estimates).
 EDGE_MARGIN = 2e-3
 #: Default node curvatures as fractions of κmax.
 NODE_KAPPA_FRACTIONS = (-0.7, -0.35, 0.0, 0.35, 0.7)
+#: Default spread of the arrival headings around the arc heading (rad).
+HEADING_SPREAD_RAD = 0.3
+#: Default longest edge towards a drawn point (mm).
+MAX_EDGE_MM = 40.0
 
 
 class SpiralSteer:
@@ -114,34 +120,47 @@ class SpiralSteer:
         return abs(point[0] - self.target.x) < 1e-9 and abs(point[1] - self.target.y) < 1e-9
 
 
-def plan_locally_smooth(cspace, probe, start, target, *, initial=None, rng=None, ds: float = 0.5,
-                        kappa_node=None, kappa_start: float = 0.0, heading_spread: float = 0.3, n_headings: int = 7,
-                        tries: int = 6, goal_bias: float = 0.1, max_iter: int = 3000, time_limit: float = 10.0,
-                        max_step: float | None = 40.0, prune: bool = True, reuse_solver: bool = True):
+@dataclass(frozen=True)
+class LocallySmoothOptions(PlannerOptions):
+    """Settings of :func:`plan_locally_smooth`."""
+
+    #: curvatures at the nodes (1/mm), each |κ| < κmax, drawn from at random; None:
+    #: NODE_KAPPA_FRACTIONS × κmax.  A single 0 is the thesis' "κ fixed" variant
+    kappa_node: tuple | None = opt(None, reals(none=True))
+    #: curvature at the start, the root (1/mm)
+    kappa_start: float = opt(0.0, real())
+    #: arrival headings are drawn from n_headings values in arc heading ± heading_spread (rad)
+    heading_spread: float = opt(HEADING_SPREAD_RAD, real(0.0))
+    n_headings: int = opt(7, integer(1))
+    #: (heading, κ) pairs a steer tries before giving up
+    tries: int = opt(6, integer(1))
+    #: probability of drawing the target
+    goal_bias: float = opt(0.1, unit_interval())
+    #: points drawn for the tree
+    max_iter: int = opt(3000, integer(1))
+    #: seconds for the tree (s)
+    time_limit: float = opt(10.0, real(0.0, strict=True))
+    #: longest edge towards a drawn point (mm); None steers all the way
+    max_step: float | None = opt(MAX_EDGE_MM, real(0.0, strict=True, none=True))
+    #: shortcut the found branch with the same spiral steer
+    prune: bool = opt(True, boolean())
+    #: one cached CasADi function for every edge (False: one per edge, for measuring)
+    reuse_solver: bool = opt(True, boolean())
+
+
+def plan_locally_smooth(cspace, probe, start, target, *, options: LocallySmoothOptions | None = None, initial=None,
+                        rng=None, ds: float = 0.5, **kw) -> PlanResult:
     """RG-RRT with cubic-spiral edges (thesis 3.3, 4.2.3).
 
     Parameters
     ----------
     cspace, probe, start, target, rng, ds
-        The common call shape (``initial`` is ignored: the tree needs no guess).
-    kappa_node : float or sequence of float, optional
-        Curvature at the nodes (1/mm), each |κ| < κmax; several values are drawn from.
-        Default :data:`NODE_KAPPA_FRACTIONS` × κmax.  A single 0 is the thesis' "κ fixed"
-        variant; it rarely reaches targets that need near-κmax turns, because every edge
-        must then ramp its curvature up from 0 and back down within |κ'| ≤ κ'max.
-    tries : int
-        (heading, κ) pairs a steer tries before giving up.
-    kappa_start : float
-        Curvature at the start (the root).
-    heading_spread, n_headings : float, int
-        Arrival headings drawn from ``n_headings`` values in arc heading ± spread (rad).
-    goal_bias, max_iter, time_limit, max_step
-        As for :func:`rrt.grow` (``max_step`` in mm; ``None`` steers all the way).
-    prune : bool
-        Shortcut the found branch (:func:`rrt.shortcut`) with the same spiral steer.
-    reuse_solver : bool
-        Use the one cached CasADi function for every edge (default) or build a new one
-        per edge (only for measuring).
+        The common call shape (``initial`` is checked and ignored: the tree needs no guess).
+    options : LocallySmoothOptions, optional
+        The settings; keyword arguments of its field names replace its fields (any
+        other keyword is an InputError).  A single ``kappa_node`` of 0 rarely reaches
+        targets that need near-κmax turns, because every edge must then ramp its
+        curvature up from 0 and back down within |κ'| ≤ κ'max.
 
     Returns
     -------
@@ -149,9 +168,15 @@ def plan_locally_smooth(cspace, probe, start, target, *, initial=None, rng=None,
         ``info``: ``iterations``, ``nodes`` (tree size), ``edges`` (on the path),
         ``steer_calls``, ``steer_converged``, ``steer_accepted``, ``stopped``, ``tree``.
     """
+    o = LocallySmoothOptions.from_call(options, kw)
+    kappa_node, kappa_start, heading_spread, n_headings, tries, goal_bias, max_iter, time_limit, max_step, \
+        prune, reuse_solver = (o.kappa_node, o.kappa_start, o.heading_spread, o.n_headings, o.tries, o.goal_bias,
+                               o.max_iter, o.time_limit, o.max_step, o.prune, o.reuse_solver)
     sw = Stopwatch()
     with sw("check"):
         start, target = check_inputs(cspace, probe, start, target)
+        ds = check_ds(ds)
+        check_initial(initial)
         gen = as_rng(rng)
         if kappa_node is None:
             kappa_node = probe.kappa_max * np.asarray(NODE_KAPPA_FRACTIONS)

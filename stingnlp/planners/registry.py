@@ -16,10 +16,12 @@ missing (or fails to import) only makes its own method unavailable::
 from __future__ import annotations
 
 import importlib
+import inspect
 from dataclasses import dataclass
 
 from ..errors import InputError
 from ..result import PlanResult, Status
+from .options import Planner
 
 
 @dataclass(frozen=True)
@@ -43,10 +45,10 @@ class MethodSpec:
     """
 
     name: str
-    modules: tuple
+    modules: tuple[str, ...]
     function: str
     description: str = ""
-    waives: tuple = ()
+    waives: tuple[str, ...] = ()
 
 
 _METHODS: dict[str, MethodSpec] = {}
@@ -97,7 +99,7 @@ def _import(module: str):
     return importlib.import_module(name)
 
 
-def get(method: str):
+def get(method: str) -> Planner:
     """The planner function of ``method``.
 
     Raises
@@ -182,6 +184,20 @@ def unmet_bounds(method: str, waive=()) -> tuple:
     return tuple(w for w in spec(method).waives if w not in waive)
 
 
+def _check_call(name: str, fn: Planner, args: tuple, kw: dict) -> None:
+    """Raise :class:`InputError` when ``fn(*args, **kw)`` does not fit ``fn``'s
+    signature (a planner whose options take no ``**kw`` would raise TypeError)."""
+    try:
+        sig = inspect.signature(fn)
+    except (TypeError, ValueError):     # pragma: no cover - builtins only
+        return
+    try:
+        sig.bind(*args, **kw)
+    except TypeError as exc:
+        allowed = [p.name for p in list(sig.parameters.values())[4:] if p.kind is not p.VAR_KEYWORD]
+        raise InputError(f"{name}: expected keyword arguments among {', '.join(allowed)}, got {exc}") from None
+
+
 def plan(cspace, probe, start, target, method: str | None = None, *, waive=(), **kw) -> PlanResult:
     """Plan with a method by name.
 
@@ -218,6 +234,7 @@ def plan(cspace, probe, start, target, method: str | None = None, *, waive=(), *
             raise InputError(f"method: {name!r} cannot honour the {', '.join(unmet)} bound (its curvature jumps "
                              f"at arc junctions); use globally-smooth or nlp, or waive it explicitly "
                              f"(waive={unmet!r}, --waive {' --waive '.join(unmet)})")
+        _check_call(name, fn, (cspace, probe, start, target), kw)
         return fn(cspace, probe, start, target, **kw)
     except InputError as exc:
         return PlanResult(Status.BAD_INPUT, None, None, name or "", message=str(exc))

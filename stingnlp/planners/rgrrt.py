@@ -12,16 +12,21 @@ from __future__ import annotations
 import math
 import time
 
+from dataclasses import dataclass
+
 import numpy as np
 
-from ..result import Status
+from ..result import PlanResult, Status
 from ..validate import HEADING_TOL
-from ._common import Curve, Stopwatch, as_rng, check_inputs, finish, result
+from ._common import Curve, Stopwatch, as_rng, check_ds, check_inputs, finish, result
 from .rrt import Edge, EdgeChecker, grow, reach_for, to_local
+from .options import PlannerOptions, boolean, check_initial, integer, opt, real, unit_interval
 from .rrt import shortcut as prune_branch
 
 METHOD = "rgrrt"
 
+#: Default longest arc towards a drawn point (mm).
+MAX_ARC_MM = 20.0
 #: Spacing (mm) of the dense samples handed to :func:`finish` (exact arc points).
 DENSE_STEP = 0.05
 
@@ -91,9 +96,26 @@ def arc_steer(pose, point, max_length=None):
     return arc_edge(pose, kappa, length)
 
 
-def plan_rgrrt(cspace, probe, start, target, *, initial=None, rng=None, ds: float = 0.5, max_iter: int = 3000,
-               time_limit: float = 2.0, goal_bias: float = 0.1, max_step: float | None = 20.0,
-               shortcut: bool = True, max_tries: int = 3):
+@dataclass(frozen=True)
+class RGRRTOptions(PlannerOptions):
+    """Settings of :func:`plan_rgrrt`."""
+
+    #: points drawn per tree
+    max_iter: int = opt(3000, integer(1))
+    #: seconds for all tries together (s)
+    time_limit: float = opt(2.0, real(0.0, strict=True))
+    #: probability of drawing the target
+    goal_bias: float = opt(0.1, unit_interval())
+    #: longest arc towards a drawn point (mm); None for no limit
+    max_step: float | None = opt(MAX_ARC_MM, real(0.0, strict=True, none=True))
+    #: greedily prune the branch (one arc to the furthest reachable, free later node)
+    shortcut: bool = opt(True, boolean())
+    #: trees grown until one gives a valid path
+    max_tries: int = opt(3, integer(1))
+
+
+def plan_rgrrt(cspace, probe, start, target, *, options: RGRRTOptions | None = None, initial=None, rng=None,
+               ds: float = 0.5, **kw) -> PlanResult:
     """Plan with a reachability-guided RRT of circular arcs (thesis Algorithm 2).
 
     The path is a chain of circular arcs, each with |κ| ≤ 1/rmin, ending exactly at the
@@ -108,25 +130,16 @@ def plan_rgrrt(cspace, probe, start, target, *, initial=None, rng=None, ds: floa
     probe : Probe
     start : Pose or (x, y, θ)
     target : Target or (x, y)
-    initial : ignored
-        Accepted for the common call shape.
+    options : RGRRTOptions, optional
+        The settings (below); keyword arguments of the same names replace its fields.
+    initial : None, PlanResult or Path
+        Checked and ignored (accepted for the common call shape).
     rng : numpy.random.Generator | int | None
     ds : float
         Output spacing bound (mm).
-    max_iter : int
-        Points drawn per tree.
-    time_limit : float
-        Seconds for all tries together.
-    goal_bias : float
-        Probability of drawing the target.
-    max_step : float or None
-        Longest arc towards a drawn point (mm); ``None`` for no limit.
-    shortcut : bool
-        Greedily prune the branch: from each kept node, one arc to the furthest later
-        node (or the target) that is reachable and collision free.  Gives shorter paths
-        with fewer junctions.
-    max_tries : int
-        Trees grown until one gives a valid path.
+    **kw
+        Fields of :class:`RGRRTOptions` (``max_iter``, ``time_limit``, ``goal_bias``,
+        ``max_step``, ``shortcut``, ``max_tries``); any other keyword is an InputError.
 
     Returns
     -------
@@ -135,8 +148,13 @@ def plan_rgrrt(cspace, probe, start, target, *, initial=None, rng=None, ds: floa
         ``tree_path`` (node indices root → target), ``arcs`` (list of (κ, length)),
         ``tries``, ``iterations``, ``tree_nodes``.
     """
+    o = RGRRTOptions.from_call(options, kw)
+    max_iter, time_limit, goal_bias, max_step, shortcut, max_tries = (
+        o.max_iter, o.time_limit, o.goal_bias, o.max_step, o.shortcut, o.max_tries)
     sw = Stopwatch()
     start, target = check_inputs(cspace, probe, start, target)
+    ds = check_ds(ds)
+    check_initial(initial)
     gen = as_rng(rng)
     checker = EdgeChecker(cspace, probe)
     reach = reach_for(probe.rmin)
@@ -147,7 +165,7 @@ def plan_rgrrt(cspace, probe, start, target, *, initial=None, rng=None, ds: floa
     info = {"tries": 0, "iterations": 0}
     report = None
     t_start = time.perf_counter()
-    for attempt in range(max(1, int(max_tries))):
+    for attempt in range(max_tries):
         left = time_limit - (time.perf_counter() - t_start)
         if left <= 0:
             break

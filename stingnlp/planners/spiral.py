@@ -58,6 +58,8 @@ from ..geometry import wrap_angle
 N_PANELS, N_NODES = 8, 4
 #: Panels (3 nodes each) for positions along the path in the obstacle cost.
 N_COST_PANELS = 40
+#: Default half width Dc (mm) of the obstacle-cost window (eq. 3.4).
+DEFAULT_DC_MM = 5.0
 #: Points at which the bounded NLPs constrain κ and κ'.
 N_BOUND = 61
 #: The bounded NLPs aim this far inside the bounds (relative), so that the
@@ -597,7 +599,7 @@ def obstacle_cost_integrand(O, dc: float, lam: float = 1.0, o_max: float = 0.95)
     return lam / dc * Oc / (1 - Oc)
 
 
-def l_eff(cspace, x, y, s, *, dc: float = 5.0, lam: float = 1.0, sigma: float | None = None,
+def l_eff(cspace, x, y, s, *, dc: float = DEFAULT_DC_MM, lam: float = 1.0, sigma: float | None = None,
           skip: tuple = (0.0, 0.0)) -> float:
     """L_eff (eq. 3.5) of a sampled curve, in mm: ∫ (λ/D(s) − λ/Dc) ds by the trapezoid rule.
 
@@ -706,7 +708,7 @@ QUARTIC_MAX_STRETCH = 2.0
 COST_TOL = 0.005
 
 
-def solve_quartic(cspace, start, target, *, initial=None, dc: float = 5.0, lam: float = 1.0,
+def solve_quartic(cspace, start, target, *, initial=None, dc: float = DEFAULT_DC_MM, lam: float = 1.0,
                   sigma: float | None = None, field: str = "window", skip: tuple = (0.0, 0.0),
                   bounded: bool = False, kappa_max: float = np.inf, kappa_rate_max: float = np.inf,
                   tol: Tolerances = PLANNER_TOLERANCES) -> SpiralSolution:
