@@ -37,7 +37,6 @@ from __future__ import annotations
 import math
 import numbers
 import os
-from functools import cached_property
 from typing import Any
 
 import cv2
@@ -47,6 +46,7 @@ from scipy import ndimage
 from . import fields as _fields
 from .errors import InputError
 from .geometry import Pose, Target, as_pose, as_target
+from .mapcache import MapCache, cached
 from .raster import (  # noqa: F401  (re-exported: the map's pixel operations)
     BYTES_PER_NODE, BYTES_PER_PIXEL, MEMORY_BUDGET, PAD, checked_number, check_budget, dilate, estimate_bytes,
     quantise, signed_clearance,
@@ -59,7 +59,7 @@ AVOID = 5
 #: Standard deviation (mm) of the Gaussian that smooths the risk field for the NLPs.
 RISK_SIGMA_MM = 1.5
 
-class ConfigurationSpace:
+class ConfigurationSpace(MapCache):
     """A risk map together with the configuration space of one probe diameter.
 
     Build it with :meth:`from_image` or :meth:`from_array`.
@@ -103,6 +103,9 @@ class ConfigurationSpace:
         0.5 mm/px or coarser.
     meta : dict
         The map's sidecar (``default_case``, ``cases``, provenance), if any.
+
+    Everything built once per map (the fields above, their interpolants, planners'
+    solvers) lives in the map's own cache, :meth:`cache` (see :mod:`stingnlp.mapcache`).
     """
 
     def __init__(self, levels, resolution: float = 1.0, probe_diameter: float = 2.0, meta: dict | None = None,
@@ -281,19 +284,19 @@ class ConfigurationSpace:
         return val - np.hypot(dr, dc) * self.resolution
 
     # ------------------------------------------------------------------ fields for NLPs
-    @cached_property
+    @cached
     def risk(self) -> np.ndarray:
         """Raw risk per pixel, level/5 (0..1), (M, N) float (computed on first use)."""
         r = self.levels / 5.0
         r.setflags(write=False)
         return r
 
-    @cached_property
+    @cached
     def _padded_risk(self) -> np.ndarray:
         risk = np.pad(self.risk, PAD, constant_values=1.0)
         return ndimage.gaussian_filter(risk, RISK_SIGMA_MM / self.resolution, mode="nearest")
 
-    @cached_property
+    @cached
     def risk_smooth(self) -> np.ndarray:
         """The raw risk blurred with a Gaussian of σ = :data:`RISK_SIGMA_MM` on the
         pixels, (M, N) float (computed on first use; the NLP's ``risk_function`` samples
@@ -319,7 +322,7 @@ class ConfigurationSpace:
         _, _, (nr, nc) = self.field_grid
         return k * (np.arange(nr) - PAD), k * (np.arange(nc) - PAD)
 
-    @cached_property
+    @cached
     def _field_clearance(self) -> np.ndarray:
         """Signed clearance (mm) at the field-grid nodes, (rows, cols): exact samples of
         the pixel clearance (nodes are pixel centres), extrapolated beyond its padding."""
@@ -329,7 +332,7 @@ class ConfigurationSpace:
         y, x = np.meshgrid(rows * self.resolution, cols * self.resolution, indexing="ij")
         return self.clearance_at(x, y)
 
-    @cached_property
+    @cached
     def _field_risk(self) -> np.ndarray:
         """Smoothed risk (0..1) at the field-grid nodes, (rows, cols); outside the map 1."""
         if self.field_step == 1:
@@ -367,18 +370,18 @@ class ConfigurationSpace:
         # fields' axes are (x, y, ...): transpose (row, col) → (col, row)
         return _fields.bspline_function(name, np.swapaxes(values, 0, 1), origin, (spacing, spacing))
 
-    @cached_property
+    @cached
     def clearance_function(self):
         """CasADi cubic B-spline ``f([x, y]) -> clearance`` in mm on the field grid (cached)."""
         return self.field_function("clearance", self._field_clearance)
 
-    @cached_property
+    @cached
     def fields_function(self):
         """CasADi cubic B-spline ``f([x, y]) -> [clearance, smoothed risk]`` on the field
         grid (cached); one evaluation of both fields for the NLPs."""
         return self.field_function("fields", np.stack([self._field_clearance, self._field_risk], axis=-1))
 
-    @cached_property
+    @cached
     def risk_function(self):
         """CasADi cubic B-spline ``f([x, y]) -> smoothed risk`` 0..1 on the field grid (cached)."""
         return self.field_function("risk", self._field_risk)

@@ -29,8 +29,8 @@ from ..errors import InputError
 from ..result import PlanResult, Status
 from ..validate import HEADING_TOL
 from ._common import Stopwatch, as_rng, check_ds, check_inputs, finish, result
-from .rgrrt import arc_sampler, solve_arc
-from .rrt import Edge, EdgeChecker, grow, reachable_local, to_local
+from .arcs import arc_sampler, reachable_local, solve_arc, to_local
+from .rrt import Edge, EdgeChecker, grow
 from .options import PlannerOptions, boolean, check_initial, choice, integer, opt, real, reals, unit_interval
 from .rrt import shortcut as prune_branch
 

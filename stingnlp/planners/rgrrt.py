@@ -19,7 +19,8 @@ import numpy as np
 from ..result import PlanResult, Status
 from ..validate import HEADING_TOL
 from ._common import Curve, Stopwatch, as_rng, check_ds, check_inputs, finish, result
-from .rrt import Edge, EdgeChecker, grow, reach_for, to_local
+from .arcs import arc_sampler, solve_arc  # noqa: F401  (re-exported)
+from .rrt import Edge, EdgeChecker, grow, reach_for
 from .options import PlannerOptions, boolean, check_initial, integer, opt, real, unit_interval
 from .rrt import shortcut as prune_branch
 
@@ -29,50 +30,6 @@ METHOD = "rgrrt"
 MAX_ARC_MM = 20.0
 #: Spacing (mm) of the dense samples handed to :func:`finish` (exact arc points).
 DENSE_STEP = 0.05
-
-
-def solve_arc(pose, point):
-    """SOLVE PARAMETERS (eq. 2.23): the arc from ``pose`` through ``point``.
-
-    In the local frame, p = (px, py), d = |p|: the arc tangent to the heading through p
-    has signed curvature κ = 2·py/d², turns by φ = 2·atan2(py, px) (β = asin(px/d),
-    φ = π − 2β for the left turn) and has length l = r·|φ| = d / sinc(φ/2).
-
-    Parameters
-    ----------
-    pose : array_like (3,)
-        ``(x, y, θ)``.
-    point : array_like (2,)
-
-    Returns
-    -------
-    kappa, phi, length : float
-        Curvature (1/mm, signed as dθ/ds), heading change (rad; new heading θ + φ) and
-        arc length (mm).
-    """
-    px, py = to_local(pose, point)
-    d2 = float(px * px + py * py)
-    phi = 2.0 * math.atan2(float(py), float(px))
-    kappa = 2.0 * float(py) / d2
-    half = 0.5 * phi
-    length = math.sqrt(d2) * (half / math.sin(half) if abs(half) > 1e-12 else 1.0)  # d / sinc(φ/2)
-    return kappa, phi, length
-
-
-def arc_sampler(pose, kappa: float):
-    """``sampler(s) -> (m, 5)`` rows ``(s, x, y, θ, κ)`` along an arc of curvature κ
-    from ``pose`` (exact; stable as κ → 0)."""
-    x0, y0, th0 = (float(v) for v in pose)
-
-    def sampler(s):
-        s = np.asarray(s, float)
-        half = 0.5 * kappa * s
-        chord = s * np.sinc(half / math.pi)        # 2 sin(κs/2)/κ
-        mid = th0 + half
-        return np.column_stack([s, x0 + chord * np.cos(mid), y0 + chord * np.sin(mid),
-                                th0 + kappa * s, np.full_like(s, kappa)])
-
-    return sampler
 
 
 def arc_edge(pose, kappa: float, length: float) -> Edge:

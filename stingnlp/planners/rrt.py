@@ -32,6 +32,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..validate import HEADING_TOL
+from .arcs import reachable, reachable_local, to_local  # noqa: F401  (re-exported: the tree core's geometry)
 
 
 @dataclass(frozen=True)
@@ -66,51 +67,6 @@ class Edge:
         return self.sampler(np.linspace(0.0, self.length, m + 1))
 
 
-def to_local(poses, point):
-    """A world point in the local frames of poses (eq. 2.21–2.22).
-
-    Parameters
-    ----------
-    poses : array_like of shape (n, 3) or (3,)
-    point : array_like of shape (2,)
-
-    Returns
-    -------
-    px, py : ndarrays of shape (n,) (or scalars)
-        ``px`` ahead along the heading, ``py`` towards θ + π/2 (the side a positive
-        curvature turns to).
-    """
-    poses = np.asarray(poses, float)
-    dx = point[0] - poses[..., 0]
-    dy = point[1] - poses[..., 1]
-    c, s = np.cos(poses[..., 2]), np.sin(poses[..., 2])
-    return c * dx + s * dy, -s * dx + c * dy
-
-
-def reachable(poses, point, rmin: float):
-    """REACHABLE (eq. 2.19): can a single arc of radius ≥ rmin reach ``point`` ahead?
-
-    In a node's local frame the arc through the origin, tangent to +x, through
-    p = (px, py) has radius d²/(2|py|) (d = |p|), so it is ≥ rmin exactly when p lies
-    outside both circles of radius rmin centred at (0, ±rmin):
-    px² + py² ≥ 2·rmin·|py|, i.e. px ≥ sqrt(2·rmin·|py| − py²) for |py| ≤ 2·rmin.
-    We also require the point to be ahead (px > 0), so the arc turns by less than π;
-    for |py| > 2·rmin every point ahead is outside the circles.
-
-    Parameters
-    ----------
-    poses : array_like of shape (n, 3) or (3,)
-    point : array_like of shape (2,)
-    rmin : float
-
-    Returns
-    -------
-    ndarray of bool, shape (n,) (or a bool)
-    """
-    px, py = to_local(poses, point)
-    return reachable_local(px, py, rmin)
-
-
 def reach_for(rmin: float):
     """The REACHABLE test (eq. 2.19) as the tree core's ``reach(poses, point, max_length)``."""
 
@@ -118,11 +74,6 @@ def reach_for(rmin: float):
         return reachable(poses, point, rmin)
 
     return reach
-
-
-def reachable_local(px, py, rmin: float):
-    """:func:`reachable` for points already in the local frame."""
-    return (px > 0) & (px * px + py * py >= 2.0 * rmin * np.abs(py))
 
 
 class EdgeChecker:
