@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 import stingnlp as sn
+from independent import problems
 from stingnlp.planners.bezier import (bernstein, bezier, bezier_curvature, bezier_samples, make_line_reach,
                                       make_line_steer, plan_globally_smooth)
 
@@ -106,14 +107,14 @@ def test_globally_smooth_default_case_fully_valid(coronal, smooth_runs):
     for r in ok:
         rep = sn.validate(r.path, cs, probe, start, target, ds=0.5)   # κ' checked
         assert rep.ok and not rep.waived, str(rep)
-        assert rep.measured["max_kappa_rate"] <= probe.kappa_rate_max * (1 + 1e-2)
+        assert problems(r.path, cs, probe, start, target) == []      # and by an independent checker
         cp = r.info["control_points"]
         assert np.allclose(cp[0], start.xy) and np.allclose(cp[-1], target.xy)
         u = np.array([math.cos(start.theta), math.sin(start.theta)])
         d = cp[1] - cp[0]
         assert d @ u > 0 and abs(d[0] * u[1] - d[1] * u[0]) < 1e-9    # P1 on the start ray
         assert r.path.theta[0] == pytest.approx(start.theta, abs=1e-9)
-        assert r.info["tries"] >= 1 and r.info["iterations"] >= 0 and len(r.info["tree_path"]) >= 2
+        assert r.info["tries"] >= 1 and len(r.info["tree_path"]) >= 2
 
 
 def test_globally_smooth_is_deterministic(coronal):

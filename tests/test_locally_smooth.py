@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 import stingnlp as sn
+from independent import problems
 from stingnlp.planners import locally_smooth as lsm
 from stingnlp.planners import spiral as sp
 
@@ -38,8 +39,7 @@ def test_default_case_succeeds_for_most_seeds_and_paths_are_valid():
         if r.ok:
             rep = sn.validate(r.path, cs, probe, start, target, ds=0.5)
             assert rep.ok, str(rep)
-            assert r.path.costs["max_kappa"] <= probe.kappa_max * (1 + 1e-3)
-            assert r.path.costs["max_kappa_rate"] <= probe.kappa_rate_max * (1 + 1e-2)
+            assert problems(r.path, cs, probe, start, target) == []   # independent checker
             assert r.path.kappa[0] == pytest.approx(0.0, abs=1e-9)
 
 

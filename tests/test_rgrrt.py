@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 import stingnlp as sn
+from independent import problems
 from stingnlp.planners.rgrrt import arc_edge, arc_steer, plan_rgrrt, solve_arc
 from stingnlp.planners.rrt import EdgeChecker, reachable
 
@@ -109,7 +110,7 @@ def test_rgrrt_default_case_success_rate_and_validity(coronal, rgrrt_runs):
         rep = sn.validate(r.path, cs, probe, start, target, ds=0.5, check_kappa_rate=False)
         assert rep.ok, str(rep)
         assert r.report.waived == ("kappa_rate",) and "waived" in r.message
-        assert rep.measured["max_kappa"] <= probe.kappa_max * (1 + 1e-3)
+        assert problems(r.path, cs, probe, start, target, rate=False) == []   # independent checker
         assert math.hypot(r.path.x[-1] - target.x, r.path.y[-1] - target.y) < 1e-6   # exactly at the target
         tree = r.info["tree"]
         n = len(tree["poses"])

@@ -112,10 +112,17 @@ def test_newton_and_thesis_update_agree():
     assert agreed >= 0.9 * len(grid)
 
 
-def test_negative_length_is_never_returned():
-    # target behind the start: the spiral has to turn around; L must stay positive
-    sol = sp.solve_cubic((0.0, 0.0, 0.0, 0.0), (-20.0, 5.0, math.pi, 0.0))
-    assert sol.spiral is None or sol.spiral.length > 0
+@pytest.mark.parametrize("target", [(-20.0, 5.0, math.pi, 0.0), (40.0, 10.0, 0.3, 0.0), (30.0, 30.0, 1.2, 0.01)])
+def test_converged_exactly_when_the_spiral_ends_at_the_target(target):
+    # a target behind the start (the spiral would have to turn around) does not converge
+    # and must not be reported as converged; reachable ones end at the target posture
+    sol = sp.solve_cubic((0.0, 0.0, 0.0, 0.0), target)
+    assert sol.spiral is not None
+    end = sol.spiral.sample(np.array([sol.spiral.length]))[0]
+    met = (math.hypot(end[1] - target[0], end[2] - target[1]) <= 1e-3     # mm; sample() is a quadrature too
+           and abs(math.remainder(end[3] - target[2], 2 * math.pi)) <= 1e-6 and abs(end[4] - target[3]) <= 1e-6)
+    assert sol.converged == met, (sol.message, end)
+    assert sol.converged == (target[0] > 0)
 
 
 def test_initial_guess_is_eq_2_6():
