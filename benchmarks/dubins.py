@@ -10,7 +10,7 @@ Used by the benchmarks for two things:
   (:func:`sample_chain`), since OMPL 2.0.1's Python bindings do not expose the segment
   types of a ``DubinsPath``.
 
-Frame (CONVENTIONS): θ from +x towards +y, κ = dθ/ds; a "left" segment has κ = +1/r
+Frame (README "Conventions in brief"): θ from +x towards +y, κ = dθ/ds; a "left" segment has κ = +1/r
 (θ increasing), as in OMPL's ``DUBINS_LEFT``.  The word formulas are the classic ones
 (Shkel & Lumelsky 2001; A. Walker's ``dubins.c``), written for arrays of arrival
 headings so the lower-bound sweep is one vectorised call.

@@ -10,7 +10,7 @@ Set-up, shared by both planners and built once per (map, probe):
 * validity: a state is valid when its nearest pixel is free in the configuration space
   (``cspace.obstacle``, the avoid region dilated by the probe radius); states within
   one probe diameter (Euclidean) of the start are tested against the raw ``avoid``
-  pixels instead — the entry rule of CONVENTIONS, with distance from the start standing
+  pixels instead — the entry rule of the README's "Conventions in brief", with distance from the start standing
   in for arc length;
 * motions are checked at a quarter pixel (``setStateValidityCheckingResolution``);
 * goal: the target position with any heading — a Python ``GoalSampleableRegion`` with

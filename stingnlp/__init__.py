@@ -1,5 +1,10 @@
 """stingnlp — continuous-curvature path planning for a steerable neurosurgical probe.
 
+Citations "thesis x.y", "eq. n", "Algorithm n" throughout the package refer to
+M. Bano, *Continuous Curvature Path Planning for a Neurosurgical Flexible Probe*, MSc
+thesis, 2011.  Units, frames and file formats are fixed in the README's "Conventions in
+brief" (mm, rad, 1/mm; x right, y down, θ from +x towards +y).
+
 A sketch of use::
 
     import stingnlp as sn

@@ -1,4 +1,4 @@
-"""The ``stingnlp`` command line (CONVENTIONS, "Command line")::
+"""The ``stingnlp`` command line (README, "Command line")::
 
     stingnlp plan MAP [--start X,Y,THETA --target X,Y] [--target-heading THETA]
                   [--case NAME | --default-case]

@@ -1,6 +1,6 @@
 """Risk maps and the probe's configuration space.
 
-A risk map is an 8-bit image with six levels (CONVENTIONS): 0 accessible, 51 common,
+A risk map is an 8-bit image with six levels (README "Conventions in brief"): 0 accessible, 51 common,
 102 careful, 153 warning, 204 dangerous, 255 avoid.  Pixel (row i, column j) has its
 centre at world point x = j·res, y = i·res (mm).  Everything outside the image counts
 as ``avoid`` (and is dilated like it), so a probe cannot leave the map.
@@ -423,7 +423,7 @@ class ConfigurationSpace(MapCache):
         The start must lie on a pixel that is not ``avoid``; for an entry (``entry=True``)
         its heading must also point into the brain: the straight entry over the first
         ``diameter`` mm stays out of ``avoid`` (the dilated margin is waived there,
-        CONVENTIONS).  ``entry=False`` is for a tip already inside the tissue
+        README "Conventions in brief").  ``entry=False`` is for a tip already inside the tissue
         (replanning).  The target must be in free space of the dilated configuration
         space.
         """

@@ -1,6 +1,6 @@
 """Poses, targets and small planar-geometry helpers (world frame, mm, rad).
 
-Frame (CONVENTIONS): x to the right, y downwards, heading θ from +x towards +y,
+Frame (README "Conventions in brief"): x to the right, y downwards, heading θ from +x towards +y,
 curvature κ = dθ/ds.
 """
 
@@ -63,7 +63,7 @@ class Target:
         Allowed arrival headings ``(lo, hi)`` with lo ≤ hi (rad, not wrapped);
         exclusive with ``heading``.
     tolerance : float
-        How close (mm) the path's last point must come to (x, y); CONVENTIONS: 0.5.
+        How close (mm) the path's last point must come to (x, y); README "Conventions in brief": 0.5.
     """
 
     x: float

@@ -1,4 +1,4 @@
-"""The command line end to end, in subprocesses (CONVENTIONS: flags, files, exit codes).
+"""The command line end to end, in subprocesses (README "Conventions in brief": flags, files, exit codes).
 
 Synthetic maps from ``conftest.skull_map`` are written to ``tmp_path`` as PNGs: a
 150 × 150 px head at 1 mm/px; the start pose (6, 75, 0) lies just inside the skull on

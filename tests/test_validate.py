@@ -144,7 +144,7 @@ def test_non_uniform_spacing_fails(box):
 
 
 def test_entry_margin_waiver():
-    """Within the first `diameter` mm only raw avoid counts (CONVENTIONS)."""
+    """Within the first `diameter` mm only raw avoid counts (README "Conventions in brief")."""
     img = np.zeros((60, 60), np.uint8)
     img[:, :10] = 255                      # skull: avoid up to x = 9.5
     cs = sn.ConfigurationSpace.from_array(img)

@@ -81,7 +81,7 @@ class Stopwatch:
 
 
 #: A path has at least this many steps: a ``ds`` longer than L / MIN_STEPS is capped
-#: (``ds`` is an upper bound on the spacing, CONVENTIONS), so that a coarse ``ds`` never
+#: (``ds`` is an upper bound on the spacing, README "Conventions in brief"), so that a coarse ``ds`` never
 #: gives a two-point "path" the curvature checks cannot see into.
 MIN_STEPS = 10
 

@@ -104,7 +104,7 @@ def bezier_curvature(points, t) -> np.ndarray:
     """Signed curvature (eq. 3.9 without the absolute value), 1/mm.
 
     κ = (x′y″ − y′x″) / (x′² + y′²)^{3/2}, which is dθ/ds for θ = atan2(y′, x′): positive
-    when θ increases (CONVENTIONS; in the y-down picture a clockwise turn).
+    when θ increases (README "Conventions in brief"; in the y-down picture a clockwise turn).
     """
     d1 = bezier(points, t, 1)
     d2 = bezier(points, t, 2)

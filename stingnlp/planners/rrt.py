@@ -81,7 +81,7 @@ class EdgeChecker:
 
     An edge is valid when its dense samples (every quarter pixel) are free: in the
     dilated configuration space, except that within the first ``probe.diameter`` mm
-    of arc length from the start only raw ``avoid`` counts (CONVENTIONS' entry rule),
+    of arc length from the start only raw ``avoid`` counts (the entry rule of the README's "Conventions in brief"),
     and when the path up to the edge's end is no longer than ``probe.max_length``.
     """
 
