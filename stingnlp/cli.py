@@ -41,6 +41,8 @@ import os
 import sys
 import time
 
+from .cli_summary import runs_table as _runs_table
+from .cli_summary import summary as _summary
 from .cspace import ConfigurationSpace
 from .errors import InputError
 from .geometry import Pose, Target
@@ -61,7 +63,7 @@ DEFAULT_RMIN = 35.0
 DEFAULT_DIAMETER = 2.0
 #: ``select`` defaults: number of seeded runs and eq. 3.12's (α, β, γ) (that of select_paths: the shortest).
 DEFAULT_RUNS = 5
-DEFAULT_WEIGHTS = (1.0, 0.0, 0.0)
+DEFAULT_SELECT_WEIGHTS = (1.0, 0.0, 0.0)
 
 
 class _UsageError(Exception):
@@ -152,7 +154,7 @@ def build_parser() -> argparse.ArgumentParser:
     pn.add_argument("--runs", type=int, default=DEFAULT_RUNS, metavar="N",
                     help=f"number of seeded runs (default {DEFAULT_RUNS})")
     pn.add_argument("--seed", type=_seed, default=0, help="seed of the first run, >= 0 (default 0)")
-    pn.add_argument("--weights", metavar="A,B,G", default=",".join(f"{w:g}" for w in DEFAULT_WEIGHTS),
+    pn.add_argument("--weights", metavar="A,B,G", default=",".join(f"{w:g}" for w in DEFAULT_SELECT_WEIGHTS),
                     help="eq. 3.12's (alpha, beta, gamma) for length, clearance and risk: non-negative, "
                          "summing to 1 (default %(default)s, the shortest)")
     _add_output_arguments(sl, "the selected path")
@@ -219,29 +221,6 @@ def _check_plot_format(file: str) -> None:
     ok = supported_formats()
     if ext not in ok:
         raise InputError(f"--plot: expected a file ending in one of .{', .'.join(sorted(ok))}, got {file!r}")
-
-
-def _fmt(v, spec="{:.4g}"):
-    return "n/a" if v is None else spec.format(v)
-
-
-def _summary(result, method, case_name, total_time, out=None, report=None):
-    """What a user reads on stdout.  The clearance is the validator's
-    ``measured.min_clearance`` (the number written in the file), not the planner's."""
-    c = result.costs
-    measured = dict(report.measured) if report is not None else {}
-    lines = [f"method:        {method}" + (f" (case {case_name})" if case_name else ""),
-             f"status:        {result.status.value}" + (f"  {result.message}" if result.message and not result.ok else "")]
-    if result.path is not None and result.ok and report is not None:
-        lines += [
-            f"length:        {_fmt(c.get('length'), '{:.2f}')} mm",
-            f"min clearance: {_fmt(measured.get('min_clearance'), '{:.3f}')} mm (validator: probe wall to 'avoid')",
-            f"risk:          {_fmt(c.get('risk'), '{:.3f}')} mm (∫ risk ds)",
-            f"max |κ|:       {_fmt(c.get('max_kappa'), '{:.5f}')} 1/mm",
-            f"max |κ'|:      {_fmt(c.get('max_kappa_rate'), '{:.3g}')} 1/mm²",
-        ]
-    lines.append(f"time:          {result.time:.2f} s planning, {total_time:.2f} s total")
-    print("\n".join(lines), file=out or sys.stdout)
 
 
 def _query(args):
@@ -382,24 +361,6 @@ def _cmd_plan(args) -> int:
     _summary(result, method, case_name, time.perf_counter() - t0, report=report)
     print(f"wrote:         {', '.join(f for _, f in _outputs(args) if f)}")
     return EXIT_OK
-
-
-def _runs_table(results, seeds, verdicts, selection, reports) -> str:
-    """Every run: seed, status, costs, C_total and rank (``-`` for runs without a valid
-    path; ties share a rank, see :data:`stingnlp.select.TIE_TOL`)."""
-    rank = {i: selection.rank_of(i) for i in selection.ranking} if selection is not None else {}
-    cand = {c.index: c for c in selection.candidates} if selection is not None else {}
-    rows = [f"{'run':>3} {'seed':>5} {'status':<15} {'length':>8} {'min_clear':>9} {'risk':>8} "
-            f"{'Ca':>9} {'Ca_prime':>9} {'time_s':>7} {'C_total':>8} {'rank':>4}"]
-    for k, (res, seed, verdict) in enumerate(zip(results, seeds, verdicts)):
-        c = res.costs if verdict == "valid" else {}
-        status = res.status.value if verdict == "valid" or not res.ok else verdict
-        num = (lambda key, spec: format(c[key], spec) if key in c else "-")
-        total = f"{cand[k].total:8.4f}" if k in cand else f"{'-':>8}"
-        rows.append(f"{k:>3} {seed:>5} {status:<15} {num('length', '8.2f'):>8} {num('min_clearance', '9.3f'):>9} "
-                    f"{num('risk', '8.3f'):>8} {num('Ca', '9.3g'):>9} {num('Ca_prime', '9.3g'):>9} "
-                    f"{res.time:7.2f} {total} {rank.get(k, '-'):>4}")
-    return "\n".join(rows)
 
 
 def _cmd_select(args) -> int:
