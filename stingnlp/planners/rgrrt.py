@@ -20,7 +20,7 @@ from ..result import PlanResult, Status
 from ..validate import HEADING_TOL
 from ._common import Curve, Stopwatch, as_rng, check_ds, check_inputs, finish, result
 from .arcs import arc_sampler, solve_arc  # noqa: F401  (re-exported)
-from .rrt import Edge, EdgeChecker, grow, reach_for
+from .rrt import MIN_EDGE_MM, Edge, EdgeChecker, grow, reach_for
 from .options import PlannerOptions, boolean, check_initial, integer, opt, real, unit_interval
 from .rrt import shortcut as prune_branch
 
@@ -46,7 +46,7 @@ def arc_steer(pose, point, max_length=None):
     Truncating the arc (rather than pulling the point towards the node along the
     chord) keeps the radius, so the edge stays within the curvature bound."""
     kappa, phi, length = solve_arc(pose, point)
-    if not length > 1e-9 or not math.isfinite(length):
+    if not length > MIN_EDGE_MM or not math.isfinite(length):
         return None
     if max_length is not None and length > max_length:
         length = float(max_length)

@@ -35,6 +35,12 @@ from ..validate import HEADING_TOL
 from .arcs import reachable, reachable_local, to_local  # noqa: F401  (re-exported: the tree core's geometry)
 
 
+#: Spacing of an edge's collision samples, in pixels (VALID EDGE).
+EDGE_CHECK_PIXELS = 0.25
+#: Shortest edge (mm) a steer returns; below it the point is where the node is.
+MIN_EDGE_MM = 1e-9
+
+
 @dataclass(frozen=True)
 class Edge:
     """One edge of the tree, from a node pose to a new pose.
@@ -89,7 +95,7 @@ class EdgeChecker:
         self.cspace = cspace
         self.entry = float(probe.diameter)
         self.max_length = probe.max_length
-        self.step = float(step) if step is not None else 0.25 * cspace.resolution
+        self.step = float(step) if step is not None else EDGE_CHECK_PIXELS * cspace.resolution
         self.checks = 0
 
     def __call__(self, edge: Edge, s0: float) -> bool:

@@ -21,7 +21,20 @@ from .spiral import (
 from .spiral_solve import _buffered, _initial_z, _par, _prepare, solve_cubic
 
 # ----------------------------------------------------------------------------- NLPs (IPOPT)
-_IPOPT = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.max_iter": 300,
+#: Dimensionless length L̂ = L / D of the bounded cubic: at least the straight line (1),
+#: at most 20 chord lengths (a spiral winding further is no path for the probe).
+L_HAT_MIN, L_HAT_MAX = 1.0, 20.0
+#: Largest inequality residual (dimensionless) of a solution counted as feasible.
+G_FEAS_TOL = 1e-9
+#: Stand-in for an infinite bound (κ̂max, κ̂'max) in the quartic's parameter vector.
+NO_BOUND = 1e9
+#: Smallest upper bound of the quartic's L̂ (its upper bound is otherwise
+#: QUARTIC_MAX_STRETCH × the initial L̂).
+QUARTIC_L_HAT_CAP_MIN = 1.5
+#: IPOPT settings of both programs: quiet, 300 iterations, tight tolerances (the
+#: boundary conditions must hold to the validator's 1e-3 mm on maps of 100+ mm).
+IPOPT_MAX_ITER = 300
+_IPOPT = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.max_iter": IPOPT_MAX_ITER,
           "ipopt.tol": 1e-12, "ipopt.constr_viol_tol": 1e-10, "ipopt.acceptable_tol": 1e-9}
 
 
@@ -70,14 +83,15 @@ def solve_bounded_cubic(start, target, kappa_max: float, kappa_rate_max: float, 
         initial = sol.spiral if sol.spiral is not None else None
     z0 = _initial_z(initial, start, tl, S)
     solver, lbg, ubg = _bounded_cubic_solver()
-    res = solver(x0=z0, p=par, lbg=lbg, ubg=ubg, lbx=[-np.inf] * 3 + [1.0], ubx=[np.inf] * 3 + [20.0])
+    res = solver(x0=z0, p=par, lbg=lbg, ubg=ubg, lbx=[-np.inf] * 3 + [L_HAT_MIN],
+                 ubx=[np.inf] * 3 + [L_HAT_MAX])
     stats = solver.stats()
     z = np.asarray(res["x"]).ravel()
     r = _buffered(_cubic_residual_function())(z, par[:5])[0]
     err = _errors(r, S, tl[2])
     pos_tol = Tolerances(tol.cross_track, tol.in_line, tol.heading, math.inf)
     g = np.asarray(res["g"]).ravel()[3:]
-    ok = bool(stats["success"]) and pos_tol.met(err) and bool(np.all(g <= 1e-9))
+    ok = bool(stats["success"]) and pos_tol.met(err) and bool(np.all(g <= G_FEAS_TOL))
     spiral = Spiral(tuple(start[:3]), start[3], tuple(map(float, _scale_up(z, S)[:3])), float(z[3] * S))
     return SpiralSolution(spiral, ok, int(stats["iter_count"]), err, "ipopt", time.perf_counter() - t0,
                           str(stats["return_status"]))
@@ -261,12 +275,12 @@ def solve_quartic(cspace, start, target, *, initial=None, dc: float = DEFAULT_DC
     if p.shape != (5,) or not p[-1] > 0:
         raise InputError(f"initial: expected a Spiral or 4/5 parameters with L > 0, got {initial!r}")
     z0 = _scale_down(p, S)
-    km = kappa_max * S if math.isfinite(kappa_max) else 1e9
-    kr = kappa_rate_max * S * S if math.isfinite(kappa_rate_max) else 1e9
+    km = kappa_max * S if math.isfinite(kappa_max) else NO_BOUND
+    kr = kappa_rate_max * S * S if math.isfinite(kappa_rate_max) else NO_BOUND
     par = np.concatenate([_par(start, tl, S), [km, kr, start[0], start[1], start[2], S, skip[0], skip[1]]])
     solver, lbg, ubg, cost_f = _quartic_solver(cspace, float(dc), float(lam), sigma, field, bool(bounded))
-    res = solver(x0=z0, p=par, lbg=lbg, ubg=ubg, lbx=[-np.inf] * 4 + [1.0],
-                 ubx=[np.inf] * 4 + [max(QUARTIC_MAX_STRETCH * z0[4], 1.5)])
+    res = solver(x0=z0, p=par, lbg=lbg, ubg=ubg, lbx=[-np.inf] * 4 + [L_HAT_MIN],
+                 ubx=[np.inf] * 4 + [max(QUARTIC_MAX_STRETCH * z0[4], QUARTIC_L_HAT_CAP_MIN)])
     stats = solver.stats()
     z = np.asarray(res["x"]).ravel()
     g = np.asarray(res["g"]).ravel()
@@ -274,7 +288,7 @@ def solve_quartic(cspace, start, target, *, initial=None, dc: float = DEFAULT_DC
     cost = float(cost_f(z, par))
     cost0 = float(cost_f(z0, par))
     err["cost"] = cost
-    ok = bool(stats["success"]) and tol.met(err) and bool(np.all(g[4:] <= 1e-9))
+    ok = bool(stats["success"]) and tol.met(err) and bool(np.all(g[4:] <= G_FEAS_TOL))
     spiral = Spiral(tuple(start[:3]), start[3], tuple(map(float, _scale_up(z, S)[:4])), float(z[4] * S))
     return SpiralSolution(spiral, ok, int(stats["iter_count"]), err, "ipopt", time.perf_counter() - t0,
                           str(stats["return_status"]), {"clear": cost <= COST_TOL, "cost_initial": cost0})
