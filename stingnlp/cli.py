@@ -92,7 +92,7 @@ QUERY_EPILOG = ("Without --start/--target the map sidecar's default_case is used
                 "the = form: --start=-5,3,0. ")
 
 
-def _add_query_arguments(pl, methods) -> None:
+def _add_query_arguments(pl, methods) -> argparse._ArgumentGroup:
     """MAP, the query, probe and map options, --method, --seed and --ds (plan and select)."""
     pl.add_argument("map", metavar="MAP", help="8-bit grayscale risk map (PNG); a MAP.json sidecar is read if present")
     q = pl.add_argument_group("query")
@@ -184,7 +184,7 @@ def _resolve_case(args, meta: dict):
     for c in meta.get("cases") or ():
         if isinstance(c, dict) and c.get("name") == name:
             return c, name
-    names = [c.get("name") for c in meta.get("cases") or () if isinstance(c, dict)]
+    names = [str(c.get("name")) for c in meta.get("cases") or () if isinstance(c, dict) and "name" in c]
     known = ["default"] + [n for n in names if n != "default"]
     raise InputError(f"--case: expected one of {', '.join(known)}, got {name!r}")
 
@@ -446,7 +446,7 @@ def main(argv=None) -> int:
             return _cmd_select(args)
         raise _UsageError(f"unknown command {args.command!r}")
     except (InputError, _UsageError) as exc:
-        _err(exc)
+        _err(str(exc))
         return EXIT_BAD_INPUT
     except OSError as exc:
         _err(f"cannot read or write a file: {exc}")

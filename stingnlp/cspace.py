@@ -37,20 +37,24 @@ from __future__ import annotations
 import math
 import numbers
 import os
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import cv2
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy import ndimage
 
 from . import fields as _fields
 from .errors import InputError
-from .geometry import Pose, Target, as_pose, as_target
+from .geometry import Pose, PoseLike, Target, TargetLike, as_pose, as_target
 from .mapcache import MapCache, cached
 from .raster import (  # noqa: F401  (re-exported: the map's pixel operations)
     BYTES_PER_NODE, BYTES_PER_PIXEL, MEMORY_BUDGET, PAD, checked_number, check_budget, dilate, estimate_bytes,
     quantise, signed_clearance,
 )
+
+if TYPE_CHECKING:   # pragma: no cover
+    from .probe import Probe
 
 LEVEL_NAMES = ("accessible", "common", "careful", "warning", "dangerous", "avoid")
 LEVEL_VALUES = (0, 51, 102, 153, 204, 255)
@@ -108,8 +112,8 @@ class ConfigurationSpace(MapCache):
     solvers) lives in the map's own cache, :meth:`cache` (see :mod:`stingnlp.mapcache`).
     """
 
-    def __init__(self, levels, resolution: float = 1.0, probe_diameter: float = 2.0, meta: dict | None = None,
-                 *, field_spacing: float | None = None, memory_budget: int | None = None):
+    def __init__(self, levels: np.ndarray, resolution: float = 1.0, probe_diameter: float = 2.0, meta: dict | None = None,
+                 *, field_spacing: float | None = None, memory_budget: int | None = None) -> None:
         levels = np.asarray(levels)
         if levels.ndim != 2 or levels.dtype != np.uint8 or levels.max(initial=0) > 5:
             raise InputError("levels: expected a 2-D uint8 array of levels 0..5 (use from_array for gray values)")
@@ -147,7 +151,8 @@ class ConfigurationSpace(MapCache):
 
     # ------------------------------------------------------------------ building
     @classmethod
-    def from_array(cls, image, resolution: float = 1.0, probe_diameter: float = 2.0, meta=None, **options):
+    def from_array(cls, image: ArrayLike, resolution: float = 1.0, probe_diameter: float = 2.0,
+                   meta: dict | None = None, **options: Any) -> "ConfigurationSpace":
         """From a 2-D array of gray values 0..255 (rounded to the six levels).
 
         ``options`` (``field_spacing``, ``memory_budget``) go to the constructor; the
@@ -161,7 +166,8 @@ class ConfigurationSpace(MapCache):
         return cls(quantise(image), res, probe_diameter, meta, **options)
 
     @classmethod
-    def from_image(cls, path, resolution: float | None = None, probe_diameter: float = 2.0, **options):
+    def from_image(cls, path: "str | os.PathLike[str]", resolution: float | None = None, probe_diameter: float = 2.0,
+                   **options: Any) -> "ConfigurationSpace":
         """From an 8-bit grayscale image file.
 
         A JSON sidecar with the same stem (``coronal.png`` → ``coronal.json``) is read if
@@ -225,15 +231,15 @@ class ConfigurationSpace(MapCache):
         r = self.resolution
         return (-0.5 * r, (w - 0.5) * r, -0.5 * r, (h - 0.5) * r)
 
-    def world_to_pixel(self, x, y):
+    def world_to_pixel(self, x: ArrayLike, y: ArrayLike) -> tuple[Any, Any]:
         """World (x, y) in mm to fractional (row, col)."""
         return np.asarray(y, float) / self.resolution, np.asarray(x, float) / self.resolution
 
-    def pixel_to_world(self, row, col):
+    def pixel_to_world(self, row: ArrayLike, col: ArrayLike) -> tuple[Any, Any]:
         """(row, col) to world (x, y) in mm."""
         return np.asarray(col, float) * self.resolution, np.asarray(row, float) * self.resolution
 
-    def inside(self, x, y):
+    def inside(self, x: ArrayLike, y: ArrayLike) -> Any:
         """Whether points lie within the map's box."""
         xmin, xmax, ymin, ymax = self.extent
         x = np.asarray(x, float)
@@ -252,15 +258,15 @@ class ConfigurationSpace(MapCache):
         return np.where(ok, grid[r, c], outside)
 
     # ------------------------------------------------------------------ queries
-    def level_at(self, x, y):
+    def level_at(self, x: ArrayLike, y: ArrayLike) -> Any:
         """Risk level 0..5 of the pixel containing each point (5 outside the map)."""
         return self._lookup(self.levels, x, y, AVOID)
 
-    def risk_at(self, x, y):
+    def risk_at(self, x: ArrayLike, y: ArrayLike) -> Any:
         """Raw risk 0..1 of the pixel containing each point (1 outside the map)."""
         return self._lookup(self.levels, x, y, AVOID) / 5.0
 
-    def is_free(self, x, y, *, dilated: bool = True):
+    def is_free(self, x: ArrayLike, y: ArrayLike, *, dilated: bool = True) -> Any:
         """Whether each point lies in a free pixel of the configuration space.
 
         ``dilated=False`` tests against the raw ``avoid`` pixels instead (the entry rule).
@@ -269,7 +275,7 @@ class ConfigurationSpace(MapCache):
         grid = self.obstacle if dilated else self.avoid
         return ~self._lookup(grid, x, y, True).astype(bool)
 
-    def clearance_at(self, x, y):
+    def clearance_at(self, x: ArrayLike, y: ArrayLike) -> Any:
         """Bilinearly interpolated signed clearance in mm (negative outside the map)."""
         x = np.asarray(x, float)
         y = np.asarray(y, float)
@@ -342,7 +348,7 @@ class ConfigurationSpace(MapCache):
                                       RISK_SIGMA_MM / self.resolution, outside=float(AVOID))
         return sm / float(AVOID)
 
-    def field_function(self, name: str, values: np.ndarray):
+    def field_function(self, name: str, values: np.ndarray) -> Any:
         """A CasADi cubic B-spline ``f([x, y])`` through ``values`` on :attr:`field_grid`.
 
         Parameters
@@ -354,7 +360,7 @@ class ConfigurationSpace(MapCache):
         (x0, y0), h, shape = self.field_grid
         return self._grid_function(name, values, (x0, y0), h, shape)
 
-    def pixel_field_function(self, name: str, values: np.ndarray):
+    def pixel_field_function(self, name: str, values: np.ndarray) -> Any:
         """A CasADi cubic B-spline ``f([x, y])`` through ``values`` given on the pixel
         grid padded by :data:`PAD` pixels, shape (M + 2·PAD, N + 2·PAD) or with a
         trailing channel axis (e.g. :meth:`window_field`)."""
@@ -371,18 +377,18 @@ class ConfigurationSpace(MapCache):
         return _fields.bspline_function(name, np.swapaxes(values, 0, 1), origin, (spacing, spacing))
 
     @cached
-    def clearance_function(self):
+    def clearance_function(self) -> Any:
         """CasADi cubic B-spline ``f([x, y]) -> clearance`` in mm on the field grid (cached)."""
         return self.field_function("clearance", self._field_clearance)
 
     @cached
-    def fields_function(self):
+    def fields_function(self) -> Any:
         """CasADi cubic B-spline ``f([x, y]) -> [clearance, smoothed risk]`` on the field
         grid (cached); one evaluation of both fields for the NLPs."""
         return self.field_function("fields", np.stack([self._field_clearance, self._field_risk], axis=-1))
 
     @cached
-    def risk_function(self):
+    def risk_function(self) -> Any:
         """CasADi cubic B-spline ``f([x, y]) -> smoothed risk`` 0..1 on the field grid (cached)."""
         return self.field_function("risk", self._field_risk)
 
@@ -417,7 +423,8 @@ class ConfigurationSpace(MapCache):
         return np.clip(O[r:-r, r:-r], 0.0, 1.0)
 
     # ------------------------------------------------------------------ query checks
-    def check_query(self, start, target, probe=None, *, entry: bool = True) -> tuple[Pose, Target]:
+    def check_query(self, start: PoseLike, target: TargetLike, probe: "Probe | None" = None, *,
+                    entry: bool = True) -> tuple[Pose, Target]:
         """Check a start pose and a target against this map; raise :class:`InputError`.
 
         The start must lie on a pixel that is not ``avoid``; for an entry (``entry=True``)
@@ -454,7 +461,7 @@ class ConfigurationSpace(MapCache):
             raise InputError(f"target: expected a point in free space, got ({target.x:g}, {target.y:g}) {what}")
         return start, target
 
-    def check_probe(self, probe) -> None:
+    def check_probe(self, probe: "Probe") -> None:
         """Raise :class:`InputError` unless ``probe`` has this space's diameter: the
         dilation (and so every collision test) is only right for that diameter."""
         if abs(probe.diameter - self.probe_diameter) > 1e-9:
@@ -463,13 +470,13 @@ class ConfigurationSpace(MapCache):
                 f"got {probe.diameter:g} mm (use cspace.with_diameter)"
             )
 
-    def __repr__(self):
+    def __repr__(self) -> str:
         h, w = self.shape
         return (f"ConfigurationSpace({h}x{w} px, {self.resolution:g} mm/px, probe {self.probe_diameter:g} mm, "
                 f"free {100 * (1 - self.obstacle.mean()):.0f}%)")
 
 
-def read_sidecar(image_path) -> dict:
+def read_sidecar(image_path: "str | os.PathLike[str]") -> dict:
     """The JSON sidecar of a map image (same stem, ``.json``), checked, or ``{}``
     (see :mod:`stingnlp.sidecar`)."""
     from .sidecar import read_sidecar as _read_checked

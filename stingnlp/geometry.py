@@ -8,13 +8,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any, Sequence, Union
 
 import numpy as np
 
 from .errors import InputError
 
 
-def _finite(name: str, value) -> float:
+def _finite(name: str, value: Any) -> float:
     try:
         value = float(value)
     except (TypeError, ValueError):
@@ -24,7 +25,7 @@ def _finite(name: str, value) -> float:
     return value
 
 
-def wrap_angle(a):
+def wrap_angle(a: Any) -> Any:
     """Wrap angles to [-π, π)."""
     return (np.asarray(a) + np.pi) % (2.0 * np.pi) - np.pi
 
@@ -37,7 +38,7 @@ class Pose:
     y: float
     theta: float
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         for name in ("x", "y", "theta"):
             object.__setattr__(self, name, _finite(f"start.{name}", getattr(self, name)))
 
@@ -72,7 +73,7 @@ class Target:
     heading_range: tuple[float, float] | None = None
     tolerance: float = 0.5
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         object.__setattr__(self, "x", _finite("target.x", self.x))
         object.__setattr__(self, "y", _finite("target.y", self.y))
         if self.heading is not None:
@@ -115,7 +116,7 @@ class Target:
         return [self.x, self.y]
 
 
-def as_pose(p) -> Pose:
+def as_pose(p: "PoseLike") -> Pose:
     """Accept a :class:`Pose` or an ``(x, y, theta)`` sequence."""
     if isinstance(p, Pose):
         return p
@@ -126,7 +127,7 @@ def as_pose(p) -> Pose:
     return Pose(x, y, t)
 
 
-def as_target(t) -> Target:
+def as_target(t: "TargetLike") -> Target:
     """Accept a :class:`Target` or an ``(x, y)`` sequence."""
     if isinstance(t, Target):
         return t
@@ -135,3 +136,10 @@ def as_target(t) -> Target:
     except (TypeError, ValueError):
         raise InputError(f"target: expected a Target or (x, y), got {t!r}") from None
     return Target(x, y)
+
+
+#: What the API accepts as a start pose: a :class:`Pose` or ``(x, y, θ)`` (mm, rad).
+PoseLike = Union[Pose, Sequence[float]]
+#: What the API accepts as a target: a :class:`Target` or ``(x, y)`` (mm).
+TargetLike = Union[Target, Sequence[float]]
+

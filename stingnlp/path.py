@@ -13,11 +13,20 @@ import json
 import math
 import os
 from dataclasses import dataclass, field, replace
+from typing import TYPE_CHECKING, Any, Union
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy.interpolate import CubicHermiteSpline
 
 from .errors import InputError
+
+if TYPE_CHECKING:   # pragma: no cover
+    from .cspace import ConfigurationSpace
+    from .probe import Probe
+
+#: A file name or an open file.
+FileLike = Union[str, "os.PathLike[str]", Any]
 
 FORMAT = "stingnlp.path/1"
 COST_NAMES = ("length", "min_clearance", "risk", "Ca", "Ca_prime")
@@ -44,7 +53,7 @@ class Path:
     method: str = ""
     costs: dict = field(default_factory=dict)
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         s = np.asarray(self.s, float)
         pts = np.asarray(self.points, float)
         if pts.ndim != 2 or pts.shape[1] != 4 or pts.shape[0] < 2:
@@ -78,7 +87,7 @@ class Path:
         """Stored κ differenced along s (one value per step), 1/mm²."""
         return np.diff(self.kappa) / np.diff(self.s)
 
-    def __len__(self):
+    def __len__(self) -> int:
         return len(self.s)
 
     def with_costs(self, costs: dict) -> "Path":
@@ -86,7 +95,8 @@ class Path:
 
     # ------------------------------------------------------------------ building
     @classmethod
-    def from_samples(cls, s, x, y, theta, kappa, *, ds: float = 0.5, method: str = "") -> "Path":
+    def from_samples(cls, s: ArrayLike, x: ArrayLike, y: ArrayLike, theta: ArrayLike, kappa: ArrayLike, *,
+                     ds: float = 0.5, method: str = "") -> "Path":
         """Resample a densely described curve uniformly in arc length.
 
         Parameters
@@ -99,23 +109,25 @@ class Path:
         ds : float
             Upper bound on the spacing; the path uses ds = L / ceil(L / ds).
         """
-        s = np.asarray(s, float)
+        s_arr = np.asarray(s, float)
         if not (math.isfinite(ds) and ds >= 1e-3):
             raise InputError(f"ds: expected a finite spacing >= 0.001 mm, got {ds!r}")
-        if s.ndim != 1 or len(s) < 2 or np.any(np.diff(s) <= 0):
+        if s_arr.ndim != 1 or len(s_arr) < 2 or np.any(np.diff(s_arr) <= 0):
             raise InputError("path samples: expected at least two samples with increasing s")
-        s = s - s[0]
-        L = float(s[-1])
+        s_arr = s_arr - s_arr[0]
+        L = float(s_arr[-1])
         n = max(1, int(math.ceil(L / ds - 1e-9)))
         su = np.linspace(0.0, L, n + 1)
         th = np.unwrap(np.asarray(theta, float))
-        spl_x = CubicHermiteSpline(s, np.asarray(x, float), np.cos(th))
-        spl_y = CubicHermiteSpline(s, np.asarray(y, float), np.sin(th))
-        pts = np.column_stack([spl_x(su), spl_y(su), np.interp(su, s, th), np.interp(su, s, np.asarray(kappa, float))])
+        spl_x = CubicHermiteSpline(s_arr, np.asarray(x, float), np.cos(th))
+        spl_y = CubicHermiteSpline(s_arr, np.asarray(y, float), np.sin(th))
+        pts = np.column_stack([spl_x(su), spl_y(su), np.interp(su, s_arr, th),
+                               np.interp(su, s_arr, np.asarray(kappa, float))])
         return cls(su, pts, method)
 
     # ------------------------------------------------------------------ files
-    def to_json_dict(self, *, start=None, target=None, probe=None, valid: bool = False, extra=None) -> dict:
+    def to_json_dict(self, *, start: Any = None, target: Any = None, probe: Any = None, valid: bool = False,
+                     extra: dict | None = None) -> dict:
         d = {
             "format": FORMAT,
             "units": "mm",
@@ -140,13 +152,13 @@ class Path:
             d.update(extra)
         return d
 
-    def save_json(self, file, **kwargs) -> None:
+    def save_json(self, file: FileLike, **kwargs: Any) -> None:
         """Write the ``stingnlp.path/1`` JSON (numbers at full double precision)."""
         with open(file, "w") as fh:
             json.dump(self.to_json_dict(**kwargs), fh, indent=1)
             fh.write("\n")
 
-    def save_csv(self, file) -> None:
+    def save_csv(self, file: FileLike) -> None:
         """Write ``s,x,y,theta,kappa`` rows at full double precision."""
         with open(file, "w", newline="") as fh:
             w = csv.writer(fh)
@@ -155,7 +167,7 @@ class Path:
                 w.writerow([repr(float(sk))] + [repr(float(v)) for v in row])
 
     @classmethod
-    def load(cls, file) -> "Path":
+    def load(cls, file: FileLike) -> "Path":
         """Read a path written by :meth:`save_json` or :meth:`save_csv` (by extension)."""
         file = os.fspath(file)
         try:
@@ -187,12 +199,12 @@ class Path:
         return cls(s, pts, d.get("method", ""), dict(d.get("costs", {})))
 
 
-def trapezoid(f, s) -> float:
+def trapezoid(f: ArrayLike, s: ArrayLike) -> float:
     f = np.asarray(f, float)
     return float(np.sum(0.5 * (f[1:] + f[:-1]) * np.diff(s)))
 
 
-def path_costs(path: Path, cspace, probe) -> dict:
+def path_costs(path: Path, cspace: "ConfigurationSpace", probe: "Probe") -> dict:
     """The thesis' path costs (section 3.5) and a few extras.
 
     Returns

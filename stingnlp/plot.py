@@ -10,6 +10,7 @@ uses matplotlib's object-oriented API with the Agg canvas and works headless.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
@@ -143,18 +144,18 @@ def _tree_segments(tree) -> list:
     nodes = next((get(k) for k in ("nodes", "poses", "vertices", "states", "points") if get(k) is not None), None)
     parents = next((get(k) for k in ("parents", "parent") if get(k) is not None), None)
     if nodes is not None and parents is not None:
-        xy = [_node_xy(n) for n in nodes]
-        segs = []
+        node_xy = [_node_xy(n) for n in nodes]
+        pairs = []
         for i, par in enumerate(parents):
-            if par is None or int(par) < 0 or int(par) == i or int(par) >= len(xy):
+            if par is None or int(par) < 0 or int(par) == i or int(par) >= len(node_xy):
                 continue
-            segs.append(np.array([xy[int(par)], xy[i]]))
-        return segs
+            pairs.append(np.array([node_xy[int(par)], node_xy[i]]))
+        return pairs
     if isinstance(tree, dict):
         return []
     if isinstance(tree, np.ndarray) and tree.ndim == 3 and tree.shape[-1] >= 2:
         return [t[:, :2] for t in tree]
-    segs = []
+    segs: list[Any] = []
     try:
         items = list(tree)
     except TypeError:

@@ -51,7 +51,7 @@ class Probe:
     kappa_rate_max: float = DEFAULT_KAPPA_RATE_MAX
     max_length: float | None = None
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         object.__setattr__(self, "rmin", _finite_positive("rmin", self.rmin))
         object.__setattr__(self, "diameter", _finite_positive("diameter", self.diameter, allow_zero=True))
         object.__setattr__(self, "kappa_rate_max", _finite_positive("kappa_rate_max", self.kappa_rate_max))

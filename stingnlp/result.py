@@ -68,7 +68,7 @@ class PlanResult:
     def time(self) -> float:
         return float(sum(self.timings.values()))
 
-    def __repr__(self):
+    def __repr__(self) -> str:
         c = self.costs
         costs = f", length={c['length']:.1f} mm, risk={c['risk']:.2f}" if c else ""
         return f"PlanResult({self.method}: {self.status.value}{costs}, {self.time:.3f} s)"

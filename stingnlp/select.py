@@ -22,12 +22,18 @@ from __future__ import annotations
 import math
 import sys
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any, Callable, Sequence
 
 import numpy as np
 
 from .errors import InputError
+from .geometry import PoseLike, TargetLike
 from .path import Path, path_costs
 from .result import PlanResult
+
+if TYPE_CHECKING:   # pragma: no cover
+    from .cspace import ConfigurationSpace
+    from .probe import Probe
 
 #: Totals (eq. 3.12, dimensionless: costs divided by their largest value) closer than
 #: this are ties.  IPOPT's tolerance leaves ~1e-5 between runs that converge to the same
@@ -110,7 +116,7 @@ class Selection:
         return "\n".join(rows)
 
 
-def check_weights(weights) -> tuple:
+def check_weights(weights: Any) -> tuple[float, float, float]:
     """``(α, β, γ)``: three finite non-negative numbers summing to 1 (within 1e-9)."""
     try:
         w = tuple(float(v) for v in weights)
@@ -122,10 +128,11 @@ def check_weights(weights) -> tuple:
         raise InputError(f"weights: expected non-negative finite numbers, got {w!r}")
     if abs(sum(w) - 1.0) > 1e-9:
         raise InputError(f"weights: expected alpha + beta + gamma = 1, got {w!r} (sum {sum(w):g})")
-    return w
+    return w[0], w[1], w[2]
 
 
-def select_paths(results_or_paths, weights=(1.0, 0.0, 0.0), *, cspace=None, probe=None) -> Selection:
+def select_paths(results_or_paths: Sequence[PlanResult | Path | None], weights: Sequence[float] = (1.0, 0.0, 0.0), *,
+                 cspace: "ConfigurationSpace | None" = None, probe: "Probe | None" = None) -> Selection:
     """Rank candidate paths by the thesis' total cost (eq. 3.12).
 
     Parameters
@@ -146,7 +153,7 @@ def select_paths(results_or_paths, weights=(1.0, 0.0, 0.0), *, cspace=None, prob
     raw, skipped = [], []
     for i, it in enumerate(items):
         res = it if isinstance(it, PlanResult) else None
-        path = it.path if res is not None else it
+        path = res.path if res is not None else it
         if path is None:
             skipped.append(i)
             continue
@@ -168,17 +175,18 @@ def select_paths(results_or_paths, weights=(1.0, 0.0, 0.0), *, cspace=None, prob
     return Selection(tuple(cands), ranking, w, tuple(skipped), norms, ranks)
 
 
-def _rank(cands) -> tuple[tuple, tuple]:
+def _rank(cands: Sequence[Any]) -> tuple[tuple, tuple]:
     """Input indices best first, and their ranks: sorted by total, a run of totals
     within :data:`TIE_TOL` of its first is one tie group, ordered by input index."""
     order = sorted(cands, key=lambda c: (c.total, c.index))
-    groups = []
+    groups: list[list[Any]] = []
     for c in order:
         if groups and c.total - groups[-1][0].total <= TIE_TOL:
             groups[-1].append(c)
         else:
             groups.append([c])
-    ranking, ranks = [], []
+    ranking: list[int] = []
+    ranks: list[int] = []
     for g in groups:
         rank = len(ranking) + 1
         for c in sorted(g, key=lambda c: c.index):
@@ -195,7 +203,8 @@ def _bar(done, n, ok, stream, width=30):
     stream.flush()
 
 
-def run_many(planner, cspace, probe, start, target, n: int = 5, seed: int = 0, progress=None, **options) -> list:
+def run_many(planner: Callable[..., PlanResult], cspace: "ConfigurationSpace", probe: "Probe", start: PoseLike,
+             target: TargetLike, n: int = 5, seed: int = 0, progress: Any = None, **options: Any) -> list[PlanResult]:
     """Run a randomised planner ``n`` times with seeds ``seed … seed + n − 1``.
 
     Parameters

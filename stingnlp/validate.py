@@ -36,11 +36,17 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from scipy import ndimage
 
-from .geometry import as_pose, as_target, wrap_angle
+from .geometry import PoseLike, TargetLike, as_pose, as_target, wrap_angle
+
+if TYPE_CHECKING:   # pragma: no cover
+    from .cspace import ConfigurationSpace
+    from .path import Path
+    from .probe import Probe
 
 #: Relative slack on the curvature bound (|κ| ≤ κmax·(1 + KAPPA_RTOL)).
 KAPPA_RTOL = 1e-3
@@ -78,7 +84,7 @@ class Violation:
     limit: float
     detail: str = ""
 
-    def __str__(self):
+    def __str__(self) -> str:
         extra = f" ({self.detail})" if self.detail else ""
         return f"{self.kind} at s={self.s:.3f} mm: {self.value:.6g} vs limit {self.limit:.6g}{extra}"
 
@@ -107,14 +113,14 @@ class ValidationReport:
     def kinds(self) -> set:
         return {v.kind for v in self.violations}
 
-    def __str__(self):
+    def __str__(self) -> str:
         if self.ok:
             w = f" (waived: {', '.join(self.waived)})" if self.waived else ""
             return "valid" + w
         return "invalid:\n" + "\n".join(f"  - {v}" for v in self.violations)
 
 
-def _runs(mask: np.ndarray):
+def _runs(mask: np.ndarray) -> Any:
     """Index ranges [a, b) of contiguous True runs."""
     if not mask.any():
         return []
@@ -129,24 +135,24 @@ def _report_runs(out, kind, s, value, limit, bad, worst=np.argmax, detail=""):
         out.append(Violation(kind, float(s[i]), float(value[i]), float(limit[i]), detail))
 
 
-def kappa_tolerance(kappa_max: float, h):
+def kappa_tolerance(kappa_max: float, h: Any) -> Any:
     """Largest chord-turning |κ| estimate (1/mm) a legal curve may show over chords of
     length ``h`` (mm)."""
     return kappa_max * (1 + KAPPA_RTOL) + 4.0 * POSITION_NOISE / np.asarray(h, float) ** 2
 
 
-def kappa_rate_tolerance(kappa_rate_max: float, h):
+def kappa_rate_tolerance(kappa_rate_max: float, h: Any) -> Any:
     """Largest |κ'| estimate (1/mm²) a legal curve may show from κ estimates ``h`` apart."""
     return kappa_rate_max * (1 + KAPPA_RATE_RTOL) + 8.0 * POSITION_NOISE / np.asarray(h, float) ** 3
 
 
-def stride_for(h) -> int:
+def stride_for(h: Any) -> int:
     """Samples per chord so that chords of steps ``h`` are ≥ GEOMETRY_MIN_STEP long."""
     step = float(np.median(h)) if np.size(h) else GEOMETRY_MIN_STEP
     return max(1, int(math.ceil(GEOMETRY_MIN_STEP / max(step, 1e-12) - 1e-9)))
 
 
-def dense_step(probe, length: float | None = None) -> float:
+def dense_step(probe: Probe, length: float | None = None) -> float:
     """Spacing (mm) at which a planner's analytic curve is validated.
 
     The arc length over which a curve within the κ' bound changes its curvature by at
@@ -161,7 +167,7 @@ def dense_step(probe, length: float | None = None) -> float:
     return h
 
 
-def geometric_curvature(path, stride: int = 1):
+def geometric_curvature(path: "Path", stride: int = 1) -> tuple:
     """Curvature at samples and its rate, from the positions alone.
 
     With ``stride`` m, κ at sample k is the turn of chord (k, k+m) against chord
@@ -293,8 +299,8 @@ def _as_dense(dense):
     return [s[keep]] + [a[keep] for a in arrs[1:]]
 
 
-def validate(path, cspace, probe, start, target, *, ds: float | None = None, check_kappa_rate: bool = True,
-             dense=None):
+def validate(path: "Path", cspace: "ConfigurationSpace", probe: Probe, start: PoseLike, target: TargetLike, *,
+             ds: float | None = None, check_kappa_rate: bool = True, dense: Any = None) -> ValidationReport:
     """Check a path against the map, the probe and the query.
 
     Parameters

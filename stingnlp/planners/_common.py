@@ -5,18 +5,19 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import replace
+from typing import Any, Union
 
 import numpy as np
 
 from ..errors import InputError
-from ..geometry import as_pose, as_target
+from ..geometry import Pose, Target, as_pose, as_target
 from ..path import Path, path_costs
 from ..probe import Probe
 from ..result import PlanResult, Status
 from ..validate import KAPPA_RATE_RTOL, KAPPA_RTOL, dense_step, validate
 
 
-def check_inputs(cspace, probe, start, target, *, entry=True):
+def check_inputs(cspace: Any, probe: Any, start: Any, target: Any, *, entry: bool = True) -> tuple[Pose, Target]:
     """Validate a query; return ``(start, target)`` as Pose, Target (see ``check_query``)."""
     if not callable(getattr(cspace, "check_query", None)):
         raise InputError(f"cspace: expected a stingnlp.ConfigurationSpace, got {type(cspace).__name__}")
@@ -52,7 +53,11 @@ def check_ds(ds) -> float:
     return v
 
 
-def as_rng(rng) -> np.random.Generator:
+#: What the planners accept as ``rng``.
+RngLike = Union[np.random.Generator, int, None]
+
+
+def as_rng(rng: Any) -> np.random.Generator:
     """``rng : numpy.random.Generator | int | None`` (a seed must be >= 0)."""
     if isinstance(rng, np.random.Generator):
         return rng

@@ -21,17 +21,21 @@ import math
 import time
 from collections import Counter
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from scipy.special import comb
 
+from ..cspace import ConfigurationSpace
 from ..errors import InputError
+from ..geometry import PoseLike, TargetLike
+from ..probe import Probe
 from ..result import PlanResult, Status
 from ..validate import HEADING_TOL
-from ._common import Stopwatch, as_rng, check_ds, check_inputs, finish, result
+from ._common import RngLike, Stopwatch, as_rng, check_ds, check_inputs, finish, result
 from .arcs import arc_sampler, reachable_local, solve_arc, to_local
-from .rrt import Edge, EdgeChecker, grow
 from .options import PlannerOptions, boolean, check_initial, choice, integer, opt, real, reals, unit_interval
+from .rrt import Edge, EdgeChecker, grow
 from .rrt import shortcut as prune_branch
 
 METHOD = "globally-smooth"
@@ -141,10 +145,10 @@ def bezier_samples(points, n_samples: int | None = None):
         tq = (tc[:, None] + 0.5 * h * (1.0 + _GL_X[None, :])).ravel()
         speed = np.hypot(*bezier(p, tq, 1).T).reshape(len(tc), len(_GL_X))
         ds_.append(0.5 * h * speed @ _GL_W)
-    xy, d1 = np.vstack(xy), np.vstack(d1)
+    pts, tangents = np.vstack(xy), np.vstack(d1)
     s = np.concatenate([[0.0], np.cumsum(np.concatenate(ds_)[:-1])])
-    theta = np.unwrap(np.arctan2(d1[:, 1], d1[:, 0]))
-    return s, xy[:, 0], xy[:, 1], theta, np.concatenate(kap)
+    theta = np.unwrap(np.arctan2(tangents[:, 1], tangents[:, 0]))
+    return s, pts[:, 0], pts[:, 1], theta, np.concatenate(kap)
 
 
 #: Parameters per chunk in :func:`bezier_samples`.
@@ -376,8 +380,9 @@ class BezierOptions(PlannerOptions):
     max_tries: int = opt(30, integer(1))
 
 
-def plan_globally_smooth(cspace, probe, start, target, *, options: BezierOptions | None = None, initial=None,
-                         rng=None, ds: float = 0.5, **kw) -> PlanResult:
+def plan_globally_smooth(cspace: ConfigurationSpace, probe: Probe, start: PoseLike, target: TargetLike, *,
+                         options: BezierOptions | None = None, initial: Any = None, rng: RngLike = None, ds: float = 0.5,
+                         **kw: Any) -> PlanResult:
     """Plan a globally smooth path: RG-RRT of line segments, then one Bézier curve.
 
     1. Grow an RG-RRT (:func:`.rrt.grow`) whose edges are straight segments of at most
@@ -441,7 +446,7 @@ def plan_globally_smooth(cspace, probe, start, target, *, options: BezierOptions
     reach = make_line_reach(probe.rmin, start, heading=heading)
     heading_ok = (lambda th: target.heading_ok(th, HEADING_TOL)) if target.has_heading else None
 
-    info = {"tries": 0, "iterations": 0, "candidates": 0}
+    info: dict[str, Any] = {"tries": 0, "iterations": 0, "candidates": 0}
     failures: Counter = Counter()
     report = None
     t0 = time.perf_counter()

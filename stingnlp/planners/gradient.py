@@ -22,15 +22,18 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
+from ..cspace import ConfigurationSpace
 from ..errors import InputError
-from ..geometry import Target, wrap_angle
+from ..geometry import Pose, PoseLike, Target, TargetLike, wrap_angle
 from ..path import Path
+from ..probe import Probe
 from ..result import PlanResult, Status
 from . import spiral as sp
-from ._common import Curve, Stopwatch, as_rng, check_ds, check_inputs, finish, result
+from ._common import Curve, RngLike, Stopwatch, as_rng, check_ds, check_inputs, finish, result
 from .options import PlannerOptions, boolean, choice, integer, opt, real, reals
 
 #: The thesis' target headings for the sweep (4.2.1): −0.2 to 1.0 rad in steps of 0.2,
@@ -40,14 +43,14 @@ THESIS_HEADINGS = np.arange(-0.2, 1.0001, 0.2)
 DENSE_STEP = 0.1
 
 
-def arc_heading(start, target) -> float:
+def arc_heading(start: Pose, target: Target) -> float:
     """Arrival heading 2φ − θ0 of the circular arc from ``start`` through ``target``
     (unwrapped so that it differs from θ0 by less than 2π)."""
     phi = math.atan2(target.y - start.y, target.x - start.x)
     return start.theta + 2.0 * float(wrap_angle(phi - start.theta))
 
 
-def target_heading(start, target) -> tuple[float, str]:
+def target_heading(start: Pose, target: Target) -> tuple[float, str]:
     """The arrival heading the gradient planners aim at, and where it came from."""
     if target.heading is not None:
         return target.heading, "target.heading"
@@ -132,7 +135,7 @@ def _outcome(sol, cspace, probe, start, target, ds, method, sw, info):
                   f"{method}: valid spiral of {path.length:.1f} mm in {sol.iterations} iterations")
 
 
-def _beyond_limits(spiral, probe) -> bool:
+def _beyond_limits(spiral: sp.Spiral | None, probe: Probe) -> bool:
     """Whether a spiral's κ or κ' polynomial exceeds the probe's bound anywhere."""
     if spiral is None:
         return False
@@ -172,8 +175,9 @@ class CubicOptions(PlannerOptions):
     max_iter: int | None = opt(None, integer(1, none=True))
 
 
-def plan_cubic(cspace, probe, start, target, *, options: CubicOptions | None = None, initial=None, rng=None,
-               ds: float = 0.5, **kw) -> PlanResult:
+def plan_cubic(cspace: ConfigurationSpace, probe: Probe, start: PoseLike, target: TargetLike, *,
+               options: CubicOptions | None = None, initial: Any = None, rng: RngLike = None, ds: float = 0.5,
+               **kw: Any) -> PlanResult:
     """The cubic-spiral planner (thesis 3.1, 2.3.2).
 
     Parameters
@@ -240,8 +244,9 @@ class QuarticOptions(PlannerOptions):
     tol: sp.Tolerances = opt(sp.PLANNER_TOLERANCES, _tolerances)
 
 
-def plan_quartic(cspace, probe, start, target, *, options: QuarticOptions | None = None, initial=None, rng=None,
-                 ds: float = 0.5, **kw) -> PlanResult:
+def plan_quartic(cspace: ConfigurationSpace, probe: Probe, start: PoseLike, target: TargetLike, *,
+                 options: QuarticOptions | None = None, initial: Any = None, rng: RngLike = None, ds: float = 0.5,
+                 **kw: Any) -> PlanResult:
     """The quartic spiral with the obstacle cost L_eff (thesis 2.3.3, 3.1.2).
 
     Parameters
@@ -329,8 +334,9 @@ class SweepOptions(PlannerOptions):
     bounded: bool = opt(False, boolean())
 
 
-def heading_sweep(cspace, probe, start, target, headings=None, *, options: SweepOptions | None = None, rng=None,
-                  ds: float = 0.5, **kw) -> list[PlanResult]:
+def heading_sweep(cspace: ConfigurationSpace, probe: Probe, start: PoseLike, target: TargetLike, headings: Any = None, *,
+                  options: SweepOptions | None = None, rng: RngLike = None, ds: float = 0.5,
+                  **kw: Any) -> list[PlanResult]:
     """The cubic spiral for each of a set of target headings (thesis 4.2.1).
 
     Parameters

@@ -22,17 +22,20 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
+from ..cspace import ConfigurationSpace
 from ..errors import InputError
-from ..geometry import wrap_angle
+from ..geometry import PoseLike, TargetLike, wrap_angle
+from ..probe import Probe
 from ..result import PlanResult, Status
 from ..validate import HEADING_TOL
 from . import rrt
 from . import spiral as sp
+from ._common import Curve, RngLike, Stopwatch, as_rng, check_ds, check_inputs, finish, result
 from .options import PlannerOptions, boolean, check_initial, integer, opt, real, reals, unit_interval
-from ._common import Curve, Stopwatch, as_rng, check_ds, check_inputs, finish, result
 
 #: Relative margin below κmax and κ'max that an edge must keep (the validator allows
 #: 1e-3 on κ and 1e-2 on κ'; keeping inside absorbs its chord estimates).
@@ -148,8 +151,9 @@ class LocallySmoothOptions(PlannerOptions):
     reuse_solver: bool = opt(True, boolean())
 
 
-def plan_locally_smooth(cspace, probe, start, target, *, options: LocallySmoothOptions | None = None, initial=None,
-                        rng=None, ds: float = 0.5, **kw) -> PlanResult:
+def plan_locally_smooth(cspace: ConfigurationSpace, probe: Probe, start: PoseLike, target: TargetLike, *,
+                        options: LocallySmoothOptions | None = None, initial: Any = None, rng: RngLike = None, ds: float = 0.5,
+                        **kw: Any) -> PlanResult:
     """RG-RRT with cubic-spiral edges (thesis 3.3, 4.2.3).
 
     Parameters
@@ -178,9 +182,8 @@ def plan_locally_smooth(cspace, probe, start, target, *, options: LocallySmoothO
         ds = check_ds(ds)
         check_initial(initial)
         gen = as_rng(rng)
-        if kappa_node is None:
-            kappa_node = probe.kappa_max * np.asarray(NODE_KAPPA_FRACTIONS)
-        kn = np.atleast_1d(np.asarray(kappa_node, float))
+        nodes = probe.kappa_max * np.asarray(NODE_KAPPA_FRACTIONS) if kappa_node is None else kappa_node
+        kn = np.atleast_1d(np.asarray(nodes, float))
         if kn.ndim != 1 or kn.size == 0 or not np.all(np.abs(kn) < probe.kappa_max) or \
                 not abs(kappa_start) < probe.kappa_max:
             raise InputError(f"kappa_node, kappa_start: expected curvatures |κ| < κmax = {probe.kappa_max:g} 1/mm, "

@@ -17,11 +17,18 @@ from __future__ import annotations
 
 import importlib
 import inspect
+from types import ModuleType
+from typing import TYPE_CHECKING, Any, Sequence
 from dataclasses import dataclass
 
 from ..errors import InputError
 from ..result import PlanResult, Status
 from .options import Planner
+
+if TYPE_CHECKING:   # pragma: no cover
+    from ..cspace import ConfigurationSpace
+    from ..geometry import PoseLike, TargetLike
+    from ..probe import Probe
 
 
 @dataclass(frozen=True)
@@ -57,7 +64,8 @@ _METHODS: dict[str, MethodSpec] = {}
 DEFAULT_PREFERENCE = ("nlp", "globally-smooth")
 
 
-def register(name, modules, function, description="", waives=()) -> MethodSpec:
+def register(name: str, modules: str | Sequence[str], function: str, description: str = "",
+             waives: Sequence[str] = ()) -> MethodSpec:
     """Add (or replace) a method.  ``modules`` is a module name or a sequence of them,
     relative to ``stingnlp.planners`` (``"rrt"``) or absolute (``"mypkg.planner"``)."""
     if isinstance(modules, str):
@@ -94,7 +102,7 @@ def spec(method: str) -> MethodSpec:
         raise InputError(f"method: expected one of {', '.join(_METHODS)}, got {method!r}") from None
 
 
-def _import(module: str):
+def _import(module: str) -> ModuleType:
     name = module if "." in module else f"{__package__}.{module}"
     return importlib.import_module(name)
 
@@ -166,7 +174,7 @@ def default_method() -> str:
 WAIVABLE = ("kappa_rate",)
 
 
-def check_waive(waive) -> tuple:
+def check_waive(waive: str | Sequence[str] | None) -> tuple[str, ...]:
     """``waive`` (a name or a sequence of names from :data:`WAIVABLE`) as a tuple."""
     if waive is None:
         return ()
@@ -177,7 +185,7 @@ def check_waive(waive) -> tuple:
     return names
 
 
-def unmet_bounds(method: str, waive=()) -> tuple:
+def unmet_bounds(method: str, waive: str | Sequence[str] | None = ()) -> tuple[str, ...]:
     """The bounds ``method`` cannot honour (its :attr:`MethodSpec.waives`) that the
     caller has not waived explicitly."""
     waive = check_waive(waive)
@@ -198,7 +206,8 @@ def _check_call(name: str, fn: Planner, args: tuple, kw: dict) -> None:
         raise InputError(f"{name}: expected keyword arguments among {', '.join(allowed)}, got {exc}") from None
 
 
-def plan(cspace, probe, start, target, method: str | None = None, *, waive=(), **kw) -> PlanResult:
+def plan(cspace: "ConfigurationSpace", probe: "Probe", start: "PoseLike", target: "TargetLike",
+         method: str | None = None, *, waive: str | Sequence[str] | None = (), **kw: Any) -> PlanResult:
     """Plan with a method by name.
 
     Parameters

@@ -11,17 +11,20 @@ from __future__ import annotations
 
 import math
 import time
-
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
+from ..cspace import ConfigurationSpace
+from ..geometry import PoseLike, TargetLike
+from ..probe import Probe
 from ..result import PlanResult, Status
 from ..validate import HEADING_TOL
-from ._common import Curve, Stopwatch, as_rng, check_ds, check_inputs, finish, result
+from ._common import Curve, RngLike, Stopwatch, as_rng, check_ds, check_inputs, finish, result
 from .arcs import arc_sampler, solve_arc  # noqa: F401  (re-exported)
-from .rrt import MIN_EDGE_MM, Edge, EdgeChecker, grow, reach_for
 from .options import PlannerOptions, boolean, check_initial, integer, opt, real, unit_interval
+from .rrt import MIN_EDGE_MM, Edge, EdgeChecker, grow, reach_for
 from .rrt import shortcut as prune_branch
 
 METHOD = "rgrrt"
@@ -32,7 +35,7 @@ MAX_ARC_MM = 20.0
 DENSE_STEP = 0.05
 
 
-def arc_edge(pose, kappa: float, length: float) -> Edge:
+def arc_edge(pose: Any, kappa: float, length: float) -> Edge:
     """The arc of curvature ``kappa`` and ``length`` from ``pose``."""
     sampler = arc_sampler(pose, kappa)
     end = sampler(np.array([length]))[0]
@@ -71,8 +74,9 @@ class RGRRTOptions(PlannerOptions):
     max_tries: int = opt(3, integer(1))
 
 
-def plan_rgrrt(cspace, probe, start, target, *, options: RGRRTOptions | None = None, initial=None, rng=None,
-               ds: float = 0.5, **kw) -> PlanResult:
+def plan_rgrrt(cspace: ConfigurationSpace, probe: Probe, start: PoseLike, target: TargetLike, *,
+               options: RGRRTOptions | None = None, initial: Any = None, rng: RngLike = None, ds: float = 0.5,
+               **kw: Any) -> PlanResult:
     """Plan with a reachability-guided RRT of circular arcs (thesis Algorithm 2).
 
     The path is a chain of circular arcs, each with |κ| ≤ 1/rmin, ending exactly at the
@@ -119,7 +123,7 @@ def plan_rgrrt(cspace, probe, start, target, *, options: RGRRTOptions | None = N
     def heading_ok(th):
         return target.heading_ok(th, HEADING_TOL)
 
-    info = {"tries": 0, "iterations": 0}
+    info: dict[str, Any] = {"tries": 0, "iterations": 0}
     report = None
     t_start = time.perf_counter()
     for attempt in range(max_tries):

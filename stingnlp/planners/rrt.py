@@ -26,7 +26,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Callable
+from typing import Any, Callable
 
 import numpy as np
 
@@ -157,7 +157,7 @@ class Tree:
         return {
             "poses": self.poses[: self.n].copy(),
             "parents": self.parents[: self.n].copy(),
-            "edges": [e.samples(step)[:, 1:3] for e in self.edges[1:]],
+            "edges": [e.samples(step)[:, 1:3] for e in self.edges[1:] if e is not None],
         }
 
 
@@ -180,7 +180,7 @@ class SearchResult:
 
     @property
     def edges(self) -> list[Edge]:
-        return [self.tree.edges[i] for i in self.nodes[1:]]
+        return [e for e in (self.tree.edges[i] for i in self.nodes[1:]) if e is not None]
 
 
 class FreeSampler:
@@ -271,7 +271,8 @@ def grow(cspace, probe, start, target, steer, *, rng, goal_bias: float = 0.1, ma
         return SearchResult(tree, g, 0, "reached")
     sampler = FreeSampler(cspace, rng)
     batch = 256
-    pts = coins = None
+    pts: Any = None
+    coins: Any = None
     it = 0
     stopped = "max_iter"
     while it < max_iter:

@@ -8,6 +8,7 @@ from __future__ import annotations
 import functools
 import math
 import time
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -116,6 +117,7 @@ def window_field(cspace, dc: float, sigma: float | None = None) -> np.ndarray:
 def obstacle_cost_integrand(O, dc: float, lam: float = 1.0, o_max: float = 0.95):
     """λ/D − λ/Dc with D = Dc − Dc·O (eq. 3.3, 3.5) = (λ/Dc)·O/(1 − O), O clipped to
     [0, o_max] so that deep inside an obstacle the cost stays finite."""
+    Oc: Any
     if isinstance(O, (ca.SX, ca.MX)):
         Oc = ca.fmin(ca.fmax(O, 0), o_max)
     else:

@@ -107,10 +107,11 @@ class _Buffered:
         self.args = [np.zeros(F.nnz_in(i)) for i in range(F.n_in())]
         self.outs = [np.zeros(F.nnz_out(i)) for i in range(F.n_out())]
         self.buf, self.eval = F.buffer()
+        # casadi's stubs want (index, buffer, size); the SWIG wrapper takes the size from the buffer
         for i, a in enumerate(self.args):
-            self.buf.set_arg(i, memoryview(a))
+            self.buf.set_arg(i, memoryview(a))  # type: ignore[call-arg, arg-type]
         for i, o in enumerate(self.outs):
-            self.buf.set_res(i, memoryview(o))
+            self.buf.set_res(i, memoryview(o))  # type: ignore[call-arg, arg-type]
 
     def __call__(self, *args):
         for a, v in zip(self.args, args):
