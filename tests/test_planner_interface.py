@@ -17,8 +17,15 @@ from stingnlp.planners import registry
 from stingnlp.planners.options import PlannerOptions
 
 ROOT = Path(__file__).resolve().parents[1]
-#: planners whose options this branch owns (the NLP keeps NLPOptions)
-NON_NLP = [m for m in registry.methods() if m != "nlp"]
+#: the registered planners of 2-D maps (a method may declare ``dims``)
+def _planar(method):
+    d = getattr(registry.spec(method), "dims", 2)
+    return 2 in (tuple(d) if isinstance(d, (tuple, list, set, frozenset)) else (d,))
+
+
+PLANAR = [m for m in registry.methods() if _planar(m)]
+#: those with a stingnlp.planners.options.PlannerOptions (the NLP keeps its NLPOptions)
+NON_NLP = [m for m in PLANAR if m != "nlp"]
 
 
 @pytest.fixture(scope="module")
@@ -64,7 +71,7 @@ def test_unknown_keyword_is_input_error_naming_the_allowed_ones(case, method):
         assert name in str(exc.value)
 
 
-@pytest.mark.parametrize("method", registry.methods())
+@pytest.mark.parametrize("method", PLANAR)
 @pytest.mark.parametrize("bad", [{"initial": "garbage"}, {"rng": "garbage"}, {"ds": float("nan")},
                                  {"no_such_option": 1}, {"options": "garbage"}])
 def test_registry_plan_turns_every_malformed_call_into_bad_input(case, method, bad):

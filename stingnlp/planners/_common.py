@@ -27,6 +27,19 @@ def check_inputs(cspace: Any, probe: Any, start: Any, target: Any, *, entry: boo
     return cspace.check_query(start, target, probe, entry=entry)
 
 
+def check_call(cspace: Any, probe: Any, start: Any, target: Any, ds: Any, initial: Any, rng: Any,
+               allowed: tuple[type, ...] = ()) -> tuple[Pose, Target, float, np.random.Generator]:
+    """The per-query arguments every planner checks: ``(start, target, ds, rng)`` as a
+    Pose, a Target, a float and a Generator; ``initial`` checked against the common
+    guess types and the planner's own ``allowed`` ones (see :func:`.options.check_initial`)."""
+    from .options import check_initial
+
+    start, target = check_inputs(cspace, probe, start, target)
+    ds = check_ds(ds)
+    check_initial(initial, allowed=allowed)
+    return start, target, ds, as_rng(rng)
+
+
 def check_distinct(start, target) -> None:
     """Raise :class:`InputError` when the start already lies within the target's
     tolerance: there is no path to plan (every planner gives this one answer)."""

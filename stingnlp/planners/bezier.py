@@ -18,7 +18,6 @@ the planner refines and retries (see :func:`plan_globally_smooth`).
 from __future__ import annotations
 
 import math
-import time
 from collections import Counter
 from dataclasses import dataclass
 from typing import Any
@@ -32,10 +31,10 @@ from ..geometry import PoseLike, TargetLike
 from ..probe import Probe
 from ..result import PlanResult, Status
 from ..validate import HEADING_TOL
-from ._common import RngLike, Stopwatch, as_rng, check_ds, check_inputs, finish, result
+from ._common import RngLike, Stopwatch, check_call, finish, result
 from .arcs import arc_sampler, reachable_local, solve_arc, to_local
-from .options import PlannerOptions, boolean, check_initial, choice, integer, opt, real, reals, unit_interval
-from .rrt import Edge, EdgeChecker, grow
+from .options import PlannerOptions, boolean, choice, integer, opt, real, reals, unit_interval
+from .rrt import Edge, EdgeChecker, attempts, grow
 from .rrt import shortcut as prune_branch
 
 METHOD = "globally-smooth"
@@ -437,10 +436,7 @@ def plan_globally_smooth(cspace: ConfigurationSpace, probe: Probe, start: PoseLi
     max_iter, time_limit, goal_bias, max_step, heading, prune, resample, max_tries = (
         o.max_iter, o.time_limit, o.goal_bias, o.max_step, o.heading, o.prune, o.resample, o.max_tries)
     sw = Stopwatch()
-    start, target = check_inputs(cspace, probe, start, target)
-    ds = check_ds(ds)
-    check_initial(initial)
-    gen = as_rng(rng)
+    start, target, ds, gen = check_call(cspace, probe, start, target, ds, initial, rng)
     checker = EdgeChecker(cspace, probe)
     steer = make_line_steer(probe.rmin, start, heading=heading)
     reach = make_line_reach(probe.rmin, start, heading=heading)
@@ -449,11 +445,7 @@ def plan_globally_smooth(cspace: ConfigurationSpace, probe: Probe, start: PoseLi
     info: dict[str, Any] = {"tries": 0, "iterations": 0, "candidates": 0}
     failures: Counter = Counter()
     report = None
-    t0 = time.perf_counter()
-    for attempt in range(max_tries):
-        left = time_limit - (time.perf_counter() - t0)
-        if left <= 0:
-            break
+    for attempt, left in attempts(max_tries, time_limit):
         info["tries"] = attempt + 1
         with sw("tree"):
             res = grow(cspace, probe, start, target, steer, rng=gen, goal_bias=goal_bias, max_iter=max_iter,

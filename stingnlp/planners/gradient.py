@@ -33,7 +33,7 @@ from ..path import Path
 from ..probe import Probe
 from ..result import PlanResult, Status
 from . import spiral as sp
-from ._common import Curve, RngLike, Stopwatch, as_rng, check_ds, check_inputs, finish, result
+from ._common import Curve, RngLike, Stopwatch, as_rng, check_call, check_ds, check_inputs, finish, result
 from .options import PlannerOptions, boolean, choice, integer, opt, real, reals
 
 #: The thesis' target headings for the sweep (4.2.1): −0.2 to 1.0 rad in steps of 0.2,
@@ -143,6 +143,16 @@ def _beyond_limits(spiral: sp.Spiral | None, probe: Probe) -> bool:
     return k_ext > probe.kappa_max or r_ext > probe.kappa_rate_max
 
 
+def _query(cspace, probe, start, target, ds, rng, initial, kappa_start, kappa_target):
+    """The checked query of a spiral planner: ``(start, target, ds, heading, heading
+    source, initial guess, start posture, target posture)``."""
+    # rng is checked, unused: these planners are deterministic; initial is checked by _initial
+    start, target, ds, _ = check_call(cspace, probe, start, target, ds, None, rng)
+    heading, source = target_heading(start, target)
+    st, tg = _postures(start, target, heading, kappa_start, kappa_target)
+    return start, target, ds, heading, source, _initial(initial, kappa_start), st, tg
+
+
 def _postures(start, target, heading, kappa_start, kappa_target):
     return ((start.x, start.y, start.theta, float(kappa_start)), (target.x, target.y, float(heading), float(kappa_target)))
 
@@ -202,12 +212,9 @@ def plan_cubic(cspace: ConfigurationSpace, probe: Probe, start: PoseLike, target
         o.kappa_start, o.kappa_target, o.method, o.bounded, o.tol, o.max_iter)
     sw = Stopwatch()
     with sw("check"):
-        start, target = check_inputs(cspace, probe, start, target)
-        ds = check_ds(ds)
-        as_rng(rng)
-        heading, source = target_heading(start, target)
-        init = _as_cubic(_initial(initial, kappa_start))
-        st, tg = _postures(start, target, heading, kappa_start, kappa_target)
+        start, target, ds, heading, source, init, st, tg = _query(cspace, probe, start, target, ds, rng, initial,
+                                                                  kappa_start, kappa_target)
+        init = _as_cubic(init)
     name = "cubic-bounded" if bounded else "cubic"
     with sw("solve"):
         if bounded:
@@ -283,12 +290,8 @@ def plan_quartic(cspace: ConfigurationSpace, probe: Probe, start: PoseLike, targ
         o.kappa_start, o.kappa_target, o.dc, o.lam, o.sigma, o.field, o.skip, o.bounded, o.tol)
     sw = Stopwatch()
     with sw("check"):
-        start, target = check_inputs(cspace, probe, start, target)
-        ds = check_ds(ds)
-        as_rng(rng)
-        heading, source = target_heading(start, target)
-        init = _initial(initial, kappa_start)
-        st, tg = _postures(start, target, heading, kappa_start, kappa_target)
+        start, target, ds, heading, source, init, st, tg = _query(cspace, probe, start, target, ds, rng, initial,
+                                                                  kappa_start, kappa_target)
         if skip is None:
             skip = (probe.diameter + dc, dc)
     with sw("solve"):

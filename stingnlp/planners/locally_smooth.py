@@ -34,8 +34,8 @@ from ..result import PlanResult, Status
 from ..validate import HEADING_TOL
 from . import rrt
 from . import spiral as sp
-from ._common import Curve, RngLike, Stopwatch, as_rng, check_ds, check_inputs, finish, result
-from .options import PlannerOptions, boolean, check_initial, integer, opt, real, reals, unit_interval
+from ._common import Curve, RngLike, Stopwatch, check_call, finish, result
+from .options import PlannerOptions, boolean, integer, opt, real, reals, unit_interval
 
 #: Relative margin below κmax and κ'max that an edge must keep (the validator allows
 #: 1e-3 on κ and 1e-2 on κ'; keeping inside absorbs its chord estimates).
@@ -178,10 +178,7 @@ def plan_locally_smooth(cspace: ConfigurationSpace, probe: Probe, start: PoseLik
                                o.max_iter, o.time_limit, o.max_step, o.prune, o.reuse_solver)
     sw = Stopwatch()
     with sw("check"):
-        start, target = check_inputs(cspace, probe, start, target)
-        ds = check_ds(ds)
-        check_initial(initial)
-        gen = as_rng(rng)
+        start, target, ds, gen = check_call(cspace, probe, start, target, ds, initial, rng)
         nodes = probe.kappa_max * np.asarray(NODE_KAPPA_FRACTIONS) if kappa_node is None else kappa_node
         kn = np.atleast_1d(np.asarray(nodes, float))
         if kn.ndim != 1 or kn.size == 0 or not np.all(np.abs(kn) < probe.kappa_max) or \

@@ -10,7 +10,6 @@ validated with the κ' check *waived* (``check_kappa_rate=False``).
 from __future__ import annotations
 
 import math
-import time
 from dataclasses import dataclass
 from typing import Any
 
@@ -21,10 +20,10 @@ from ..geometry import PoseLike, TargetLike
 from ..probe import Probe
 from ..result import PlanResult, Status
 from ..validate import HEADING_TOL
-from ._common import Curve, RngLike, Stopwatch, as_rng, check_ds, check_inputs, finish, result
+from ._common import Curve, RngLike, Stopwatch, check_call, finish, result
 from .arcs import arc_sampler, solve_arc  # noqa: F401  (re-exported)
-from .options import PlannerOptions, boolean, check_initial, integer, opt, real, unit_interval
-from .rrt import MIN_EDGE_MM, Edge, EdgeChecker, grow, reach_for
+from .options import PlannerOptions, boolean, integer, opt, real, unit_interval
+from .rrt import MIN_EDGE_MM, Edge, EdgeChecker, attempts, grow, reach_for
 from .rrt import shortcut as prune_branch
 
 METHOD = "rgrrt"
@@ -113,10 +112,7 @@ def plan_rgrrt(cspace: ConfigurationSpace, probe: Probe, start: PoseLike, target
     max_iter, time_limit, goal_bias, max_step, shortcut, max_tries = (
         o.max_iter, o.time_limit, o.goal_bias, o.max_step, o.shortcut, o.max_tries)
     sw = Stopwatch()
-    start, target = check_inputs(cspace, probe, start, target)
-    ds = check_ds(ds)
-    check_initial(initial)
-    gen = as_rng(rng)
+    start, target, ds, gen = check_call(cspace, probe, start, target, ds, initial, rng)
     checker = EdgeChecker(cspace, probe)
     reach = reach_for(probe.rmin)
 
@@ -125,11 +121,7 @@ def plan_rgrrt(cspace: ConfigurationSpace, probe: Probe, start: PoseLike, target
 
     info: dict[str, Any] = {"tries": 0, "iterations": 0}
     report = None
-    t_start = time.perf_counter()
-    for attempt in range(max_tries):
-        left = time_limit - (time.perf_counter() - t_start)
-        if left <= 0:
-            break
+    for attempt, left in attempts(max_tries, time_limit):
         info["tries"] = attempt + 1
         with sw("tree"):
             res = grow(cspace, probe, start, target, arc_steer, rng=gen, goal_bias=goal_bias, max_iter=max_iter,

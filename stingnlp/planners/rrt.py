@@ -26,7 +26,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any, Callable, Iterator
 
 import numpy as np
 
@@ -196,6 +196,17 @@ class FreeSampler:
         k = self.rng.integers(0, len(self.rows), n)
         jitter = self.rng.uniform(-0.5, 0.5, (n, 2))
         return np.column_stack([self.cols[k] + jitter[:, 0], self.rows[k] + jitter[:, 1]]) * self.res
+
+
+def attempts(max_tries: int, time_limit: float) -> Iterator[tuple[int, float]]:
+    """``(attempt, seconds left)`` for up to ``max_tries`` trees sharing ``time_limit`` s
+    (stops when the time is used up): the retry loop of the tree planners."""
+    t0 = time.perf_counter()
+    for attempt in range(max_tries):
+        left = time_limit - (time.perf_counter() - t0)
+        if left <= 0:
+            return
+        yield attempt, left
 
 
 def grow(cspace, probe, start, target, steer, *, rng, goal_bias: float = 0.1, max_iter: int = 3000,
