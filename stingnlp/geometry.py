@@ -15,6 +15,10 @@ import numpy as np
 from .errors import InputError
 
 
+#: Default tolerance (rad) of :meth:`Target.heading_ok` (the validator's HEADING_TOL).
+HEADING_TOL_RAD = 1e-3
+
+
 def _finite(name: str, value: Any) -> float:
     try:
         value = float(value)
@@ -102,7 +106,7 @@ class Target:
         """Whether the target fixes an arrival heading or a range of them."""
         return self.heading is not None or self.heading_range is not None
 
-    def heading_ok(self, theta: float, tol: float = 1e-3) -> bool:
+    def heading_ok(self, theta: float, tol: float = HEADING_TOL_RAD) -> bool:
         """Whether an arrival heading satisfies the target's heading requirement."""
         if self.heading is not None:
             return abs(float(wrap_angle(theta - self.heading))) <= tol

@@ -29,6 +29,8 @@ if TYPE_CHECKING:   # pragma: no cover
 FileLike = Union[str, "os.PathLike[str]", Any]
 
 FORMAT = "stingnlp.path/1"
+#: Smallest sample spacing of a path (mm); the planners' ``ds`` has the same floor.
+MIN_SPACING_MM = 1e-3
 COST_NAMES = ("length", "min_clearance", "risk", "Ca", "Ca_prime")
 
 
@@ -110,8 +112,8 @@ class Path:
             Upper bound on the spacing; the path uses ds = L / ceil(L / ds).
         """
         s_arr = np.asarray(s, float)
-        if not (math.isfinite(ds) and ds >= 1e-3):
-            raise InputError(f"ds: expected a finite spacing >= 0.001 mm, got {ds!r}")
+        if not (math.isfinite(ds) and ds >= MIN_SPACING_MM):
+            raise InputError(f"ds: expected a finite spacing >= {MIN_SPACING_MM:g} mm, got {ds!r}")
         if s_arr.ndim != 1 or len(s_arr) < 2 or np.any(np.diff(s_arr) <= 0):
             raise InputError("path samples: expected at least two samples with increasing s")
         s_arr = s_arr - s_arr[0]

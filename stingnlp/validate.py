@@ -41,7 +41,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from scipy import ndimage
 
-from .geometry import PoseLike, TargetLike, as_pose, as_target, wrap_angle
+from .geometry import HEADING_TOL_RAD, PoseLike, TargetLike, as_pose, as_target, wrap_angle
 
 if TYPE_CHECKING:   # pragma: no cover
     from .cspace import ConfigurationSpace
@@ -62,7 +62,7 @@ KAPPA_CONSISTENCY = 0.05
 #: Relative tolerance on uniform spacing in s and on chord length against Δs.
 SPACING_RTOL = 1e-3
 #: Arrival-heading tolerance when the target fixes a heading or a range (rad).
-HEADING_TOL = 1e-3
+HEADING_TOL = HEADING_TOL_RAD
 #: Error budget of a sample position (mm): cubic Hermite resampling of dense curve
 #: samples, quadrature of θ, float rounding.  Enters the tolerances as described above.
 POSITION_NOISE = 1e-10

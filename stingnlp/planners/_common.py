@@ -11,7 +11,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..geometry import Pose, Target, as_pose, as_target
-from ..path import Path, path_costs
+from ..path import MIN_SPACING_MM, Path, path_costs
 from ..probe import Probe
 from ..result import PlanResult, Status
 from ..validate import KAPPA_RATE_RTOL, KAPPA_RTOL, dense_step, validate
@@ -52,7 +52,7 @@ def check_distinct(start, target) -> None:
 
 #: Smallest output spacing accepted (mm): finer is no use to a path follower and
 #: would only fill the memory.
-MIN_DS = 1e-3
+MIN_DS = MIN_SPACING_MM
 
 
 def check_ds(ds) -> float:

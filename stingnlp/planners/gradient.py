@@ -33,7 +33,7 @@ from ..path import Path
 from ..probe import Probe
 from ..result import PlanResult, Status
 from . import spiral as sp
-from ._common import Curve, RngLike, Stopwatch, as_rng, check_call, check_ds, check_inputs, finish, result
+from ._common import Curve, RngLike, Stopwatch, check_call, finish, result
 from .options import PlannerOptions, boolean, choice, integer, opt, real, reals
 
 #: The thesis' target headings for the sweep (4.2.1): −0.2 to 1.0 rad in steps of 0.2,
@@ -370,9 +370,7 @@ def heading_sweep(cspace: ConfigurationSpace, probe: Probe, start: PoseLike, tar
             raise InputError("headings: expected it once, got it both positionally and as a keyword")
         kw["headings"] = np.asarray(headings, float).ravel() if np.ndim(headings) else headings
     o = SweepOptions.from_call(options, kw)
-    start, target = check_inputs(cspace, probe, start, target)
-    ds = check_ds(ds)
-    as_rng(rng)
+    start, target, ds, _ = check_call(cspace, probe, start, target, ds, None, rng)
     cubic = CubicOptions(kappa_start=o.kappa_start, kappa_target=o.kappa_target, method=o.method, bounded=o.bounded)
     base = arc_heading(start, target) if o.relative else 0.0
     out = []
