@@ -17,9 +17,11 @@ A sketch of use::
     sn.validate(result.path, cspace, probe, start, target).ok
     sn.plot.plot_plan(result, cspace)
 
-Every planner has the call shape ``plan_x(cspace, probe, start, target, *, initial=None,
-rng=None, ds=0.5, ...) -> PlanResult`` and returns ``Status.SOLVED`` only with a path
-that passed :func:`validate`.  ``plan(..., method=...)`` picks one by name.
+Every planner has the call shape ``plan_x(cspace, probe, start, target, *, options=None,
+initial=None, rng=None, ds=0.5, **kw) -> PlanResult`` (``options`` its frozen options
+dataclass, ``kw`` its fields) and returns ``Status.SOLVED`` only with a path that passed
+:func:`validate`.  ``plan(..., method=...)`` picks one by name.  Planner modules (and
+CasADi, matplotlib) are imported on first use of a name, not by ``import stingnlp``.
 """
 
 from __future__ import annotations
