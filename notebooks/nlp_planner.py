@@ -162,10 +162,10 @@ assert np.min(np.hypot(extended["extra constraint ≥ 3 mm"].path.x - area[0],
 
 # %%
 fig, ax = plt.subplots(figsize=(6, 6), layout="constrained")
-plot.cspace(cspace, ax)
-plot.path(result.path, ax, color="0.3", ls="--", lw=1.2, label="as planned")
+plot.plot_cspace(cspace, ax)
+plot.plot_path(result.path, ax, color="0.3", ls="--", lw=1.2, label="as planned")
 for (label, r), c in zip(extended.items(), ("tab:orange", "tab:blue")):
-    plot.path(r.path, ax, color=c, label=label)
+    plot.plot_path(r.path, ax, color=c, label=label)
 ax.add_patch(plt.Circle(area, 3.0, fill=False, color="tab:red", lw=1.2, label="3 mm around the area"))
 ax.plot(*area, "x", color="tab:red")
 ax.set_xlim(area[0] - 15, area[0] + 15)
@@ -194,9 +194,9 @@ assert again.ok and sn.validate(again.path, cspace, probe, tip, target).ok
 
 # %%
 fig, axs = plt.subplots(1, 2, figsize=(12, 5), layout="constrained")
-ax = plot.cspace(cspace, axs[0])
-plot.path(result.path, ax, color="0.4", ls="--", lw=1.2, label="original plan")
-plot.path(again.path, ax, color="tab:blue", label="replanned from the tip")
+ax = plot.plot_cspace(cspace, axs[0])
+plot.plot_path(result.path, ax, color="0.4", ls="--", lw=1.2, label="original plan")
+plot.plot_path(again.path, ax, color="tab:blue", label="replanned from the tip")
 plot.query(tip, target, ax)
 ax.set_xlim(0, 70)
 ax.set_ylim(110, 35)

@@ -1,6 +1,6 @@
 """Poses, targets and small planar-geometry helpers (world frame, mm, rad).
 
-Frame (CONVENTIONS): x to the right, y downwards, heading θ from +x towards +y,
+Frame (README "Conventions in brief"): x to the right, y downwards, heading θ from +x towards +y,
 curvature κ = dθ/ds.
 """
 
@@ -8,13 +8,18 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any, Sequence, Union
 
 import numpy as np
 
 from .errors import InputError
 
 
-def _finite(name: str, value) -> float:
+#: Default tolerance (rad) of :meth:`Target.heading_ok` (the validator's HEADING_TOL).
+HEADING_TOL_RAD = 1e-3
+
+
+def _finite(name: str, value: Any) -> float:
     try:
         value = float(value)
     except (TypeError, ValueError):
@@ -24,7 +29,7 @@ def _finite(name: str, value) -> float:
     return value
 
 
-def wrap_angle(a):
+def wrap_angle(a: Any) -> Any:
     """Wrap angles to [-π, π)."""
     return (np.asarray(a) + np.pi) % (2.0 * np.pi) - np.pi
 
@@ -37,7 +42,7 @@ class Pose:
     y: float
     theta: float
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         for name in ("x", "y", "theta"):
             object.__setattr__(self, name, _finite(f"start.{name}", getattr(self, name)))
 
@@ -63,7 +68,7 @@ class Target:
         Allowed arrival headings ``(lo, hi)`` with lo ≤ hi (rad, not wrapped);
         exclusive with ``heading``.
     tolerance : float
-        How close (mm) the path's last point must come to (x, y); CONVENTIONS: 0.5.
+        How close (mm) the path's last point must come to (x, y); README "Conventions in brief": 0.5.
     """
 
     x: float
@@ -72,7 +77,7 @@ class Target:
     heading_range: tuple[float, float] | None = None
     tolerance: float = 0.5
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         object.__setattr__(self, "x", _finite("target.x", self.x))
         object.__setattr__(self, "y", _finite("target.y", self.y))
         if self.heading is not None:
@@ -101,7 +106,7 @@ class Target:
         """Whether the target fixes an arrival heading or a range of them."""
         return self.heading is not None or self.heading_range is not None
 
-    def heading_ok(self, theta: float, tol: float = 1e-3) -> bool:
+    def heading_ok(self, theta: float, tol: float = HEADING_TOL_RAD) -> bool:
         """Whether an arrival heading satisfies the target's heading requirement."""
         if self.heading is not None:
             return abs(float(wrap_angle(theta - self.heading))) <= tol
@@ -115,7 +120,7 @@ class Target:
         return [self.x, self.y]
 
 
-def as_pose(p) -> Pose:
+def as_pose(p: "PoseLike") -> Pose:
     """Accept a :class:`Pose` or an ``(x, y, theta)`` sequence."""
     if isinstance(p, Pose):
         return p
@@ -126,7 +131,7 @@ def as_pose(p) -> Pose:
     return Pose(x, y, t)
 
 
-def as_target(t) -> Target:
+def as_target(t: "TargetLike") -> Target:
     """Accept a :class:`Target` or an ``(x, y)`` sequence."""
     if isinstance(t, Target):
         return t
@@ -135,3 +140,10 @@ def as_target(t) -> Target:
     except (TypeError, ValueError):
         raise InputError(f"target: expected a Target or (x, y), got {t!r}") from None
     return Target(x, y)
+
+
+#: What the API accepts as a start pose: a :class:`Pose` or ``(x, y, θ)`` (mm, rad).
+PoseLike = Union[Pose, Sequence[float]]
+#: What the API accepts as a target: a :class:`Target` or ``(x, y)`` (mm).
+TargetLike = Union[Target, Sequence[float]]
+

@@ -10,15 +10,20 @@ uses matplotlib's object-oriented API with the Agg canvas and works headless.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
+
+# the profiles along s (κ, κ', risk) live in plot_profiles; importable from here too
+from .plot_profiles import (  # noqa: F401
+    BOUND_HEADROOM, PATH_STYLE, _axes, _bound_lines, _kappa_label, _rate_label, curvature, curvature_rate, risk_along,
+)
 
 #: Grey of each risk level 0..5 on the map (0 white … 4 mid grey, 5 'avoid' black).
 LEVEL_GREYS = (1.0, 0.88, 0.76, 0.64, 0.52, 0.0)
 #: RGBA of the dilated margin of 'avoid' (configuration-space obstacle minus 'avoid').
 MARGIN_RGBA = (0.85, 0.15, 0.1, 0.55)
 
-PATH_STYLE = {"color": "tab:blue", "lw": 2.0}
 #: Box behind the orientation labels (readable on black 'avoid' and on white tissue).
 ORIENTATION_BOX = {"boxstyle": "round,pad=0.2", "fc": "0.15", "ec": "none", "alpha": 0.75}
 #: Where each side's label goes (axes fraction) and its rotation (degrees).
@@ -30,17 +35,8 @@ FIGSIZE = (12.0, 6.5)
 CONTROL_STYLE = {"color": "tab:orange", "marker": "o", "ms": 3.0, "lw": 0.8, "ls": "--"}
 
 
-def _axes(ax):
-    if ax is not None:
-        return ax
-    import matplotlib.pyplot as plt
-
-    _, ax = plt.subplots()
-    return ax
-
-
 # ---------------------------------------------------------------------- map
-def cspace(cs, ax=None, *, margin: bool = True, colorbar: bool = False):
+def plot_cspace(cs, ax=None, *, margin: bool = True, colorbar: bool = False):
     """The risk map in grey with the dilated obstacle margin overlaid.
 
     Parameters
@@ -96,7 +92,7 @@ def orientation(cs, ax=None):
 
 
 # ---------------------------------------------------------------------- curves on the map
-def path(p, ax=None, **style):
+def plot_path(p, ax=None, **style):
     """The path's centre line; ``style`` goes to ``ax.plot`` (default blue, 2 pt)."""
     ax = _axes(ax)
     kw = dict(PATH_STYLE, label=p.method or "path")
@@ -148,18 +144,18 @@ def _tree_segments(tree) -> list:
     nodes = next((get(k) for k in ("nodes", "poses", "vertices", "states", "points") if get(k) is not None), None)
     parents = next((get(k) for k in ("parents", "parent") if get(k) is not None), None)
     if nodes is not None and parents is not None:
-        xy = [_node_xy(n) for n in nodes]
-        segs = []
+        node_xy = [_node_xy(n) for n in nodes]
+        pairs = []
         for i, par in enumerate(parents):
-            if par is None or int(par) < 0 or int(par) == i or int(par) >= len(xy):
+            if par is None or int(par) < 0 or int(par) == i or int(par) >= len(node_xy):
                 continue
-            segs.append(np.array([xy[int(par)], xy[i]]))
-        return segs
+            pairs.append(np.array([node_xy[int(par)], node_xy[i]]))
+        return pairs
     if isinstance(tree, dict):
         return []
     if isinstance(tree, np.ndarray) and tree.ndim == 3 and tree.shape[-1] >= 2:
         return [t[:, :2] for t in tree]
-    segs = []
+    segs: list[Any] = []
     try:
         items = list(tree)
     except TypeError:
@@ -234,7 +230,7 @@ def query(start, target, ax=None, *, arrow: float = 8.0):
     return ax
 
 
-def plan(result, cs, ax=None, *, initial=None, legend: bool | str = True, colorbar: bool = False,
+def plot_plan(result, cs, ax=None, *, initial=None, legend: bool | str = True, colorbar: bool = False,
          orient: bool = True):
     """Map + tree + control points + path + start pose arrow + target of a PlanResult.
 
@@ -244,7 +240,7 @@ def plan(result, cs, ax=None, *, initial=None, legend: bool | str = True, colorb
     (it never covers the brain), ``False`` none.  ``colorbar`` adds the level names,
     ``orient`` the sidecar's patient directions (:func:`orientation`).
     """
-    ax = cspace(cs, ax, colorbar=colorbar)
+    ax = plot_cspace(cs, ax, colorbar=colorbar)
     if orient:
         orientation(cs, ax)
     info = result.info or {}
@@ -258,10 +254,10 @@ def plan(result, cs, ax=None, *, initial=None, legend: bool | str = True, colorb
         if src.get("control_points") is not None:
             control_points(src["control_points"], ax)
     if init_path is not None and hasattr(init_path, "x"):
-        path(init_path, ax, color="0.35", lw=1.2, ls="--",
+        plot_path(init_path, ax, color="0.35", lw=1.2, ls="--",
              label=f"initial ({getattr(initial, 'method', '') or init_path.method or 'warm start'})")
     if result.path is not None:
-        path(result.path, ax)
+        plot_path(result.path, ax)
     query(result.start, result.target, ax)
     title = f"{result.method}: {result.status.value}"
     if result.path is not None:
@@ -276,84 +272,6 @@ def plan(result, cs, ax=None, *, initial=None, legend: bool | str = True, colorb
                   fontsize="small", frameon=False)
     elif legend:
         ax.legend(loc="best", fontsize="small")
-    return ax
-
-
-# ---------------------------------------------------------------------- profiles along s
-#: Room (fraction of the bound) left beyond ±bound for the bound lines' labels.
-BOUND_HEADROOM = 0.3
-
-
-def _bound_lines(ax, bound, labels):
-    """Dashed ±bound lines, each labelled in the band beyond it (a valid path's curve
-    stays between the lines, so the labels never cover it).  ``labels`` is
-    ``(legend label, text above +bound, text below −bound)``."""
-    legend, upper, lower = labels
-    ax.axhline(bound, color="tab:red", ls="--", lw=1, label=legend)
-    ax.axhline(-bound, color="tab:red", ls="--", lw=1)
-    lo, hi = ax.get_ylim()
-    room = (1.0 + BOUND_HEADROOM) * bound
-    ax.set_ylim(min(lo, -room), max(hi, room))
-    for sign, va, text in ((1, "bottom", upper), (-1, "top", lower)):
-        ax.annotate(text, xy=(0.99, sign * bound), xycoords=("axes fraction", "data"), ha="right", va=va,
-                    color="tab:red", fontsize="small", xytext=(0, 2 * sign), textcoords="offset points")
-
-
-def _kappa_label(probe) -> tuple:
-    k = probe.kappa_max
-    return (rf"$\pm\kappa_{{max}}$ = ±{k:.4g} 1/mm", rf"$+\kappa_{{max}}$ = 1/rmin = {k:.4g} 1/mm",
-            rf"$-\kappa_{{max}}$ = {-k:.4g} 1/mm")
-
-
-def _rate_label(probe) -> tuple:
-    r = probe.kappa_rate_max
-    return (rf"$\pm\kappa'_{{max}}$ = ±{r:.4g} 1/mm²", rf"$+\kappa'_{{max}}$ = {r:.4g} 1/mm²",
-            rf"$-\kappa'_{{max}}$ = {-r:.4g} 1/mm²")
-
-
-def curvature(p, probe, ax=None, *, bounds: bool = True, **style):
-    """κ(s) in 1/mm with the ±κmax = ±1/rmin lines (``bounds=False``: without them)."""
-    ax = _axes(ax)
-    ax.plot(p.s, p.kappa, **dict(PATH_STYLE, **style))
-    if bounds:
-        _bound_lines(ax, probe.kappa_max, _kappa_label(probe))
-    ax.set_xlabel("s [mm]")
-    ax.set_ylabel(r"$\kappa$ [1/mm]")
-    return ax
-
-
-def curvature_rate(p, probe, ax=None, *, geometric: bool = False, bounds: bool = True, **style):
-    """κ'(s) in 1/mm² with the ±kappa_rate_max lines (``bounds=False``: without them).
-
-    The stored κ differenced along s by default; ``geometric=True`` plots the
-    validator's estimate from the positions alone instead.
-    """
-    ax = _axes(ax)
-    if geometric:
-        from .validate import geometric_curvature
-
-        _, _, s, rate = geometric_curvature(p)
-    else:
-        s, rate = 0.5 * (p.s[1:] + p.s[:-1]), p.kappa_rate
-    ax.plot(s, rate, **dict(PATH_STYLE, **style))
-    if bounds:
-        _bound_lines(ax, probe.kappa_rate_max, _rate_label(probe))
-    ax.set_xlabel("s [mm]")
-    ax.set_ylabel(r"$\kappa'$ [1/mm$^2$]")
-    return ax
-
-
-def risk_along(p, cs, ax=None, **style):
-    """Raw risk (level/5) of the map under the path against s, levels named on the axis."""
-    from .cspace import LEVEL_NAMES
-
-    ax = _axes(ax)
-    ax.step(p.s, cs.risk_at(p.x, p.y), where="mid", **dict(PATH_STYLE, **style))
-    ax.set_yticks([i / 5 for i in range(6)])
-    ax.set_yticklabels(LEVEL_NAMES)
-    ax.set_ylim(-0.05, 1.05)
-    ax.set_xlabel("s [mm]")
-    ax.set_ylabel("risk")
     return ax
 
 
@@ -422,7 +340,7 @@ def profiles(items, probe=None, ax=None, *, quantity: str = "kappa", cs=None, la
 def selection(sel, cs, ax=None, *, title: str | None = None, legend: bool = True):
     """A :class:`stingnlp.select.Selection` on the map: every candidate thin grey, the
     best (lowest C_total of eq. 3.12) bold, titled with the weights (α, β, γ)."""
-    ax = cspace(cs, ax)
+    ax = plot_cspace(cs, ax)
     best = sel.best
     for c in sel.candidates:
         if best is not None and c.index == best.index:
@@ -454,7 +372,7 @@ def comparison(items, cs, probe, fig=None, *, labels=None, cmap: str = "viridis"
     ax_map = fig.add_subplot(gs[:, 0])
     ax_k = fig.add_subplot(gs[0, 1])
     ax_r = fig.add_subplot(gs[1, 1], sharex=ax_k)
-    cspace(cs, ax_map)
+    plot_cspace(cs, ax_map)
     items = list(items)
     paths(items, ax_map, labels=labels, cmap=cmap)
     first = next((r for r in items if getattr(r, "start", None) is not None), None)
@@ -476,7 +394,7 @@ def _fill(fig, result, cs, probe, initial=None):
     ax_map = fig.add_subplot(gs[:, 0])
     ax_k = fig.add_subplot(gs[0, 1])
     ax_r = fig.add_subplot(gs[1, 1], sharex=ax_k)
-    plan(result, cs, ax_map, initial=initial, legend="outside", colorbar=True)
+    plot_plan(result, cs, ax_map, initial=initial, legend="outside", colorbar=True)
     if result.path is not None:
         curvature(result.path, probe, ax_k)
         curvature_rate(result.path, probe, ax_r)

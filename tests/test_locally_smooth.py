@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 import stingnlp as sn
+from independent import problems
 from stingnlp.planners import locally_smooth as lsm
 from stingnlp.planners import spiral as sp
 
@@ -38,8 +39,7 @@ def test_default_case_succeeds_for_most_seeds_and_paths_are_valid():
         if r.ok:
             rep = sn.validate(r.path, cs, probe, start, target, ds=0.5)
             assert rep.ok, str(rep)
-            assert r.path.costs["max_kappa"] <= probe.kappa_max * (1 + 1e-3)
-            assert r.path.costs["max_kappa_rate"] <= probe.kappa_rate_max * (1 + 1e-2)
+            assert problems(r.path, cs, probe, start, target) == []   # independent checker
             assert r.path.kappa[0] == pytest.approx(0.0, abs=1e-9)
 
 
@@ -64,12 +64,13 @@ def test_tree_growth_on_an_obstructed_map():
 
 
 def test_every_edge_uses_the_one_cached_function(monkeypatch):
+    sp.cubic_function()           # built once per process (by whichever test comes first)
     built = []
     orig = sp.build_cubic_function
     monkeypatch.setattr(sp, "build_cubic_function", lambda: built.append(1) or orig())
     cs, probe, start, target = default_case()
-    lsm.plan_locally_smooth(cs, probe, start, target, rng=0, time_limit=1.0)
-    assert built == []
+    res = lsm.plan_locally_smooth(cs, probe, start, target, rng=0, time_limit=1.0)
+    assert res.info["steer_solves"] > 0 and built == []
 
 
 def test_kappa_node_must_be_within_the_bound():

@@ -5,23 +5,39 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import replace
+from typing import Any, Union
 
 import numpy as np
 
 from ..errors import InputError
-from ..geometry import as_pose, as_target
-from ..path import Path, path_costs
+from ..geometry import Pose, Target, as_pose, as_target
+from ..path import MIN_SPACING_MM, Path, path_costs
 from ..probe import Probe
 from ..result import PlanResult, Status
 from ..validate import KAPPA_RATE_RTOL, KAPPA_RTOL, dense_step, validate
 
 
-def check_inputs(cspace, probe, start, target, *, entry=True):
+def check_inputs(cspace: Any, probe: Any, start: Any, target: Any, *, entry: bool = True) -> tuple[Pose, Target]:
     """Validate a query; return ``(start, target)`` as Pose, Target (see ``check_query``)."""
+    if not callable(getattr(cspace, "check_query", None)):
+        raise InputError(f"cspace: expected a stingnlp.ConfigurationSpace, got {type(cspace).__name__}")
     if not isinstance(probe, Probe):
         raise InputError(f"probe: expected a stingnlp.Probe, got {type(probe).__name__}")
     check_distinct(as_pose(start), as_target(target))
     return cspace.check_query(start, target, probe, entry=entry)
+
+
+def check_call(cspace: Any, probe: Any, start: Any, target: Any, ds: Any, initial: Any, rng: Any,
+               allowed: tuple[type, ...] = ()) -> tuple[Pose, Target, float, np.random.Generator]:
+    """The per-query arguments every planner checks: ``(start, target, ds, rng)`` as a
+    Pose, a Target, a float and a Generator; ``initial`` checked against the common
+    guess types and the planner's own ``allowed`` ones (see :func:`.options.check_initial`)."""
+    from .options import check_initial
+
+    start, target = check_inputs(cspace, probe, start, target)
+    ds = check_ds(ds)
+    check_initial(initial, allowed=allowed)
+    return start, target, ds, as_rng(rng)
 
 
 def check_distinct(start, target) -> None:
@@ -36,7 +52,7 @@ def check_distinct(start, target) -> None:
 
 #: Smallest output spacing accepted (mm): finer is no use to a path follower and
 #: would only fill the memory.
-MIN_DS = 1e-3
+MIN_DS = MIN_SPACING_MM
 
 
 def check_ds(ds) -> float:
@@ -50,7 +66,11 @@ def check_ds(ds) -> float:
     return v
 
 
-def as_rng(rng) -> np.random.Generator:
+#: What the planners accept as ``rng``.
+RngLike = Union[np.random.Generator, int, None]
+
+
+def as_rng(rng: Any) -> np.random.Generator:
     """``rng : numpy.random.Generator | int | None`` (a seed must be >= 0)."""
     if isinstance(rng, np.random.Generator):
         return rng
@@ -79,7 +99,7 @@ class Stopwatch:
 
 
 #: A path has at least this many steps: a ``ds`` longer than L / MIN_STEPS is capped
-#: (``ds`` is an upper bound on the spacing, CONVENTIONS), so that a coarse ``ds`` never
+#: (``ds`` is an upper bound on the spacing, README "Conventions in brief"), so that a coarse ``ds`` never
 #: gives a two-point "path" the curvature checks cannot see into.
 MIN_STEPS = 10
 

@@ -18,18 +18,23 @@ the planner refines and retries (see :func:`plan_globally_smooth`).
 from __future__ import annotations
 
 import math
-import time
 from collections import Counter
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from scipy.special import comb
 
+from ..cspace import ConfigurationSpace
 from ..errors import InputError
-from ..result import Status
+from ..geometry import PoseLike, TargetLike
+from ..probe import Probe
+from ..result import PlanResult, Status
 from ..validate import HEADING_TOL
-from ._common import Stopwatch, as_rng, check_inputs, finish, result
-from .rgrrt import arc_sampler, solve_arc
-from .rrt import Edge, EdgeChecker, grow, reachable_local, to_local
+from ._common import RngLike, Stopwatch, check_call, finish, result
+from .arcs import arc_sampler, reachable_local, solve_arc, to_local
+from .options import PlannerOptions, boolean, choice, integer, opt, real, reals, unit_interval
+from .rrt import Edge, EdgeChecker, attempts, grow
 from .rrt import shortcut as prune_branch
 
 METHOD = "globally-smooth"
@@ -37,6 +42,10 @@ METHOD = "globally-smooth"
 #: Largest Bézier degree evaluated (the Bernstein basis in float64 is accurate far
 #: beyond it; high degrees only flatten the curve).
 MAX_DEGREE = 60
+#: Default longest tree segment (mm), also the spacing of the control polygon's vertices.
+MAX_SEGMENT_MM = 10.0
+#: Default control-point counts tried after the branch polygon itself.
+RESAMPLE_COUNTS = (12, 16, 20, 25, 30)
 
 
 # ---------------------------------------------------------------------- Bézier maths
@@ -98,7 +107,7 @@ def bezier_curvature(points, t) -> np.ndarray:
     """Signed curvature (eq. 3.9 without the absolute value), 1/mm.
 
     κ = (x′y″ − y′x″) / (x′² + y′²)^{3/2}, which is dθ/ds for θ = atan2(y′, x′): positive
-    when θ increases (CONVENTIONS; in the y-down picture a clockwise turn).
+    when θ increases (README "Conventions in brief"; in the y-down picture a clockwise turn).
     """
     d1 = bezier(points, t, 1)
     d2 = bezier(points, t, 2)
@@ -135,10 +144,10 @@ def bezier_samples(points, n_samples: int | None = None):
         tq = (tc[:, None] + 0.5 * h * (1.0 + _GL_X[None, :])).ravel()
         speed = np.hypot(*bezier(p, tq, 1).T).reshape(len(tc), len(_GL_X))
         ds_.append(0.5 * h * speed @ _GL_W)
-    xy, d1 = np.vstack(xy), np.vstack(d1)
+    pts, tangents = np.vstack(xy), np.vstack(d1)
     s = np.concatenate([[0.0], np.cumsum(np.concatenate(ds_)[:-1])])
-    theta = np.unwrap(np.arctan2(d1[:, 1], d1[:, 0]))
-    return s, xy[:, 0], xy[:, 1], theta, np.concatenate(kap)
+    theta = np.unwrap(np.arctan2(tangents[:, 1], tangents[:, 0]))
+    return s, pts[:, 0], pts[:, 1], theta, np.concatenate(kap)
 
 
 #: Parameters per chunk in :func:`bezier_samples`.
@@ -348,10 +357,31 @@ def subdivide_chords(edges, max_chord: float) -> np.ndarray:
     return np.asarray(out, float)
 
 
-def plan_globally_smooth(cspace, probe, start, target, *, initial=None, rng=None, ds: float = 0.5,
-                         max_iter: int = 3000, time_limit: float = 3.0, goal_bias: float = 0.1,
-                         max_step: float = 10.0, heading: str = "chord", prune: bool = True,
-                         resample=(12, 16, 20, 25, 30), max_tries: int = 30):
+@dataclass(frozen=True)
+class BezierOptions(PlannerOptions):
+    """Settings of :func:`plan_globally_smooth`."""
+
+    #: points drawn per tree
+    max_iter: int = opt(3000, integer(1))
+    #: seconds for all tries together (s)
+    time_limit: float = opt(3.0, real(0.0, strict=True))
+    #: probability of drawing the target
+    goal_bias: float = opt(0.1, unit_interval())
+    #: longest segment (mm); also the target spacing of the polygon's vertices
+    max_step: float = opt(MAX_SEGMENT_MM, real(0.0, strict=True))
+    #: how a segment sets its node's heading, "chord" or "segment" (see make_line_steer)
+    heading: str = opt("chord", choice("chord", "segment"))
+    #: shortcut the branch before smoothing
+    prune: bool = opt(True, boolean())
+    #: control-point counts tried after the polygon itself
+    resample: tuple = opt(RESAMPLE_COUNTS, reals(2, integers=True, empty=True))
+    #: trees grown at most
+    max_tries: int = opt(30, integer(1))
+
+
+def plan_globally_smooth(cspace: ConfigurationSpace, probe: Probe, start: PoseLike, target: TargetLike, *,
+                         options: BezierOptions | None = None, initial: Any = None, rng: RngLike = None, ds: float = 0.5,
+                         **kw: Any) -> PlanResult:
     """Plan a globally smooth path: RG-RRT of line segments, then one Bézier curve.
 
     1. Grow an RG-RRT (:func:`.rrt.grow`) whose edges are straight segments of at most
@@ -385,24 +415,13 @@ def plan_globally_smooth(cspace, probe, start, target, *, initial=None, rng=None
     ----------
     cspace, probe, start, target, ds
         As for every planner.
-    initial : ignored
+    options : BezierOptions, optional
+        The settings; keyword arguments of its field names (``max_iter``,
+        ``time_limit``, ``goal_bias``, ``max_step``, ``heading``, ``prune``,
+        ``resample``, ``max_tries``) replace its fields; any other is an InputError.
+    initial : None, PlanResult or Path
+        Checked and ignored.
     rng : numpy.random.Generator | int | None
-    max_iter : int
-        Points drawn per tree.
-    time_limit : float
-        Seconds for all tries together.
-    goal_bias : float
-        Probability of drawing the target.
-    max_step : float
-        Longest segment (mm); also the target spacing of the polygon's vertices.
-    heading : {"chord", "segment"}
-        How a segment sets its node's heading (see :func:`make_line_steer`).
-    prune : bool
-        Shortcut the branch before smoothing.
-    resample : sequence of int
-        Control-point counts tried after the polygon itself.
-    max_tries : int
-        Trees grown at most.
 
     Returns
     -------
@@ -413,26 +432,20 @@ def plan_globally_smooth(cspace, probe, start, target, *, initial=None, rng=None
         (m, 2), ``resampled`` (None or the count), ``tries``, ``iterations``,
         ``candidates``, ``failures`` (failed checks counted over all candidates).
     """
+    o = BezierOptions.from_call(options, kw)
+    max_iter, time_limit, goal_bias, max_step, heading, prune, resample, max_tries = (
+        o.max_iter, o.time_limit, o.goal_bias, o.max_step, o.heading, o.prune, o.resample, o.max_tries)
     sw = Stopwatch()
-    start, target = check_inputs(cspace, probe, start, target)
-    gen = as_rng(rng)
-    if int(max_tries) < 1:
-        raise InputError(f"max_tries: expected an integer >= 1, got {max_tries!r}")
-    if not (max_step > 0 and math.isfinite(max_step)):
-        raise InputError(f"max_step: expected a finite length > 0 mm, got {max_step!r}")
+    start, target, ds, gen = check_call(cspace, probe, start, target, ds, initial, rng)
     checker = EdgeChecker(cspace, probe)
     steer = make_line_steer(probe.rmin, start, heading=heading)
     reach = make_line_reach(probe.rmin, start, heading=heading)
     heading_ok = (lambda th: target.heading_ok(th, HEADING_TOL)) if target.has_heading else None
 
-    info = {"tries": 0, "iterations": 0, "candidates": 0}
+    info: dict[str, Any] = {"tries": 0, "iterations": 0, "candidates": 0}
     failures: Counter = Counter()
     report = None
-    t0 = time.perf_counter()
-    for attempt in range(int(max_tries)):
-        left = time_limit - (time.perf_counter() - t0)
-        if left <= 0:
-            break
+    for attempt, left in attempts(max_tries, time_limit):
         info["tries"] = attempt + 1
         with sw("tree"):
             res = grow(cspace, probe, start, target, steer, rng=gen, goal_bias=goal_bias, max_iter=max_iter,

@@ -16,10 +16,19 @@ missing (or fails to import) only makes its own method unavailable::
 from __future__ import annotations
 
 import importlib
+import inspect
+from types import ModuleType
+from typing import TYPE_CHECKING, Any, Sequence
 from dataclasses import dataclass
 
 from ..errors import InputError
 from ..result import PlanResult, Status
+from .options import Planner
+
+if TYPE_CHECKING:   # pragma: no cover
+    from ..cspace import ConfigurationSpace
+    from ..geometry import PoseLike, TargetLike
+    from ..probe import Probe
 
 
 @dataclass(frozen=True)
@@ -45,11 +54,11 @@ class MethodSpec:
     """
 
     name: str
-    modules: tuple
+    modules: tuple[str, ...]
     function: str
     description: str = ""
-    waives: tuple = ()
-    dims: tuple = (2,)
+    waives: tuple[str, ...] = ()
+    dims: tuple[int, ...] = (2,)
 
 
 _METHODS: dict[str, MethodSpec] = {}
@@ -58,7 +67,8 @@ _METHODS: dict[str, MethodSpec] = {}
 DEFAULT_PREFERENCE = ("nlp", "globally-smooth")
 
 
-def register(name, modules, function, description="", waives=(), dims=(2,)) -> MethodSpec:
+def register(name: str, modules: str | Sequence[str], function: str, description: str = "",
+             waives: Sequence[str] = (), dims: Sequence[int] = (2,)) -> MethodSpec:
     """Add (or replace) a method.  ``modules`` is a module name or a sequence of them,
     relative to ``stingnlp.planners`` (``"rrt"``) or absolute (``"mypkg.planner"``);
     ``dims`` the map dimensions it plans on (``(2,)`` or ``(3,)``)."""
@@ -105,12 +115,12 @@ def spec(method: str) -> MethodSpec:
         raise InputError(f"method: expected one of {', '.join(_METHODS)}, got {method!r}") from None
 
 
-def _import(module: str):
+def _import(module: str) -> ModuleType:
     name = module if "." in module else f"{__package__}.{module}"
     return importlib.import_module(name)
 
 
-def get(method: str):
+def get(method: str) -> Planner:
     """The planner function of ``method``.
 
     Raises
@@ -177,7 +187,7 @@ def default_method() -> str:
 WAIVABLE = ("kappa_rate",)
 
 
-def check_waive(waive) -> tuple:
+def check_waive(waive: str | Sequence[str] | None) -> tuple[str, ...]:
     """``waive`` (a name or a sequence of names from :data:`WAIVABLE`) as a tuple."""
     if waive is None:
         return ()
@@ -188,14 +198,29 @@ def check_waive(waive) -> tuple:
     return names
 
 
-def unmet_bounds(method: str, waive=()) -> tuple:
+def unmet_bounds(method: str, waive: str | Sequence[str] | None = ()) -> tuple[str, ...]:
     """The bounds ``method`` cannot honour (its :attr:`MethodSpec.waives`) that the
     caller has not waived explicitly."""
     waive = check_waive(waive)
     return tuple(w for w in spec(method).waives if w not in waive)
 
 
-def plan(cspace, probe, start, target, method: str | None = None, *, waive=(), **kw) -> PlanResult:
+def _check_call(name: str, fn: Planner, args: tuple, kw: dict) -> None:
+    """Raise :class:`InputError` when ``fn(*args, **kw)`` does not fit ``fn``'s
+    signature (a planner whose options take no ``**kw`` would raise TypeError)."""
+    try:
+        sig = inspect.signature(fn)
+    except (TypeError, ValueError):     # pragma: no cover - builtins only
+        return
+    try:
+        sig.bind(*args, **kw)
+    except TypeError as exc:
+        allowed = [p.name for p in list(sig.parameters.values())[4:] if p.kind is not p.VAR_KEYWORD]
+        raise InputError(f"{name}: expected keyword arguments among {', '.join(allowed)}, got {exc}") from None
+
+
+def plan(cspace: "ConfigurationSpace", probe: "Probe", start: "PoseLike", target: "TargetLike",
+         method: str | None = None, *, waive: str | Sequence[str] | None = (), **kw: Any) -> PlanResult:
     """Plan with a method by name.
 
     Parameters
@@ -231,6 +256,7 @@ def plan(cspace, probe, start, target, method: str | None = None, *, waive=(), *
             raise InputError(f"method: {name!r} cannot honour the {', '.join(unmet)} bound (its curvature jumps "
                              f"at arc junctions); use globally-smooth or nlp, or waive it explicitly "
                              f"(waive={unmet!r}, --waive {' --waive '.join(unmet)})")
+        _check_call(name, fn, (cspace, probe, start, target), kw)
         return fn(cspace, probe, start, target, **kw)
     except InputError as exc:
         return PlanResult(Status.BAD_INPUT, None, None, name or "", message=str(exc))

@@ -10,67 +10,31 @@ validated with the κ' check *waived* (``check_kappa_rate=False``).
 from __future__ import annotations
 
 import math
-import time
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
-from ..result import Status
+from ..cspace import ConfigurationSpace
+from ..geometry import PoseLike, TargetLike
+from ..probe import Probe
+from ..result import PlanResult, Status
 from ..validate import HEADING_TOL
-from ._common import Curve, Stopwatch, as_rng, check_inputs, finish, result
-from .rrt import Edge, EdgeChecker, grow, reach_for, to_local
+from ._common import Curve, RngLike, Stopwatch, check_call, finish, result
+from .arcs import arc_sampler, solve_arc  # noqa: F401  (re-exported)
+from .options import PlannerOptions, boolean, integer, opt, real, unit_interval
+from .rrt import MIN_EDGE_MM, Edge, EdgeChecker, attempts, grow, reach_for
 from .rrt import shortcut as prune_branch
 
 METHOD = "rgrrt"
 
+#: Default longest arc towards a drawn point (mm).
+MAX_ARC_MM = 20.0
 #: Spacing (mm) of the dense samples handed to :func:`finish` (exact arc points).
 DENSE_STEP = 0.05
 
 
-def solve_arc(pose, point):
-    """SOLVE PARAMETERS (eq. 2.23): the arc from ``pose`` through ``point``.
-
-    In the local frame, p = (px, py), d = |p|: the arc tangent to the heading through p
-    has signed curvature κ = 2·py/d², turns by φ = 2·atan2(py, px) (β = asin(px/d),
-    φ = π − 2β for the left turn) and has length l = r·|φ| = d / sinc(φ/2).
-
-    Parameters
-    ----------
-    pose : array_like (3,)
-        ``(x, y, θ)``.
-    point : array_like (2,)
-
-    Returns
-    -------
-    kappa, phi, length : float
-        Curvature (1/mm, signed as dθ/ds), heading change (rad; new heading θ + φ) and
-        arc length (mm).
-    """
-    px, py = to_local(pose, point)
-    d2 = float(px * px + py * py)
-    phi = 2.0 * math.atan2(float(py), float(px))
-    kappa = 2.0 * float(py) / d2
-    half = 0.5 * phi
-    length = math.sqrt(d2) * (half / math.sin(half) if abs(half) > 1e-12 else 1.0)  # d / sinc(φ/2)
-    return kappa, phi, length
-
-
-def arc_sampler(pose, kappa: float):
-    """``sampler(s) -> (m, 5)`` rows ``(s, x, y, θ, κ)`` along an arc of curvature κ
-    from ``pose`` (exact; stable as κ → 0)."""
-    x0, y0, th0 = (float(v) for v in pose)
-
-    def sampler(s):
-        s = np.asarray(s, float)
-        half = 0.5 * kappa * s
-        chord = s * np.sinc(half / math.pi)        # 2 sin(κs/2)/κ
-        mid = th0 + half
-        return np.column_stack([s, x0 + chord * np.cos(mid), y0 + chord * np.sin(mid),
-                                th0 + kappa * s, np.full_like(s, kappa)])
-
-    return sampler
-
-
-def arc_edge(pose, kappa: float, length: float) -> Edge:
+def arc_edge(pose: Any, kappa: float, length: float) -> Edge:
     """The arc of curvature ``kappa`` and ``length`` from ``pose``."""
     sampler = arc_sampler(pose, kappa)
     end = sampler(np.array([length]))[0]
@@ -84,16 +48,34 @@ def arc_steer(pose, point, max_length=None):
     Truncating the arc (rather than pulling the point towards the node along the
     chord) keeps the radius, so the edge stays within the curvature bound."""
     kappa, phi, length = solve_arc(pose, point)
-    if not length > 1e-9 or not math.isfinite(length):
+    if not length > MIN_EDGE_MM or not math.isfinite(length):
         return None
     if max_length is not None and length > max_length:
         length = float(max_length)
     return arc_edge(pose, kappa, length)
 
 
-def plan_rgrrt(cspace, probe, start, target, *, initial=None, rng=None, ds: float = 0.5, max_iter: int = 3000,
-               time_limit: float = 2.0, goal_bias: float = 0.1, max_step: float | None = 20.0,
-               shortcut: bool = True, max_tries: int = 3):
+@dataclass(frozen=True)
+class RGRRTOptions(PlannerOptions):
+    """Settings of :func:`plan_rgrrt`."""
+
+    #: points drawn per tree
+    max_iter: int = opt(3000, integer(1))
+    #: seconds for all tries together (s)
+    time_limit: float = opt(2.0, real(0.0, strict=True))
+    #: probability of drawing the target
+    goal_bias: float = opt(0.1, unit_interval())
+    #: longest arc towards a drawn point (mm); None for no limit
+    max_step: float | None = opt(MAX_ARC_MM, real(0.0, strict=True, none=True))
+    #: greedily prune the branch (one arc to the furthest reachable, free later node)
+    shortcut: bool = opt(True, boolean())
+    #: trees grown until one gives a valid path
+    max_tries: int = opt(3, integer(1))
+
+
+def plan_rgrrt(cspace: ConfigurationSpace, probe: Probe, start: PoseLike, target: TargetLike, *,
+               options: RGRRTOptions | None = None, initial: Any = None, rng: RngLike = None, ds: float = 0.5,
+               **kw: Any) -> PlanResult:
     """Plan with a reachability-guided RRT of circular arcs (thesis Algorithm 2).
 
     The path is a chain of circular arcs, each with |κ| ≤ 1/rmin, ending exactly at the
@@ -108,25 +90,16 @@ def plan_rgrrt(cspace, probe, start, target, *, initial=None, rng=None, ds: floa
     probe : Probe
     start : Pose or (x, y, θ)
     target : Target or (x, y)
-    initial : ignored
-        Accepted for the common call shape.
+    options : RGRRTOptions, optional
+        The settings (below); keyword arguments of the same names replace its fields.
+    initial : None, PlanResult or Path
+        Checked and ignored (accepted for the common call shape).
     rng : numpy.random.Generator | int | None
     ds : float
         Output spacing bound (mm).
-    max_iter : int
-        Points drawn per tree.
-    time_limit : float
-        Seconds for all tries together.
-    goal_bias : float
-        Probability of drawing the target.
-    max_step : float or None
-        Longest arc towards a drawn point (mm); ``None`` for no limit.
-    shortcut : bool
-        Greedily prune the branch: from each kept node, one arc to the furthest later
-        node (or the target) that is reachable and collision free.  Gives shorter paths
-        with fewer junctions.
-    max_tries : int
-        Trees grown until one gives a valid path.
+    **kw
+        Fields of :class:`RGRRTOptions` (``max_iter``, ``time_limit``, ``goal_bias``,
+        ``max_step``, ``shortcut``, ``max_tries``); any other keyword is an InputError.
 
     Returns
     -------
@@ -135,22 +108,20 @@ def plan_rgrrt(cspace, probe, start, target, *, initial=None, rng=None, ds: floa
         ``tree_path`` (node indices root → target), ``arcs`` (list of (κ, length)),
         ``tries``, ``iterations``, ``tree_nodes``.
     """
+    o = RGRRTOptions.from_call(options, kw)
+    max_iter, time_limit, goal_bias, max_step, shortcut, max_tries = (
+        o.max_iter, o.time_limit, o.goal_bias, o.max_step, o.shortcut, o.max_tries)
     sw = Stopwatch()
-    start, target = check_inputs(cspace, probe, start, target)
-    gen = as_rng(rng)
+    start, target, ds, gen = check_call(cspace, probe, start, target, ds, initial, rng)
     checker = EdgeChecker(cspace, probe)
     reach = reach_for(probe.rmin)
 
     def heading_ok(th):
         return target.heading_ok(th, HEADING_TOL)
 
-    info = {"tries": 0, "iterations": 0}
+    info: dict[str, Any] = {"tries": 0, "iterations": 0}
     report = None
-    t_start = time.perf_counter()
-    for attempt in range(max(1, int(max_tries))):
-        left = time_limit - (time.perf_counter() - t_start)
-        if left <= 0:
-            break
+    for attempt, left in attempts(max_tries, time_limit):
         info["tries"] = attempt + 1
         with sw("tree"):
             res = grow(cspace, probe, start, target, arc_steer, rng=gen, goal_bias=goal_bias, max_iter=max_iter,

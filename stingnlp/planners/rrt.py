@@ -26,12 +26,19 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Callable
+from typing import Any, Callable, Iterator
 
 import numpy as np
 
 from ..errors import InputError
 from ..validate import HEADING_TOL
+from .arcs import reachable, reachable_local, to_local  # noqa: F401  (re-exported: the tree core's geometry)
+
+
+#: Spacing of an edge's collision samples, in pixels (VALID EDGE).
+EDGE_CHECK_PIXELS = 0.25
+#: Shortest edge (mm) a steer returns; below it the point is where the node is.
+MIN_EDGE_MM = 1e-9
 
 
 @dataclass(frozen=True)
@@ -66,51 +73,6 @@ class Edge:
         return self.sampler(np.linspace(0.0, self.length, m + 1))
 
 
-def to_local(poses, point):
-    """A world point in the local frames of poses (eq. 2.21–2.22).
-
-    Parameters
-    ----------
-    poses : array_like of shape (n, 3) or (3,)
-    point : array_like of shape (2,)
-
-    Returns
-    -------
-    px, py : ndarrays of shape (n,) (or scalars)
-        ``px`` ahead along the heading, ``py`` towards θ + π/2 (the side a positive
-        curvature turns to).
-    """
-    poses = np.asarray(poses, float)
-    dx = point[0] - poses[..., 0]
-    dy = point[1] - poses[..., 1]
-    c, s = np.cos(poses[..., 2]), np.sin(poses[..., 2])
-    return c * dx + s * dy, -s * dx + c * dy
-
-
-def reachable(poses, point, rmin: float):
-    """REACHABLE (eq. 2.19): can a single arc of radius ≥ rmin reach ``point`` ahead?
-
-    In a node's local frame the arc through the origin, tangent to +x, through
-    p = (px, py) has radius d²/(2|py|) (d = |p|), so it is ≥ rmin exactly when p lies
-    outside both circles of radius rmin centred at (0, ±rmin):
-    px² + py² ≥ 2·rmin·|py|, i.e. px ≥ sqrt(2·rmin·|py| − py²) for |py| ≤ 2·rmin.
-    We also require the point to be ahead (px > 0), so the arc turns by less than π;
-    for |py| > 2·rmin every point ahead is outside the circles.
-
-    Parameters
-    ----------
-    poses : array_like of shape (n, 3) or (3,)
-    point : array_like of shape (2,)
-    rmin : float
-
-    Returns
-    -------
-    ndarray of bool, shape (n,) (or a bool)
-    """
-    px, py = to_local(poses, point)
-    return reachable_local(px, py, rmin)
-
-
 def reach_for(rmin: float):
     """The REACHABLE test (eq. 2.19) as the tree core's ``reach(poses, point, max_length)``."""
 
@@ -120,17 +82,12 @@ def reach_for(rmin: float):
     return reach
 
 
-def reachable_local(px, py, rmin: float):
-    """:func:`reachable` for points already in the local frame."""
-    return (px > 0) & (px * px + py * py >= 2.0 * rmin * np.abs(py))
-
-
 class EdgeChecker:
     """VALID EDGE on the configuration space.
 
     An edge is valid when its dense samples (every quarter pixel) are free: in the
     dilated configuration space, except that within the first ``probe.diameter`` mm
-    of arc length from the start only raw ``avoid`` counts (CONVENTIONS' entry rule),
+    of arc length from the start only raw ``avoid`` counts (the entry rule of the README's "Conventions in brief"),
     and when the path up to the edge's end is no longer than ``probe.max_length``.
     """
 
@@ -138,7 +95,7 @@ class EdgeChecker:
         self.cspace = cspace
         self.entry = float(probe.diameter)
         self.max_length = probe.max_length
-        self.step = float(step) if step is not None else 0.25 * cspace.resolution
+        self.step = float(step) if step is not None else EDGE_CHECK_PIXELS * cspace.resolution
         self.checks = 0
 
     def __call__(self, edge: Edge, s0: float) -> bool:
@@ -200,7 +157,7 @@ class Tree:
         return {
             "poses": self.poses[: self.n].copy(),
             "parents": self.parents[: self.n].copy(),
-            "edges": [e.samples(step)[:, 1:3] for e in self.edges[1:]],
+            "edges": [e.samples(step)[:, 1:3] for e in self.edges[1:] if e is not None],
         }
 
 
@@ -223,7 +180,7 @@ class SearchResult:
 
     @property
     def edges(self) -> list[Edge]:
-        return [self.tree.edges[i] for i in self.nodes[1:]]
+        return [e for e in (self.tree.edges[i] for i in self.nodes[1:]) if e is not None]
 
 
 class FreeSampler:
@@ -239,6 +196,17 @@ class FreeSampler:
         k = self.rng.integers(0, len(self.rows), n)
         jitter = self.rng.uniform(-0.5, 0.5, (n, 2))
         return np.column_stack([self.cols[k] + jitter[:, 0], self.rows[k] + jitter[:, 1]]) * self.res
+
+
+def attempts(max_tries: int, time_limit: float) -> Iterator[tuple[int, float]]:
+    """``(attempt, seconds left)`` for up to ``max_tries`` trees sharing ``time_limit`` s
+    (stops when the time is used up): the retry loop of the tree planners."""
+    t0 = time.perf_counter()
+    for attempt in range(max_tries):
+        left = time_limit - (time.perf_counter() - t0)
+        if left <= 0:
+            return
+        yield attempt, left
 
 
 def grow(cspace, probe, start, target, steer, *, rng, goal_bias: float = 0.1, max_iter: int = 3000,
@@ -314,7 +282,8 @@ def grow(cspace, probe, start, target, steer, *, rng, goal_bias: float = 0.1, ma
         return SearchResult(tree, g, 0, "reached")
     sampler = FreeSampler(cspace, rng)
     batch = 256
-    pts = coins = None
+    pts: Any = None
+    coins: Any = None
     it = 0
     stopped = "max_iter"
     while it < max_iter:
