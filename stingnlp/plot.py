@@ -441,7 +441,7 @@ def entries(search, cs, file=None, *, top: int = 5, dpi: int = 120):
     from .path import Path
 
     fig, ax = plt.subplots(figsize=(7, 6.5))
-    cspace(cs, ax, margin=False)
+    plot_cspace(cs, ax, margin=False)
     c = search.candidates
     order = np.argsort(-np.where(np.isfinite(c["bound"]), c["bound"], np.inf))   # best drawn last
     fin = np.isfinite(c["bound"][order])

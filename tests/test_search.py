@@ -160,6 +160,7 @@ def test_nlp_accepts_the_corridor_warm_starts():
 
 @pytest.mark.parametrize("bad, match", [
     (dict(options="fast"), "options: expected a SearchOptions"),
+    (dict(steps=2.0), "unknown 'steps'"),
     (dict(weights=(0.0, 0.0, 1.0)), "length weight"),
     (dict(ds=-1.0), "ds: expected"),
 ])

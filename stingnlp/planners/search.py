@@ -54,7 +54,8 @@ import numpy as np
 
 from ..errors import InputError
 from ..result import Status
-from ._common import Stopwatch, check_ds, check_inputs, finish, result
+from ._common import Stopwatch, check_call, finish, result
+from .options import PlannerOptions, integer, opt, real
 from .cost_to_go import DEFAULT_WEIGHTS, cost_per_mm, cost_to_go
 from .rgrrt import DENSE_STEP, arc_edge, solve_arc
 from .rrt import chain_samples
@@ -66,48 +67,38 @@ METHOD = "search"
 CHECK_MARGIN_PX = 0.15
 
 
+def _odd_at_least_3(name, v):
+    v = integer(3)(name, v)
+    if v % 2 != 1:
+        raise InputError(f"{name}: expected an odd integer >= 3, got {v!r}")
+    return v
+
+
 @dataclass(frozen=True)
-class SearchOptions:
-    """Settings of the lattice search."""
+class SearchOptions(PlannerOptions):
+    """Settings of the lattice search (:func:`plan_search`)."""
 
     #: arc primitive length (mm)
-    step: float = 3.0
+    step: float = opt(3.0, real(0.0, strict=True))
     #: number of primitive curvatures, evenly spaced in [−κmax, κmax] (odd: includes 0)
-    curvatures: int = 5
+    curvatures: int = opt(5, _odd_at_least_3)
     #: heading bins of the class grid
-    headings: int = 64
+    headings: int = opt(64, integer(8))
     #: side of the class grid's cells (mm); None: step / 1.5 (a primitive always leaves its cell)
-    cell: float | None = None
+    cell: float | None = opt(None, real(0.0, strict=True, none=True))
     #: goal arcs are tried from poses closer than this to the target (mm); None: 3·rmin
-    shot_radius: float | None = None
+    shot_radius: float | None = opt(None, real(0.0, strict=True, none=True))
     #: weight ε on the heuristic (weighted A*): the path costs at most ε × the cheapest in the
     #: graph; 1.2 was 20× faster than 1.0 on a 1 m maze at 1 % more cost, but on the
     #: benchmark cases it returns the first goal arc where 1.0 finds half the risk
-    heuristic_weight: float = 1.0
+    heuristic_weight: float = opt(1.0, real(1.0))
     #: when G holds no path (every class expanded), search again this many times, each
     #: time with half the cell and twice the heading bins
-    refinements: int = 2
-    #: budget per search: poses expanded, seconds
-    max_expansions: int = 100_000
-    time_limit: float = 5.0
-
-    def __post_init__(self):
-        for name in ("step", "time_limit", "heuristic_weight"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise InputError(f"{name}: expected a finite number > 0, got {v!r}")
-        if self.heuristic_weight < 1:
-            raise InputError(f"heuristic_weight: expected >= 1, got {self.heuristic_weight!r}")
-        if not (isinstance(self.curvatures, int) and self.curvatures >= 3 and self.curvatures % 2 == 1):
-            raise InputError(f"curvatures: expected an odd integer >= 3, got {self.curvatures!r}")
-        if not (isinstance(self.headings, int) and self.headings >= 8):
-            raise InputError(f"headings: expected an integer >= 8, got {self.headings!r}")
-        if not (isinstance(self.refinements, int) and self.refinements >= 0):
-            raise InputError(f"refinements: expected an integer >= 0, got {self.refinements!r}")
-        for name in ("cell", "shot_radius"):
-            v = getattr(self, name)
-            if v is not None and not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise InputError(f"{name}: expected None or a finite number > 0, got {v!r}")
+    refinements: int = opt(2, integer(0))
+    #: budget per search: poses expanded
+    max_expansions: int = opt(100_000, integer(1))
+    #: budget per search (s)
+    time_limit: float = opt(5.0, real(0.0, strict=True))
 
 
 def _check_options(options) -> SearchOptions:
@@ -368,8 +359,8 @@ def arcs_to_edges(start, arcs):
     return edges
 
 
-def plan_search(cspace, probe, start, target, *, initial=None, rng=None, ds: float = 0.5, weights=None,
-                options: SearchOptions | None = None):
+def plan_search(cspace, probe, start, target, *, options: SearchOptions | None = None, initial=None, rng=None,
+                ds: float = 0.5, weights=None, **kw):
     """Plan the cheapest chain of circular arcs on the lattice (see module doc).
 
     Deterministic: ``rng`` is accepted for the common call shape and unused.  The path's
@@ -386,15 +377,17 @@ def plan_search(cspace, probe, start, target, *, initial=None, rng=None, ds: flo
     weights : (α, β, γ), optional
         Cost weights (default: the NLP's); β is unused.
     options : SearchOptions, optional
+    **kw
+        Fields of :class:`SearchOptions`; any other keyword is an InputError.
 
     Returns
     -------
     PlanResult
         ``info``: ``arcs`` [(κ, length)], ``expansions``, ``cost`` (∫(α+γ·risk) ds, weighted mm).
     """
+    options = SearchOptions.from_call(options, kw)
     sw = Stopwatch()
-    start, target = check_inputs(cspace, probe, start, target)
-    ds = check_ds(ds)
+    start, target, ds, _ = check_call(cspace, probe, start, target, ds, initial, rng)
     weights = DEFAULT_WEIGHTS if weights is None else weights
     with sw("field"):
         field = cost_to_go(cspace, target, weights)
