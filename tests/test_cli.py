@@ -525,14 +525,14 @@ def test_quartic_solves_the_bundled_default_case(tmp_path, capsys):
 
 def test_readme_setup_is_what_ci_runs():
     """Exactly two set-up commands near the top of the README; the first installs the
-    test and bench extras; .ci/run runs the same install and the same test command."""
+    test, bench and dask extras; .ci/run runs the same install and the same test command."""
     readme = (ROOT / "README.md").read_text()
     setup = readme.split("## Set-up", 1)[1].split("\n## ", 1)[0]
     blocks = [b.split("\n", 1)[1].strip() for b in setup.split("```bash")[1:]]
     blocks = [b.split("```")[0].strip() for b in blocks]
     assert len(blocks) == 2, blocks
     install = blocks[0].split(" && ")[1]
-    assert install == ".venv/bin/pip install -e '.[test,bench]'"
+    assert install == ".venv/bin/pip install -e '.[test,bench,dask]'"
     ci = [ln.strip() for ln in (ROOT / ".ci" / "run").read_text().splitlines()]
     assert install in ci and blocks[1] in ci
     ignored = (ROOT / ".gitignore").read_text().split()
