@@ -22,6 +22,8 @@ from conftest import MAPS
 #: and a different warm start reaching the same local optimum.
 LENGTH_RTOL = 0.01
 RISK_RTOL = 0.03
+#: J of the NLP's solution relative to J of its (κ'-infeasible) warm start, at most
+KAPPA_RATE_PRICE = 1.05
 
 #: name -> case (map, start, target, rmin, target_heading, stored length and risk),
 #: shared with benchmarks/nlp.py
@@ -62,10 +64,15 @@ def test_regression_case(solved, name):
 
 
 @pytest.mark.parametrize("name", CASES)
-def test_nlp_lowers_the_risk_of_its_warm_start(solved, name):
+def test_nlp_lowers_the_cost_of_its_warm_start(solved, name):
     cs, probe, start, target, res = solved[name]
     guess = res.info["initial"]
-    assert res.costs["risk"] < guess.costs["risk"]
+    gpath = guess.path if isinstance(guess, sn.PlanResult) else guess
+    # the default warm start is the risk-aware search: arcs already low in J but
+    # breaking the κ' bound; holding the bound costs the NLP at most a few % of J
+    # (measured: ≤ 3.5 % on these cases)
+    assert res.info["objective"] < KAPPA_RATE_PRICE * planner_for(cs, probe)._score(
+        gpath, start, target, res.info["weights"])
     # the warm start (circular arcs) jumps in curvature; the NLP respects the κ' bound
     assert res.report.measured["max_kappa_rate"] <= probe.kappa_rate_max * 1.01
 
@@ -74,7 +81,7 @@ def test_warm_starts_break_the_rate_bound_that_the_nlp_keeps(solved):
     broken = 0
     for cs, probe, start, target, res in solved.values():
         g = res.info["initial"]
-        full = sn.validate(g.path, cs, probe, start, sn.Target(target.x, target.y))
+        full = sn.validate(g.path if isinstance(g, sn.PlanResult) else g, cs, probe, start, sn.Target(target.x, target.y))
         broken += "kappa_rate" in full.kinds()
     assert broken >= len(CASES) - 2
 

@@ -50,7 +50,7 @@ def check_valid(res, cs, probe):
 
 
 def test_weights_are_the_nlps():
-    from stingnlp.planners.nlp import DEFAULT_WEIGHTS as NLP_WEIGHTS
+    from stingnlp.planners.nlp import NLP_WEIGHTS
 
     assert DEFAULT_WEIGHTS == tuple(NLP_WEIGHTS)
 

@@ -32,7 +32,6 @@ import math
 import numbers
 from dataclasses import dataclass, replace
 
-import cv2
 import numpy as np
 
 from ..errors import InputError
@@ -57,6 +56,10 @@ MESH_BUCKET = 8
 #: First increase (mm) of the hard margin after the validator found a collision; each
 #: further one doubles the increase and adds this again.
 MARGIN_STEP_MM = 0.3
+#: Values of :attr:`NLPOptions.warm_start`.
+WARM_STARTS = ("corridors", "rgrrt", "globally-smooth", "both")
+#: Marks the end of the deterministic (corridor) warm starts in the candidate stream.
+_END_GLOBAL = object()
 
 
 @dataclass(frozen=True)
@@ -83,11 +86,17 @@ class NLPOptions:
     #: IPOPT iteration limit and tolerance
     max_iter: int = 400
     tol: float = 1e-6
-    #: which planner makes the warm starts when none is given: "rgrrt",
-    #: "globally-smooth", or "both" (alternating, RG-RRT first)
-    warm_start: str = "rgrrt"
-    #: warm-start guesses (seeds) tried at most: guesses are drawn one at a time and a
-    #: further one is only drawn while fewer than ``n_solutions`` valid solutions exist
+    #: which planner makes the warm starts when none is given: "corridors" (the
+    #: default: the lattice search's ``corridors`` cheapest distinct homotopy classes,
+    #: deterministic; every one is solved and the best valid optimum by J kept; only
+    #: when none gives a valid optimum, RG-RRT and globally-smooth guesses follow),
+    #: "rgrrt", "globally-smooth", or "both" (alternating, RG-RRT first)
+    warm_start: str = "corridors"
+    #: homotopy classes (corridors) asked of :func:`~stingnlp.planners.corridors.corridor_warm_starts`
+    corridors: int = 3
+    #: random warm-start guesses (seeds) tried at most: guesses are drawn one at a time
+    #: and a further one is only drawn while fewer than ``n_solutions`` valid solutions
+    #: exist (with "corridors": after the corridors, only while none is valid)
     n_guesses: int = 3
     #: valid solutions to collect before keeping the best (by J).  1 (the default)
     #: returns the first valid optimum, which is what every extra guess in the same
@@ -108,13 +117,14 @@ class NLPOptions:
     extra_constraints: tuple = ()
 
     def __post_init__(self):
-        if self.warm_start not in ("rgrrt", "globally-smooth", "both"):
-            raise InputError(f"warm_start: expected 'rgrrt', 'globally-smooth' or 'both', got {self.warm_start!r}")
+        if self.warm_start not in WARM_STARTS:
+            raise InputError(f"warm_start: expected one of {', '.join(map(repr, WARM_STARTS))}, "
+                             f"got {self.warm_start!r}")
         for name, lo in (("spacing", 0.0), ("clearance_cap", 0.0), ("tol", 0.0)):
             _real(name, getattr(self, name), lo, strict=True)
         for name in ("margin", "clearance_from", "regulariser"):
             _real(name, getattr(self, name), 0.0)
-        for name, lo in (("n_min", 1), ("n_max", 1), ("max_iter", 1), ("n_guesses", 1), ("n_solutions", 1),
+        for name, lo in (("n_min", 1), ("n_max", 1), ("max_iter", 1), ("n_guesses", 1), ("n_solutions", 1), ("corridors", 1),
                          ("quadrature", 1), ("refinements", 0)):
             v = getattr(self, name)
             if not isinstance(v, numbers.Integral) or isinstance(v, bool) or v < lo:
@@ -328,7 +338,13 @@ class NLPPlanner:
         failures = set()
         last = None             # the last IPOPT attempt, for inspection when nothing was found
 
-        for g in self._candidates(guesses, provided, rng, start, target, ds, sw, attempts):
+        global_ok = False
+        for g in self._candidates(guesses, provided, rng, start, target, weights, ds, sw, attempts):
+            if g is _END_GLOBAL:
+                if solutions:     # a valid optimum in some corridor: no random guesses
+                    break
+                global_ok = True  # later guesses are random: stop at n_solutions again
+                continue
             gpath = g.path if isinstance(g, PlanResult) else g
             if isinstance(g, PlanResult) and g.ok and not g.report.waived:
                 # a warm start is a fallback only if it is valid for *this* query
@@ -348,7 +364,7 @@ class NLPPlanner:
                 failures.add("infeasible" if "Infeasible" in att.status else "failed")
                 continue
             solutions.append((path, report, att, g))
-            if len(solutions) >= opts.n_solutions:
+            if len(solutions) >= opts.n_solutions and (global_ok or opts.warm_start != "corridors" or provided):
                 break
         base_info = {"attempts": attempts, "weights": tuple(weights)}
         if solutions:
@@ -373,15 +389,28 @@ class NLPPlanner:
         return result(Status.NO_PATH, None, None, "nlp", start, target, sw, base_info,
                       f"no valid path: {what} ({'; '.join(attempts) or 'no attempts'})")
 
-    def _candidates(self, guesses, provided, rng, start, target, ds, sw, attempts):
+    def _candidates(self, guesses, provided, rng, start, target, weights, ds, sw, attempts):
         yield from guesses
         if provided:
             return
         from .bezier import plan_globally_smooth
+        from .corridors import corridor_warm_starts
         from .rgrrt import plan_rgrrt
 
+        if self.options.warm_start == "corridors":
+            try:
+                with sw("warm_start"):
+                    found = corridor_warm_starts(self.cspace, self.probe, start, target, k=self.options.corridors,
+                                                 weights=weights, ds=ds)
+            except InputError as exc:  # a replanning tip rejected as an entry
+                attempts.append(f"no corridor warm start: {exc}")
+                found = []
+            attempts.append(f"corridors:{len(found)}")
+            yield from found
+            yield _END_GLOBAL
         order = {"rgrrt": [plan_rgrrt], "globally-smooth": [plan_globally_smooth],
-                 "both": [plan_rgrrt, plan_globally_smooth]}[self.options.warm_start]
+                 "both": [plan_rgrrt, plan_globally_smooth],
+                 "corridors": [plan_rgrrt, plan_globally_smooth]}[self.options.warm_start]
         # the guesses need not meet a target heading: the NLP imposes it
         free = Target(target.x, target.y, tolerance=target.tolerance)
         for k in range(self.options.n_guesses):
@@ -398,20 +427,11 @@ class NLPPlanner:
 
 
 def same_homotopy(cspace, a: Path, b: Path) -> bool:
-    """Whether two paths with the same end points enclose no obstacle between them.
+    """Whether two paths with the same end points enclose no obstacle between them
+    (:func:`stingnlp.planners.corridors.same_class`)."""
+    from .corridors import same_class
 
-    The closed curve a + reversed(b) is filled (even–odd) on the pixel grid; if no pixel
-    of the dilated obstacle lies inside, the paths can be deformed into each other in
-    free space (for the simple loops that arise here).
-    """
-    poly = np.concatenate([np.column_stack([a.x, a.y]), np.column_stack([b.x, b.y])[::-1]])
-    row, col = cspace.world_to_pixel(poly[:, 0], poly[:, 1])
-    mask = np.zeros(cspace.shape, np.uint8)
-    pts = np.round(np.column_stack([col, row]) * 16).astype(np.int32)
-
-    cv2.fillPoly(mask, [pts], 1, lineType=cv2.LINE_8, shift=4)
-    inner = cv2.erode(mask, np.ones((3, 3), np.uint8))  # ignore the curves' own pixels
-    return not bool(np.any(inner.astype(bool) & cspace.obstacle))
+    return same_class(cspace, a, b)
 
 
 def _as_paths(initial):
