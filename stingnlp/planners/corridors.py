@@ -23,6 +23,7 @@ from dataclasses import replace
 
 import cv2
 import numpy as np
+from scipy import ndimage
 
 from ..errors import InputError
 from ..path import Path
@@ -34,6 +35,9 @@ from .search import _check_options, arcs_to_edges, search_refined
 
 #: Default radius (mm) of the tube blocked around a found path.
 TUBE_MM = 3.0
+#: Thickness (pixels) of a cut: thick enough that no 8-connected chain of free pixels
+#: (nor a quarter-pixel sampled arc) slips through it diagonally.
+CUT_PX = 3
 #: Searches after the first look for alternatives only: at most this many refinements
 #: and seconds each (the first search keeps the options given).
 LATER_REFINEMENTS = 1
@@ -123,26 +127,69 @@ def corridor_warm_starts(cspace, probe, start, target, *, k: int = 3, weights=No
     weights = DEFAULT_WEIGHTS if weights is None else weights
     keep_free = _disc(cspace, start.x, start.y, math.sqrt(2 * probe.rmin * tube) + tube) | \
         _disc(cspace, target.x, target.y, 2 * tube)
-    blocked = np.zeros(cspace.shape, bool)
-    kept: list[Path] = []
     first = _check_options(options)
     later = replace(first, refinements=min(first.refinements, LATER_REFINEMENTS),
                     time_limit=min(first.time_limit, LATER_TIME_LIMIT))
-    for n in range(max_searches):
-        arcs, _ = search_refined(cspace, probe, start, target, weights=weights, options=later if n else first,
-                                 blocked=blocked if n else None)
+    kept: list[Path] = []
+
+    def run(blocked, opts):
+        arcs, _ = search_refined(cspace, probe, start, target, weights=weights, options=opts, blocked=blocked)
         if arcs is None:
-            break
+            return None
         path, report = finish(chain_samples(arcs_to_edges(start, arcs), DENSE_STEP), cspace, probe, start,
                               target, ds=ds, method="search", check_kappa_rate=False)
-        new_block = _tube(cspace, path, tube)
-        same = [q for q in kept if same_class(cspace, path, q)]
-        for q in same:
-            new_block |= _between(cspace, path, q)
-        if report.ok and not same:
+        if report.ok and not any(same_class(cspace, path, q) for q in kept):
             kept.append(path.with_costs(dict(path.costs, search_cost=path_cost(path, cspace, weights))))
+        return path
+
+    best = run(None, first)
+    if best is not None:
+        # one cut per interior obstacle component, nearest to the cheapest path first
+        for cut in _cuts(cspace, best, max_searches - 1):
             if len(kept) >= k:
                 break
-        blocked |= new_block & ~keep_free
+            run(cut & ~keep_free, later)
     kept.sort(key=lambda p: p.costs["search_cost"])
     return kept
+
+
+def _cuts(cspace, path: Path, limit: int):
+    """Blocked masks that force a path onto the other side of an obstacle component.
+
+    For each obstacle component not touching the map border (only those make homotopy
+    classes: the map box is a constraint), nearest to ``path`` first: the ray from the
+    component's pixel nearest to the path through the path's nearest point, out to the
+    border, :data:`CUT_PX` pixels thick.  The path crosses it; a path that may not cross
+    it passes the component on the other side (the loop of the two encloses it).
+    """
+    obst = np.asarray(cspace.obstacle, np.uint8)
+    n, labels = cv2.connectedComponents(obst, connectivity=8)
+    if n <= 1:
+        return
+    border = np.unique(np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]]))
+    mask = np.ones(cspace.shape, np.uint8)
+    row, col = cspace.world_to_pixel(path.x, path.y)
+    pts = np.round(np.column_stack([col, row]) * 16).astype(np.int32)
+    cv2.polylines(mask, [pts], False, 0, thickness=1, lineType=cv2.LINE_8, shift=4)
+    dist = cv2.distanceTransform(mask, cv2.DIST_L2, 3)
+    ids = np.arange(1, n)
+    ids = ids[~np.isin(ids, border)]
+    if ids.size == 0:
+        return
+    near = ndimage.minimum(dist, labels, ids)
+    h, w = cspace.shape
+    reach = 2.0 * math.hypot(h, w)
+    for lab in ids[np.argsort(near, kind="stable")][:max(limit, 0)]:
+        rr, cc = np.nonzero(labels == lab)
+        m = int(np.argmin(dist[rr, cc]))
+        r0, c0 = float(rr[m]), float(cc[m])
+        q = int(np.argmin(np.hypot(row - r0, col - c0)))
+        dr, dc = row[q] - r0, col[q] - c0
+        norm = math.hypot(dr, dc)
+        if norm < 1e-9:
+            continue
+        r1, c1 = r0 + dr / norm * reach, c0 + dc / norm * reach
+        cut = np.zeros(cspace.shape, np.uint8)
+        cv2.line(cut, (int(round(c0 * 16)), int(round(r0 * 16))), (int(round(c1 * 16)), int(round(r1 * 16))), 1,
+                 thickness=CUT_PX, lineType=cv2.LINE_8, shift=4)
+        yield cut.astype(bool)
