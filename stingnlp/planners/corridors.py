@@ -1,19 +1,22 @@
 """Warm starts in the k cheapest distinct corridors (homotopy classes).
 
 :func:`corridor_warm_starts` runs the lattice search (:mod:`stingnlp.planners.search`)
-repeatedly.  After each path it *blocks* a tube of radius ``tube`` mm around it (and,
-when the path fell in a class already kept, the region between the two paths as well,
-which contains no obstacle by definition), leaving discs around the start and the target
-free so that the next path can still leave and arrive; the cost-to-go field is computed
-again with the blocked pixels as obstacles, and the search runs again.  A path is kept
-when it is in a new class: the closed curve made of it and each kept path encloses an
-obstacle pixel (:func:`same_class`).  It stops at ``k`` classes, after ``max_searches``
-searches, or when the search finds nothing more.  The kept paths are ordered by their
+once for the cheapest path P, then once per *cut*: the components of the class
+generators (:func:`class_generators`: the configuration-space obstacle, and tissue of
+risk ≥ :data:`HIGH_RISK`, which the NLP's risk term makes a local optimum's side) that
+do not touch the map border are taken nearest to P first; for each, a ray from it
+through P to the border is blocked, so that the search must pass that component on the
+other side.  The cost-to-go field with the cut blocked (≈ 20 ms on the bundled maps)
+tells first whether that class is among the cheap ones (within :data:`CLASS_SLACK` of
+the best, curvature ignored); only then does the curvature-aware search run on it, which
+also tells whether the class is κ-feasible.  A path is kept when it is in a new class
+(no generator pixel between it and every kept path, :func:`same_corridor`).  It stops at
+``k`` classes or after ``max_searches`` searches.  The kept paths are ordered by their
 cost ∫ (α + γ·risk) ds.  Everything is deterministic for a fixed map and query.
 
-The start's disc has the radius √(2·rmin·tube) + tube: an arc of radius rmin leaving the
-start pose is ``tube`` mm off its tangent after √(2·rmin·tube) mm, so a new path can get
-out of the previous one's tube before the tube starts.
+Discs around the start (radius √(2·rmin·tube) + tube: an arc of radius rmin leaving the
+start pose is ``tube`` mm off its tangent after √(2·rmin·tube) mm) and the target (2·tube)
+are never blocked, so that a path can still leave and arrive.
 """
 
 from __future__ import annotations
@@ -28,12 +31,12 @@ from scipy import ndimage
 from ..errors import InputError
 from ..path import Path
 from ._common import check_ds, check_inputs, finish
-from .cost_to_go import DEFAULT_WEIGHTS, cost_per_mm
+from .cost_to_go import DEFAULT_WEIGHTS, cost_per_mm, cost_to_go
 from .rgrrt import DENSE_STEP
 from .rrt import chain_samples
 from .search import _check_options, arcs_to_edges, search_refined
 
-#: Default radius (mm) of the tube blocked around a found path.
+#: Default radius (mm) of the tube kept free of cuts around the start pose (see the module doc).
 TUBE_MM = 3.0
 #: Thickness (pixels) of a cut: thick enough that no 8-connected chain of free pixels
 #: (nor a quarter-pixel sampled arc) slips through it diagonally.
@@ -41,7 +44,14 @@ CUT_PX = 3
 #: Searches after the first look for alternatives only: at most this many refinements
 #: and seconds each (the first search keeps the options given).
 LATER_REFINEMENTS = 1
-LATER_TIME_LIMIT = 2.0
+LATER_TIME_LIMIT = 0.5
+#: Risk from which tissue components make corridors too (raw risk, level / 5).
+HIGH_RISK = 0.6
+#: Smaller generator components are ignored (pixels).
+MIN_COMPONENT_PX = 8
+#: A cut is searched only if its cost-to-go at the start is within this fraction above
+#: the unblocked one (the cheapest classes are wanted).
+CLASS_SLACK = 1.0
 
 
 def same_class(cspace, a: Path, b: Path) -> bool:
@@ -62,15 +72,6 @@ def _between(cspace, a: Path, b: Path) -> np.ndarray:
     pts = np.round(np.column_stack([col, row]) * 16).astype(np.int32)
     cv2.fillPoly(mask, [pts], 1, lineType=cv2.LINE_8, shift=4)
     return cv2.erode(mask, np.ones((3, 3), np.uint8)).astype(bool)
-
-
-def _tube(cspace, p: Path, radius: float) -> np.ndarray:
-    row, col = cspace.world_to_pixel(p.x, p.y)
-    mask = np.zeros(cspace.shape, np.uint8)
-    pts = np.round(np.column_stack([col, row]) * 16).astype(np.int32)
-    thick = max(1, int(round(2 * radius / cspace.resolution)))
-    cv2.polylines(mask, [pts], False, 1, thickness=thick, lineType=cv2.LINE_8, shift=4)
-    return mask.astype(bool)
 
 
 def _disc(cspace, x, y, radius) -> np.ndarray:
@@ -106,7 +107,7 @@ def corridor_warm_starts(cspace, probe, start, target, *, k: int = 3, weights=No
     ds : float
         Output spacing bound (mm).
     tube : float
-        Radius (mm) blocked around each found path for the next search.
+        Sets the discs around the start and target that cuts leave free (module doc).
     max_searches : int, optional
         Searches at most (default 3·k).
 
@@ -130,42 +131,80 @@ def corridor_warm_starts(cspace, probe, start, target, *, k: int = 3, weights=No
     first = _check_options(options)
     later = replace(first, refinements=min(first.refinements, LATER_REFINEMENTS),
                     time_limit=min(first.time_limit, LATER_TIME_LIMIT))
+    generators = class_generators(cspace, weights)
     kept: list[Path] = []
 
-    def run(blocked, opts):
-        arcs, _ = search_refined(cspace, probe, start, target, weights=weights, options=opts, blocked=blocked)
+    def run(blocked, opts, field=None):
+        arcs, _ = search_refined(cspace, probe, start, target, weights=weights, options=opts, blocked=blocked,
+                                 field=field)
         if arcs is None:
             return None
         path, report = finish(chain_samples(arcs_to_edges(start, arcs), DENSE_STEP), cspace, probe, start,
                               target, ds=ds, method="search", check_kappa_rate=False)
-        if report.ok and not any(same_class(cspace, path, q) for q in kept):
+        if report.ok and not any(same_corridor(cspace, path, q, generators) for q in kept):
             kept.append(path.with_costs(dict(path.costs, search_cost=path_cost(path, cspace, weights))))
         return path
 
     best = run(None, first)
     if best is not None:
-        # one cut per interior obstacle component, nearest to the cheapest path first
-        for cut in _cuts(cspace, best, max_searches - 1):
+        base = _start_cost(cost_to_go(cspace, target, weights), cspace, start)
+        # one cut per generator component, nearest to the cheapest path first; a cut
+        # whose cost-to-go (curvature ignored) is far above the best is not searched
+        for cut in _cuts(cspace, best, generators, max_searches - 1):
             if len(kept) >= k:
                 break
-            run(cut & ~keep_free, later)
+            blocked = cut & ~keep_free
+            field = cost_to_go(cspace, target, weights, blocked=blocked)
+            if not _start_cost(field, cspace, start) <= base * (1.0 + CLASS_SLACK):
+                continue
+            run(blocked, later, field)
     kept.sort(key=lambda p: p.costs["search_cost"])
     return kept
 
 
-def _cuts(cspace, path: Path, limit: int):
-    """Blocked masks that force a path onto the other side of an obstacle component.
+def class_generators(cspace, weights=None) -> np.ndarray:
+    """Pixels whose components make corridors: the configuration-space obstacle and the
+    tissue of risk ≥ :data:`HIGH_RISK` (a path can cross that, but passing it on one side
+    or the other are distinct local optima of the NLP's risk term)."""
+    w = DEFAULT_WEIGHTS if weights is None else weights
+    high = np.asarray(cspace.risk, float) >= HIGH_RISK if w[2] > 0 else np.zeros(cspace.shape, bool)
+    return np.asarray(cspace.obstacle, bool) | high
 
-    For each obstacle component not touching the map border (only those make homotopy
-    classes: the map box is a constraint), nearest to ``path`` first: the ray from the
-    component's pixel nearest to the path through the path's nearest point, out to the
-    border, :data:`CUT_PX` pixels thick.  The path crosses it; a path that may not cross
-    it passes the component on the other side (the loop of the two encloses it).
+
+def same_corridor(cspace, a: Path, b: Path, generators: np.ndarray) -> bool:
+    """Whether no ``generators`` pixel lies between two paths with common end points."""
+    return not bool(np.any(_between(cspace, a, b) & generators))
+
+
+def _start_cost(field, cspace, start) -> float:
+    """The field at the start (the best value next to it when the entry pixel is in the margin)."""
+    h, w = field.shape
+    i, j = (int(round(v)) for v in cspace.world_to_pixel(start.x, start.y))
+    r = max(1, int(math.ceil(cspace.probe_diameter / cspace.resolution)) + 1)
+    win = field[max(0, i - r): min(h, i + r + 1), max(0, j - r): min(w, j + r + 1)]
+    return float(win.min()) if win.size else math.inf
+
+
+def _cuts(cspace, path: Path, generators: np.ndarray, limit: int):
+    """Blocked masks that force a path onto the other side of a generator component.
+
+    For each component of ``generators`` not touching the map border (only those make
+    classes: the map box is a constraint) and of at least :data:`MIN_COMPONENT_PX`
+    pixels, nearest to ``path`` first: the ray from the component's pixel nearest to the
+    path through the path's nearest point, out to the border, :data:`CUT_PX` pixels
+    thick.  The path crosses it; a path that may not cross it passes the component on
+    the other side (the loop of the two encloses it).
     """
-    obst = np.asarray(cspace.obstacle, np.uint8)
-    n, labels = cv2.connectedComponents(obst, connectivity=8)
+    # obstacle and high-risk tissue apart: a risky band along the border must not join
+    # an interior obstacle to the border
+    obst = np.asarray(cspace.obstacle, bool)
+    n1, lab1 = cv2.connectedComponents(obst.astype(np.uint8), connectivity=8)
+    n2, lab2 = cv2.connectedComponents((generators & ~obst).astype(np.uint8), connectivity=8)
+    labels = np.where(lab2 > 0, lab2 + n1 - 1, lab1).astype(np.int32)
+    n = n1 + n2 - 1
     if n <= 1:
         return
+    area = np.bincount(labels.ravel(), minlength=n)
     border = np.unique(np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]]))
     mask = np.ones(cspace.shape, np.uint8)
     row, col = cspace.world_to_pixel(path.x, path.y)
@@ -173,7 +212,7 @@ def _cuts(cspace, path: Path, limit: int):
     cv2.polylines(mask, [pts], False, 0, thickness=1, lineType=cv2.LINE_8, shift=4)
     dist = cv2.distanceTransform(mask, cv2.DIST_L2, 3)
     ids = np.arange(1, n)
-    ids = ids[~np.isin(ids, border)]
+    ids = ids[~np.isin(ids, border) & (area[ids] >= MIN_COMPONENT_PX)]
     if ids.size == 0:
         return
     near = ndimage.minimum(dist, labels, ids)

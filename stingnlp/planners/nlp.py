@@ -94,6 +94,9 @@ class NLPOptions:
     warm_start: str = "corridors"
     #: homotopy classes (corridors) asked of :func:`~stingnlp.planners.corridors.corridor_warm_starts`
     corridors: int = 3
+    #: lattice-search settings for the corridors (:class:`~stingnlp.planners.search.SearchOptions`;
+    #: None: its defaults)
+    search: object = None
     #: random warm-start guesses (seeds) tried at most: guesses are drawn one at a time
     #: and a further one is only drawn while fewer than ``n_solutions`` valid solutions
     #: exist (with "corridors": after the corridors, only while none is valid)
@@ -131,6 +134,11 @@ class NLPOptions:
                 raise InputError(f"{name}: expected an integer >= {lo}, got {v!r}")
         if self.n_min > self.n_max:
             raise InputError(f"n_min, n_max: expected n_min <= n_max, got {self.n_min}, {self.n_max}")
+        if self.search is not None:
+            from .search import SearchOptions
+
+            if not isinstance(self.search, SearchOptions):
+                raise InputError(f"search: expected a SearchOptions or None, got {self.search!r}")
         for name, kinds in (("extra_costs", (CostTerm,)), ("extra_constraints", (PathConstraint, Constraint))):
             v = getattr(self, name)
             items = tuple(v) if isinstance(v, (list, tuple)) else None
@@ -351,7 +359,9 @@ class NLPPlanner:
                 rep = validate(g.path, self.cspace, self.probe, start, target, ds=ds)
                 if rep.ok:
                     fallbacks.append(replace(g, report=rep))
-            if not provided and any(same_homotopy(self.cspace, gpath, s[0]) for s in solutions):
+            # corridor warm starts are distinct by construction (also around high-risk tissue)
+            random_guess = global_ok or opts.warm_start != "corridors"
+            if not provided and random_guess and any(same_homotopy(self.cspace, gpath, s[0]) for s in solutions):
                 attempts.append("skipped: same homotopy class as a solution")
                 continue
             n = n_fixed or self._n_for(gpath.length)
@@ -401,7 +411,7 @@ class NLPPlanner:
             try:
                 with sw("warm_start"):
                     found = corridor_warm_starts(self.cspace, self.probe, start, target, k=self.options.corridors,
-                                                 weights=weights, ds=ds)
+                                                 weights=weights, options=self.options.search, ds=ds)
             except InputError as exc:  # a replanning tip rejected as an entry
                 attempts.append(f"no corridor warm start: {exc}")
                 found = []
