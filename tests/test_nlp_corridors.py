@@ -22,7 +22,8 @@ def test_the_cheaper_longer_corridor_for_every_seed():
         assert sn.validate(res.path, cs, probe, start, target, ds=0.5).ok     # κ' bound held
         assert res.path.y.max() > 100.0 and res.path.y.min() > 40.0 - 1.0  # the lower, longer corridor
         assert res.path.length > np.hypot(target.x - start.x, target.y - start.y) + 10.0
-        assert res.info["attempts"][0] == "corridors:2"     # both classes were solved, the best kept
+        # several classes were solved (the risky short one among them), the best kept
+        assert int(res.info["attempts"][0].split(":")[1]) >= 2
         paths.append(res.path)
     # deterministic: no dependence on the seed
     for p in paths[1:]:

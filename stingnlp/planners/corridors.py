@@ -43,15 +43,15 @@ TUBE_MM = 3.0
 CUT_PX = 3
 #: Searches after the first look for alternatives only: at most this many refinements
 #: and seconds each (the first search keeps the options given).
-LATER_REFINEMENTS = 1
-LATER_TIME_LIMIT = 0.5
+LATER_REFINEMENTS = 0
+LATER_TIME_LIMIT = 0.25
 #: Risk from which tissue components make corridors too (raw risk, level / 5).
 HIGH_RISK = 0.6
 #: Smaller generator components are ignored (pixels).
 MIN_COMPONENT_PX = 8
 #: A cut is searched only if its cost-to-go at the start is within this fraction above
 #: the unblocked one (the cheapest classes are wanted).
-CLASS_SLACK = 1.0
+CLASS_SLACK = 0.5
 
 
 def same_class(cspace, a: Path, b: Path) -> bool:
