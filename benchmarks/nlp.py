@@ -1,6 +1,7 @@
 """Issue-3 measurements of the NLP planner: where a cold plan spends its time, a second
 query and replans from a perturbed tip (5 mm along the path, 1 mm to either side,
-±0.05 rad: four per run) on the same map, as ratios to the cold plan, and the NLP's risk
+±0.05 rad: four per run) on the same map, as ratios to the second (fresh, everything
+built) query and to the cold plan, each replan checked by the validator, and the NLP's risk
 against the best of five globally smooth runs.
 
     python benchmarks/nlp.py [--repeats 3]
@@ -52,9 +53,13 @@ def measure(case, repeat):
     replans = []
     for offset in (1.0, -1.0):          # 1 mm to either side, turned by ±0.05 rad
         for dtheta in (0.05, -0.05):
+            tip = tip_pose(cold.path, offset=offset, dtheta=dtheta)
             t0 = time.perf_counter()
-            again = planner.replan(cold, tip_pose(cold.path, offset=offset, dtheta=dtheta))
-            replans.append((again.ok, time.perf_counter() - t0))
+            again = planner.replan(cold, tip)
+            dt = time.perf_counter() - t0
+            # valid: the independent validator, κ' bound on, from the tip (not an entry)
+            ok = again.ok and sn.validate(again.path, cs, probe, again.start, target, ds=0.5).ok
+            replans.append((ok, dt))
     t_replan = statistics.median(t for ok, t in replans if ok) if any(ok for ok, _ in replans) else math.nan
     best_gs = min((r.costs["risk"] for r in (sn.plan_globally_smooth(cs, probe, case["start"], target, rng=k)
                                               for k in range(5)) if r.ok), default=math.nan)
@@ -114,11 +119,14 @@ def main(argv=None):
         transcription_study()
         return
     rows = []
+    all_runs = []
     print("| case | valid | cold s | " + " | ".join(f"{s} s" for s in STAGES)
-          + " | 2nd query s | 2nd/cold | replans solved | replan s | replan/cold | risk | best-of-5 GS risk | risk ratio |")
-    print("|" + "---|" * (12 + len(STAGES) - 1))
+          + " | 2nd query s | 2nd/cold | replans valid | replan s | replan/cold | replan/2nd | risk | "
+          "best-of-5 GS risk | risk ratio |")
+    print("|" + "---|" * (13 + len(STAGES) - 1))
     for case in CASES:
         runs = [measure(case, r) for r in range(args.repeats)]
+        all_runs.append(runs)
         med = {k: statistics.median(r[k] for r in runs) for k in ("cold", "second", "risk", "risk_gs")}
         rt = [r["replan"] for r in runs if math.isfinite(r["replan"])]
         med["replan"] = statistics.median(rt) if rt else math.nan
@@ -130,12 +138,17 @@ def main(argv=None):
         print(f"| {case['name']} | {'yes' if ok else 'NO'} | {med['cold']:.3f} | "
               + " | ".join(f"{st[s]:.3f}" for s in STAGES)
               + f" | {med['second']:.3f} | {med['second'] / med['cold']:.2f} | {rep_ok}/{4 * len(runs)} | {med['replan']:.3f} | "
-              f"{med['replan'] / med['cold']:.2f} | {med['risk']:.2f} | "
+              f"{med['replan'] / med['cold']:.2f} | {med['replan'] / med['second']:.2f} | {med['risk']:.2f} | "
               + (f"{gs:.2f} | {med['risk'] / gs:.2f} |" if math.isfinite(gs) else "none valid | – |"))
-    ratios = [r[2]["replan"] / r[2]["cold"] for r in rows if math.isfinite(r[2]["replan"])]
+    ratios = [r[2]["replan"] / r[2]["second"] for r in rows if math.isfinite(r[2]["replan"])]
+    cold_ratios = [r[2]["replan"] / r[2]["cold"] for r in rows if math.isfinite(r[2]["replan"])]
+    replan_s = [r[2]["replan"] for r in rows if math.isfinite(r[2]["replan"])]
     risk = [r[2]["risk"] / r[2]["risk_gs"] for r in rows if math.isfinite(r[2]["risk_gs"])]
     second = [r[2]["second"] / r[2]["cold"] for r in rows]
-    print(f"\nmedian over cases: replan/cold {statistics.median(ratios):.2f} (aim <= 0.2), "
+    print(f"\nmedian over cases: replan / fresh built query (2nd) {statistics.median(ratios):.2f} (aim <= 0.2), "
+          f"replan {1e3 * statistics.median(replan_s):.1f} ms (aim <= 10 ms), "
+          f"replans valid {sum(r['replans_ok'] for rr in all_runs for r in rr)}/{sum(4 * len(rr) for rr in all_runs)}, "
+          f"replan/cold {statistics.median(cold_ratios):.2f} (cold includes the build), "
           f"second/cold {statistics.median(second):.2f}, "
           f"risk / best-of-5 globally smooth {statistics.median(risk):.2f} (aim <= 0.7) "
           f"over {len(risk)} cases with a valid globally smooth path; "

@@ -304,16 +304,7 @@ class NLPPlanner:
         self._check_kappa0(entry_curvature)
         rng = as_rng(rng)
         att = previous.info.get("attempt")
-        p = previous.path
-        i = int(np.argmin(np.hypot(p.x - start.x, p.y - start.y)))
-        s0 = p.s[i]
-        rest = p.s >= s0
-        dx, dy, dth = start.x - p.x[i], start.y - p.y[i], start.theta - p.theta[i]
-        # shift the remainder so it starts at the tip, blending the offset out along s
-        sr = p.s[rest] - s0
-        fade = np.clip(1 - sr / max(sr[-1], 1e-9), 0, 1)
-        guess_path = Path(sr, np.column_stack([p.x[rest] + dx * fade, p.y[rest] + dy * fade,
-                                               p.theta[rest] + dth * fade, p.kappa[rest]]), "replan-guess")
+        guess_path = _remainder(previous.path, start)
         lam = n = None
         if isinstance(att, Attempt) and self.options.replan_duals:
             n = att.n
@@ -323,14 +314,25 @@ class NLPPlanner:
         weights = previous.info.get("weights", self.weights)
         res = self._run(start, target, [guess_path], True, None, ds, weights, entry_curvature, sw=sw,
                         n_fixed=n, lam=lam)
-        if res.ok or not self.options.replan_fresh:
-            return res
+        if res.ok:
+            return _with_corridors(res, previous)
+        # the neighbouring corridors of the previous query, from the tip on
+        others = [_remainder(q, start) for q in previous.info.get("corridors", ())]
+        if others:
+            near = self._run(start, target, others, True, None, ds, weights, entry_curvature, sw=sw)
+            near = replace(near, info=dict(near.info, attempts=res.info["attempts"] + near.info["attempts"]),
+                           timings=dict(sw.timings))
+            if near.ok:
+                return _with_corridors(near, previous)
+            res = near
+        if not self.options.replan_fresh:
+            return _with_corridors(res, previous)
         # the previous solution led nowhere from this tip: start over from new trees
         fresh = self._run(start, target, [], False, rng, ds, weights, entry_curvature, sw=sw)
         if fresh.status is Status.NO_PATH and res.status is not Status.NO_PATH:
             fresh = res
         info = dict(fresh.info, attempts=res.info["attempts"] + fresh.info["attempts"])
-        return replace(fresh, info=info, timings=dict(sw.timings))
+        return _with_corridors(replace(fresh, info=info, timings=dict(sw.timings)), previous)
 
     def _run(self, start, target, guesses, provided, rng, ds, weights, kappa0, sw, n_fixed=None, lam=None):
         """Optimise from each guess in turn; keep the best valid solution (lowest J).
@@ -347,7 +349,8 @@ class NLPPlanner:
         last = None             # the last IPOPT attempt, for inspection when nothing was found
 
         global_ok = False
-        for g in self._candidates(guesses, provided, rng, start, target, weights, ds, sw, attempts):
+        corridors = []          # the corridor warm starts, kept for replanning
+        for g in self._candidates(guesses, provided, rng, start, target, weights, ds, sw, attempts, corridors):
             if g is _END_GLOBAL:
                 if solutions:     # a valid optimum in some corridor: no random guesses
                     break
@@ -376,7 +379,7 @@ class NLPPlanner:
             solutions.append((path, report, att, g))
             if len(solutions) >= opts.n_solutions and (global_ok or opts.warm_start != "corridors" or provided):
                 break
-        base_info = {"attempts": attempts, "weights": tuple(weights)}
+        base_info = {"attempts": attempts, "weights": tuple(weights), "corridors": tuple(corridors)}
         if solutions:
             path, report, att, g = min(solutions, key=lambda s: s[2].objective)
             info = dict(base_info, ipopt_status=att.status, iterations=att.iterations, n_intervals=att.n,
@@ -399,7 +402,7 @@ class NLPPlanner:
         return result(Status.NO_PATH, None, None, "nlp", start, target, sw, base_info,
                       f"no valid path: {what} ({'; '.join(attempts) or 'no attempts'})")
 
-    def _candidates(self, guesses, provided, rng, start, target, weights, ds, sw, attempts):
+    def _candidates(self, guesses, provided, rng, start, target, weights, ds, sw, attempts, corridors):
         yield from guesses
         if provided:
             return
@@ -416,6 +419,7 @@ class NLPPlanner:
                 attempts.append(f"no corridor warm start: {exc}")
                 found = []
             attempts.append(f"corridors:{len(found)}")
+            corridors.extend(found)
             yield from found
             yield _END_GLOBAL
         order = {"rgrrt": [plan_rgrrt], "globally-smooth": [plan_globally_smooth],
@@ -442,6 +446,26 @@ def same_homotopy(cspace, a: Path, b: Path) -> bool:
     from .corridors import same_class
 
     return same_class(cspace, a, b)
+
+
+def _with_corridors(res: PlanResult, previous: PlanResult) -> PlanResult:
+    """``res`` keeping the previous query's corridors (``info["corridors"]``) for the next replan."""
+    if res.info.get("corridors") or not previous.info.get("corridors"):
+        return res
+    return replace(res, info=dict(res.info, corridors=previous.info["corridors"]))
+
+
+def _remainder(p: Path, start) -> Path:
+    """The part of ``p`` from its point nearest to ``start`` on, shifted so that it
+    starts at the ``start`` pose, the offset blended out along s."""
+    i = int(np.argmin(np.hypot(p.x - start.x, p.y - start.y)))
+    s0 = p.s[i]
+    rest = p.s >= s0
+    dx, dy, dth = start.x - p.x[i], start.y - p.y[i], start.theta - p.theta[i]
+    sr = p.s[rest] - s0
+    fade = np.clip(1 - sr / max(sr[-1], 1e-9), 0, 1)
+    return Path(sr, np.column_stack([p.x[rest] + dx * fade, p.y[rest] + dy * fade,
+                                     p.theta[rest] + dth * fade, p.kappa[rest]]), "replan-guess")
 
 
 def _as_paths(initial):
