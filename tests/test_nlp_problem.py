@@ -35,8 +35,10 @@ def coronal_map():
 
 @pytest.fixture(scope="module")
 def base(coronal_map):
-    """The default case planned once (seed 0): the reference for the extensions."""
-    res = NLPPlanner(coronal_map, sn.Probe(rmin=35.0)).plan(START, TARGET, rng=0)
+    """The default case planned once (seed 0) from RG-RRT warm starts (the extensions
+    below were measured from its warm start): the reference for the extensions."""
+    res = NLPPlanner(coronal_map, sn.Probe(rmin=35.0), options=NLPOptions(warm_start="rgrrt")).plan(
+        START, TARGET, rng=0)
     assert res.ok, res.message
     return res
 
@@ -234,7 +236,7 @@ def test_replan_reads_the_attempt(coronal_map, base, monkeypatch):
 
 
 def test_fresh_replan_is_determined_by_the_callers_rng(coronal_map, base, monkeypatch):
-    planner = NLPPlanner(coronal_map, sn.Probe(rmin=35.0))
+    planner = NLPPlanner(coronal_map, sn.Probe(rmin=35.0), options=NLPOptions(warm_start="rgrrt"))
     run = planner._run
 
     def warm_fails(start, target, guesses, provided, rng, *a, **kw):
