@@ -143,7 +143,7 @@ def test_no_path_on_a_walled_map():
 def test_bundled_map_via_registry():
     cs = sn.ConfigurationSpace.from_image("maps/coronal.png")
     probe = sn.Probe(rmin=35.0)
-    res = plan(cs, probe, (12.0, 52.0, 0.412486), (48.0, 94.0), method="search")
+    res = plan(cs, probe, (12.0, 52.0, 0.412486), (48.0, 94.0), method="search", waive=("kappa_rate",))
     check_valid(res, cs, probe)
     assert spec("search").waives == ("kappa_rate",)
     assert res.info["cost"] == pytest.approx(path_cost(res.path, cs), rel=0.02)
