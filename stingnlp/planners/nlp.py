@@ -21,6 +21,11 @@ path (and every ``dense`` extra constraint is checked on it); where it fails the
 grows by :data:`MARGIN_STEP_MM` (doubling) and the mesh is refined, and the NLP is solved
 again, warm-started from the previous primal and dual solution.
 
+Warm starts (``options.warm_start``): by default the lattice search's cheapest distinct
+corridors (:func:`~stingnlp.planners.corridors.corridor_warm_starts`; deterministic for a
+fixed map and query), each solved, the valid optimum of lowest J kept; RG-RRT and
+globally-smooth guesses (seeded from ``rng``) only when no corridor gives one.
+
 Solvers are built once per (map, probe, options, N) with start, target, weights and the
 entry masks as NLP parameters, so a second query or :meth:`NLPPlanner.replan` builds
 nothing.
