@@ -21,6 +21,11 @@ path (and every ``dense`` extra constraint is checked on it); where it fails the
 grows by :data:`MARGIN_STEP_MM` (doubling) and the mesh is refined, and the NLP is solved
 again, warm-started from the previous primal and dual solution.
 
+Warm starts (``options.warm_start``): by default the lattice search's cheapest distinct
+corridors (:func:`~stingnlp.planners.corridors.corridor_warm_starts`; deterministic for a
+fixed map and query), each solved, the valid optimum of lowest J kept; RG-RRT and
+globally-smooth guesses (seeded from ``rng``) only when no corridor gives one.
+
 Solvers are built once per (map, probe, options, N) with start, target, weights and the
 entry masks as NLP parameters, so a second query or :meth:`NLPPlanner.replan` builds
 nothing.
@@ -32,7 +37,6 @@ import math
 import numbers
 from dataclasses import dataclass, replace
 
-import cv2
 import numpy as np
 
 from ..errors import InputError
@@ -52,6 +56,10 @@ MESH_BUCKET = 8
 #: First increase (mm) of the hard margin after the validator found a collision; each
 #: further one doubles the increase and adds this again.
 MARGIN_STEP_MM = 0.3
+#: Values of :attr:`NLPOptions.warm_start`.
+WARM_STARTS = ("corridors", "rgrrt", "globally-smooth", "both")
+#: Marks the end of the deterministic (corridor) warm starts in the candidate stream.
+_END_GLOBAL = object()
 
 
 @dataclass(frozen=True)
@@ -78,11 +86,20 @@ class NLPOptions:
     #: IPOPT iteration limit and tolerance
     max_iter: int = 400
     tol: float = 1e-6
-    #: which planner makes the warm starts when none is given: "rgrrt",
-    #: "globally-smooth", or "both" (alternating, RG-RRT first)
-    warm_start: str = "rgrrt"
-    #: warm-start guesses (seeds) tried at most: guesses are drawn one at a time and a
-    #: further one is only drawn while fewer than ``n_solutions`` valid solutions exist
+    #: which planner makes the warm starts when none is given: "corridors" (the
+    #: default: the lattice search's ``corridors`` cheapest distinct homotopy classes,
+    #: deterministic; every one is solved and the best valid optimum by J kept; only
+    #: when none gives a valid optimum, RG-RRT and globally-smooth guesses follow),
+    #: "rgrrt", "globally-smooth", or "both" (alternating, RG-RRT first)
+    warm_start: str = "corridors"
+    #: homotopy classes (corridors) asked of :func:`~stingnlp.planners.corridors.corridor_warm_starts`
+    corridors: int = 3
+    #: lattice-search settings for the corridors (:class:`~stingnlp.planners.search.SearchOptions`;
+    #: None: its defaults)
+    search: object = None
+    #: random warm-start guesses (seeds) tried at most: guesses are drawn one at a time
+    #: and a further one is only drawn while fewer than ``n_solutions`` valid solutions
+    #: exist (with "corridors": after the corridors, only while none is valid)
     n_guesses: int = 3
     #: valid solutions to collect before keeping the best (by J).  1 (the default)
     #: returns the first valid optimum, which is what every extra guess in the same
@@ -103,19 +120,25 @@ class NLPOptions:
     extra_constraints: tuple = ()
 
     def __post_init__(self):
-        if self.warm_start not in ("rgrrt", "globally-smooth", "both"):
-            raise InputError(f"warm_start: expected 'rgrrt', 'globally-smooth' or 'both', got {self.warm_start!r}")
+        if self.warm_start not in WARM_STARTS:
+            raise InputError(f"warm_start: expected one of {', '.join(map(repr, WARM_STARTS))}, "
+                             f"got {self.warm_start!r}")
         for name, lo in (("spacing", 0.0), ("clearance_cap", 0.0), ("tol", 0.0)):
             _real(name, getattr(self, name), lo, strict=True)
         for name in ("margin", "clearance_from", "regulariser"):
             _real(name, getattr(self, name), 0.0)
-        for name, lo in (("n_min", 1), ("n_max", 1), ("max_iter", 1), ("n_guesses", 1), ("n_solutions", 1),
+        for name, lo in (("n_min", 1), ("n_max", 1), ("max_iter", 1), ("n_guesses", 1), ("n_solutions", 1), ("corridors", 1),
                          ("quadrature", 1), ("refinements", 0)):
             v = getattr(self, name)
             if not isinstance(v, numbers.Integral) or isinstance(v, bool) or v < lo:
                 raise InputError(f"{name}: expected an integer >= {lo}, got {v!r}")
         if self.n_min > self.n_max:
             raise InputError(f"n_min, n_max: expected n_min <= n_max, got {self.n_min}, {self.n_max}")
+        if self.search is not None:
+            from .search import SearchOptions
+
+            if not isinstance(self.search, SearchOptions):
+                raise InputError(f"search: expected a SearchOptions or None, got {self.search!r}")
         for name, kinds in (("extra_costs", (CostTerm,)), ("extra_constraints", (PathConstraint, Constraint))):
             v = getattr(self, name)
             items = tuple(v) if isinstance(v, (list, tuple)) else None
@@ -281,16 +304,7 @@ class NLPPlanner:
         self._check_kappa0(entry_curvature)
         rng = as_rng(rng)
         att = previous.info.get("attempt")
-        p = previous.path
-        i = int(np.argmin(np.hypot(p.x - start.x, p.y - start.y)))
-        s0 = p.s[i]
-        rest = p.s >= s0
-        dx, dy, dth = start.x - p.x[i], start.y - p.y[i], start.theta - p.theta[i]
-        # shift the remainder so it starts at the tip, blending the offset out along s
-        sr = p.s[rest] - s0
-        fade = np.clip(1 - sr / max(sr[-1], 1e-9), 0, 1)
-        guess_path = Path(sr, np.column_stack([p.x[rest] + dx * fade, p.y[rest] + dy * fade,
-                                               p.theta[rest] + dth * fade, p.kappa[rest]]), "replan-guess")
+        guess_path = _remainder(previous.path, start)
         lam = n = None
         if isinstance(att, Attempt) and self.options.replan_duals:
             n = att.n
@@ -300,14 +314,25 @@ class NLPPlanner:
         weights = previous.info.get("weights", self.weights)
         res = self._run(start, target, [guess_path], True, None, ds, weights, entry_curvature, sw=sw,
                         n_fixed=n, lam=lam)
-        if res.ok or not self.options.replan_fresh:
-            return res
+        if res.ok:
+            return _with_corridors(res, previous)
+        # the neighbouring corridors of the previous query, from the tip on
+        others = [_remainder(q, start) for q in previous.info.get("corridors", ())]
+        if others:
+            near = self._run(start, target, others, True, None, ds, weights, entry_curvature, sw=sw)
+            near = replace(near, info=dict(near.info, attempts=res.info["attempts"] + near.info["attempts"]),
+                           timings=dict(sw.timings))
+            if near.ok:
+                return _with_corridors(near, previous)
+            res = near
+        if not self.options.replan_fresh:
+            return _with_corridors(res, previous)
         # the previous solution led nowhere from this tip: start over from new trees
         fresh = self._run(start, target, [], False, rng, ds, weights, entry_curvature, sw=sw)
         if fresh.status is Status.NO_PATH and res.status is not Status.NO_PATH:
             fresh = res
         info = dict(fresh.info, attempts=res.info["attempts"] + fresh.info["attempts"])
-        return replace(fresh, info=info, timings=dict(sw.timings))
+        return _with_corridors(replace(fresh, info=info, timings=dict(sw.timings)), previous)
 
     def _run(self, start, target, guesses, provided, rng, ds, weights, kappa0, sw, n_fixed=None, lam=None):
         """Optimise from each guess in turn; keep the best valid solution (lowest J).
@@ -323,14 +348,23 @@ class NLPPlanner:
         failures = set()
         last = None             # the last IPOPT attempt, for inspection when nothing was found
 
-        for g in self._candidates(guesses, provided, rng, start, target, ds, sw, attempts):
+        global_ok = False
+        corridors = []          # the corridor warm starts, kept for replanning
+        for g in self._candidates(guesses, provided, rng, start, target, weights, ds, sw, attempts, corridors):
+            if g is _END_GLOBAL:
+                if solutions:     # a valid optimum in some corridor: no random guesses
+                    break
+                global_ok = True  # later guesses are random: stop at n_solutions again
+                continue
             gpath = g.path if isinstance(g, PlanResult) else g
             if isinstance(g, PlanResult) and g.ok and not g.report.waived:
                 # a warm start is a fallback only if it is valid for *this* query
                 rep = validate(g.path, self.cspace, self.probe, start, target, ds=ds)
                 if rep.ok:
                     fallbacks.append(replace(g, report=rep))
-            if not provided and any(same_homotopy(self.cspace, gpath, s[0]) for s in solutions):
+            # corridor warm starts are distinct by construction (also around high-risk tissue)
+            random_guess = global_ok or opts.warm_start != "corridors"
+            if not provided and random_guess and any(same_homotopy(self.cspace, gpath, s[0]) for s in solutions):
                 attempts.append("skipped: same homotopy class as a solution")
                 continue
             n = n_fixed or self._n_for(gpath.length)
@@ -343,9 +377,9 @@ class NLPPlanner:
                 failures.add("infeasible" if "Infeasible" in att.status else "failed")
                 continue
             solutions.append((path, report, att, g))
-            if len(solutions) >= opts.n_solutions:
+            if len(solutions) >= opts.n_solutions and (global_ok or opts.warm_start != "corridors" or provided):
                 break
-        base_info = {"attempts": attempts, "weights": tuple(weights)}
+        base_info = {"attempts": attempts, "weights": tuple(weights), "corridors": tuple(corridors)}
         if solutions:
             path, report, att, g = min(solutions, key=lambda s: s[2].objective)
             info = dict(base_info, ipopt_status=att.status, iterations=att.iterations, n_intervals=att.n,
@@ -368,15 +402,29 @@ class NLPPlanner:
         return result(Status.NO_PATH, None, None, "nlp", start, target, sw, base_info,
                       f"no valid path: {what} ({'; '.join(attempts) or 'no attempts'})")
 
-    def _candidates(self, guesses, provided, rng, start, target, ds, sw, attempts):
+    def _candidates(self, guesses, provided, rng, start, target, weights, ds, sw, attempts, corridors):
         yield from guesses
         if provided:
             return
         from .bezier import plan_globally_smooth
+        from .corridors import corridor_warm_starts
         from .rgrrt import plan_rgrrt
 
+        if self.options.warm_start == "corridors":
+            try:
+                with sw("warm_start"):
+                    found = corridor_warm_starts(self.cspace, self.probe, start, target, k=self.options.corridors,
+                                                 weights=weights, options=self.options.search, ds=ds)
+            except InputError as exc:  # a replanning tip rejected as an entry
+                attempts.append(f"no corridor warm start: {exc}")
+                found = []
+            attempts.append(f"corridors:{len(found)}")
+            corridors.extend(found)
+            yield from found
+            yield _END_GLOBAL
         order = {"rgrrt": [plan_rgrrt], "globally-smooth": [plan_globally_smooth],
-                 "both": [plan_rgrrt, plan_globally_smooth]}[self.options.warm_start]
+                 "both": [plan_rgrrt, plan_globally_smooth],
+                 "corridors": [plan_rgrrt, plan_globally_smooth]}[self.options.warm_start]
         # the guesses need not meet a target heading: the NLP imposes it
         free = Target(target.x, target.y, tolerance=target.tolerance)
         for k in range(self.options.n_guesses):
@@ -393,20 +441,31 @@ class NLPPlanner:
 
 
 def same_homotopy(cspace, a: Path, b: Path) -> bool:
-    """Whether two paths with the same end points enclose no obstacle between them.
+    """Whether two paths with the same end points enclose no obstacle between them
+    (:func:`stingnlp.planners.corridors.same_class`)."""
+    from .corridors import same_class
 
-    The closed curve a + reversed(b) is filled (even–odd) on the pixel grid; if no pixel
-    of the dilated obstacle lies inside, the paths can be deformed into each other in
-    free space (for the simple loops that arise here).
-    """
-    poly = np.concatenate([np.column_stack([a.x, a.y]), np.column_stack([b.x, b.y])[::-1]])
-    row, col = cspace.world_to_pixel(poly[:, 0], poly[:, 1])
-    mask = np.zeros(cspace.shape, np.uint8)
-    pts = np.round(np.column_stack([col, row]) * 16).astype(np.int32)
+    return same_class(cspace, a, b)
 
-    cv2.fillPoly(mask, [pts], 1, lineType=cv2.LINE_8, shift=4)
-    inner = cv2.erode(mask, np.ones((3, 3), np.uint8))  # ignore the curves' own pixels
-    return not bool(np.any(inner.astype(bool) & cspace.obstacle))
+
+def _with_corridors(res: PlanResult, previous: PlanResult) -> PlanResult:
+    """``res`` keeping the previous query's corridors (``info["corridors"]``) for the next replan."""
+    if res.info.get("corridors") or not previous.info.get("corridors"):
+        return res
+    return replace(res, info=dict(res.info, corridors=previous.info["corridors"]))
+
+
+def _remainder(p: Path, start) -> Path:
+    """The part of ``p`` from its point nearest to ``start`` on, shifted so that it
+    starts at the ``start`` pose, the offset blended out along s."""
+    i = int(np.argmin(np.hypot(p.x - start.x, p.y - start.y)))
+    s0 = p.s[i]
+    rest = p.s >= s0
+    dx, dy, dth = start.x - p.x[i], start.y - p.y[i], start.theta - p.theta[i]
+    sr = p.s[rest] - s0
+    fade = np.clip(1 - sr / max(sr[-1], 1e-9), 0, 1)
+    return Path(sr, np.column_stack([p.x[rest] + dx * fade, p.y[rest] + dy * fade,
+                                     p.theta[rest] + dth * fade, p.kappa[rest]]), "replan-guess")
 
 
 def _as_paths(initial):
