@@ -75,8 +75,6 @@ def test_unknown_keyword_is_input_error_naming_the_allowed_ones(case, method):
 @pytest.mark.parametrize("bad", [{"initial": "garbage"}, {"rng": "garbage"}, {"ds": float("nan")},
                                  {"no_such_option": 1}, {"options": "garbage"}])
 def test_registry_plan_turns_every_malformed_call_into_bad_input(case, method, bad):
-    if method == "nlp" and "options" in bad:
-        pytest.skip("NLPOptions' own type check belongs to the NLP rewrite (issue 9, branch h9-nlp)")
     cs, probe, start, target = case
     res = registry.plan(cs, probe, start, target, method=method, waive=("kappa_rate",), **bad)
     assert res.status is sn.Status.BAD_INPUT, (method, bad, res.status, res.message)

@@ -48,7 +48,7 @@ from ..weights import NLP_WEIGHTS as DEFAULT_WEIGHTS
 from ..weights import check_weights
 
 #: Cache of fields per map (kept on the map object, so it goes when the map goes).
-_CACHE_ATTR = "_cost_to_go"
+_CACHE_KEY = ("cost_to_go",)
 #: Fields kept per map before the oldest is dropped.
 CACHE_SIZE = 16
 
@@ -94,7 +94,7 @@ def cost_to_go(cspace, target, weights=None, *, blocked=None) -> np.ndarray:
     tx, ty = (float(target.x), float(target.y)) if hasattr(target, "x") else (float(target[0]), float(target[1]))
     w = tuple(float(v) for v in (DEFAULT_WEIGHTS if weights is None else weights))
     key = (tx, ty, w)
-    cache = cspace.__dict__.setdefault(_CACHE_ATTR, {})
+    cache = cspace.cache(_CACHE_KEY, dict)      # the map's own cache; bounded below
     if blocked is None and key in cache:
         return cache[key]
     cost = cost_per_mm(cspace, w)

@@ -175,7 +175,7 @@ class NLPPlanner:
         self.cspace = cspace
         self.probe = probe
         self.weights = check_weights(weights)
-        self.options = o = options or NLPOptions()
+        self.options = o = _check_options(options)
         self.model = PlanarModel(probe, cspace.extent, o.quadrature)
         try:
             self.problem = standard_problem(
@@ -484,15 +484,21 @@ def _as_paths(initial):
     return out
 
 
+def _check_options(options) -> NLPOptions:
+    """``options`` as an :class:`NLPOptions` (None: the defaults)."""
+    if options is None:
+        return NLPOptions()
+    if not isinstance(options, NLPOptions):
+        raise InputError(f"options: expected a NLPOptions or None, got {type(options).__name__}")
+    return options
+
+
 def planner_for(cspace, probe, options: NLPOptions | None = None) -> NLPPlanner:
     """The cached :class:`NLPPlanner` of a map and probe (solvers built once)."""
-    # cached on the map itself, so that the solvers go when the map goes;
-    # no options and NLPOptions() are the same planner
-    per_map = cspace.__dict__.setdefault("_nlp_planners", {})
-    key = (probe, options or NLPOptions())
-    if key not in per_map:
-        per_map[key] = NLPPlanner(cspace, probe, options=key[1])
-    return per_map[key]
+    # in the map's own cache (stingnlp.mapcache), so that the solvers go when the map
+    # goes; no options and NLPOptions() are the same planner
+    opts = _check_options(options)
+    return cspace.cache(("nlp_planner", probe, opts), lambda: NLPPlanner(cspace, probe, options=opts))
 
 
 def plan_nlp(cspace, probe, start, target, *, initial=None, rng=None, ds: float = 0.5,

@@ -319,11 +319,8 @@ class LatticeSearch:
 
 def searcher_for(cspace, probe, options: SearchOptions | None = None) -> LatticeSearch:
     """The cached :class:`LatticeSearch` of a map and probe."""
-    per_map = cspace.__dict__.setdefault("_lattice_searches", {})
-    key = (probe, _check_options(options))
-    if key not in per_map:
-        per_map[key] = LatticeSearch(cspace, probe, key[1])
-    return per_map[key]
+    opts = _check_options(options)
+    return cspace.cache(("lattice_search", probe, opts), lambda: LatticeSearch(cspace, probe, opts))
 
 
 def search_refined(cspace, probe, start, target, *, weights=None, options=None, blocked=None, field=None):
