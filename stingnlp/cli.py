@@ -45,6 +45,8 @@ import os
 import sys
 import time
 
+from .cli_args import PROG, _check_plot_format, _err, _joined, _numbers, _Parser, _pick, _seed, _UsageError, _warn
+from .cli_args import resolve_case
 from .cli_many import add_batch_parsers, cmd_batch, cmd_entries
 from .cli_summary import runs_table as _runs_table
 from .cli_summary import summary as _summary
@@ -60,7 +62,6 @@ from .select import SAME_PATH_TOL, TIE_TOL, check_weights, run_many, select_path
 from .sidecar import read_sidecar, sidecar_path
 from .validate import validate
 
-PROG = "stingnlp"
 EXIT_OK, EXIT_INTERNAL, EXIT_BAD_INPUT, EXIT_NO_PATH = 0, 1, 2, 3
 
 #: Built-in defaults, used when neither a flag nor the chosen case gives a value.
@@ -69,26 +70,6 @@ DEFAULT_DIAMETER = 2.0
 #: ``select`` defaults: number of seeded runs and eq. 3.12's (α, β, γ) (that of select_paths: the shortest).
 DEFAULT_RUNS = 5
 DEFAULT_SELECT_WEIGHTS = (1.0, 0.0, 0.0)
-
-
-class _UsageError(Exception):
-    """An argparse error, turned into one line on stderr and exit 2."""
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message):  # one line, no usage block, no SystemExit
-        raise _UsageError(message)
-
-
-def _numbers(text: str, n: int, what: str, flag: str) -> list[float]:
-    parts = text.split(",")
-    try:
-        vals = [float(p) for p in parts]
-    except ValueError:
-        vals = None
-    if vals is None or len(vals) != n:
-        raise InputError(f"{flag}: expected {what} ({n} numbers separated by commas), got {text!r}")
-    return vals
 
 
 EXIT_EPILOG = "Exit status: 0 path written, 2 bad input, 3 no valid path."
@@ -170,64 +151,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _resolve_case(args, meta: dict):
     """The case dict the query comes from, and its name (``None`` if none is used)."""
-    name = "default" if args.default_case else args.case
-    if args.default_case and args.case not in (None, "default"):
-        raise InputError(f"--case: expected either --case or --default-case, got both ({args.case!r})")
-    if name is None:
-        if args.start is not None and args.target is not None:
-            return None, None
-        if args.start is not None or args.target is not None:
-            raise InputError("--start/--target: expected both (or neither, to use the map's default_case), got one")
-        name = "default"
-    if not meta:
-        raise InputError(f"map: expected a sidecar {os.path.splitext(args.map)[0] + '.json'!r} with a default_case "
-                         f"(or give --start and --target), got none")
-    if name == "default":
-        case = meta.get("default_case")
-        if not isinstance(case, dict):
-            raise InputError(f"map: expected a sidecar with a default_case next to {args.map!r} "
-                             "(or give --start and --target), got none")
-        return case, "default"
-    for c in meta.get("cases") or ():
-        if isinstance(c, dict) and c.get("name") == name:
-            return c, name
-    names = [str(c.get("name")) for c in meta.get("cases") or () if isinstance(c, dict) and "name" in c]
-    known = ["default"] + [n for n in names if n != "default"]
-    raise InputError(f"--case: expected one of {', '.join(known)}, got {name!r}")
-
-
-def _seed(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}")
-    return v
-
-
-def _joined(values) -> str:
-    try:
-        return ",".join(map(str, values))
-    except TypeError:
-        return repr(values)
-
-
-def _pick(flag_value, case, key, default):
-    if flag_value is not None:
-        return flag_value
-    if case is not None and case.get(key) is not None:
-        return case[key]
-    return default
-
-
-def _check_plot_format(file: str) -> None:
-    from .plot import supported_formats
-
-    ext = os.path.splitext(file)[1].lower().lstrip(".")
-    ok = supported_formats()
-    if ext not in ok:
-        raise InputError(f"--plot: expected a file ending in one of .{', .'.join(sorted(ok))}, got {file!r}")
+    return resolve_case(args, meta, "map", lambda m: os.path.splitext(m)[0] + ".json",
+                        " (or give --start and --target)")
 
 
 def _query(args):
@@ -452,14 +377,6 @@ def _cmd_select(args) -> int:
     _summary(best, method, case_name, time.perf_counter() - t0, report=reports[k])
     print(f"wrote:         {', '.join(f for _, f in _outputs(args) if f)}")
     return EXIT_OK
-
-
-def _err(msg: str) -> None:
-    print(f"{PROG}: error: {' '.join(str(msg).split())}", file=sys.stderr)
-
-
-def _warn(msg: str) -> None:
-    print(f"{PROG}: warning: {' '.join(str(msg).split())}", file=sys.stderr)
 
 
 def main(argv=None) -> int:

@@ -32,9 +32,10 @@ import sys
 import time
 import uuid
 
+from .cli_args import PROG, _check_plot_format, _err, _joined, _numbers, _Parser, _pick, _seed, _UsageError, _warn
+from .cli_args import resolve_case as _resolve_case
 from .errors import InputError
 
-PROG = "stingnlp"
 EXIT_OK, EXIT_INTERNAL, EXIT_BAD_INPUT, EXIT_NO_PATH = 0, 1, 2, 3
 VOLUME_SUFFIXES = (".nii", ".nii.gz")
 DEFAULT_RMIN = 35.0         #: mm, when neither a flag nor the case gives one
@@ -147,25 +148,6 @@ def default_method() -> str:
 
 
 # ---------------------------------------------------------------------------- parsing
-class _UsageError(Exception):
-    pass
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message):
-        raise _UsageError(message)
-
-
-def _seed(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}")
-    return v
-
-
 def build_parser() -> argparse.ArgumentParser:
     """The parser of ``stingnlp plan VOLUME``."""
     p = _Parser(prog=PROG, description="Plan paths for a steerable neurosurgical probe in 3-D risk volumes.")
@@ -201,32 +183,6 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def _numbers(text, n: int, what: str, flag: str, hint: str = "") -> list[float]:
-    parts = str(text).split(",")
-    try:
-        vals = [float(p) for p in parts]
-    except ValueError:
-        vals = None
-    if vals is None or len(vals) != n:
-        raise InputError(f"{flag}: expected {what} ({n} numbers separated by commas{hint}), got {text!r}")
-    return vals
-
-
-def _joined(values) -> str:
-    try:
-        return ",".join(map(str, values))
-    except TypeError:
-        return repr(values)
-
-
-def _pick(flag_value, case, key, default):
-    if flag_value is not None:
-        return flag_value
-    if case is not None and case.get(key) is not None:
-        return case[key]
-    return default
-
-
 def sidecar_path(volume_path: str) -> str:
     """``head.nii.gz`` → ``head.json``."""
     p = str(volume_path)
@@ -249,29 +205,7 @@ def read_sidecar(volume_path: str) -> dict:
 
 def resolve_case(args, meta: dict):
     """The case dict the query comes from and its name (``(None, None)`` for an explicit query)."""
-    name = "default" if args.default_case else args.case
-    if args.default_case and args.case not in (None, "default"):
-        raise InputError(f"--case: expected either --case or --default-case, got both ({args.case!r})")
-    if name is None:
-        if args.start is not None and args.target is not None:
-            return None, None
-        if args.start is not None or args.target is not None:
-            raise InputError("--start/--target: expected both (or neither, to use the volume's default_case), got one")
-        name = "default"
-    if not meta:
-        raise InputError(f"volume: expected a sidecar {sidecar_path(args.map)!r} with a default_case "
-                         "(or give --start and --target), got none")
-    if name == "default":
-        case = meta.get("default_case")
-        if not isinstance(case, dict):
-            raise InputError(f"volume: expected a sidecar with a default_case next to {args.map!r}, got none")
-        return case, "default"
-    cases = [c for c in meta.get("cases") or () if isinstance(c, dict)]
-    for c in cases:
-        if c.get("name") == name:
-            return c, name
-    known = ["default"] + [c.get("name") for c in cases if c.get("name") != "default"]
-    raise InputError(f"--case: expected one of {', '.join(map(str, known))}, got {name!r}")
+    return _resolve_case(args, meta, "volume", sidecar_path)
 
 
 def _check_writable(file: str, flag: str) -> None:
@@ -280,15 +214,6 @@ def _check_writable(file: str, flag: str) -> None:
         raise InputError(f"{flag}: expected a file in an existing directory, got {file!r}")
     if os.path.isdir(file):
         raise InputError(f"{flag}: expected a file name, got a directory {file!r}")
-
-
-def _check_plot_format(file: str) -> None:
-    from .plot import supported_formats          # plotting modules are the only matplotlib imports
-
-    ext = os.path.splitext(file)[1].lower().lstrip(".")
-    ok = supported_formats()
-    if ext not in ok:
-        raise InputError(f"--plot: expected a file ending in one of .{', .'.join(sorted(ok))}, got {file!r}")
 
 
 def _write_atomic(file: str, write) -> None:
@@ -375,14 +300,6 @@ def _summary(result, method, case_name, costs, total, out=None):
                   f"max |κ'|:      {_fmt(costs.get('max_kappa_rate'), '{:.3g}')} 1/mm²"]
     lines.append(f"time:          {result.time:.2f} s planning, {total:.2f} s total")
     print("\n".join(lines), file=out or sys.stdout)
-
-
-def _err(msg: str) -> None:
-    print(f"{PROG}: error: {' '.join(str(msg).split())}", file=sys.stderr)
-
-
-def _warn(msg: str) -> None:
-    print(f"{PROG}: warning: {' '.join(str(msg).split())}", file=sys.stderr)
 
 
 def cmd_plan(args) -> int:
