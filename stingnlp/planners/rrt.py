@@ -116,8 +116,39 @@ class EdgeChecker:
         return out
 
 
-class Tree:
+class NodeArrays:
+    """Per-node arrays that double when full, and the parent links: the bookkeeping
+    shared by :class:`Tree` and the 3-D :class:`~stingnlp.planners.rrt3d.Tree3D`.
+
+    A subclass names its arrays in :attr:`ARRAYS` (all of one length, ``parents``
+    among them) and calls :meth:`_make_room` before writing node ``n``.
+    """
+
+    ARRAYS: tuple[str, ...] = ("parents",)
+    parents: np.ndarray
+    n: int
+
+    def _make_room(self) -> None:
+        if self.n == len(self.parents):
+            for name in self.ARRAYS:
+                old = getattr(self, name)
+                new = np.empty((2 * len(old),) + old.shape[1:], dtype=old.dtype)
+                new[: self.n] = old[: self.n]
+                setattr(self, name, new)
+
+    def branch(self, i: int) -> list[int]:
+        """Node indices from the root to node ``i``."""
+        out = []
+        while i >= 0:
+            out.append(i)
+            i = int(self.parents[i])
+        return out[::-1]
+
+
+class Tree(NodeArrays):
     """Node poses, parents, arc lengths from the root and the edges into each node."""
+
+    ARRAYS = ("poses", "parents", "s_root")
 
     def __init__(self, root, capacity: int = 1024):
         self.poses = np.empty((capacity, 3))
@@ -128,13 +159,7 @@ class Tree:
         self.add(np.asarray(root, float), -1, None, 0.0)
 
     def add(self, pose, parent: int, edge: Edge | None, s_root: float) -> int:
-        if self.n == len(self.poses):
-            cap = 2 * len(self.poses)
-            for name in ("poses", "parents", "s_root"):
-                old = getattr(self, name)
-                new = np.empty((cap,) + old.shape[1:], dtype=old.dtype)
-                new[: self.n] = old[: self.n]
-                setattr(self, name, new)
+        self._make_room()
         i = self.n
         self.poses[i] = pose
         self.parents[i] = parent
@@ -142,14 +167,6 @@ class Tree:
         self.edges.append(edge)
         self.n += 1
         return i
-
-    def branch(self, i: int) -> list[int]:
-        """Node indices from the root to node ``i``."""
-        out = []
-        while i >= 0:
-            out.append(i)
-            i = int(self.parents[i])
-        return out[::-1]
 
     def as_info(self, step: float = 1.0) -> dict:
         """Plain arrays for plotting: ``poses`` (n, 3), ``parents`` (n,) (-1 at the root),

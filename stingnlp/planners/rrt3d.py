@@ -31,6 +31,7 @@ from ..probe import Probe
 from ..result import Status
 from ._common import Stopwatch, as_rng, check_ds, result
 from .arcs3d import Arc, arc_to, reachable
+from .rrt import NodeArrays, attempts
 
 METHOD = "rgrrt3d"
 
@@ -107,9 +108,11 @@ class EdgeChecker3D:
         return bool(self.free(pts, s0 + s).all())
 
 
-class Tree3D:
+class Tree3D(NodeArrays):
     """Node positions, tangents, parents, arc lengths from the root, and the arc into
     each node."""
+
+    ARRAYS = ("p", "t", "parents", "s_root")
 
     def __init__(self, p, t, capacity: int = 1024):
         self.p = np.empty((capacity, 3))
@@ -121,25 +124,12 @@ class Tree3D:
         self.add(p, t, -1, None, 0.0)
 
     def add(self, p, t, parent: int, arc: Arc | None, s_root: float) -> int:
-        if self.n == len(self.p):
-            for name in ("p", "t", "parents", "s_root"):
-                old = getattr(self, name)
-                new = np.empty((2 * len(old),) + old.shape[1:], dtype=old.dtype)
-                new[: self.n] = old[: self.n]
-                setattr(self, name, new)
+        self._make_room()
         i = self.n
         self.p[i], self.t[i], self.parents[i], self.s_root[i] = p, t, parent, s_root
         self.arcs.append(arc)
         self.n += 1
         return i
-
-    def branch(self, i: int) -> list[int]:
-        """Node indices from the root to node ``i``."""
-        out = []
-        while i >= 0:
-            out.append(i)
-            i = int(self.parents[i])
-        return out[::-1]
 
     def as_info(self, step: float = 2.0) -> dict:
         """Plain arrays for plotting: ``points`` (n, 3), ``parents`` (n,), ``edges``
@@ -403,11 +393,7 @@ def search_arcs(volume, probe, start, target, gen, checker, opts, info, sw, rmin
     """Yield ``(arcs, search)`` for each tree (of up to ``opts['max_tries']``, within
     ``opts['time_limit']`` s) whose branch reached the target, shortcut if asked."""
     rmin = float(probe.rmin if rmin is None else rmin)
-    t_start = time.perf_counter()
-    for attempt in range(max(1, int(opts["max_tries"]))):
-        left = opts["time_limit"] - (time.perf_counter() - t_start)
-        if left <= 0:
-            break
+    for attempt, left in attempts(max(1, int(opts["max_tries"])), opts["time_limit"]):
         info["tries"] = attempt + 1
         with sw("tree"):
             res = grow3d(volume, probe, start, target, rng=gen, rmin=rmin, goal_bias=opts["goal_bias"],
