@@ -215,6 +215,53 @@ class FreeSampler:
         return np.column_stack([self.cols[k] + jitter[:, 0], self.rows[k] + jitter[:, 1]]) * self.res
 
 
+class Draws:
+    """The points a tree grows towards (thesis Algorithm 2's SAMPLE), shared by
+    :func:`grow` and the 3-D :func:`~stingnlp.planners.rrt3d.grow3d`.
+
+    Iterating yields, up to ``max_iter`` times, ``goal`` with probability
+    ``goal_bias`` else the next point of ``sampler`` (drawn ``batch`` at a time, then
+    ``batch`` coins from ``rng``), and stops early once ``time_limit`` seconds from
+    ``t0`` are used up (checked before every batch, and by :meth:`late`).  ``it`` counts
+    the draws; ``stopped`` says why the loop ended (``max_iter`` or ``time_limit``).
+    """
+
+    BATCH = 256          #: points drawn at a time
+    LATE_EVERY = 16      #: draws between the time checks of :meth:`late`
+
+    def __init__(self, sampler: Callable[[int], np.ndarray], goal: np.ndarray, rng: np.random.Generator,
+                 goal_bias: float, max_iter: int, time_limit: float, t0: float):
+        self.sampler, self.goal, self.rng = sampler, goal, rng
+        self.goal_bias, self.max_iter, self.time_limit, self.t0 = goal_bias, max_iter, time_limit, t0
+        self.it = 0
+        self.stopped = "max_iter"
+
+    def _over(self) -> bool:
+        return time.perf_counter() - self.t0 > self.time_limit
+
+    def __iter__(self) -> Iterator[np.ndarray]:
+        pts: Any = None
+        coins: Any = None
+        while self.it < self.max_iter:
+            k = self.it % self.BATCH
+            if k == 0:
+                if self._over():
+                    self.stopped = "time_limit"
+                    return
+                pts = self.sampler(self.BATCH)
+                coins = self.rng.random(self.BATCH) < self.goal_bias
+            self.it += 1
+            yield self.goal if coins[k] else pts[k]
+
+    def late(self) -> bool:
+        """After a new node: every :attr:`LATE_EVERY` draws, whether the time is up
+        (then ``stopped`` is ``time_limit`` and the caller stops)."""
+        if self.it % self.LATE_EVERY == 0 and self._over():
+            self.stopped = "time_limit"
+            return True
+        return False
+
+
 def attempts(max_tries: int, time_limit: float) -> Iterator[tuple[int, float]]:
     """``(attempt, seconds left)`` for up to ``max_tries`` trees sharing ``time_limit`` s
     (stops when the time is used up): the retry loop of the tree planners."""
@@ -297,22 +344,8 @@ def grow(cspace, probe, start, target, steer, *, rng, goal_bias: float = 0.1, ma
     g = try_goal(0)
     if g is not None:
         return SearchResult(tree, g, 0, "reached")
-    sampler = FreeSampler(cspace, rng)
-    batch = 256
-    pts: Any = None
-    coins: Any = None
-    it = 0
-    stopped = "max_iter"
-    while it < max_iter:
-        if it % batch == 0:
-            if time.perf_counter() - t0 > time_limit:
-                stopped = "time_limit"
-                break
-            pts = sampler(batch)
-            coins = rng.random(batch) < goal_bias
-        k = it % batch
-        it += 1
-        p = goal if coins[k] else pts[k]
+    draws = Draws(FreeSampler(cspace, rng), goal, rng, goal_bias, max_iter, time_limit, t0)
+    for p in draws:
         n = tree.n
         ok = reach(tree.poses[:n], p, max_step)
         if not ok.any():
@@ -325,11 +358,10 @@ def grow(cspace, probe, start, target, steer, *, rng, goal_bias: float = 0.1, ma
         j = tree.add(np.asarray(e.end), near, e, tree.s_root[near] + e.length)
         g = try_goal(j)
         if g is not None:
-            return SearchResult(tree, g, it, "reached")
-        if it % 16 == 0 and time.perf_counter() - t0 > time_limit:
-            stopped = "time_limit"
+            return SearchResult(tree, g, draws.it, "reached")
+        if draws.late():
             break
-    return SearchResult(tree, None, it, stopped)
+    return SearchResult(tree, None, draws.it, draws.stopped)
 
 
 def shortcut(points, start, steer, checker: EdgeChecker, reach, *, heading_ok=None):

@@ -31,7 +31,7 @@ from ..probe import Probe
 from ..result import Status
 from ._common import Stopwatch, as_rng, check_ds, result
 from .arcs3d import Arc, arc_to, reachable
-from .rrt import NodeArrays, attempts
+from .rrt import Draws, NodeArrays, attempts
 
 METHOD = "rgrrt3d"
 
@@ -225,20 +225,9 @@ def grow3d(volume, probe, start, target, *, rng, rmin: float | None = None, goal
     g = try_goal(0)
     if g is not None:
         return Search3D(tree, g, 0, "reached")
-    sampler = RegionSampler(volume, start, target, rng, sample_margin)
-    batch = 256
-    it, stopped = 0, "max_iter"
-    pts = coins = None
-    while it < max_iter:
-        k = it % batch
-        if k == 0:
-            if time.perf_counter() - t0 > time_limit:
-                stopped = "time_limit"
-                break
-            pts = sampler(batch)
-            coins = rng.random(batch) < goal_bias
-        it += 1
-        q = goal if coins[k] else pts[k]
+    draws = Draws(RegionSampler(volume, start, target, rng, sample_margin), goal, rng, goal_bias, max_iter,
+                  time_limit, t0)
+    for q in draws:
         n = tree.n
         ok = reachable(tree.p[:n], tree.t[:n], q, rmin)
         if not ok.any():
@@ -250,11 +239,10 @@ def grow3d(volume, probe, start, target, *, rng, rmin: float | None = None, goal
             continue
         g = try_goal(add(near, arc))
         if g is not None:
-            return Search3D(tree, g, it, "reached")
-        if it % 16 == 0 and time.perf_counter() - t0 > time_limit:
-            stopped = "time_limit"
+            return Search3D(tree, g, draws.it, "reached")
+        if draws.late():
             break
-    return Search3D(tree, None, it, stopped)
+    return Search3D(tree, None, draws.it, draws.stopped)
 
 
 def shortcut3d(points, start, checker: EdgeChecker3D, rmin: float, target=None, budget: int = 400) -> list[Arc] | None:
