@@ -34,8 +34,28 @@ MIN_SPACING_MM = 1e-3
 COST_NAMES = ("length", "min_clearance", "risk", "Ca", "Ca_prime")
 
 
+class ArcLengthSamples:
+    """The views every path sampled in arc length has (``Path`` and
+    :class:`~stingnlp.path3d.Path3D`): its length, spacing and number of samples."""
+
+    s: np.ndarray
+
+    @property
+    def length(self) -> float:
+        """Arc length of the path (mm)."""
+        return float(self.s[-1])
+
+    @property
+    def ds(self) -> float:
+        """The nominal spacing (the first step), mm."""
+        return float(self.s[1] - self.s[0])
+
+    def __len__(self) -> int:
+        return len(self.s)
+
+
 @dataclass(frozen=True)
-class Path:
+class Path(ArcLengthSamples):
     """A path sampled in arc length.
 
     Attributes
@@ -76,21 +96,9 @@ class Path:
     kappa = property(lambda self: self.points[:, 3])
 
     @property
-    def length(self) -> float:
-        return float(self.s[-1])
-
-    @property
-    def ds(self) -> float:
-        """The nominal spacing (the first step)."""
-        return float(self.s[1] - self.s[0])
-
-    @property
     def kappa_rate(self) -> np.ndarray:
         """Stored κ differenced along s (one value per step), 1/mm²."""
         return np.diff(self.kappa) / np.diff(self.s)
-
-    def __len__(self) -> int:
-        return len(self.s)
 
     def with_costs(self, costs: dict) -> "Path":
         return replace(self, costs=dict(costs))
@@ -156,17 +164,11 @@ class Path:
 
     def save_json(self, file: FileLike, **kwargs: Any) -> None:
         """Write the ``stingnlp.path/1`` JSON (numbers at full double precision)."""
-        with open(file, "w") as fh:
-            json.dump(self.to_json_dict(**kwargs), fh, indent=1)
-            fh.write("\n")
+        write_json(file, self.to_json_dict(**kwargs))
 
     def save_csv(self, file: FileLike) -> None:
         """Write ``s,x,y,theta,kappa`` rows at full double precision."""
-        with open(file, "w", newline="") as fh:
-            w = csv.writer(fh)
-            w.writerow(["s", "x", "y", "theta", "kappa"])
-            for sk, row in zip(self.s, self.points):
-                w.writerow([repr(float(sk))] + [repr(float(v)) for v in row])
+        write_csv(file, ("s", "x", "y", "theta", "kappa"), self.s, self.points)
 
     @classmethod
     def load(cls, file: FileLike) -> "Path":
@@ -184,9 +186,7 @@ class Path:
             if isinstance(exc, InputError):
                 raise
             raise InputError(f"path: expected a readable path file, got {file!r}: {exc}") from None
-        if not isinstance(d, dict) or d.get("format") != FORMAT:
-            got = d.get("format") if isinstance(d, dict) else type(d).__name__
-            raise InputError(f"path: expected format {FORMAT!r}, got {got!r}")
+        check_format(d, FORMAT)
         if "points" not in d:
             raise InputError(f"path: expected 'points' in {file!r}, got keys {sorted(d)}")
         try:
@@ -199,6 +199,29 @@ class Path:
             seg = np.hypot(np.diff(pts[:, 0]), np.diff(pts[:, 1]))
             s = np.concatenate([[0.0], np.cumsum(seg)])
         return cls(s, pts, d.get("method", ""), dict(d.get("costs", {})))
+
+
+def write_json(file: FileLike, doc: dict) -> None:
+    """Write a path document as JSON (full double precision, one space indent)."""
+    with open(file, "w") as fh:
+        json.dump(doc, fh, indent=1)
+        fh.write("\n")
+
+
+def write_csv(file: FileLike, header: tuple, s: np.ndarray, rows: np.ndarray) -> None:
+    """Write ``header`` then one row ``s_k, *rows[k]`` per sample at full double precision."""
+    with open(file, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(header)
+        for sk, row in zip(s, rows):
+            w.writerow([repr(float(sk))] + [repr(float(v)) for v in row])
+
+
+def check_format(d: Any, fmt: str) -> None:
+    """Raise :class:`InputError` unless ``d`` is a dict whose ``format`` is ``fmt``."""
+    if not isinstance(d, dict) or d.get("format") != fmt:
+        got = d.get("format") if isinstance(d, dict) else type(d).__name__
+        raise InputError(f"path: expected format {fmt!r}, got {got!r}")
 
 
 def trapezoid(f: ArrayLike, s: ArrayLike) -> float:

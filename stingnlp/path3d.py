@@ -9,7 +9,6 @@ one from a dense polyline (:meth:`Path3D.from_positions`) or from exact frames
 
 from __future__ import annotations
 
-import csv
 import json
 import math
 import os
@@ -20,6 +19,7 @@ from scipy.interpolate import CubicSpline
 
 from .errors import InputError
 from .geometry3d import Pose3D, Target3D
+from .path import MIN_SPACING_MM, ArcLengthSamples, check_format, trapezoid, write_csv, write_json
 
 FORMAT = "stingnlp.path3d/1"
 CSV_HEADER = ("s", "x", "y", "z", "tx", "ty", "tz", "kx", "ky", "kz")
@@ -51,11 +51,6 @@ def normal_rate(s, tangents, curvature) -> np.ndarray:
     return np.linalg.norm(dk, axis=1)
 
 
-def _trapezoid(f, s) -> float:
-    f = np.asarray(f, float)
-    return float(np.sum(0.5 * (f[1:] + f[:-1]) * np.diff(s)))
-
-
 def path3d_costs(path, volume, probe=None) -> dict:
     """The thesis' costs (section 3.5) on ``volume``.
 
@@ -79,8 +74,8 @@ def path3d_costs(path, volume, probe=None) -> dict:
     return {
         "length": path.length,
         "min_clearance": float(np.min(volume.clearance(path.points[held]))),
-        "risk": _trapezoid(volume.risk(path.points), s),
-        "Ca": _trapezoid(k * k, s) / L,
+        "risk": trapezoid(volume.risk(path.points), s),
+        "Ca": trapezoid(k * k, s) / L,
         "Ca_prime": float(np.sum(kr * kr * np.diff(s))) / L,
         "max_kappa": float(np.max(k)),
         "max_kappa_rate": float(np.max(kr)) if len(kr) else 0.0,
@@ -99,7 +94,7 @@ class CostView(dict):
 
 
 @dataclass(frozen=True)
-class Path3D:
+class Path3D(ArcLengthSamples):
     """A 3-D path sampled uniformly in arc length.
 
     Attributes
@@ -155,15 +150,6 @@ class Path3D:
 
     # ------------------------------------------------------------------ views
     @property
-    def length(self) -> float:
-        return float(self.s[-1])
-
-    @property
-    def ds(self) -> float:
-        """Nominal spacing (the first step), mm."""
-        return float(self.s[1] - self.s[0])
-
-    @property
     def kappa(self) -> np.ndarray:
         """|k| per sample (1/mm)."""
         return np.linalg.norm(self.curvature, axis=1)
@@ -172,9 +158,6 @@ class Path3D:
     def kappa_rate(self) -> np.ndarray:
         """Normal-plane curvature rate per step from the stored frames (1/mm², N−1)."""
         return normal_rate(self.s, self.tangents, self.curvature)
-
-    def __len__(self):
-        return len(self.s)
 
     def with_costs(self, costs: dict) -> "Path3D":
         return replace(self, cost_values=dict(costs))
@@ -218,8 +201,8 @@ class Path3D:
 
     @classmethod
     def _from_spline(cls, spl, umax: float, ds: float, meta) -> "Path3D":
-        if not (math.isfinite(ds) and ds >= 1e-3):
-            raise InputError(f"ds: expected a finite spacing >= 0.001 mm, got {ds!r}")
+        if not (math.isfinite(ds) and ds >= MIN_SPACING_MM):
+            raise InputError(f"ds: expected a finite spacing >= {MIN_SPACING_MM:g} mm, got {ds!r}")
         # arc length of the spline by Simpson's rule on a dense grid
         m = max(64, int(math.ceil(umax / ds)) * _DENSE)
         ug = np.linspace(0.0, umax, 2 * m + 1)
@@ -307,17 +290,11 @@ class Path3D:
 
     def save(self, path, **kw) -> None:
         """Write ``stingnlp.path3d/1`` JSON (keywords as :meth:`to_json`)."""
-        with open(path, "w") as fh:
-            json.dump(self.to_json(**kw), fh, indent=1)
-            fh.write("\n")
+        write_json(path, self.to_json(**kw))
 
     def save_csv(self, path) -> None:
         """Write rows ``s,x,y,z,tx,ty,tz,kx,ky,kz`` at full double precision."""
-        with open(path, "w", newline="") as fh:
-            w = csv.writer(fh)
-            w.writerow(CSV_HEADER)
-            for sk, row in zip(self.s, self.table()):
-                w.writerow([repr(float(sk))] + [repr(float(v)) for v in row])
+        write_csv(path, CSV_HEADER, self.s, self.table())
 
     def save_slicer(self, path, volume=None, **kw) -> None:
         """Write a 3D Slicer Markups JSON file (see :func:`stingnlp.slicer.save_slicer`)."""
@@ -350,9 +327,7 @@ class Path3D:
         """From a ``stingnlp.path3d/1`` document."""
         from .probe import Probe
 
-        if not isinstance(d, dict) or d.get("format") != FORMAT:
-            got = d.get("format") if isinstance(d, dict) else type(d).__name__
-            raise InputError(f"path: expected format {FORMAT!r}, got {got!r}")
+        check_format(d, FORMAT)
         pts = _arr("points", d.get("points"), (9,))
         if "s" in d:
             s = np.asarray(d["s"], float)
