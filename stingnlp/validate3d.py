@@ -24,21 +24,17 @@ import numpy as np
 
 from .errors import InputError
 from .geometry3d import as_pose3d, as_target3d
+from .validate import KAPPA_CONSISTENCY, KAPPA_RATE_RTOL, KAPPA_RTOL, SPACING_RTOL, START_TOL, THETA_TOL
 from .validate import ValidationReport, Violation, _report_runs
 
-#: Relative slack on the curvature bound (as 2-D).
-KAPPA_RTOL = 1e-3
-#: Relative slack on the curvature-rate bound (as 2-D).
-KAPPA_RATE_RTOL = 1e-2
-#: Start position (mm) and direction (rad) tolerance: the first sample *is* the start pose.
-START_TOL = 1e-6
-#: Stored tangents against the chord directions (rad), as 2-D's θ check.
-TANGENT_TOL = 2e-3
-#: Stored curvature against the chord-turning estimate, as a fraction of κmax, on top of
-#: the stored curvature's own change over one step (as 2-D).
-KAPPA_CONSISTENCY = 0.05
-#: Relative tolerance on uniform spacing and on chord length against Δs (as 2-D).
-SPACING_RTOL = 1e-3
+# The tolerances are 2-D's (one source, :mod:`stingnlp.validate`): KAPPA_RTOL and
+# KAPPA_RATE_RTOL (relative slack on the bounds), START_TOL (start position, mm, and
+# direction, rad: the first sample *is* the start pose), KAPPA_CONSISTENCY (stored
+# curvature against the chord-turning estimate, a fraction of κmax, on top of the stored
+# curvature's own change over one step) and SPACING_RTOL (uniform spacing, chord length
+# against Δs).
+#: Stored tangents against the chord directions (rad), 2-D's θ check.
+TANGENT_TOL = THETA_TOL
 #: Arrival-direction tolerance (rad) for a fixed direction or on top of a cone.
 DIRECTION_TOL = 1e-3
 #: Largest step (mm) of the clearance test along the chords.
