@@ -168,27 +168,25 @@ class Target3D:
         return [self.x, self.y, self.z]
 
 
+def _coerce(cls, v, what: str, names: tuple):
+    """``v`` if it is a ``cls``, else ``cls(*v)`` from a sequence of ``len(names)`` numbers;
+    :class:`InputError` naming ``what`` otherwise."""
+    if isinstance(v, cls):
+        return v
+    try:
+        vals = [x for x in v]
+    except TypeError:
+        raise InputError(f"{what}: expected a {cls.__name__} or ({', '.join(names)}), got {v!r}") from None
+    if len(vals) != len(names):
+        raise InputError(f"{what}: expected {len(names)} numbers {', '.join(names)}, got {len(vals)}")
+    return cls(*vals)
+
+
 def as_pose3d(p) -> Pose3D:
     """Accept a :class:`Pose3D` or an ``(x, y, z, dx, dy, dz)`` sequence."""
-    if isinstance(p, Pose3D):
-        return p
-    try:
-        vals = [v for v in p]
-    except TypeError:
-        raise InputError(f"start: expected a Pose3D or (x, y, z, dx, dy, dz), got {p!r}") from None
-    if len(vals) != 6:
-        raise InputError(f"start: expected 6 numbers x, y, z, dx, dy, dz, got {len(vals)}")
-    return Pose3D(*vals)
+    return _coerce(Pose3D, p, "start", ("x", "y", "z", "dx", "dy", "dz"))
 
 
 def as_target3d(t) -> Target3D:
     """Accept a :class:`Target3D` or an ``(x, y, z)`` sequence."""
-    if isinstance(t, Target3D):
-        return t
-    try:
-        vals = [v for v in t]
-    except TypeError:
-        raise InputError(f"target: expected a Target3D or (x, y, z), got {t!r}") from None
-    if len(vals) != 3:
-        raise InputError(f"target: expected 3 numbers x, y, z, got {len(vals)}")
-    return Target3D(*vals)
+    return _coerce(Target3D, t, "target", ("x", "y", "z"))
