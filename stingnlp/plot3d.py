@@ -142,33 +142,31 @@ def slices(item, volume, axes=None, *, point=None, where: str = "min_clearance",
     return list(axes)
 
 
-def curvature3d(item, probe, ax=None, *, bounds: bool = True, **style):
-    """|k|(s) (1/mm) with the κmax = 1/rmin line."""
+def _profile(ax, s, values, bound, bound_label: str, ylabel: str, bounds: bool, style: dict):
+    """A non-negative profile along ``s`` with its upper ``bound`` line (``bounds``)."""
     ax = _axes(ax)
-    p = _path_of(item)
-    ax.plot(p.s, p.kappa, **dict(PATH_STYLE, **style))
+    ax.plot(s, values, **dict(PATH_STYLE, **style))
     if bounds:
-        ax.axhline(probe.kappa_max, color="tab:red", ls="--", lw=1, label=r"$\kappa_{max} = 1/r_{min}$")
+        ax.axhline(bound, color="tab:red", ls="--", lw=1, label=bound_label)
         ax.legend(loc="best", fontsize="small")
     ax.set_ylim(bottom=0)
     ax.set_xlabel("s [mm]")
-    ax.set_ylabel(r"$|\mathbf{k}|$ [1/mm]")
+    ax.set_ylabel(ylabel)
     return ax
+
+
+def curvature3d(item, probe, ax=None, *, bounds: bool = True, **style):
+    """|k|(s) (1/mm) with the κmax = 1/rmin line."""
+    p = _path_of(item)
+    return _profile(ax, p.s, p.kappa, probe.kappa_max, r"$\kappa_{max} = 1/r_{min}$",
+                    r"$|\mathbf{k}|$ [1/mm]", bounds, style)
 
 
 def curvature_rate3d(item, probe, ax=None, *, bounds: bool = True, **style):
     """The normal-plane curvature rate |(I − T Tᵀ) dk/ds| (1/mm²) with its bound line."""
-    ax = _axes(ax)
     p = _path_of(item)
-    s = 0.5 * (p.s[1:] + p.s[:-1])
-    ax.plot(s, p.kappa_rate, **dict(PATH_STYLE, **style))
-    if bounds:
-        ax.axhline(probe.kappa_rate_max, color="tab:red", ls="--", lw=1, label=r"$\kappa'_{max}$")
-        ax.legend(loc="best", fontsize="small")
-    ax.set_ylim(bottom=0)
-    ax.set_xlabel("s [mm]")
-    ax.set_ylabel(r"$\kappa'$ [1/mm$^2$]")
-    return ax
+    return _profile(ax, 0.5 * (p.s[1:] + p.s[:-1]), p.kappa_rate, probe.kappa_rate_max, r"$\kappa'_{max}$",
+                    r"$\kappa'$ [1/mm$^2$]", bounds, style)
 
 
 def avoid_surface_near(volume, points, radius: float = NEAR_MM, max_points: int = MAX_SURFACE_POINTS):
