@@ -356,12 +356,7 @@ def plan_rgrrt3d(volume, probe, start, target, *, initial=None, rng=None, ds: fl
     """
     opts = _options(options, {"max_iter": 4000, "time_limit": 5.0, "goal_bias": 0.1, "max_step": 20.0,
                                "shortcut": True, "max_tries": 3, "sample_margin": SAMPLE_MARGIN})
-    sw = Stopwatch()
-    ds = check_ds(ds)
-    start, target = check_inputs3d(volume, probe, start, target)
-    gen = as_rng(rng)
-    checker = EdgeChecker3D(volume, probe)
-    info = {"tries": 0, "iterations": 0}
+    sw, ds, start, target, gen, checker, info = begin3d(volume, probe, start, target, rng, ds)
     report = None
     for arcs, res in search_arcs(volume, probe, start, target, gen, checker, opts, info, sw):
         with sw("validate"):
@@ -372,9 +367,25 @@ def plan_rgrrt3d(volume, probe, start, target, *, initial=None, rng=None, ds: fl
             return result(Status.SOLVED, path, report, METHOD, start, target, sw, info,
                           f"{len(arcs)} arc(s), {sum(a.length for a in arcs):.1f} mm; κ' bound waived "
                           "(κ jumps at arc junctions)")
-    msg = (f"no tree branch reached the target ({info.get('stopped', 'budget')}, {info['iterations']} iterations)"
-           if report is None else f"arc path failed validation: {', '.join(sorted(report.kinds()))}")
-    return result(Status.NO_PATH, None, report, METHOD, start, target, sw, info, msg)
+    return result(Status.NO_PATH, None, report, METHOD, start, target, sw, info,
+                  no_path_message(report, info, "arc path"))
+
+
+def begin3d(volume, probe, start, target, rng, ds):
+    """The set-up of the 3-D tree planners: ``(stopwatch, checked ds, Pose3D, Target3D,
+    generator, EdgeChecker3D, info)``; raises :class:`InputError` for a bad query."""
+    sw = Stopwatch()
+    ds = check_ds(ds)
+    start, target = check_inputs3d(volume, probe, start, target)
+    return sw, ds, start, target, as_rng(rng), EdgeChecker3D(volume, probe), {"tries": 0, "iterations": 0}
+
+
+def no_path_message(report, info, what: str) -> str:
+    """Why a 3-D tree planner found no path: no branch reached the target (``report`` is
+    None), or the last ``what`` failed validation."""
+    if report is None:
+        return f"no tree branch reached the target ({info.get('stopped', 'budget')}, {info['iterations']} iterations)"
+    return f"{what} failed validation: {', '.join(sorted(report.kinds()))}"
 
 
 def search_arcs(volume, probe, start, target, gen, checker, opts, info, sw, rmin=None):

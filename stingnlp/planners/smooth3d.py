@@ -31,10 +31,10 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from ..result import Status
-from ._common import Stopwatch, as_rng, check_ds, result
+from ._common import result
 from .arcs3d import perpendicular
-from .rrt3d import (CHECK_MARGIN, SAMPLE_MARGIN, EdgeChecker3D, _options, check_inputs3d, make_path,
-                    search_arcs, validate_path)
+from .rrt3d import (CHECK_MARGIN, SAMPLE_MARGIN, _options, begin3d, make_path, no_path_message, search_arcs,
+                    validate_path)
 
 METHOD = "smooth3d"
 
@@ -200,12 +200,7 @@ def plan_smooth3d(volume, probe, start, target, *, initial=None, rng=None, ds: f
     opts = _options(options, {"max_iter": 4000, "time_limit": 10.0, "goal_bias": 0.1, "max_step": 20.0,
                                "shortcut": True, "max_tries": 6, "sample_margin": SAMPLE_MARGIN,
                                "rmin_factor": 1.25})
-    sw = Stopwatch()
-    ds = check_ds(ds)
-    start, target = check_inputs3d(volume, probe, start, target)
-    gen = as_rng(rng)
-    checker = EdgeChecker3D(volume, probe)
-    info = {"tries": 0, "iterations": 0}
+    sw, ds, start, target, gen, checker, info = begin3d(volume, probe, start, target, rng, ds)
     report = None
     prof = Profile(start, probe)
     for arcs, _ in search_arcs(volume, probe, start, tree_target(target), gen, checker, opts, info, sw,
@@ -229,9 +224,8 @@ def plan_smooth3d(volume, probe, start, target, *, initial=None, rng=None, ds: f
         if report.ok:
             return result(Status.SOLVED, path, report, METHOD, start, target, sw, info,
                           f"{len(arcs)} arc(s) averaged over {info['window']:.1f} mm, {s[-1]:.1f} mm")
-    msg = (f"no tree branch reached the target ({info.get('stopped', 'budget')}, {info['iterations']} iterations)"
-           if report is None else f"smoothed path failed validation: {', '.join(sorted(report.kinds()))}")
-    return result(Status.NO_PATH, None, report, METHOD, start, target, sw, info, msg)
+    return result(Status.NO_PATH, None, report, METHOD, start, target, sw, info,
+                  no_path_message(report, info, "smoothed path"))
 
 
 def _fit(prof, volume, probe, target, f0, x0, checker):
