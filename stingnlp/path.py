@@ -12,8 +12,9 @@ import csv
 import json
 import math
 import os
+from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
-from typing import TYPE_CHECKING, Any, Union
+from typing import TYPE_CHECKING, Any, Iterator, Union
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -174,7 +175,7 @@ class Path(ArcLengthSamples):
     def load(cls, file: FileLike) -> "Path":
         """Read a path written by :meth:`save_json` or :meth:`save_csv` (by extension)."""
         file = os.fspath(file)
-        try:
+        with reading(file, "path file"):
             if file.lower().endswith(".csv"):
                 data = np.loadtxt(file, delimiter=",", skiprows=1, ndmin=2)
                 if data.shape[1] != 5:
@@ -182,10 +183,6 @@ class Path(ArcLengthSamples):
                 return cls(data[:, 0], data[:, 1:], "")
             with open(file) as fh:
                 d = json.load(fh)
-        except (OSError, ValueError) as exc:
-            if isinstance(exc, InputError):
-                raise
-            raise InputError(f"path: expected a readable path file, got {file!r}: {exc}") from None
         check_format(d, FORMAT)
         if "points" not in d:
             raise InputError(f"path: expected 'points' in {file!r}, got keys {sorted(d)}")
@@ -199,6 +196,18 @@ class Path(ArcLengthSamples):
             seg = np.hypot(np.diff(pts[:, 0]), np.diff(pts[:, 1]))
             s = np.concatenate([[0.0], np.cumsum(seg)])
         return cls(s, pts, d.get("method", ""), dict(d.get("costs", {})))
+
+
+@contextmanager
+def reading(file: str, what: str) -> Iterator[None]:
+    """Turn an unreadable file (``OSError``, or a ``ValueError`` that is not already an
+    :class:`InputError`) into one :class:`InputError`: "expected a readable ``what``"."""
+    try:
+        yield
+    except InputError:
+        raise
+    except (OSError, ValueError) as exc:
+        raise InputError(f"path: expected a readable {what}, got {file!r}: {exc}") from None
 
 
 def write_json(file: FileLike, doc: dict) -> None:

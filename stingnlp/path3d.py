@@ -19,7 +19,7 @@ from scipy.interpolate import CubicSpline
 
 from .errors import InputError
 from .geometry3d import Pose3D, Target3D
-from .path import MIN_SPACING_MM, ArcLengthSamples, check_format, trapezoid, write_csv, write_json
+from .path import MIN_SPACING_MM, ArcLengthSamples, check_format, reading, trapezoid, write_csv, write_json
 
 FORMAT = "stingnlp.path3d/1"
 CSV_HEADER = ("s", "x", "y", "z", "tx", "ty", "tz", "kx", "ky", "kz")
@@ -306,7 +306,7 @@ class Path3D(ArcLengthSamples):
     def load(cls, path) -> "Path3D":
         """Read a path written by :meth:`save` or :meth:`save_csv` (by extension)."""
         path = os.fspath(path)
-        try:
+        with reading(path, "3-D path file"):
             if path.lower().endswith(".csv"):
                 with open(path) as fh:
                     head = fh.readline().strip().split(",")
@@ -316,10 +316,6 @@ class Path3D(ArcLengthSamples):
                 return cls(data[:, 0], data[:, 1:4], data[:, 4:7], data[:, 7:10])
             with open(path) as fh:
                 d = json.load(fh)
-        except (OSError, ValueError) as exc:
-            if isinstance(exc, InputError):
-                raise
-            raise InputError(f"path: expected a readable 3-D path file, got {path!r}: {exc}") from None
         return cls.from_json(d)
 
     @classmethod
