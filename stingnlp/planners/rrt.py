@@ -116,8 +116,39 @@ class EdgeChecker:
         return out
 
 
-class Tree:
+class NodeArrays:
+    """Per-node arrays that double when full, and the parent links: the bookkeeping
+    shared by :class:`Tree` and the 3-D :class:`~stingnlp.planners.rrt3d.Tree3D`.
+
+    A subclass names its arrays in :attr:`ARRAYS` (all of one length, ``parents``
+    among them) and calls :meth:`_make_room` before writing node ``n``.
+    """
+
+    ARRAYS: tuple[str, ...] = ("parents",)
+    parents: np.ndarray
+    n: int
+
+    def _make_room(self) -> None:
+        if self.n == len(self.parents):
+            for name in self.ARRAYS:
+                old = getattr(self, name)
+                new = np.empty((2 * len(old),) + old.shape[1:], dtype=old.dtype)
+                new[: self.n] = old[: self.n]
+                setattr(self, name, new)
+
+    def branch(self, i: int) -> list[int]:
+        """Node indices from the root to node ``i``."""
+        out = []
+        while i >= 0:
+            out.append(i)
+            i = int(self.parents[i])
+        return out[::-1]
+
+
+class Tree(NodeArrays):
     """Node poses, parents, arc lengths from the root and the edges into each node."""
+
+    ARRAYS = ("poses", "parents", "s_root")
 
     def __init__(self, root, capacity: int = 1024):
         self.poses = np.empty((capacity, 3))
@@ -128,13 +159,7 @@ class Tree:
         self.add(np.asarray(root, float), -1, None, 0.0)
 
     def add(self, pose, parent: int, edge: Edge | None, s_root: float) -> int:
-        if self.n == len(self.poses):
-            cap = 2 * len(self.poses)
-            for name in ("poses", "parents", "s_root"):
-                old = getattr(self, name)
-                new = np.empty((cap,) + old.shape[1:], dtype=old.dtype)
-                new[: self.n] = old[: self.n]
-                setattr(self, name, new)
+        self._make_room()
         i = self.n
         self.poses[i] = pose
         self.parents[i] = parent
@@ -142,14 +167,6 @@ class Tree:
         self.edges.append(edge)
         self.n += 1
         return i
-
-    def branch(self, i: int) -> list[int]:
-        """Node indices from the root to node ``i``."""
-        out = []
-        while i >= 0:
-            out.append(i)
-            i = int(self.parents[i])
-        return out[::-1]
 
     def as_info(self, step: float = 1.0) -> dict:
         """Plain arrays for plotting: ``poses`` (n, 3), ``parents`` (n,) (-1 at the root),
@@ -196,6 +213,53 @@ class FreeSampler:
         k = self.rng.integers(0, len(self.rows), n)
         jitter = self.rng.uniform(-0.5, 0.5, (n, 2))
         return np.column_stack([self.cols[k] + jitter[:, 0], self.rows[k] + jitter[:, 1]]) * self.res
+
+
+class Draws:
+    """The points a tree grows towards (thesis Algorithm 2's SAMPLE), shared by
+    :func:`grow` and the 3-D :func:`~stingnlp.planners.rrt3d.grow3d`.
+
+    Iterating yields, up to ``max_iter`` times, ``goal`` with probability
+    ``goal_bias`` else the next point of ``sampler`` (drawn ``batch`` at a time, then
+    ``batch`` coins from ``rng``), and stops early once ``time_limit`` seconds from
+    ``t0`` are used up (checked before every batch, and by :meth:`late`).  ``it`` counts
+    the draws; ``stopped`` says why the loop ended (``max_iter`` or ``time_limit``).
+    """
+
+    BATCH = 256          #: points drawn at a time
+    LATE_EVERY = 16      #: draws between the time checks of :meth:`late`
+
+    def __init__(self, sampler: Callable[[int], np.ndarray], goal: np.ndarray, rng: np.random.Generator,
+                 goal_bias: float, max_iter: int, time_limit: float, t0: float):
+        self.sampler, self.goal, self.rng = sampler, goal, rng
+        self.goal_bias, self.max_iter, self.time_limit, self.t0 = goal_bias, max_iter, time_limit, t0
+        self.it = 0
+        self.stopped = "max_iter"
+
+    def _over(self) -> bool:
+        return time.perf_counter() - self.t0 > self.time_limit
+
+    def __iter__(self) -> Iterator[np.ndarray]:
+        pts: Any = None
+        coins: Any = None
+        while self.it < self.max_iter:
+            k = self.it % self.BATCH
+            if k == 0:
+                if self._over():
+                    self.stopped = "time_limit"
+                    return
+                pts = self.sampler(self.BATCH)
+                coins = self.rng.random(self.BATCH) < self.goal_bias
+            self.it += 1
+            yield self.goal if coins[k] else pts[k]
+
+    def late(self) -> bool:
+        """After a new node: every :attr:`LATE_EVERY` draws, whether the time is up
+        (then ``stopped`` is ``time_limit`` and the caller stops)."""
+        if self.it % self.LATE_EVERY == 0 and self._over():
+            self.stopped = "time_limit"
+            return True
+        return False
 
 
 def attempts(max_tries: int, time_limit: float) -> Iterator[tuple[int, float]]:
@@ -280,22 +344,8 @@ def grow(cspace, probe, start, target, steer, *, rng, goal_bias: float = 0.1, ma
     g = try_goal(0)
     if g is not None:
         return SearchResult(tree, g, 0, "reached")
-    sampler = FreeSampler(cspace, rng)
-    batch = 256
-    pts: Any = None
-    coins: Any = None
-    it = 0
-    stopped = "max_iter"
-    while it < max_iter:
-        if it % batch == 0:
-            if time.perf_counter() - t0 > time_limit:
-                stopped = "time_limit"
-                break
-            pts = sampler(batch)
-            coins = rng.random(batch) < goal_bias
-        k = it % batch
-        it += 1
-        p = goal if coins[k] else pts[k]
+    draws = Draws(FreeSampler(cspace, rng), goal, rng, goal_bias, max_iter, time_limit, t0)
+    for p in draws:
         n = tree.n
         ok = reach(tree.poses[:n], p, max_step)
         if not ok.any():
@@ -308,11 +358,10 @@ def grow(cspace, probe, start, target, steer, *, rng, goal_bias: float = 0.1, ma
         j = tree.add(np.asarray(e.end), near, e, tree.s_root[near] + e.length)
         g = try_goal(j)
         if g is not None:
-            return SearchResult(tree, g, it, "reached")
-        if it % 16 == 0 and time.perf_counter() - t0 > time_limit:
-            stopped = "time_limit"
+            return SearchResult(tree, g, draws.it, "reached")
+        if draws.late():
             break
-    return SearchResult(tree, None, it, stopped)
+    return SearchResult(tree, None, draws.it, draws.stopped)
 
 
 def shortcut(points, start, steer, checker: EdgeChecker, reach, *, heading_ok=None):

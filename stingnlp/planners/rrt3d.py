@@ -31,6 +31,7 @@ from ..probe import Probe
 from ..result import Status
 from ._common import Stopwatch, as_rng, check_ds, result
 from .arcs3d import Arc, arc_to, reachable
+from .rrt import Draws, NodeArrays, attempts
 
 METHOD = "rgrrt3d"
 
@@ -107,9 +108,11 @@ class EdgeChecker3D:
         return bool(self.free(pts, s0 + s).all())
 
 
-class Tree3D:
+class Tree3D(NodeArrays):
     """Node positions, tangents, parents, arc lengths from the root, and the arc into
     each node."""
+
+    ARRAYS = ("p", "t", "parents", "s_root")
 
     def __init__(self, p, t, capacity: int = 1024):
         self.p = np.empty((capacity, 3))
@@ -121,25 +124,12 @@ class Tree3D:
         self.add(p, t, -1, None, 0.0)
 
     def add(self, p, t, parent: int, arc: Arc | None, s_root: float) -> int:
-        if self.n == len(self.p):
-            for name in ("p", "t", "parents", "s_root"):
-                old = getattr(self, name)
-                new = np.empty((2 * len(old),) + old.shape[1:], dtype=old.dtype)
-                new[: self.n] = old[: self.n]
-                setattr(self, name, new)
+        self._make_room()
         i = self.n
         self.p[i], self.t[i], self.parents[i], self.s_root[i] = p, t, parent, s_root
         self.arcs.append(arc)
         self.n += 1
         return i
-
-    def branch(self, i: int) -> list[int]:
-        """Node indices from the root to node ``i``."""
-        out = []
-        while i >= 0:
-            out.append(i)
-            i = int(self.parents[i])
-        return out[::-1]
 
     def as_info(self, step: float = 2.0) -> dict:
         """Plain arrays for plotting: ``points`` (n, 3), ``parents`` (n,), ``edges``
@@ -235,20 +225,9 @@ def grow3d(volume, probe, start, target, *, rng, rmin: float | None = None, goal
     g = try_goal(0)
     if g is not None:
         return Search3D(tree, g, 0, "reached")
-    sampler = RegionSampler(volume, start, target, rng, sample_margin)
-    batch = 256
-    it, stopped = 0, "max_iter"
-    pts = coins = None
-    while it < max_iter:
-        k = it % batch
-        if k == 0:
-            if time.perf_counter() - t0 > time_limit:
-                stopped = "time_limit"
-                break
-            pts = sampler(batch)
-            coins = rng.random(batch) < goal_bias
-        it += 1
-        q = goal if coins[k] else pts[k]
+    draws = Draws(RegionSampler(volume, start, target, rng, sample_margin), goal, rng, goal_bias, max_iter,
+                  time_limit, t0)
+    for q in draws:
         n = tree.n
         ok = reachable(tree.p[:n], tree.t[:n], q, rmin)
         if not ok.any():
@@ -260,11 +239,10 @@ def grow3d(volume, probe, start, target, *, rng, rmin: float | None = None, goal
             continue
         g = try_goal(add(near, arc))
         if g is not None:
-            return Search3D(tree, g, it, "reached")
-        if it % 16 == 0 and time.perf_counter() - t0 > time_limit:
-            stopped = "time_limit"
+            return Search3D(tree, g, draws.it, "reached")
+        if draws.late():
             break
-    return Search3D(tree, None, it, stopped)
+    return Search3D(tree, None, draws.it, draws.stopped)
 
 
 def shortcut3d(points, start, checker: EdgeChecker3D, rmin: float, target=None, budget: int = 400) -> list[Arc] | None:
@@ -378,12 +356,7 @@ def plan_rgrrt3d(volume, probe, start, target, *, initial=None, rng=None, ds: fl
     """
     opts = _options(options, {"max_iter": 4000, "time_limit": 5.0, "goal_bias": 0.1, "max_step": 20.0,
                                "shortcut": True, "max_tries": 3, "sample_margin": SAMPLE_MARGIN})
-    sw = Stopwatch()
-    ds = check_ds(ds)
-    start, target = check_inputs3d(volume, probe, start, target)
-    gen = as_rng(rng)
-    checker = EdgeChecker3D(volume, probe)
-    info = {"tries": 0, "iterations": 0}
+    sw, ds, start, target, gen, checker, info = begin3d(volume, probe, start, target, rng, ds)
     report = None
     for arcs, res in search_arcs(volume, probe, start, target, gen, checker, opts, info, sw):
         with sw("validate"):
@@ -394,20 +367,32 @@ def plan_rgrrt3d(volume, probe, start, target, *, initial=None, rng=None, ds: fl
             return result(Status.SOLVED, path, report, METHOD, start, target, sw, info,
                           f"{len(arcs)} arc(s), {sum(a.length for a in arcs):.1f} mm; κ' bound waived "
                           "(κ jumps at arc junctions)")
-    msg = (f"no tree branch reached the target ({info.get('stopped', 'budget')}, {info['iterations']} iterations)"
-           if report is None else f"arc path failed validation: {', '.join(sorted(report.kinds()))}")
-    return result(Status.NO_PATH, None, report, METHOD, start, target, sw, info, msg)
+    return result(Status.NO_PATH, None, report, METHOD, start, target, sw, info,
+                  no_path_message(report, info, "arc path"))
+
+
+def begin3d(volume, probe, start, target, rng, ds):
+    """The set-up of the 3-D tree planners: ``(stopwatch, checked ds, Pose3D, Target3D,
+    generator, EdgeChecker3D, info)``; raises :class:`InputError` for a bad query."""
+    sw = Stopwatch()
+    ds = check_ds(ds)
+    start, target = check_inputs3d(volume, probe, start, target)
+    return sw, ds, start, target, as_rng(rng), EdgeChecker3D(volume, probe), {"tries": 0, "iterations": 0}
+
+
+def no_path_message(report, info, what: str) -> str:
+    """Why a 3-D tree planner found no path: no branch reached the target (``report`` is
+    None), or the last ``what`` failed validation."""
+    if report is None:
+        return f"no tree branch reached the target ({info.get('stopped', 'budget')}, {info['iterations']} iterations)"
+    return f"{what} failed validation: {', '.join(sorted(report.kinds()))}"
 
 
 def search_arcs(volume, probe, start, target, gen, checker, opts, info, sw, rmin=None):
     """Yield ``(arcs, search)`` for each tree (of up to ``opts['max_tries']``, within
     ``opts['time_limit']`` s) whose branch reached the target, shortcut if asked."""
     rmin = float(probe.rmin if rmin is None else rmin)
-    t_start = time.perf_counter()
-    for attempt in range(max(1, int(opts["max_tries"]))):
-        left = opts["time_limit"] - (time.perf_counter() - t_start)
-        if left <= 0:
-            break
+    for attempt, left in attempts(max(1, int(opts["max_tries"])), opts["time_limit"]):
         info["tries"] = attempt + 1
         with sw("tree"):
             res = grow3d(volume, probe, start, target, rng=gen, rmin=rmin, goal_bias=opts["goal_bias"],
