@@ -30,11 +30,11 @@ import math
 import os
 import sys
 import time
-import uuid
 
 from .cli_args import PROG, _check_plot_format, _err, _joined, _numbers, _Parser, _pick, _seed, _UsageError, _warn
 from .cli_args import resolve_case as _resolve_case
 from .errors import InputError
+from .outputs import check_outputs, write_outputs
 
 EXIT_OK, EXIT_INTERNAL, EXIT_BAD_INPUT, EXIT_NO_PATH = 0, 1, 2, 3
 VOLUME_SUFFIXES = (".nii", ".nii.gz")
@@ -208,29 +208,6 @@ def resolve_case(args, meta: dict):
     return _resolve_case(args, meta, "volume", sidecar_path)
 
 
-def _check_writable(file: str, flag: str) -> None:
-    d = os.path.dirname(os.path.abspath(file))
-    if not os.path.isdir(d):
-        raise InputError(f"{flag}: expected a file in an existing directory, got {file!r}")
-    if os.path.isdir(file):
-        raise InputError(f"{flag}: expected a file name, got a directory {file!r}")
-
-
-def _write_atomic(file: str, write) -> None:
-    """``write(tmp)`` in the same directory, then rename over ``file``."""
-    d = os.path.dirname(os.path.abspath(file))
-    base = os.path.basename(file)
-    ext = ".mrk.json" if base.lower().endswith(".mrk.json") else os.path.splitext(base)[1]
-    tmp = os.path.join(d, f".stingnlp-{os.getpid()}-{uuid.uuid4().hex[:8]}{ext}")
-    try:
-        write(tmp)
-        os.replace(tmp, file)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
 def query(args):
     """Read and check the volume and the query.
 
@@ -269,9 +246,8 @@ def query(args):
     target = Target3D(*tgt, direction=tuple(tdir) if tdir is not None else None, cone=cone)
     if not (math.isfinite(args.ds) and args.ds > 0):
         raise InputError(f"--ds: expected a finite spacing > 0 mm, got {args.ds!r}")
-    for file, flag in ((args.out, "--out"), (args.csv, "--csv"), (args.plot, "--plot"), (args.slicer, "--slicer")):
-        if file is not None:
-            _check_writable(file, flag)
+    check_outputs([("--out", args.out), ("--csv", args.csv), ("--plot", args.plot), ("--slicer", args.slicer)],
+                  [("the volume", args.map), ("its sidecar", sidecar_path(args.map))])
     if args.plot is not None:
         _check_plot_format(args.plot)
     method = args.method or default_method()
@@ -339,15 +315,17 @@ def cmd_plan(args) -> int:
              "volume_timings": {k: float(v) for k, v in getattr(vol, "timings", {}).items()}}
     if case_name:
         extra["case"] = case_name
-    if args.plot:
+    def save_plot(f):
         from . import plot3d
 
-        _write_atomic(args.plot, lambda f: plot3d.save_figure3d(result, vol, probe, f))
-    if args.csv:
-        _write_atomic(args.csv, path.save_csv)
-    if args.slicer:
-        _write_atomic(args.slicer, lambda f: path.save_slicer(f, volume=vol))
-    _write_atomic(args.out, lambda f: path.save(f, volume=vol, valid=True, waived=waived, costs=costs, extra=extra))
+        plot3d.save_figure3d(result, vol, probe, f)
+
+    # every output written all or none, the path file last (stingnlp.outputs)
+    write_outputs([(args.plot, save_plot),
+                   (args.csv, path.save_csv),
+                   (args.slicer, lambda f: path.save_slicer(f, volume=vol)),
+                   (args.out, lambda f: path.save(f, volume=vol, valid=True, waived=waived, costs=costs,
+                                                  extra=extra))])
     _summary(result, method, case_name, costs, time.perf_counter() - t0)
     print(f"wrote:         {', '.join(f for f in (args.out, args.csv, args.plot, args.slicer) if f)}")
     return EXIT_OK

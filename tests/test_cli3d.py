@@ -333,3 +333,21 @@ def test_target_direction_is_checked_by_the_validator(tmp_path, capsys):
     rc, _, err = run_main(capsys, "plan", vol, f"--start={START}", f"--target={TARGET}", "--target-direction=0,1,0",
                           "--method", "stub3d", "--out", out)
     assert rc == 3 and "fails the validator" in err and not out.exists()
+
+
+@pytest.mark.parametrize("flag, target", [("--out", "volume"), ("--slicer", "volume"), ("--csv", "sidecar"),
+                                          ("--plot", "out")])
+def test_outputs_never_replace_inputs_or_each_other(tmp_path, capsys, flag, target):
+    """As in 2-D (issue 8): an output that is the volume, its sidecar or another output is
+    bad input, and nothing is written or replaced."""
+    vol = write_volume(tmp_path, cube(), sidecar={"cases": []})
+    side = tmp_path / "head.json"
+    before = {f: f.read_bytes() for f in (vol, side)}
+    out = tmp_path / "p.json"
+    files = {"--out": out, "--csv": tmp_path / "p.csv", "--plot": tmp_path / "p.png", "--slicer": tmp_path / "p.mrk.json"}
+    files[flag] = {"volume": vol, "sidecar": side, "out": out}[target]
+    args = [a for k, f in files.items() for a in (k, f)]
+    rc, _, err = run_main(capsys, "plan", vol, f"--start={START}", f"--target={TARGET}", "--method", "stub3d", *args)
+    assert_bad(rc, err, flag)
+    assert {f: f.read_bytes() for f in (vol, side)} == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["head.json", "head.nii.gz"]
