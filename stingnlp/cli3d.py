@@ -50,7 +50,7 @@ METHODS3D = {
                 "reachability-guided RRT over arcs in any plane (curvature jumps at the joints)"),
 }
 #: Preferred default methods, first available wins.
-DEFAULT_METHODS = ("smooth3d", "rgrrt3d")
+DEFAULT_METHODS = ("nlp", "smooth3d", "rgrrt3d")
 
 #: Options of ``plan`` that take a value (used to find the positional MAP in argv).
 _VALUED = {"--start", "--target", "--target-direction", "--target-cone", "--target-heading", "--case",

@@ -451,8 +451,16 @@ def plan_nlp(cspace, probe, start, target, *, initial=None, rng=None, ds: float 
     warm start as ``fallback`` when IPOPT found nothing valid, or NO_PATH.
     ``result.info`` holds the solve's :class:`~stingnlp.nlp.Attempt` (``"attempt"``),
     J and its named terms (``"objective"``, ``"terms"``) and the dense evaluator of the
-    solved curve (``"curve"``: s ↦ (x, y, θ, κ)).
+    solved curve (``"curve"``: s ↦ (x, y, θ, κ)).  On a 3-D ``Volume`` it plans with
+    :func:`stingnlp.planners.nlp3d.plan_nlp3d` (the same problem, the spatial model).
     """
+    if len(getattr(cspace, "shape", ())) == 3:      # a Volume: the same NLP with the spatial model
+        from .nlp3d import plan_nlp3d
+
+        if entry_curvature is not None:
+            raise InputError(f"entry_curvature: expected None for a 3-D volume, got {entry_curvature!r}")
+        return plan_nlp3d(cspace, probe, start, target, initial=initial, rng=rng, ds=ds, weights=weights,
+                          options=options)
     check_inputs(cspace, probe, start, target)
     return planner_for(cspace, probe, options).plan(start, target, initial=initial, rng=rng, ds=ds,
                                                     weights=weights, entry_curvature=entry_curvature)

@@ -87,6 +87,9 @@ register("rgrrt3d", ("rrt3d",), "plan_rgrrt3d",
          "waived", waives=("kappa_rate",), dims=(3,))
 register("smooth3d", ("smooth3d",), "plan_smooth3d",
          "3-D RG-RRT arcs averaged in the non-twisting frame: continuous κ, κ and κ' bounded", dims=(3,))
+register("nlp", ("nlp",), "plan_nlp",
+         "CasADi/IPOPT risk-optimising NLP with hard κ and κ' bounds (3-D: non-twisting frame, smooth3d warm starts)",
+         dims=(2, 3))
 
 
 def methods(dims: int | None = 2) -> list[str]:

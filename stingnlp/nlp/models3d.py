@@ -1,0 +1,408 @@
+"""The spatial probe that does not twist: the 3-D kinematic model of the NLP.
+
+The same interface as :class:`~stingnlp.nlp.models.PlanarModel` (see the docstring of
+:mod:`stingnlp.nlp.models`), so :func:`~stingnlp.nlp.problem.standard_problem` and
+:class:`~stingnlp.nlp.transcription.Transcription` are used unchanged.
+
+State at a node: position p = (x, y, z) (mm), the rotation-minimising frame R = [T M1 M2]
+(nine entries ``t*``, ``a*`` (M1), ``b*`` (M2)), curvature (κ1, κ2) (1/mm) in that frame;
+controls (κ1', κ2') = (u1, u2) (1/mm²) constant per interval, so κ is linear in s.  The
+frame equations T' = κ1 M1 + κ2 M2, M1' = −κ1 T, M2' = −κ2 T are R' = R Â(ω) with the
+body angular velocity ω(σ) = (0, −κ2(σ), κ1(σ)), linear in σ on an interval.
+
+The integrator (a Lie-group step on SO(3))
+-------------------------------------------
+The rotation over [0, σ] of an interval is R(σ) = R_i exp(Ω(σ)) with the 4th-order Magnus
+expansion, which for a linear ω = ω0 + σ ω_u is closed-form:
+
+    Ω(σ) = σ ω(σ/2) + σ³/12 · ω0 × ω_u
+
+(ω0 × ω_u lies along the tangent: the body-frame twist a rotation-minimising frame picks
+up when the curvature direction turns).  exp is Rodrigues' formula with sin θ/θ and
+(1 − cos θ)/θ² as Taylor series in θ² (smooth at θ = 0; exact to rounding for
+θ = |Ω| ≤ 0.5 rad, i.e. h·κmax ≤ 0.5).  The position is p_i + ∫₀^σ R(τ) e1 dτ by
+``quadrature``-point Gauss–Legendre, each point's rotation by the same Magnus formula.
+The step preserves orthonormality exactly, so the frame needs no re-orthonormalisation
+and no norm constraint.
+
+Why this one (``python -m stingnlp.nlp.models3d``; defects at the interval end against
+an RK4 integration with 4000 steps, worst over random intervals with |κ| = κmax,
+|κ'| = κ'max, rmin 35 mm, κ'max 0.002 /mm², h = 2 mm / 4 mm):
+
+=============================  ==================  ==================
+step                           position (mm)       frame (−)
+=============================  ==================  ==================
+Magnus-2 (κ frozen at mid)     1.3e-03 / 1.1e-02   3.6e-05 / 2.8e-04
+Magnus-4 (this, 3 GL points)   3.9e-09 / 2.6e-07   1.3e-08 / 4.2e-07
+RK4, one step, re-normalised   5.6e-07 / 2.0e-05   1.4e-08 / 5.2e-07
+=============================  ==================  ==================
+
+Magnus-4 with 3 points is below IPOPT's tolerance (1e-6) at both mesh sizes (h = 2 mm is
+the planner's spacing), orthonormal by construction, and costs one cross product more
+than the frozen-curvature step, which is three orders worse in position; one RK4 step
+is 100× worse in position and leaves the frame off SO(3) (a re-orthonormalisation the
+NLP cannot express smoothly).
+"""
+
+from __future__ import annotations
+
+import math
+
+import casadi as ca
+import numpy as np
+
+from .models import GAUSS_POINTS, gauss
+
+#: Taylor terms (in θ²) of sin θ/θ and (1 − cos θ)/θ²: error < 3e-10 for θ ≤ 0.5 rad.
+TAYLOR_TERMS = 5
+#: Largest rotation (rad) per interval for which the series are exact to rounding.
+MAX_STEP_ANGLE = 0.5
+#: Gauss–Legendre points of the dense evaluator (:class:`SpatialCurve`).
+DENSE_GAUSS_POINTS = 6
+#: Floor (1/mm², squared) under the rate's square root, so that |κ'| is smooth at 0.
+RATE_EPS = 1e-20
+#: Sampling step (mm) of a warm start's curvature before smoothing (as planar).
+GUESS_KAPPA_STEP = 0.25
+
+FRAME = ("tx", "ty", "tz", "ax", "ay", "az", "bx", "by", "bz")
+
+
+def _series(t2, sign_fact):
+    """Σ_k c_k t2^k with c_k = (−1)^k / fact(k) (a Horner sum; works on symbols)."""
+    out = 0.0
+    for k in reversed(range(TAYLOR_TERMS)):
+        out = out * t2 + (-1.0) ** k / sign_fact(k)
+    return out
+
+
+def _sinc(t2):          # sin θ / θ = Σ (−1)^k θ^2k / (2k+1)!
+    return _series(t2, lambda k: math.factorial(2 * k + 1))
+
+
+def _cosc(t2):          # (1 − cos θ) / θ² = Σ (−1)^k θ^2k / (2k+2)!
+    return _series(t2, lambda k: math.factorial(2 * k + 2))
+
+
+def _cross(a, b):
+    return [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+
+
+def magnus_rotation(k1, k2, u1, u2, sig):
+    """exp(Ω(σ)) as nine entries (row-major) of the body rotation over [0, σ] with
+    κ(τ) = (k1 + u1 τ, k2 + u2 τ) (works on numbers, numpy arrays and CasADi symbols)."""
+    w0 = [0.0 * k1, -k2, k1]
+    wu = [0.0 * u1, -u2, u1]
+    c = _cross(w0, wu)
+    om = [sig * (w0[j] + 0.5 * sig * wu[j]) + sig ** 3 / 12.0 * c[j] for j in range(3)]
+    t2 = om[0] * om[0] + om[1] * om[1] + om[2] * om[2]
+    a, b = _sinc(t2), _cosc(t2)
+    x, y, z = om
+    # exp(K) = I + a K + b K², K the skew matrix of om
+    return [1 + b * (-y * y - z * z), a * -z + b * x * y, a * y + b * x * z,
+            a * z + b * x * y, 1 + b * (-x * x - z * z), a * -x + b * y * z,
+            a * -y + b * x * z, a * x + b * y * z, 1 + b * (-x * x - y * y)]
+
+
+def _apply(R, E):
+    """R (9, row-major) times E (9, row-major): a list of nine."""
+    return [sum(R[3 * r + m] * E[3 * m + c] for m in range(3)) for r in range(3) for c in range(3)]
+
+
+def transposed(v):
+    """Nine entries of a 3×3 matrix, row-major ↔ column-major (the state's order
+    T, M1, M2 is column-major; the algebra here is row-major)."""
+    return [v[3 * (i % 3) + i // 3] for i in range(9)]
+
+
+def step(p, R, k1, k2, u1, u2, sig, quadrature: int = GAUSS_POINTS):
+    """Position, frame (row-major nine) and curvature ``sig`` mm into an interval."""
+    E = magnus_rotation(k1, k2, u1, u2, sig)
+    Rn = _apply(R, E)
+    disp = [0.0, 0.0, 0.0]
+    for tj, wj in zip(*gauss(quadrature)):
+        Ej = magnus_rotation(k1, k2, u1, u2, sig * tj)
+        # R Ej e1 = R · (first column of Ej)
+        col = [Ej[0], Ej[3], Ej[6]]
+        for r in range(3):
+            disp[r] = disp[r] + wj * sum(R[3 * r + m] * col[m] for m in range(3))
+    pos = [p[r] + sig * disp[r] for r in range(3)]
+    return pos, Rn, k1 + u1 * sig, k2 + u2 * sig
+
+
+def rmf(points, t0, m0):
+    """Rotation-minimising frames along a polyline by double reflection (Wang et al.
+    2008): unit tangents T (n, 3) and first normals M1 (n, 3) from T(0) = ``t0``,
+    M1(0) = ``m0``; tangents from central chord differences."""
+    P = np.asarray(points, float)
+    T = np.gradient(P, axis=0)
+    T /= np.maximum(np.linalg.norm(T, axis=1, keepdims=True), 1e-300)
+    T[0] = t0
+    M = np.empty_like(T)
+    M[0] = m0
+    for i in range(len(P) - 1):
+        v1 = P[i + 1] - P[i]
+        c1 = v1 @ v1
+        if c1 < 1e-30:
+            M[i + 1] = M[i]
+            continue
+        rL = M[i] - (2 / c1) * (v1 @ M[i]) * v1
+        tL = T[i] - (2 / c1) * (v1 @ T[i]) * v1
+        v2 = T[i + 1] - tL
+        c2 = v2 @ v2
+        m = rL - (2 / c2) * (v2 @ rL) * v2 if c2 > 1e-30 else rL
+        m -= (m @ T[i + 1]) * T[i + 1]
+        M[i + 1] = m / np.linalg.norm(m)
+    return T, M
+
+
+class SpatialModel:
+    """The non-twisting spatial probe (see the module docstring).
+
+    Parameters
+    ----------
+    probe : Probe
+        κmax = 1/rmin bounds |κ| (a disc, :meth:`constraints`); κ'max bounds |κ'|.
+    box : (lo, hi)
+        World box (mm) the positions stay in (the volume's).
+    quadrature : int
+        Gauss–Legendre points per interval for the positions.
+    """
+
+    states = ("x", "y", "z", *FRAME, "k1", "k2")
+    controls = ("u1", "u2")
+    start_size, target_size = 12, 3
+
+    def __init__(self, probe, box, quadrature: int = GAUSS_POINTS):
+        self.kappa_max = probe.kappa_max
+        self.kappa_rate_max = probe.kappa_rate_max
+        self.lo, self.hi = (np.asarray(v, float).reshape(3) for v in box)
+        self.quadrature = int(quadrature)
+
+    # ------------------------------------------------------------------ symbolic
+    def bounds(self, name: str) -> tuple[float, float]:
+        """Boxes: the positions in the volume, frame entries in [−1, 1], κ and κ'
+        components by their bounds (the discs are :meth:`constraints`)."""
+        if name in ("x", "y", "z"):
+            j = "xyz".index(name)
+            return float(self.lo[j]), float(self.hi[j])
+        if name in FRAME:
+            return -1.0, 1.0
+        if name in ("k1", "k2"):
+            return -self.kappa_max, self.kappa_max
+        return -self.kappa_rate_max, self.kappa_rate_max
+
+    def _split(self, d, sl=slice(None)):
+        return ([d[k][sl] for k in "xyz"], [d[k][sl] for k in FRAME], d["k1"][sl], d["k2"][sl])
+
+    def propagate(self, nodes: dict, controls: dict, h, frac: float) -> dict:
+        """States at ``frac`` · h into every interval (vectors of N), by the Magnus step."""
+        p, R, k1, k2 = self._split(nodes, slice(0, -1))
+        pos, Rn, k1n, k2n = step(p, transposed(R), k1, k2, controls["u1"], controls["u2"], frac * h,
+                                 self.quadrature)
+        out = dict(zip("xyz", pos))
+        out.update(zip(FRAME, transposed(Rn)))
+        out.update(k1=k1n, k2=k2n)
+        return out
+
+    def position(self, values: dict) -> list:
+        return [values["x"], values["y"], values["z"]]
+
+    def start_residual(self, nodes: dict, start) -> list:
+        """Start position and frame (hence direction) fixed: 12 residuals."""
+        names = ("x", "y", "z", *FRAME)
+        return [nodes[k][0] - start[j] for j, k in enumerate(names)]
+
+    def target_residual(self, nodes: dict, target) -> list:
+        return [nodes[k][-1] - target[j] for j, k in enumerate("xyz")]
+
+    def constraints(self):
+        """The disc bounds, as problem constraints: κ1² + κ2² ≤ κmax² at the nodes — κ
+        is linear on an interval and the disc is convex, so it holds between them —
+        and κ1'² + κ2'² ≤ κ'max² per interval (κ' is constant there)."""
+        from .problem import Constraint
+
+        # scaled to O(1), so that IPOPT's absolute constraint tolerance is relative here
+        km, rm = self.kappa_max, self.kappa_rate_max
+        return (Constraint("kappa_disc", lambda st: (st.nodes["k1"] / km) ** 2 + (st.nodes["k2"] / km) ** 2,
+                           -math.inf, 1.0),
+                Constraint("kappa_rate_disc",
+                           lambda st: (st.controls["u1"] / rm) ** 2 + (st.controls["u2"] / rm) ** 2, -math.inf, 1.0))
+
+    # ------------------------------------------------------------------ numeric
+    @staticmethod
+    def distance(start, target) -> float:
+        return float(np.linalg.norm(target.position - start.position))
+
+    @staticmethod
+    def rates(controls: dict) -> dict:
+        """``kappa_rate`` = |κ'| (1/mm²), smooth at 0."""
+        return {"kappa_rate": ca.sqrt(controls["u1"] ** 2 + controls["u2"] ** 2 + RATE_EPS)}
+
+    @staticmethod
+    def start_frame(direction) -> np.ndarray:
+        """The start frame (3, 3), columns T, M1, M2 (M1 ⟂ T chosen as the planners do)."""
+        from ..planners.arcs3d import perpendicular
+
+        t = np.asarray(direction, float)
+        a = perpendicular(t)
+        return np.column_stack([t, a, np.cross(t, a)])
+
+    def start_values(self, pose) -> np.ndarray:
+        F = self.start_frame(pose.direction)
+        return np.concatenate([pose.position, F[:, 0], F[:, 1], F[:, 2]])
+
+    @staticmethod
+    def target_values(target) -> np.ndarray:
+        return target.position
+
+    def pinned(self, target, kappa0, guess: dict) -> list:
+        """κ(0) = ``kappa0`` (a pair (κ1, κ2) in the start frame) when given."""
+        if kappa0 is None:
+            return []
+        return [("k1", 0, kappa0[0], kappa0[0]), ("k2", 0, kappa0[1], kappa0[1])]
+
+    def guess(self, path, n: int) -> dict:
+        """A :class:`~stingnlp.path3d.Path3D` on an N-interval mesh: its rotation-minimising
+        frame from the start frame, κ = k·M1, k·M2 smoothed over the ramp length of a
+        rate-limited probe and clipped into the disc; u = Δκ/h clipped likewise."""
+        L = float(path.length)
+        s = np.linspace(0.0, L, n + 1)
+        F0 = self.start_frame(path.tangents[0] / np.linalg.norm(path.tangents[0]))
+        T, M = rmf(path.points, F0[:, 0], F0[:, 1])
+        B = np.cross(T, M)
+        kv = path.curvature
+        sd = np.linspace(0.0, L, max(2, int(L / GUESS_KAPPA_STEP)) + 1)
+        ramp = 2 * self.kappa_max / self.kappa_rate_max
+        win = max(1, int(round(min(ramp, 0.5 * L) / (sd[1] - sd[0]))))
+        out = {"L": L}
+        for name, axis in (("k1", M), ("k2", B)):
+            kd = np.interp(sd, path.s, np.sum(kv * axis, axis=1))
+            kd = np.convolve(np.pad(kd, win, mode="edge"), np.ones(2 * win + 1) / (2 * win + 1), mode="same")[win:-win]
+            out[name] = np.interp(s, sd, kd)
+        for j, k in enumerate("xyz"):
+            out[k] = np.interp(s, path.s, path.points[:, j])
+        for cols, names in ((T, FRAME[:3]), (M, FRAME[3:6]), (B, FRAME[6:])):
+            for j, k in enumerate(names):
+                out[k] = np.interp(s, path.s, cols[:, j])
+        scale = np.minimum(1.0, self.kappa_max / np.maximum(np.hypot(out["k1"], out["k2"]), 1e-300))
+        out["k1"], out["k2"] = out["k1"] * scale, out["k2"] * scale
+        out.update(self._rates(out, L / n))
+        return out
+
+    def resize(self, values: dict, n_new: int) -> dict:
+        n_old = len(values["x"]) - 1
+        so, sn = np.linspace(0, 1, n_old + 1), np.linspace(0, 1, n_new + 1)
+        out = {k: np.interp(sn, so, values[k]) for k in self.states}
+        out.update(self._rates(out, float(np.ravel(values["L"])[0]) / n_new))
+        return out
+
+    def _rates(self, v, h):
+        u1, u2 = np.diff(v["k1"]) / h, np.diff(v["k2"]) / h
+        scale = np.minimum(1.0, self.kappa_rate_max / np.maximum(np.hypot(u1, u2), 1e-300))
+        return {"u1": u1 * scale, "u2": u2 * scale}
+
+    def curve(self, values: dict, start=None) -> "SpatialCurve":
+        return SpatialCurve(values, self.start_values(start) if start is not None else None)
+
+
+class SpatialCurve:
+    """The solved curve, evaluated exactly as the NLP propagates it (finer quadrature).
+
+    ``curve(s) -> (points, frames (n, 3, 3) columns T M1 M2, (κ1, κ2) (n, 2))`` at arc
+    lengths ``s`` (mm), from the interval's start node.  With ``start`` (the 12 start
+    values) interval 0 starts from the exact start pose rather than node 0 (which
+    matches it to the solver's tolerance).
+    """
+
+    def __init__(self, values: dict, start=None):
+        self.length = float(np.ravel(values["L"])[0])
+        self.P = np.column_stack([values[k] for k in "xyz"]).astype(float)
+        self.R = np.column_stack([values[k] for k in FRAME]).astype(float)   # T, M1, M2 per node
+        self.k = np.column_stack([values["k1"], values["k2"]]).astype(float)
+        self.u = np.column_stack([values["u1"], values["u2"]]).astype(float)
+        if start is not None:
+            self.P[0] = start[:3]
+            self.R[0] = start[3:12]
+        self.n = len(self.u)
+        self.h = self.length / self.n
+
+    def kappa_rate(self, s) -> np.ndarray:
+        """|κ'|(s) (1/mm²), piecewise constant."""
+        return np.hypot(*self.u[self._interval(np.asarray(s, float))].T)
+
+    def _interval(self, s):
+        return np.clip((s // self.h).astype(int), 0, self.n - 1)
+
+    def __call__(self, s):
+        s = np.clip(np.atleast_1d(np.asarray(s, float)), 0.0, self.length)
+        i = self._interval(s)
+        sig = s - i * self.h
+        p = [self.P[i, j] for j in range(3)]
+        R = transposed([self.R[i, j] for j in range(9)])
+        pos, Rn, k1, k2 = step(p, R, self.k[i, 0], self.k[i, 1], self.u[i, 0], self.u[i, 1], sig,
+                               DENSE_GAUSS_POINTS)
+        frames = np.stack(Rn, axis=-1).reshape(-1, 3, 3)
+        return np.column_stack(pos), frames, np.column_stack([k1, k2])
+
+    def states(self, s) -> dict:
+        """Name → samples of every model state at ``s`` (and ``s``)."""
+        pts, F, k = self(s)
+        out = {"s": np.atleast_1d(np.asarray(s, float)), "k1": k[:, 0], "k2": k[:, 1]}
+        out.update(zip("xyz", pts.T))
+        out.update(zip(FRAME, F.transpose(0, 2, 1).reshape(-1, 9).T))
+        return out
+
+
+def _fine(p, F, k, u, h, steps=4000):
+    """RK4 of the frame equations with many steps (the reference for the defects)."""
+    y = np.concatenate([p, F.T.ravel()])
+    dt = h / steps
+
+    def f(y, sig):
+        k1, k2 = k + u * sig
+        T, A, B = y[3:6], y[6:9], y[9:12]
+        return np.concatenate([T, k1 * A + k2 * B, -k1 * T, -k2 * T])
+
+    for j in range(steps):
+        sig = j * dt
+        a = f(y, sig)
+        b = f(y + 0.5 * dt * a, sig + 0.5 * dt)
+        c = f(y + 0.5 * dt * b, sig + 0.5 * dt)
+        d = f(y + dt * c, sig + dt)
+        y = y + dt / 6 * (a + 2 * b + 2 * c + d)
+    return y[:3], y[3:].reshape(3, 3).T
+
+
+def defects(h: float, rmin: float = 35.0, rate: float = 0.002, trials: int = 20, seed: int = 0) -> dict:
+    """Worst position (mm) and frame defects of the Magnus-4 step, the midpoint step and
+    one re-normalised RK4 step against :func:`_fine`, over random intervals with
+    |κ| = 1/rmin and |κ'| = ``rate`` (the table of the module docstring)."""
+    rng = np.random.default_rng(seed)
+    worst = {"magnus4": [0.0, 0.0], "midpoint": [0.0, 0.0], "rk4": [0.0, 0.0]}
+    for _ in range(trials):
+        q, _r = np.linalg.qr(rng.normal(size=(3, 3)))
+        F = q * np.sign(np.linalg.det(q))
+        a, b = rng.uniform(0, 2 * np.pi, 2)
+        k = np.array([np.cos(a), np.sin(a)]) / rmin
+        u = np.array([np.cos(b), np.sin(b)]) * rate
+        p = rng.normal(size=3)
+        pr, Fr = _fine(p, F, k, u, h)
+        R = F.ravel().tolist()
+        pos, Rn, _, _ = step(list(p), R, k[0], k[1], u[0], u[1], h)
+        worst["magnus4"] = np.maximum(worst["magnus4"], [np.abs(np.array(pos) - pr).max(),
+                                                         np.abs(np.array(Rn).reshape(3, 3) - Fr).max()])
+        # the midpoint step: κ frozen at its mid value, exact arc
+        km = k + 0.5 * h * u
+        pos, Rn, _, _ = step(list(p), R, km[0], km[1], 0.0, 0.0, h)
+        worst["midpoint"] = np.maximum(worst["midpoint"], [np.abs(np.array(pos) - pr).max(),
+                                                           np.abs(np.array(Rn).reshape(3, 3) - Fr).max()])
+        p4, F4 = _fine(p, F, k, u, h, steps=1)
+        F4, _r = np.linalg.qr(F4)
+        F4 = F4 * np.sign(np.diag(_r))
+        worst["rk4"] = np.maximum(worst["rk4"], [np.abs(p4 - pr).max(), np.abs(F4 - Fr).max()])
+    return {k: [float(v) for v in w] for k, w in worst.items()}
+
+
+if __name__ == "__main__":      # pragma: no cover - the docstring's table
+    for h in (2.0, 4.0):
+        print(f"h = {h} mm:", defects(h))

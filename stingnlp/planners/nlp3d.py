@@ -1,0 +1,380 @@
+"""The NLP planner in 3-D: the same problem description with the spatial model.
+
+:func:`~stingnlp.nlp.problem.standard_problem` (the same named cost terms, weights
+:data:`~stingnlp.planners.nlp.NLP_WEIGHTS` meaning the same thing) with the non-twisting
+spatial model of :mod:`stingnlp.nlp.models3d`, transcribed by the unchanged
+:class:`~stingnlp.nlp.transcription.Transcription`.  The model adds its disc
+constraints (κ1² + κ2² ≤ κmax² at the nodes, κ1'² + κ2'² ≤ κ'max² per interval); this
+module adds the arrival direction (parameters d, e_a, e_b ⟂ d, bounds as settings, so one
+solver serves free, fixed and cone targets)::
+
+    free:  nothing;   cone: T_N · d ≥ cos(cone);   fixed: T_N · e_a = T_N · e_b = 0, T_N · d ≥ 0
+
+Clearance ≥ margin from the volume's B-spline at nodes and midpoints past the entry;
+the box is the volume's.  Warm starts are :func:`~.smooth3d.plan_smooth3d` paths (κ
+continuous; up to ``options.n_guesses`` seeds, the target's direction left to the NLP);
+the best valid solution by J is kept.  After each solve :func:`~stingnlp.validate3d.validate3d`
+checks the dense path with no waiver; on a failure the margin grows and the mesh is
+refined as in 2-D.  Solvers are built once per (volume, probe, options, N), with start,
+target, arrival and weights as parameters, and cached on the volume.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import replace
+from types import SimpleNamespace
+
+import casadi as ca
+import numpy as np
+
+from ..errors import InputError
+from ..geometry3d import DIRECTION_TOL, Target3D, as_pose3d
+from ..nlp.models3d import SpatialModel
+from ..nlp.problem import Constraint, Parameter, Problem, Query, standard_problem
+from ..nlp.transcription import Attempt, Transcription
+from ..result import PlanResult, Status
+from ..weights import check_weights
+from ._common import Stopwatch, as_rng, check_ds, result
+from .arcs3d import perpendicular
+from .nlp import MARGIN_STEP_MM, MESH_BUCKET, NLP_WEIGHTS, NLPOptions
+from .rrt3d import check_inputs3d, make_path, validate_path
+
+METHOD = "nlp"
+#: Fraction of the validator's arrival tolerance a fixed direction is held to.
+ARRIVAL_SLACK = 0.5
+#: The 3-D planner's default options: a 3 mm mesh (at least 16 intervals).  Against the
+#: 2-D default of 2 mm, on three bundled-volume cases (default, r35_01, curved_r50) the
+#: solve took 0.5–0.95× the time for J within 1e-4 (the Magnus step's defect at 4 mm is
+#: still 3e-7 mm, see :mod:`stingnlp.nlp.models3d`).
+DEFAULT_OPTIONS = NLPOptions(spacing=3.0, n_min=16)
+#: Grid step (mm) of the NLP's clearance B-spline (see :func:`nlp_fields`).
+CLEARANCE_STEP_MM = 2.0
+#: Options of the warm-start planner (smooth3d); ``time_limit`` (s) is the budget of
+#: all the guesses of one query together.
+WARM_OPTIONS = {"time_limit": 5.0, "max_tries": 4}
+
+
+def _arrival(target) -> np.ndarray:
+    """The arrival parameters (d, e_a, e_b): 9 values (any frame for a free target)."""
+    d = np.asarray(target.direction if target.direction is not None else (1.0, 0.0, 0.0), float)
+    a = perpendicular(d)
+    return np.concatenate([d, a, np.cross(d, a)])
+
+
+def arrival_settings(target) -> dict:
+    """Bounds of the arrival constraints for ``target`` (free, fixed or cone)."""
+    inf = math.inf
+    if target.direction is None:
+        return {"arrival_cos": -inf, "arrival_perp": inf}
+    if target.cone is None:
+        return {"arrival_cos": 0.0, "arrival_perp": math.sin(ARRIVAL_SLACK * DIRECTION_TOL)}
+    return {"arrival_cos": math.cos(target.cone), "arrival_perp": inf}
+
+
+def problem3d(model, options: NLPOptions, probe) -> Problem:
+    """The 3-D problem: the standard one, the model's discs, the arrival, the extras."""
+    o = options
+    base = standard_problem(model, clearance_cap=o.clearance_cap, clearance_from=o.clearance_from,
+                            regulariser=o.regulariser, kappa_rate_max=probe.kappa_rate_max,
+                            max_length=probe.max_length)
+
+    def t_end(st):
+        return [st.nodes[k][-1] for k in ("tx", "ty", "tz")]
+
+    def dot(st, j):
+        a = st.param["arrival"]
+        return sum(c * a[3 * j + i] for i, c in enumerate(t_end(st)))
+
+    arrival = (Constraint("arrival_cone", lambda st: dot(st, 0), "arrival_cos", math.inf),
+               Constraint("arrival_fixed", lambda st: [dot(st, 1), dot(st, 2)], "arrival_lo", "arrival_perp"))
+    p = Problem(base.variables, base.parameters + (Parameter("arrival", lambda q, s: _arrival(q.target), 9),),
+                base.constraints, base.path_constraints, base.costs)
+    return p.extended(o.extra_costs, tuple(model.constraints()) + arrival + tuple(o.extra_constraints))
+
+
+def nlp_fields(volume):
+    """The NLP's fields ``xyz -> [clearance, risk]`` of a volume, built once and cached on it.
+
+    The risk is the volume's (:meth:`~stingnlp.volume.Volume.casadi_fields`, 2 mm); the
+    clearance B-spline is on a :data:`CLEARANCE_STEP_MM` grid rather than the volume's
+    1 mm one: CasADi builds the derivative B-splines the NLP needs (gradient and
+    Hessian) in time that grows faster than the coefficient count — on the bundled
+    volume 0.7 + 2.1 s at 2 mm against 8.6 + 21.9 s at 1 mm — while the 2 mm spline
+    is within 0.48 mm of the validator's trilinear clearance at 99 % of the points
+    near obstacles (1 mm: 0.19 mm); the margin and the refinement absorb the rest.
+    """
+    cache = volume.__dict__.setdefault("_nlp3d_fields", {})
+    if "fields" not in cache:
+        import time
+
+        t0 = time.perf_counter()
+        stride = np.maximum(volume._stride, np.rint(CLEARANCE_STEP_MM / volume.spacing).astype(int))
+        clear = volume._bspline("clearance", volume._clear_p, volume._origin, stride)
+        risk = volume._bspline("risk", volume._risk_smooth_p, volume._origin, volume._risk_stride, at_nodes=True)
+        x = ca.MX.sym("xyz", 3)
+        f = ca.Function("fields3d", [x], [ca.vertcat(clear(x), risk(x))])
+        # the derivatives every transcription asks for, once (cached inside the Function)
+        f.jacobian().jacobian()
+        cache["fields"] = f
+        volume.timings["nlp_fields"] = time.perf_counter() - t0
+    return cache["fields"]
+
+
+class NLP3DPlanner:
+    """The 3-D NLP planner for one volume and one probe, its solvers cached by N."""
+
+    def __init__(self, volume, probe, *, weights=NLP_WEIGHTS, options: NLPOptions | None = None):
+        volume.check_probe(probe)
+        self.volume, self.probe = volume, probe
+        self.weights = check_weights(weights)
+        self.options = o = options or DEFAULT_OPTIONS
+        self.model = SpatialModel(probe, volume.bounds, o.quadrature)
+        try:
+            self.problem = problem3d(self.model, o, probe)
+        except ValueError as exc:
+            raise InputError(f"options: expected extra terms with new names, got {exc}") from None
+        self.fields = nlp_fields(volume)
+        self._solvers: dict[int, Transcription] = {}
+
+    def _n_for(self, length: float) -> int:
+        o = self.options
+        n = int(np.clip(int(math.ceil(length / o.spacing)), o.n_min, o.n_max))
+        # the Magnus step's series hold for h·κmax ≤ MAX_STEP_ANGLE (models3d)
+        n = max(n, int(math.ceil(length * self.probe.kappa_max / 0.4)))
+        return int(MESH_BUCKET * math.ceil(n / MESH_BUCKET))
+
+    def transcription(self, n: int) -> Transcription:
+        if n not in self._solvers:
+            self._solvers[n] = Transcription(self.problem, self.model, self.fields, n,
+                                             max_iter=self.options.max_iter, tol=self.options.tol)
+        return self._solvers[n]
+
+    def _query(self, start, target, weights, length):
+        return Query(start, target, tuple(weights), self.probe.diameter, float(length), self.model)
+
+    def _settings(self, target, margin, backoff):
+        st = {"margin": margin, "backoff": dict(backoff)}
+        st.update(arrival_settings(target))
+        st["arrival_lo"] = -st["arrival_perp"]
+        return st
+
+    def _path(self, att, start, target, ds):
+        """The dense solved curve as a Path3D at spacing ≤ ``ds``, and its validation."""
+        curve = self.model.curve(att.values, start)
+        m = max(1, int(math.ceil(curve.length / ds - 1e-9)))
+        s = np.linspace(0.0, curve.length, m + 1)
+        pts, F, k = curve(s)
+        cur = F[:, :, 1] * k[:, :1] + F[:, :, 2] * k[:, 1:]
+        path = make_path(s, pts, F[:, :, 0], cur, METHOD, start, target, self.probe, volume=self.volume)
+        return path, validate_path(path, self.volume, self.probe, start, target, ds=ds), curve
+
+    def _optimise(self, start, target, guess, n, weights, ds, sw, lam=None):
+        """Solve from ``guess``, then refine until the dense path passes validate3d."""
+        opts = self.options
+        margin_extra, backoff, last = 0.0, {}, None
+        for k in range(opts.refinements + 1):
+            with sw("build"):
+                tr = self.transcription(n)
+            query = self._query(start, target, weights, float(np.ravel(guess["L"])[0]))
+            settings = self._settings(target, opts.margin + margin_extra, backoff)
+            with sw("solve"):
+                att = tr.solve(tr.pack(guess), tr.params(query), tr.bounds(settings, self.model.pinned(
+                    target, None, guess)), settings, lam)
+            if not att.success:
+                return None, None, att, {}
+            with sw("validate"):
+                path, report, curve = self._path(att, start, target, ds)
+                broken = tr.dense_violations(att, query, curve.states(path.s), self.fields)
+            last = (path, report, att, broken)
+            if report.ok and not broken:
+                return last
+            for name, v in broken.items():
+                backoff[name] = backoff.get(name, 0.0) + 2.0 * v
+            kinds = report.kinds()
+            if "collision" in kinds:
+                margin_extra = 2 * margin_extra + MARGIN_STEP_MM
+            values = att.values
+            if kinds - {"collision"} or (k >= 1 and not report.ok):
+                n = max(n, min(2 * n, opts.n_max))
+                values = dict(values, **self.model.resize(values, n))
+                lam = None
+            else:
+                lam = att.duals
+            guess = values
+        return last
+
+    # ------------------------------------------------------------------ public
+    def plan(self, start, target, *, initial=None, rng=None, ds: float = 0.5, weights=None) -> PlanResult:
+        """Plan from ``start`` (Pose3D) to ``target`` (Target3D); ``initial``: warm starts
+        (PlanResult or Path3D, or a list), else smooth3d paths from seeds drawn from ``rng``."""
+        sw = Stopwatch()
+        ds = check_ds(ds)
+        start, target = check_inputs3d(self.volume, self.probe, start, target)
+        weights = self.weights if weights is None else check_weights(weights)
+        guesses = _as_paths(initial)
+        return self._run(start, target, guesses, bool(guesses), as_rng(rng), ds, weights, sw)
+
+    def replan(self, previous: PlanResult, tip_pose, *, rng=None, ds: float | None = None) -> PlanResult:
+        """Replan from a new tip pose during insertion, warm-started from ``previous``:
+        its remaining part from the point nearest the tip (the offset blended out along
+        s), with the multipliers of ``previous.info["attempt"]`` on the same mesh.  The
+        tip is inside the tissue, so it is not checked as an entry.  When the warm
+        replan fails and ``options.replan_fresh``, new warm starts are grown."""
+        sw = Stopwatch()
+        if not isinstance(previous, PlanResult) or previous.path is None:
+            raise InputError("previous: expected a result with a path to replan from, got none")
+        tip = as_pose3d(tip_pose)
+        start, target = self.volume.check_query(tip, previous.target, self.probe, entry=False)
+        ds = previous.path.ds if ds is None else check_ds(ds)
+        p = previous.path
+        i = int(np.argmin(np.linalg.norm(p.points - start.position, axis=1)))
+        i = min(i, len(p.s) - 3)
+        sr = p.s[i:] - p.s[i]
+        fade = np.clip(1 - sr / max(sr[-1], 1e-9), 0, 1)[:, None]
+        pts = p.points[i:] + (start.position - p.points[i]) * fade
+        tan = p.tangents[i:].copy()
+        tan[0] = start.direction
+        guess_path = SimpleNamespace(length=float(sr[-1]), s=sr, points=pts, tangents=tan,
+                                     curvature=p.curvature[i:])
+        att = previous.info.get("attempt")
+        lam = n = None
+        if isinstance(att, Attempt) and self.options.replan_duals:
+            n = att.n
+            tr = self.transcription(n)
+            if (att.lam_x.size, att.lam_g.size) == (tr.x.size, tr.g.size):
+                lam = att.duals
+        weights = previous.info.get("weights", self.weights)
+        res = self._run(start, target, [guess_path], True, None, ds, weights, sw, n_fixed=n, lam=lam)
+        if res.ok or not self.options.replan_fresh:
+            return res
+        fresh = self._run(start, target, [], False, as_rng(rng), ds, weights, sw, entry=False)
+        if fresh.status is Status.NO_PATH and res.status is not Status.NO_PATH:
+            fresh = res
+        info = dict(fresh.info, attempts=res.info["attempts"] + fresh.info["attempts"])
+        return replace(fresh, info=info, timings=dict(sw.timings))
+
+    def _run(self, start, target, guesses, provided, rng, ds, weights, sw, n_fixed=None, lam=None, entry=True):
+        attempts, solutions, fallbacks, failures, last = [], [], [], set(), None
+        for g in self._candidates(guesses, provided, rng, start, target, ds, sw, attempts, entry):
+            gpath = g.path if isinstance(g, PlanResult) else g
+            if isinstance(g, PlanResult) and g.ok:
+                rep = validate_path(g.path, self.volume, self.probe, start, target, ds=ds)
+                if rep.ok:
+                    fallbacks.append(replace(g, report=rep))
+            n = n_fixed or self._n_for(gpath.length)
+            guess = self.model.guess(gpath, n)
+            cap = self.options.clearance_cap
+            guess["cmin"] = float(np.clip(np.min(self.volume.clearance(gpath.points)), -cap, cap))
+            path, report, att, broken = self._optimise(start, target, guess, n, weights, ds, sw, lam)
+            last = att
+            bad = sorted(report.kinds() | set(broken)) if path is not None else []
+            attempts.append(f"{att.status} but invalid ({', '.join(bad)})" if bad else att.status)
+            if path is None or bad:
+                failures.add("infeasible" if "Infeasible" in att.status else "failed")
+                continue
+            solutions.append((path, report, att, g))
+            if len(solutions) >= self.options.n_solutions:
+                break
+        base = {"attempts": attempts, "weights": tuple(weights)}
+        if solutions:
+            path, report, att, g = min(solutions, key=lambda s: s[2].objective)
+            info = dict(base, ipopt_status=att.status, iterations=att.iterations, n_intervals=att.n,
+                        margin=att.margin, solve_time=att.solve_time, objective=att.objective,
+                        terms=self.transcription(att.n).terms(att.w, att.p)[1], initial=g,
+                        solutions=len(solutions), attempt=att, curve=self.model.curve(att.values, start))
+            return result(Status.SOLVED, path, report, METHOD, start, target, sw, info,
+                          f"IPOPT {att.status} in {att.iterations} iterations")
+        if last is not None:
+            base["last_attempt"] = last
+        if fallbacks:
+            g = fallbacks[0]
+            return result(Status.SOLVER_FAILURE, g.path, g.report, METHOD, start, target, sw, base,
+                          f"IPOPT found no valid solution ({'; '.join(attempts)}); returning the valid "
+                          f"{g.method} warm start as a fallback", fallback=True)
+        if failures == {"failed"}:
+            return result(Status.SOLVER_FAILURE, None, None, METHOD, start, target, sw, base,
+                          f"IPOPT failed from every warm start ({'; '.join(attempts)}) and no valid fallback exists")
+        what = "no warm start was found" if not failures else "IPOPT found the problem locally infeasible"
+        return result(Status.NO_PATH, None, None, METHOD, start, target, sw, base,
+                      f"no valid path: {what} ({'; '.join(attempts) or 'no attempts'})")
+
+    def _candidates(self, guesses, provided, rng, start, target, ds, sw, attempts, entry=True):
+        yield from guesses
+        if provided:
+            return
+        from .smooth3d import plan_smooth3d
+
+        free = Target3D(target.x, target.y, target.z, tolerance=target.tolerance)
+        t0 = time.perf_counter()
+        for k in range(self.options.n_guesses):
+            left = WARM_OPTIONS["time_limit"] - (time.perf_counter() - t0)
+            if left <= 0:
+                attempts.append("warm-start budget spent")
+                return
+            seed = int(rng.integers(2**31))
+            # the last guess keeps the target's direction, in case the free ones arrive far off it
+            tgt = target if (k == self.options.n_guesses - 1 and k > 0 and target.direction is not None) else free
+            try:
+                with sw("warm_start"):
+                    g = plan_smooth3d(self.volume, self.probe, start, tgt, rng=seed, ds=ds,
+                                      options=dict(WARM_OPTIONS, time_limit=left))
+            except InputError as exc:          # a replanning tip the tree rejects as an entry
+                attempts.append(f"no warm start: {exc}")
+                return
+            attempts.append(f"{g.method}:{g.status.value}")
+            if g.path is not None:
+                yield g
+
+
+def _as_paths(initial):
+    from ..path3d import Path3D
+
+    if initial is None:
+        return []
+    items = initial if isinstance(initial, (list, tuple)) else [initial]
+    out = []
+    for g in items:
+        if isinstance(g, PlanResult):
+            if g.path is not None:
+                out.append(g)
+        elif isinstance(g, Path3D):
+            out.append(g)
+        else:
+            raise InputError(f"initial: expected a PlanResult or Path3D (or a list of them), got {type(g).__name__}")
+    return out
+
+
+def planner_for3d(volume, probe, options: NLPOptions | None = None) -> NLP3DPlanner:
+    """The cached :class:`NLP3DPlanner` of a volume and probe (solvers built once)."""
+    per = volume.__dict__.setdefault("_nlp3d_planners", {})
+    key = (probe, options or DEFAULT_OPTIONS)
+    if key not in per:
+        per[key] = NLP3DPlanner(volume, probe, options=key[1])
+    return per[key]
+
+
+def plan_nlp3d(volume, probe, start, target, *, initial=None, rng=None, ds: float = 0.5,
+               weights=NLP_WEIGHTS, options: NLPOptions | None = None) -> PlanResult:
+    """Plan a risk-optimised, κ- and κ'-bounded 3-D path (see the module docstring).
+
+    Returns SOLVED with a Path3D valid under validate3d (no waiver), SOLVER_FAILURE with
+    the valid warm start as ``fallback``, or NO_PATH.  ``result.info``: ``attempt``
+    (for :meth:`NLP3DPlanner.replan`), ``objective``, ``terms``, ``curve``.
+    """
+    from ..probe import Probe
+
+    if not isinstance(probe, Probe):
+        raise InputError(f"probe: expected a stingnlp.Probe, got {type(probe).__name__}")
+    if options is not None and not isinstance(options, NLPOptions):
+        raise InputError(f"options: expected NLPOptions, got {type(options).__name__}")
+    check_inputs3d(volume, probe, start, target)
+    return planner_for3d(volume, probe, options).plan(start, target, initial=initial, rng=rng, ds=ds,
+                                                      weights=weights)
+
+
+def replan3d(previous: PlanResult, volume, probe, tip_pose, *, rng=None, ds=None,
+             options: NLPOptions | None = None) -> PlanResult:
+    """:meth:`NLP3DPlanner.replan` with the cached planner of ``volume`` and ``probe``."""
+    return planner_for3d(volume, probe, options).replan(previous, tip_pose, rng=rng, ds=ds)

@@ -1,0 +1,189 @@
+"""The 3-D NLP: the spatial model's integrator, solved paths, bounds, arrival, replanning.
+
+On the synthetic ball of brain of ``test_rrt3d`` (a ventricle on the straight line from
+a superior entry to a deep target) and on one case of the bundled volume.  Every solved
+path must pass validate3d with no waiver *and* the analytic check of ``test_rrt3d``
+(ball and ventricle distances, chord-turning κ, normal-plane κ').
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from stingnlp.errors import InputError
+from stingnlp.geometry3d import Pose3D, Target3D
+from stingnlp.nlp.models3d import FRAME, SpatialModel, defects, step, transposed
+from stingnlp.planners import registry
+from stingnlp.planners.nlp import NLPOptions
+from stingnlp.planners.nlp3d import plan_nlp3d, planner_for3d, replan3d
+from stingnlp.probe import Probe
+from stingnlp.result import Status
+from stingnlp.validate3d import validate3d
+from test_rrt3d import DIAMETER, START, TARGET, VENT_C, ball_volume, independent_check
+
+PROBE = Probe(rmin=35.0, diameter=DIAMETER)
+MAPS = Path(__file__).resolve().parents[1] / "maps"
+
+
+@pytest.fixture(scope="module")
+def vol():
+    return ball_volume()
+
+
+@pytest.fixture(scope="module")
+def solved(vol):
+    return plan_nlp3d(vol, PROBE, START, TARGET, rng=0)
+
+
+# ------------------------------------------------------------------ the model
+def test_magnus_step_defects_against_a_fine_integration():
+    d = defects(2.0, trials=4, seed=3)
+    assert d["magnus4"][0] < 1e-7 and d["magnus4"][1] < 1e-7        # position (mm), frame
+    assert d["midpoint"][0] > 100 * d["magnus4"][0]                  # the simpler step is much worse
+    assert d["rk4"][0] > 10 * d["magnus4"][0]
+
+
+def test_symbolic_propagation_matches_numeric_and_stays_orthonormal():
+    model = SpatialModel(PROBE, (np.full(3, -100.0), np.full(3, 100.0)))
+    rng = np.random.default_rng(1)
+    q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+    F = q * np.sign(np.linalg.det(q))
+    nodes = {k: ca.SX.sym(k, 2) for k in model.states}
+    ctl = {k: ca.SX.sym(k, 1) for k in model.controls}
+    out = model.propagate(nodes, ctl, 3.0, 1.0)
+    fn = ca.Function("f", [*nodes.values(), *ctl.values()], [ca.vertcat(*(out[k] for k in model.states))])
+    vals = dict(zip("xyz", [1.0, 2.0, 3.0]))
+    vals.update(zip(FRAME, F.T.ravel()))
+    vals.update(k1=0.02, k2=-0.015)
+    u = (0.0015, 0.001)
+    got = np.asarray(fn(*[[vals[k], 0.0] for k in model.states], *u)).ravel()
+    pos, R, k1, k2 = step([1.0, 2.0, 3.0], F.ravel().tolist(), 0.02, -0.015, *u, 3.0)
+    want = np.concatenate([pos, transposed(R), [k1, k2]])
+    assert np.allclose(got, want, atol=1e-12)
+    Fn = np.array(R).reshape(3, 3)
+    assert np.allclose(Fn.T @ Fn, np.eye(3), atol=1e-12)
+
+
+# ------------------------------------------------------------------ solving
+def test_solved_path_is_valid_and_checked_independently(vol, solved):
+    r = solved
+    assert r.status is Status.SOLVED, r.message
+    rep = validate3d(r.path, vol, PROBE, START, TARGET)
+    assert rep.ok and rep.waived == ()
+    independent_check(r.path, PROBE, START, TARGET)
+    # the detour goes around the ventricle, not through it
+    assert np.min(np.linalg.norm(r.path.points - VENT_C, axis=1)) > 6.0 + 1.0
+    assert set(r.info["terms"]) == {"length", "clearance", "risk", "regulariser"}
+    assert r.info["objective"] == pytest.approx(sum(r.info["terms"].values()), rel=1e-9)
+
+
+def test_kappa_rate_bound_is_active_and_held(solved):
+    curve = solved.info["curve"]
+    u = np.hypot(*curve.u.T)
+    k = np.hypot(*curve.k.T)
+    assert u.max() <= PROBE.kappa_rate_max * (1 + 1e-6)
+    assert u.max() >= 0.95 * PROBE.kappa_rate_max            # the rate limits this detour
+    assert k.max() <= PROBE.kappa_max * (1 + 1e-6)
+    assert solved.report.measured["max_kappa_rate"] <= PROBE.kappa_rate_max * 1.01
+
+
+def test_nlp_lowers_its_objective_below_the_warm_start(vol, solved):
+    pl = planner_for3d(vol, PROBE)
+    g = solved.info["initial"]
+    tr = pl.transcription(solved.info["n_intervals"])
+    guess = pl.model.guess(g.path, tr.n)
+    guess["cmin"] = float(np.clip(np.min(vol.clearance(g.path.points)), -8, 8))
+    query = pl._query(START, TARGET, solved.info["weights"], g.path.length)
+    j_warm = tr.terms(tr.pack(guess), tr.params(query))[0]
+    assert solved.info["objective"] < j_warm
+
+
+def test_cone_arrival_is_held(vol, solved):
+    t_free = solved.path.tangents[-1]
+    # a cone 0.25 rad wide around a direction 0.5 rad away from the free arrival
+    axis = np.cross(t_free, [0.0, 1.0, 0.0])
+    axis /= np.linalg.norm(axis)
+    ang = 0.5
+    d = t_free * math.cos(ang) + np.cross(axis, t_free) * math.sin(ang)
+    tgt = Target3D(*TARGET.position, direction=tuple(d), cone=0.25)
+    r = plan_nlp3d(vol, PROBE, START, tgt, rng=0)
+    assert r.status is Status.SOLVED, r.message
+    a = tgt.arrival_angle(r.path.tangents[-1])
+    assert a <= 0.25 + 1e-3 and a >= 0.25 - 0.02                 # active
+    assert validate3d(r.path, vol, PROBE, START, tgt).ok
+    independent_check(r.path, PROBE, START, tgt)
+
+
+def test_replan_from_a_perturbed_tip_is_valid(vol, solved):
+    p = solved.path
+    i = int(np.searchsorted(p.s, 20.0))
+    t = p.tangents[i] / np.linalg.norm(p.tangents[i])
+    side = np.cross(t, [1.0, 0.0, 0.0])
+    side /= np.linalg.norm(side)
+    pos = p.points[i] + 0.3 * side                 # a tracking error of 0.3 mm and 0.5°
+    rot = math.radians(0.5)
+    direction = t * math.cos(rot) + side * math.sin(rot)
+    tip = Pose3D(*pos, *direction)
+    r = replan3d(solved, vol, PROBE, tip, rng=0)
+    assert r.status is Status.SOLVED, r.message
+    assert r.info["attempts"][0].startswith("Solve_Succeeded")        # the warm replan itself
+    assert validate3d(r.path, vol, PROBE, tip, TARGET).ok
+    independent_check(r.path, PROBE, tip, TARGET)
+
+
+def test_deterministic(vol, solved):
+    again = plan_nlp3d(vol, PROBE, START, TARGET, rng=0)
+    assert np.array_equal(again.path.points, solved.path.points)
+
+
+def test_no_path_when_the_target_is_sealed():
+    sealed = ball_volume(ventricle=False, shell=((0.0, 0.0, -10.0), 8.0, 12.0))
+    r = plan_nlp3d(sealed, PROBE, START, Target3D(0.0, 0.0, -10.0), rng=0, options=NLPOptions(n_guesses=1))
+    assert r.status is Status.NO_PATH and r.path is None
+
+
+def test_bad_input(vol, solved):
+    with pytest.raises(InputError):
+        plan_nlp3d(vol, PROBE, (0.0, 0.0, 50.0, 0.0, 0.0, 0.0), TARGET)        # zero direction
+    with pytest.raises(InputError):
+        plan_nlp3d(vol, PROBE, (0.0, 0.0, 500.0, 0.0, 0.0, -1.0), TARGET)      # outside the volume
+    with pytest.raises(InputError):
+        plan_nlp3d(vol, PROBE, (0.0, 0.0, 0.0), TARGET)                        # a 2-D pose
+    with pytest.raises(InputError):
+        plan_nlp3d(vol, Probe(rmin=35.0, diameter=3.0), START, TARGET)          # not the volume's probe
+    with pytest.raises(InputError):
+        plan_nlp3d(vol, PROBE, START, TARGET, options={"spacing": 2.0})
+    with pytest.raises(InputError):
+        plan_nlp3d(vol, PROBE, START, TARGET, initial="a path")
+    with pytest.raises(InputError):
+        replan3d("not a result", vol, PROBE, START)
+    res = registry.plan(vol, PROBE, START, (0.0, 0.0, 70.0), method="nlp")      # target outside
+    assert res.status is Status.BAD_INPUT and "target" in res.message
+
+
+def test_registered_for_volumes_and_the_3d_cli_default():
+    from stingnlp import cli3d
+
+    assert "nlp" in registry.methods(3) and "nlp" in registry.methods(2)
+    assert cli3d.default_method() == "nlp"
+
+
+def test_bundled_volume_default_case():
+    import json
+
+    from stingnlp.volume import Volume
+
+    vol = Volume.from_nifti(MAPS / "mni_brain.nii.gz", probe_diameter=2.0)
+    case = json.loads((MAPS / "mni_brain.json").read_text())["default_case"]
+    probe = Probe(rmin=case.get("rmin", 35.0), diameter=2.0)
+    start, target = Pose3D(*case["start"]), Target3D(*case["target"])
+    r = registry.plan(vol, probe, start, target, method="nlp", rng=0)
+    assert r.status is Status.SOLVED, r.message
+    assert validate3d(r.path, vol, probe, start, target).ok
+    # the NLP lowers the risk of its warm start
+    assert r.path.costs["risk"] < r.info["initial"].path.costs["risk"]
