@@ -52,6 +52,7 @@ from stingnlp.validate3d import validate3d  # noqa: E402
 from stingnlp.volume import Volume  # noqa: E402
 
 import cases3d  # noqa: E402
+import nlp3d_rows  # noqa: E402
 
 RESULTS = HERE / "results" / "compare3d.json"
 METHODS = ("rgrrt3d", "smooth3d")
@@ -234,7 +235,8 @@ def ompl_case(vol, probe, start, target, *, time_limit, seed, field=None, planne
         rep = validate3d(path, vol, probe, start, target, waive=("kappa_rate",))
         kinds = sorted(rep.kinds())
         rec.update(valid=rep.ok, kappa_ok="kappa" not in kinds, violations=kinds, radius=radius,
-                   length=path.length, max_kappa_ratio=float(rep.measured.get("max_kappa", float("nan")) * probe.rmin))
+                   length=path.length, max_kappa_ratio=float(rep.measured.get("max_kappa", float("nan")) * probe.rmin),
+                   risk=float(path.costs(vol, probe)["risk"]))
         if rep.ok or "kappa" not in kinds or (not star and total >= time_limit):
             break
         radius *= WIDEN
@@ -244,7 +246,8 @@ def ompl_case(vol, probe, start, target, *, time_limit, seed, field=None, planne
 
 def stingnlp_case(vol, probe, start, target, method, seed):
     t0 = time.perf_counter()
-    res = plan(vol, probe, start, target, method=method, rng=seed, ds=DS)
+    waive = ("kappa_rate",) if method == "rgrrt3d" else ()      # arcs: κ jumps (the registry refuses it unwaived)
+    res = plan(vol, probe, start, target, method=method, rng=seed, ds=DS, waive=waive)
     dt = time.perf_counter() - t0
     rec = {"status": res.status.value, "time": dt, "found": res.path is not None, "valid": False, "kappa_ok": False}
     if res.path is not None:
@@ -294,6 +297,8 @@ def main(argv=None):
     ap.add_argument("--no-ompl", action="store_true")
     ap.add_argument("--ompl", default="RRT,RRTstar", help="OMPL planners, comma-separated (RRT, RRTstar)")
     ap.add_argument("--out", default=str(RESULTS))
+    ap.add_argument("--nlp-seeds", default="0,1,2", help="seeds of the NLP row (empty: no NLP row)")
+    ap.add_argument("--no-scaling", action="store_true", help="skip the NLP's bundled/x2 scaling runs")
     ap.add_argument("--table", metavar="RESULTS.json", help="only re-summarise a saved run and print its table")
     args = ap.parse_args(argv)
     if args.table:
@@ -324,8 +329,14 @@ def main(argv=None):
     for p in ompl_planners:
         if p not in ompl_names:
             ap.error(f"--ompl: expected RRT and/or RRTstar, got {p!r}")
-    names = list(METHODS) + [ompl_names[p] for p in ompl_planners]
+    names = list(METHODS) + [ompl_names[p] for p in ompl_planners] + (["nlp"] if args.nlp_seeds.strip() else [])
     field = FastField(vol) if use_ompl else None
+    nlp_seeds = [int(v) for v in args.nlp_seeds.split(",") if v.strip()]
+    setup = {"volume_load_s": load_time}
+    if nlp_seeds:
+        t1 = time.perf_counter()
+        nlp3d_rows.nlp_fields(vol)
+        setup["nlp_fields_s"] = time.perf_counter() - t1
     rows = []
     for i, c in enumerate(cases):
         probe = Probe(rmin=c["rmin"], diameter=c["probe_diameter"], kappa_rate_max=c["kappa_rate_max"])
@@ -338,17 +349,39 @@ def main(argv=None):
         for p in ompl_planners:
             row["planners"][ompl_names[p]] = ompl_case(vol, probe, start, target, time_limit=args.time_limit,
                                                        seed=i, field=field, planner=p)
+        if nlp_seeds:
+            recs, first = [], None
+            for sd in nlp_seeds:
+                rec, res = nlp3d_rows.nlp_case(vol, probe, start, target, sd, DS)
+                recs.append(rec)
+                first = first or (res if rec["valid"] else None)
+            row["nlp_seeds"] = recs
+            row["planners"]["nlp"] = dict(recs[0])
+            if first is not None:
+                row["replan"] = nlp3d_rows.replan_case(vol, probe, first, target, DS)
         rows.append(row)
         print(c["name"], {k: (v["valid"], round(v["time"], 2)) for k, v in row["planners"].items()}, flush=True)
     summary = summarise(rows, names)
     doc = {"format": "stingnlp.compare3d/1", "volume": cases3d.VOLUME.name, "volume_load_s": load_time,
            "ompl_time_limit_s": args.time_limit if use_ompl else None, "quick": bool(args.quick),
            "summary": summary, "cases": rows}
+    if nlp_seeds:
+        doc["nlp"] = nlp3d_rows.summarise_nlp(rows)
+        doc["nlp"]["seeds"] = nlp_seeds
+        doc["nlp_setup"] = setup
+        if not args.no_scaling:
+            doc["nlp_scaling"] = nlp3d_rows.scaling(cases[0])
     out = FsPath(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(doc, indent=1) + "\n")
     print()
     print(table(summary))
+    if nlp_seeds:
+        print()
+        print(nlp3d_rows.table_nlp(doc["nlp"]))
+        print("  set-up:", {k: round(v, 2) for k, v in setup.items()})
+        for sc in doc.get("nlp_scaling", []):
+            print("  scaling:", sc)
     print(f"\n{len(rows)} cases; success = SOLVED and valid by validate3d; L/LB = median length over the planar "
           f"lower bound (valid paths); results -> {out}")
 

@@ -3,8 +3,9 @@
 #
 # Plan a path for the steerable probe in the bundled risk **volume** `maps/mni_brain.nii.gz`
 # (six risk levels from the MNI ICBM152 2009a templates, 1 mm voxels, RAS+ millimetres):
-# load it with its default case, plan with the 3-D warm-start planners, check the paths
-# with the independent 3-D validator, draw them, and export one for 3D Slicer.
+# load it with its default case, plan with the 3-D warm-start planners and the 3-D NLP,
+# check the paths with the independent 3-D validator, replan from a perturbed tip, draw
+# them, and export one for 3D Slicer.
 #
 # World coordinates are the volume's RAS+ mm (x to the patient's right, y anterior,
 # z superior), so the paths overlay on the MNI template in any viewer.
@@ -22,6 +23,7 @@ import numpy as np
 from stingnlp import plot3d
 from stingnlp.geometry3d import Pose3D, Target3D
 from stingnlp.path3d import Path3D
+from stingnlp.planners.nlp3d import plan_nlp3d, replan3d
 from stingnlp.planners.rrt3d import plan_rgrrt3d
 from stingnlp.planners.smooth3d import plan_smooth3d
 from stingnlp.probe import Probe
@@ -81,9 +83,71 @@ for name, planner in (("rgrrt3d", plan_rgrrt3d), ("smooth3d", plan_smooth3d)):
 # trilinear distance field at ≤ 0.1 mm steps.
 
 # %%
-best = results["smooth3d"]
-report = validate3d(best.path, volume, probe, start, target, ds=0.5)
+report = validate3d(results["smooth3d"].path, volume, probe, start, target, ds=0.5)
 print(report.ok, {k: round(v, 5) for k, v in report.measured.items()})
+
+# %% [markdown]
+# ## The NLP
+# `plan_nlp3d` (method `nlp`, the 3-D command line's default) solves the same problem as
+# in 2-D — length, clearance reward, ∫ risk ds and a regulariser, with hard κ and κ'
+# bounds — with the non-twisting spatial model: position, the rotation-minimising frame
+# and the curvature (κ1, κ2) in it, the controls (κ1', κ2') constant per interval.  Its
+# warm start is a `smooth3d` path; the solvers are built once per volume, probe and mesh
+# size (the first call below includes that set-up, the second does not).
+
+# %%
+nlp = plan_nlp3d(volume, probe, start, target, rng=0)
+again = plan_nlp3d(volume, probe, start, target, rng=1)
+warm = nlp.info["initial"]
+print(nlp.status.value, nlp.message, f"first call {nlp.time:.2f} s (set-up included), second {again.time:.2f} s")
+print("terms of J:", {k: round(v, 4) for k, v in nlp.info["terms"].items()})
+for name, r in (("warm start", warm), ("NLP", nlp)):
+    c = r.path.costs
+    print(f"{name:10s} length {c['length']:6.1f} mm, risk {c['risk']:6.2f}, min clearance {c['min_clearance']:.2f} mm, "
+          f"max κ' {c['max_kappa_rate']:.2g}")
+print("valid:", validate3d(nlp.path, volume, probe, start, target, ds=0.5).ok)
+
+# %% [markdown]
+# κ(s), κ'(s) (the normal-plane rate of CONVENTIONS) and the risk along s, the NLP
+# against its warm start: the NLP trades a little length for much less risk, and its
+# curvature rate sits on the bound where it turns.
+
+# %%
+import matplotlib.pyplot as plt
+
+fig, ax = plt.subplots(3, 1, figsize=(7, 7), sharex=True)
+for name, r in (("warm start (smooth3d)", warm), ("NLP", nlp)):
+    p = r.path
+    ax[0].plot(p.s, p.kappa, label=name)
+    ax[1].plot(0.5 * (p.s[1:] + p.s[:-1]), p.kappa_rate, label=name)
+    ax[2].plot(p.s, volume.risk(p.points), label=name)
+ax[0].axhline(probe.kappa_max, color="k", ls="--", lw=0.8)
+ax[1].axhline(probe.kappa_rate_max, color="k", ls="--", lw=0.8)
+ax[0].set_ylabel("κ (1/mm)")
+ax[1].set_ylabel("κ' (1/mm²)")
+ax[2].set_ylabel("risk (0..1)")
+ax[2].set_xlabel("s (mm)")
+ax[0].legend()
+fig.tight_layout()
+
+# %% [markdown]
+# ## Replanning during insertion
+# The tip is tracked 0.3 mm and 0.5° off the plan at a third of the way in: `replan3d`
+# warm-starts from the previous solution and its multipliers (`info["attempt"]`), on the
+# same solver.
+
+# %%
+p = nlp.path
+i = int(np.searchsorted(p.s, p.length / 3))
+t = p.tangents[i] / np.linalg.norm(p.tangents[i])
+side = np.cross(t, [1.0, 0.0, 0.0])
+side /= np.linalg.norm(side)
+tip = Pose3D(*(p.points[i] + 0.3 * side), *(t * np.cos(np.radians(0.5)) + side * np.sin(np.radians(0.5))))
+re = replan3d(nlp, volume, probe, tip, rng=0)
+print(re.status.value, re.message, f"{re.time:.2f} s;", "valid:", validate3d(re.path, volume, probe, tip, target).ok)
+print(f"remaining length {re.path.length:.1f} mm, risk {re.path.costs['risk']:.2f}")
+best = nlp
+report = validate3d(best.path, volume, probe, start, target, ds=0.5)
 
 # %% [markdown]
 # ## Pictures

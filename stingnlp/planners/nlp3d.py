@@ -49,6 +49,11 @@ ARRIVAL_SLACK = 0.5
 #: solve took 0.5–0.95× the time for J within 1e-4 (the Magnus step's defect at 4 mm is
 #: still 3e-7 mm, see :mod:`stingnlp.nlp.models3d`).
 DEFAULT_OPTIONS = NLPOptions(spacing=3.0, n_min=16)
+#: Start the first solve from a warm start with the warm solver (barrier 1e-4) and zero
+#: multipliers: the warm start is close to the optimum.  On six bundled-volume cases the
+#: same J (to 1e-5), 0.8× the IPOPT time in total (iterations 32/62/18/88/18/22 cold,
+#: 19/64/27/44/18/16 so).
+WARM_PRIMAL = True
 #: Grid step (mm) of the NLP's clearance B-spline (see :func:`nlp_fields`).
 CLEARANCE_STEP_MM = 2.0
 #: Options of the warm-start planner (smooth3d); ``time_limit`` (s) is the budget of
@@ -265,9 +270,14 @@ class NLP3DPlanner:
                     fallbacks.append(replace(g, report=rep))
             n = n_fixed or self._n_for(gpath.length)
             guess = self.model.guess(gpath, n)
+            lam0 = lam
+            if lam0 is None and WARM_PRIMAL:
+                with sw("build"):
+                    tr = self.transcription(n)
+                lam0 = (np.zeros(tr.x.size), np.zeros(tr.g.size))
             cap = self.options.clearance_cap
             guess["cmin"] = float(np.clip(np.min(self.volume.clearance(gpath.points)), -cap, cap))
-            path, report, att, broken = self._optimise(start, target, guess, n, weights, ds, sw, lam)
+            path, report, att, broken = self._optimise(start, target, guess, n, weights, ds, sw, lam0)
             last = att
             bad = sorted(report.kinds() | set(broken)) if path is not None else []
             attempts.append(f"{att.status} but invalid ({', '.join(bad)})" if bad else att.status)
