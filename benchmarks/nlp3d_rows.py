@@ -162,7 +162,16 @@ def _scaling_child(refine: int, case: dict):
     print(json.dumps({"refine": refine, "shape": list(vol.shape), "volume_s": t_vol, "nlp_fields_s": t_fields,
                       "first_query_s": sum(first.timings.values()), "build_s": first.timings.get("build", 0.0),
                       "query_s": t_q, "status": second.status.value,
-                      "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))
+                      "peak_rss_mib": _peak_mib()}))
+
+
+def _peak_mib() -> float:
+    """This process's peak resident memory (VmHWM: unlike ru_maxrss, not inherited
+    from the parent across exec)."""
+    for line in FsPath("/proc/self/status").read_text().splitlines():
+        if line.startswith("VmHWM:"):
+            return int(line.split()[1]) / 1024
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
 def scaling(case: dict) -> list:

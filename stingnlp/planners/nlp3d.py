@@ -224,7 +224,8 @@ class NLP3DPlanner:
     def replan(self, previous: PlanResult, tip_pose, *, rng=None, ds: float | None = None) -> PlanResult:
         """Replan from a new tip pose during insertion, warm-started from ``previous``:
         its remaining part from the point nearest the tip (the offset blended out along
-        s), with the multipliers of ``previous.info["attempt"]`` on the same mesh.  The
+        s) on the mesh of its length, with the multipliers of ``previous.info["attempt"]``
+        when that mesh is the previous one.  The
         tip is inside the tissue, so it is not checked as an entry.  When the warm
         replan fails and ``options.replan_fresh``, new warm starts are grown."""
         sw = Stopwatch()
@@ -243,10 +244,13 @@ class NLP3DPlanner:
         tan[0] = start.direction
         guess_path = SimpleNamespace(length=float(sr[-1]), s=sr, points=pts, tangents=tan,
                                      curvature=p.curvature[i:])
+        # the mesh of the remaining length: on eight bundled-volume cases a replan on it
+        # took 0.7x the time of one on the previous mesh with the previous multipliers
+        # (the same iterations), so those are used only when the mesh is the same
         att = previous.info.get("attempt")
-        lam = n = None
-        if isinstance(att, Attempt) and self.options.replan_duals:
-            n = att.n
+        n = self._n_for(guess_path.length)
+        lam = None
+        if isinstance(att, Attempt) and self.options.replan_duals and att.n == n:
             tr = self.transcription(n)
             if (att.lam_x.size, att.lam_g.size) == (tr.x.size, tr.g.size):
                 lam = att.duals
