@@ -47,6 +47,7 @@ NLP cannot express smoothly).
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -274,7 +275,7 @@ class SpatialModel:
         sd = np.linspace(0.0, L, max(2, int(L / GUESS_KAPPA_STEP)) + 1)
         ramp = 2 * self.kappa_max / self.kappa_rate_max
         win = max(1, int(round(min(ramp, 0.5 * L) / (sd[1] - sd[0]))))
-        out = {"L": L}
+        out: dict = {"L": L}
         for name, axis in (("k1", M), ("k2", B)):
             kd = np.interp(sd, path.s, np.sum(kv * axis, axis=1))
             kd = np.convolve(np.pad(kd, win, mode="edge"), np.ones(2 * win + 1) / (2 * win + 1), mode="same")[win:-win]
@@ -378,7 +379,7 @@ def defects(h: float, rmin: float = 35.0, rate: float = 0.002, trials: int = 20,
     one re-normalised RK4 step against :func:`_fine`, over random intervals with
     |κ| = 1/rmin and |κ'| = ``rate`` (the table of the module docstring)."""
     rng = np.random.default_rng(seed)
-    worst = {"magnus4": [0.0, 0.0], "midpoint": [0.0, 0.0], "rk4": [0.0, 0.0]}
+    worst: dict[str, Any] = {"magnus4": [0.0, 0.0], "midpoint": [0.0, 0.0], "rk4": [0.0, 0.0]}
     for _ in range(trials):
         q, _r = np.linalg.qr(rng.normal(size=(3, 3)))
         F = q * np.sign(np.linalg.det(q))

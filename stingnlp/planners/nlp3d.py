@@ -25,6 +25,7 @@ import math
 import time
 from dataclasses import replace
 from types import SimpleNamespace
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -234,7 +235,7 @@ class NLP3DPlanner:
         tip = as_pose3d(tip_pose)
         start, target = self.volume.check_query(tip, previous.target, self.probe, entry=False)
         ds = previous.path.ds if ds is None else check_ds(ds)
-        p = previous.path
+        p: Any = previous.path          # a Path3D
         i = int(np.argmin(np.linalg.norm(p.points - start.position, axis=1)))
         i = min(i, len(p.s) - 3)
         sr = p.s[i:] - p.s[i]
