@@ -90,19 +90,18 @@ register("cubic", ("gradient",), "plan_cubic",
          "one cubic curvature spiral from start to target, no obstacle term (thesis 3.1)")
 register("quartic", ("gradient",), "plan_quartic",
          "quartic spiral with an obstacle cost, initialised by the cubic (thesis 3.1)")
+register("nlp", ("nlp",), "plan_nlp",
+         "CasADi/IPOPT risk-optimising NLP with hard κ and κ' bounds, warm-started in the cheapest corridors "
+         "(3-D: non-twisting frame, smooth3d warm starts)",
+         dims=(2, 3))
 register("search", ("search",), "plan_search",
          "risk-weighted lattice search of circular arcs (hybrid A*, fast-marching heuristic); κ' check waived",
          waives=("kappa_rate",))
-register("nlp", ("nlp",), "plan_nlp",
-         "CasADi/IPOPT risk-optimising NLP with hard κ and κ' bounds, warm-started by RG-RRT")
 register("rgrrt3d", ("rrt3d",), "plan_rgrrt3d",
          "3-D RG-RRT of constant-curvature arcs in any plane; κ jumps at the arc junctions, so the κ' check is "
          "waived", waives=("kappa_rate",), dims=(3,))
 register("smooth3d", ("smooth3d",), "plan_smooth3d",
          "3-D RG-RRT arcs averaged in the non-twisting frame: continuous κ, κ and κ' bounded", dims=(3,))
-register("nlp", ("nlp",), "plan_nlp",
-         "CasADi/IPOPT risk-optimising NLP with hard κ and κ' bounds (3-D: non-twisting frame, smooth3d warm starts)",
-         dims=(2, 3))
 
 
 def methods(dims: int | None = 2) -> list[str]:
