@@ -43,6 +43,7 @@ from ..errors import InputError
 from ..geometry import Target
 from ..nlp.models import GAUSS_POINTS, PlanarModel
 from ..nlp.problem import Constraint, CostTerm, PathConstraint, Query, standard_problem
+from ..nlp.refine import solve_refined
 from ..nlp.transcription import Attempt, Transcription
 from ..path import Path
 from ..result import PlanResult, Status
@@ -204,49 +205,21 @@ class NLPPlanner:
 
     def _optimise(self, start, target, guess, n, weights, kappa0, ds, sw, lam=None):
         """Solve from ``guess`` (block values), then refine until the dense path passes
-        the validator and the dense extra constraints.
+        the validator and the dense extra constraints (:func:`~stingnlp.nlp.refine.solve_refined`).
 
         Returns ``(path, report, attempt, broken)``: ``path`` is None when IPOPT failed;
         ``broken`` maps the dense extra constraints the path still breaks to how much.
         """
-        opts = self.options
-        margin_extra = 0.0
-        backoff: dict[str, float] = {}
-        last = None
-        for k in range(opts.refinements + 1):
-            with sw("build"):
-                tr = self.transcription(n)
-            query = self._query(start, target, weights, float(np.ravel(guess["L"])[0]))
-            settings = {"margin": opts.margin + margin_extra, "backoff": dict(backoff)}
-            with sw("solve"):
-                att = tr.solve(tr.pack(guess), tr.params(query), tr.bounds(settings, self.model.pinned(
-                    target, kappa0, guess)), settings, lam)
-            if not att.success:
-                return None, None, att, {}
-            with sw("validate"):
-                path, report = finish(self.model.curve(att.values).samples(), self.cspace, self.probe, start,
-                                      target, ds=ds, method="nlp")
-                dense = {k: getattr(path, k) for k in (*self.model.states, "s")}
-                broken = tr.dense_violations(att, query, dense, self.cspace.fields_function)
-            last = (path, report, att, broken)
-            if report.ok and not broken:
-                return last
-            # an extra constraint broken between the field points: tighten it by twice as much
-            for name, v in broken.items():
-                backoff[name] = backoff.get(name, 0.0) + 2.0 * v
-            # refine: larger margin where collision, finer mesh otherwise
-            kinds = report.kinds()
-            if "collision" in kinds:
-                margin_extra = 2 * margin_extra + MARGIN_STEP_MM
-            values = att.values
-            if kinds - {"collision"} or (k >= 1 and not report.ok):
-                n = max(n, min(2 * n, opts.n_max))
-                values = dict(values, **self.model.resize(values, n))
-                lam = None
-            else:
-                lam = att.duals
-            guess = values
-        return last
+        def check(att, tr, query):
+            path, report = finish(self.model.curve(att.values).samples(), self.cspace, self.probe, start,
+                                  target, ds=ds, method="nlp")
+            dense = {k: getattr(path, k) for k in (*self.model.states, "s")}
+            return path, report, tr.dense_violations(att, query, dense, self.cspace.fields_function)
+
+        return solve_refined(
+            self, guess, n, lambda g: self._query(start, target, weights, float(np.ravel(g["L"])[0])),
+            lambda margin, backoff: {"margin": margin, "backoff": backoff},
+            lambda g: self.model.pinned(target, kappa0, g), check, sw, margin_step=MARGIN_STEP_MM, lam=lam)
 
     def _score(self, path, start, target, weights) -> float:
         """J of a (warm-start) path: its mesh guess, c_min its smallest clearance."""

@@ -34,6 +34,7 @@ from ..errors import InputError
 from ..geometry3d import DIRECTION_TOL, Target3D, as_pose3d
 from ..nlp.models3d import SpatialModel
 from ..nlp.problem import Constraint, Parameter, Problem, Query, standard_problem
+from ..nlp.refine import solve_refined
 from ..nlp.transcription import Attempt, Transcription
 from ..result import PlanResult, Status
 from ..weights import check_weights
@@ -177,39 +178,16 @@ class NLP3DPlanner:
         return path, validate_path(path, self.volume, self.probe, start, target, ds=ds), curve
 
     def _optimise(self, start, target, guess, n, weights, ds, sw, lam=None):
-        """Solve from ``guess``, then refine until the dense path passes validate3d."""
-        opts = self.options
-        margin_extra, backoff, last = 0.0, {}, None
-        for k in range(opts.refinements + 1):
-            with sw("build"):
-                tr = self.transcription(n)
-            query = self._query(start, target, weights, float(np.ravel(guess["L"])[0]))
-            settings = self._settings(target, opts.margin + margin_extra, backoff)
-            with sw("solve"):
-                att = tr.solve(tr.pack(guess), tr.params(query), tr.bounds(settings, self.model.pinned(
-                    target, None, guess)), settings, lam)
-            if not att.success:
-                return None, None, att, {}
-            with sw("validate"):
-                path, report, curve = self._path(att, start, target, ds)
-                broken = tr.dense_violations(att, query, curve.states(path.s), self.fields)
-            last = (path, report, att, broken)
-            if report.ok and not broken:
-                return last
-            for name, v in broken.items():
-                backoff[name] = backoff.get(name, 0.0) + 2.0 * v
-            kinds = report.kinds()
-            if "collision" in kinds:
-                margin_extra = 2 * margin_extra + MARGIN_STEP_MM
-            values = att.values
-            if kinds - {"collision"} or (k >= 1 and not report.ok):
-                n = max(n, min(2 * n, opts.n_max))
-                values = dict(values, **self.model.resize(values, n))
-                lam = None
-            else:
-                lam = att.duals
-            guess = values
-        return last
+        """Solve from ``guess``, then refine until the dense path passes validate3d
+        (:func:`~stingnlp.nlp.refine.solve_refined`, as in 2-D)."""
+        def check(att, tr, query):
+            path, report, curve = self._path(att, start, target, ds)
+            return path, report, tr.dense_violations(att, query, curve.states(path.s), self.fields)
+
+        return solve_refined(
+            self, guess, n, lambda g: self._query(start, target, weights, float(np.ravel(g["L"])[0])),
+            lambda margin, backoff: self._settings(target, margin, backoff),
+            lambda g: self.model.pinned(target, None, g), check, sw, margin_step=MARGIN_STEP_MM, lam=lam)
 
     # ------------------------------------------------------------------ public
     def plan(self, start, target, *, initial=None, rng=None, ds: float = 0.5, weights=None) -> PlanResult:

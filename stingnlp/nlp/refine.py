@@ -1,0 +1,87 @@
+"""Solve, validate, refine: the loop every NLP front end runs (2-D and 3-D alike).
+
+One solve from a warm start rarely settles it: the validator checks the *dense* path,
+and the NLP only holds its constraints at mesh and field points.  So after each solve
+
+- a path that collides between field points gets a larger margin
+  (``margin + m``, ``m`` → ``2m + margin_step``), warm-started from the primal and dual
+  solution;
+- any other violation (or a collision that persists) gets a finer mesh (N → 2N up to
+  ``options.n_max``; the solution is resampled, the multipliers dropped);
+- a dense extra constraint broken between points is tightened by twice the excess
+  (its ``backoff``),
+
+until the path is valid or ``options.refinements`` re-solves are spent.  The front end
+supplies what differs between models: how to turn a solution into a validated path.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Callable
+
+
+def solve_refined(planner: Any, guess: dict, n: int, query: Callable[[dict], Any],
+                  settings: Callable[[float, dict], dict], pinned: Callable[[dict], Any],
+                  check: Callable[[Any, Any, Any], tuple], sw: Any, *, margin_step: float,
+                  lam: Any = None) -> tuple:
+    """Run the refinement loop (module doc) for one warm start.
+
+    Parameters
+    ----------
+    planner
+        Has ``options`` (``refinements``, ``margin``, ``n_max``), ``model`` (``resize``)
+        and ``transcription(n)``.
+    guess : dict
+        Block values of the warm start; ``n`` its mesh size.
+    query : callable ``guess -> Query``
+        The query's parameters for a guess (its length sets the scale).
+    settings : callable ``(margin, backoff) -> dict``
+        The bound settings of the transcription for this margin and these backoffs.
+    pinned : callable ``guess -> dict``
+        The pinned node values (boundary conditions) for a guess.
+    check : callable ``(attempt, transcription, query) -> (path, report, broken)``
+        The dense path of a solution, its validation report and the dense extra
+        constraints it breaks (name → excess).
+    sw : Stopwatch
+    margin_step : float
+        Margin added on the first collision (mm).
+    lam : optional
+        Multipliers to warm-start the first solve.
+
+    Returns
+    -------
+    (path, report, attempt, broken)
+        ``path`` and ``report`` are None when IPOPT failed (``attempt`` says why).
+    """
+    opts = planner.options
+    margin_extra = 0.0
+    backoff: dict[str, float] = {}
+    last = None
+    for k in range(opts.refinements + 1):
+        with sw("build"):
+            tr = planner.transcription(n)
+        q = query(guess)
+        st = settings(opts.margin + margin_extra, dict(backoff))
+        with sw("solve"):
+            att = tr.solve(tr.pack(guess), tr.params(q), tr.bounds(st, pinned(guess)), st, lam)
+        if not att.success:
+            return None, None, att, {}
+        with sw("validate"):
+            path, report, broken = check(att, tr, q)
+        last = (path, report, att, broken)
+        if report.ok and not broken:
+            return last
+        for name, v in broken.items():          # broken between the field points: tighten twice as much
+            backoff[name] = backoff.get(name, 0.0) + 2.0 * v
+        kinds = report.kinds()
+        if "collision" in kinds:
+            margin_extra = 2 * margin_extra + margin_step
+        values = att.values
+        if kinds - {"collision"} or (k >= 1 and not report.ok):
+            n = max(n, min(2 * n, opts.n_max))
+            values = dict(values, **planner.model.resize(values, n))
+            lam = None
+        else:
+            lam = att.duals
+        guess = values
+    return last
