@@ -441,7 +441,9 @@ def _remainder(p: Path, start) -> Path:
                                      p.theta[rest] + dth * fade, p.kappa[rest]]), "replan-guess")
 
 
-def _as_paths(initial):
+def _as_paths(initial, path_type=Path):
+    """The warm starts in ``initial`` (None, a PlanResult or a ``path_type``, or a list
+    of them) as a list; results without a path are dropped."""
     if initial is None:
         return []
     items = initial if isinstance(initial, (list, tuple)) else [initial]
@@ -450,10 +452,11 @@ def _as_paths(initial):
         if isinstance(g, PlanResult):
             if g.path is not None:
                 out.append(g)
-        elif isinstance(g, Path):
+        elif isinstance(g, path_type):
             out.append(g)
         else:
-            raise InputError(f"initial: expected a PlanResult or Path (or a list of them), got {type(g).__name__}")
+            raise InputError(f"initial: expected a PlanResult or {path_type.__name__} (or a list of them), "
+                             f"got {type(g).__name__}")
     return out
 
 

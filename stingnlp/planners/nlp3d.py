@@ -40,6 +40,7 @@ from ..result import PlanResult, Status
 from ..weights import check_weights
 from ._common import Stopwatch, as_rng, check_ds, result
 from .arcs3d import perpendicular
+from .nlp import _as_paths as _as_paths2d
 from .nlp import MARGIN_STEP_MM, MESH_BUCKET, NLP_WEIGHTS, NLPOptions
 from .rrt3d import check_inputs3d, make_path, validate_path
 
@@ -324,19 +325,7 @@ class NLP3DPlanner:
 def _as_paths(initial):
     from ..path3d import Path3D
 
-    if initial is None:
-        return []
-    items = initial if isinstance(initial, (list, tuple)) else [initial]
-    out = []
-    for g in items:
-        if isinstance(g, PlanResult):
-            if g.path is not None:
-                out.append(g)
-        elif isinstance(g, Path3D):
-            out.append(g)
-        else:
-            raise InputError(f"initial: expected a PlanResult or Path3D (or a list of them), got {type(g).__name__}")
-    return out
+    return _as_paths2d(initial, Path3D)
 
 
 def planner_for3d(volume, probe, options: NLPOptions | None = None) -> NLP3DPlanner:
