@@ -85,3 +85,14 @@ def solve_refined(planner: Any, guess: dict, n: int, query: Callable[[dict], Any
             lam = att.duals
         guess = values
     return last
+
+
+def record_attempt(path: Any, report: Any, att: Any, broken: dict, attempts: list, failures: set) -> bool:
+    """Note one :func:`solve_refined` outcome in ``attempts`` (a line each) and
+    ``failures`` (``"infeasible"`` / ``"failed"``); True when it gave a valid path."""
+    bad = sorted(report.kinds() | set(broken)) if path is not None else []
+    attempts.append(f"{att.status} but invalid ({', '.join(bad)})" if bad else att.status)
+    if path is None or bad:
+        failures.add("infeasible" if "Infeasible" in att.status else "failed")
+        return False
+    return True

@@ -43,7 +43,7 @@ from ..errors import InputError
 from ..geometry import Target
 from ..nlp.models import GAUSS_POINTS, PlanarModel
 from ..nlp.problem import Constraint, CostTerm, PathConstraint, Query, standard_problem
-from ..nlp.refine import solve_refined
+from ..nlp.refine import record_attempt, solve_refined
 from ..nlp.transcription import Attempt, Transcription
 from ..path import Path
 from ..result import PlanResult, Status
@@ -344,10 +344,7 @@ class NLPPlanner:
             guess = self.model.guess(gpath, n)
             path, report, att, broken = self._optimise(start, target, guess, n, weights, kappa0, ds, sw, lam)
             last = att
-            bad = sorted(report.kinds() | set(broken)) if path is not None else []
-            attempts.append(f"{att.status} but invalid ({', '.join(bad)})" if bad else att.status)
-            if path is None or bad:
-                failures.add("infeasible" if "Infeasible" in att.status else "failed")
+            if not record_attempt(path, report, att, broken, attempts, failures):
                 continue
             solutions.append((path, report, att, g))
             if len(solutions) >= opts.n_solutions and (global_ok or opts.warm_start != "corridors" or provided):

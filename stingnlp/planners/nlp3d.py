@@ -34,7 +34,7 @@ from ..errors import InputError
 from ..geometry3d import DIRECTION_TOL, Target3D, as_pose3d
 from ..nlp.models3d import SpatialModel
 from ..nlp.problem import Constraint, Parameter, Problem, Query, standard_problem
-from ..nlp.refine import solve_refined
+from ..nlp.refine import record_attempt, solve_refined
 from ..nlp.transcription import Attempt, Transcription
 from ..result import PlanResult, Status
 from ..weights import check_weights
@@ -263,10 +263,7 @@ class NLP3DPlanner:
             guess["cmin"] = float(np.clip(np.min(self.volume.clearance(gpath.points)), -cap, cap))
             path, report, att, broken = self._optimise(start, target, guess, n, weights, ds, sw, lam0)
             last = att
-            bad = sorted(report.kinds() | set(broken)) if path is not None else []
-            attempts.append(f"{att.status} but invalid ({', '.join(bad)})" if bad else att.status)
-            if path is None or bad:
-                failures.add("infeasible" if "Infeasible" in att.status else "failed")
+            if not record_attempt(path, report, att, broken, attempts, failures):
                 continue
             solutions.append((path, report, att, g))
             if len(solutions) >= self.options.n_solutions:
