@@ -24,7 +24,6 @@ with no free space at all; 1 an internal error.
 from __future__ import annotations
 
 import argparse
-import importlib
 import json
 import math
 import os
@@ -41,15 +40,6 @@ VOLUME_SUFFIXES = (".nii", ".nii.gz")
 DEFAULT_RMIN = 35.0         #: mm, when neither a flag nor the case gives one
 DEFAULT_DIAMETER = 2.0      #: mm
 
-#: 3-D planners not (or not yet) in :mod:`stingnlp.planners.registry` with ``dims=(3,)``:
-#: name -> (module, function, validator checks waived for it, description).  The
-#: registry's 3-D methods come first; these fill in (and tests add stubs here).
-METHODS3D = {
-    "smooth3d": ("stingnlp.planners.smooth3d", "plan_smooth3d", (),
-                 "RG-RRT in 3-D, then a continuous-curvature smoothing"),
-    "rgrrt3d": ("stingnlp.planners.rrt3d", "plan_rgrrt3d", ("kappa_rate",),
-                "reachability-guided RRT over arcs in any plane (curvature jumps at the joints)"),
-}
 #: Preferred default methods, first available wins.
 DEFAULT_METHODS = ("nlp", "smooth3d", "rgrrt3d")
 
@@ -86,33 +76,22 @@ def wants_3d(argv) -> bool:
 
 
 # ---------------------------------------------------------------------------- methods
-def _registry3d() -> list[str]:
-    """The registry's methods planning on volumes (none if it has no ``dims``)."""
+def methods() -> list[str]:
+    """The 3-D method names (the registry's methods with ``dims`` 3), available or not."""
     from .planners import registry
 
-    try:
-        return list(registry.methods(3))
-    except TypeError:                           # a registry without dims: 2-D only
-        return []
-
-
-def methods() -> list[str]:
-    """The 3-D method names, available or not."""
-    reg = _registry3d()
-    return reg + [m for m in METHODS3D if m not in reg]
+    return registry.methods(3)
 
 
 def waives(method: str) -> tuple:
     """Validator checks waived for ``method``'s paths."""
-    if method in _registry3d():
-        from .planners import registry
+    from .planners import registry
 
-        return tuple(registry.spec(method).waives)
-    return tuple(METHODS3D[method][2])
+    return tuple(registry.spec(method).waives)
 
 
 def is_available(method: str) -> bool:
-    """The method's module imports."""
+    """The method is a 3-D one and its module imports."""
     try:
         planner(method)
     except InputError:
@@ -122,21 +101,14 @@ def is_available(method: str) -> bool:
 
 def planner(method: str):
     """The planning function of a 3-D method, or :class:`InputError`."""
-    if method in _registry3d():
-        from .planners import registry
+    from .planners import registry
 
-        try:
-            return registry.get(method)
-        except InputError as exc:
-            raise InputError(f"--method: {exc}") from None
-    if method not in METHODS3D:
+    if method not in methods():
         raise InputError(f"--method: expected one of {', '.join(methods())} for a 3-D volume, got {method!r}")
-    module, function = METHODS3D[method][:2]
     try:
-        fn = getattr(importlib.import_module(module), function)
-    except (ImportError, AttributeError) as exc:
-        raise InputError(f"--method: expected an available 3-D planner, got {method!r} ({exc})") from None
-    return fn
+        return registry.get(method)
+    except InputError as exc:
+        raise InputError(f"--method: {exc}") from None
 
 
 def default_method() -> str:

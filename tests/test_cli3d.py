@@ -61,11 +61,14 @@ def plan_through_wall(volume, probe, start, target, **kw):
 
 @pytest.fixture(autouse=True)
 def stubs(monkeypatch):
-    table = dict(cli3d.METHODS3D)
-    table["stub3d"] = (__name__, "plan_stub", (), "straight-line stub (tests)")
-    table["none3d"] = (__name__, "plan_nothing", (), "never finds a path (tests)")
-    table["bad3d"] = (__name__, "plan_through_wall", (), "returns an invalid path (tests)")
-    monkeypatch.setattr(cli3d, "METHODS3D", table)
+    from stingnlp.planners import registry
+
+    stub_fns = {"stub3d": plan_stub, "none3d": plan_nothing, "bad3d": plan_through_wall}
+    for name, fn in stub_fns.items():           # 3-D methods of the registry, planned by the stubs here
+        monkeypatch.setitem(registry._METHODS, name, registry.MethodSpec(name, (), fn.__name__, "stub (tests)",
+                                                                         (), (3,)))
+    real_get = registry.get
+    monkeypatch.setattr(registry, "get", lambda m: stub_fns[m] if m in stub_fns else real_get(m))
     CALLS.clear()
 
 
