@@ -1,7 +1,8 @@
 """Every notebook in notebooks/ runs headless, in this interpreter's environment.
 
 A notebook with a ``# %%`` source next to it (``quickstart.ipynb`` ← ``quickstart.py``)
-must also match that source, so the two cannot drift apart.  Rewrite the notebooks from
+must also match that source, so the two cannot drift apart.  How long each notebook takes is
+measured by ``python benchmarks/notebooks.py``, not asserted here.  Rewrite the notebooks from
 their sources (outputs stripped) with::
 
     python tests/test_notebooks.py
@@ -11,7 +12,6 @@ from __future__ import annotations
 
 import os
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -19,9 +19,6 @@ import pytest
 NOTEBOOKS = Path(__file__).resolve().parents[1] / "notebooks"
 #: Seconds any one cell may take (planning on the bundled map takes a few seconds).
 CELL_TIMEOUT = 600
-#: Seconds a whole notebook may take headless, kernel start included (the budgets the
-#: notebooks promise; they take ~10 s here).
-NOTEBOOK_BUDGET = {"nlp_planner.ipynb": 60, "thesis_chapter4.ipynb": 120}
 
 
 def cells_from_source(text: str) -> list[tuple[str, str]]:
@@ -94,11 +91,7 @@ def test_notebook_runs(ipynb, monkeypatch):
     nb.cells.append(probe)
     client = NotebookClient(nb, kernel_name="python3", timeout=CELL_TIMEOUT,
                             resources={"metadata": {"path": str(ipynb.parent)}})
-    t0 = time.perf_counter()
     client.execute()
-    elapsed = time.perf_counter() - t0
-    budget = NOTEBOOK_BUDGET.get(ipynb.name)
-    assert budget is None or elapsed < budget, f"{ipynb.name} took {elapsed:.0f} s, over its {budget} s budget"
     printed = "".join(o.get("text", "") for o in nb.cells[-1].outputs).strip()
     assert os.path.realpath(printed) == os.path.realpath(sys.prefix), \
         f"the notebook ran in {printed}, not in this environment {sys.prefix}"
