@@ -17,8 +17,8 @@ The planner's path is validated again (:func:`stingnlp.validate3d.validate3d`) b
 anything is written; ``--out`` holds ``stingnlp.path3d/1`` and is written last.
 
 Exit status as in 2-D: 0 a valid path was written; 2 bad input (one line on stderr);
-3 no valid path (one line on stderr, nothing at ``--out``), which includes a volume
-with no free space at all; 1 an internal error.
+3 no valid path (one line on stderr, nothing at ``--out``); 1 an internal error.  A volume
+with no free space at all is bad input, as a 2-D map with none is.
 """
 
 from __future__ import annotations
@@ -186,7 +186,6 @@ def query(args):
     Returns
     -------
     (volume, probe, start, target, case_name, method)
-        ``volume`` is None when it has no free space at all (a no-path outcome).
     """
     from .geometry3d import Pose3D, Target3D
     from .probe import DEFAULT_KAPPA_RATE_MAX, Probe
@@ -228,7 +227,8 @@ def query(args):
 
     vol = Volume.from_nifti(args.map, probe_diameter=probe.diameter)
     if bool(vol.obstacle.all()):
-        return None, probe, pose, target, case_name, method
+        raise InputError(f"volume: expected free space for a probe of diameter {probe.diameter:g} mm, got none "
+                         f"after dilation (every voxel of {args.map!r} is 'avoid' or within the probe radius of it)")
     pose, target = vol.check_query(pose, target, probe)
     return vol, probe, pose, target, case_name, method
 
@@ -257,10 +257,6 @@ def cmd_plan(args) -> int:
 
     t0 = time.perf_counter()
     vol, probe, start, target, case_name, method = query(args)
-    if vol is None:
-        _err(f"no valid path: the volume {args.map!r} has no free space (all 'avoid' after dilation by the "
-             f"probe radius); nothing written to {args.out}")
-        return EXIT_NO_PATH
     result = planner(method)(vol, probe, start, target, rng=args.seed, ds=args.ds)
     if result.status is Status.BAD_INPUT:
         raise InputError(result.message or "bad input")

@@ -250,12 +250,11 @@ def test_select_on_a_volume_is_bad_input(tmp_path, capsys):
 
 
 # ---------------------------------------------------------------------------- no path: exit 3
-def test_all_avoid_volume_is_no_path(tmp_path, capsys):
+def test_all_avoid_volume_is_bad_input_as_in_2d(tmp_path, capsys):
     vol = write_volume(tmp_path, np.full((N, N, N), 255, np.uint8))
     rc, _, err = run_main(capsys, "plan", vol, f"--start={START}", f"--target={TARGET}", "--method", "stub3d",
                           "--out", tmp_path / "p.json")
-    assert rc == 3, err
-    assert "no valid path" in err and "no free space" in err and len(err.strip().splitlines()) == 1
+    assert_bad(rc, err, "volume", "free space")
     assert not (tmp_path / "p.json").exists() and not CALLS
 
 
