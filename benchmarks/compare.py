@@ -49,6 +49,7 @@ from stingnlp.path import Path, path_costs  # noqa: E402
 from stingnlp.planners import registry  # noqa: E402
 
 import cases as bench_cases  # noqa: E402
+import risk_gap  # noqa: E402
 
 DS = 0.5
 #: RRT stops at its first solution; this caps a query that finds none.
@@ -570,6 +571,7 @@ def main(argv=None) -> int:
         [c["id"] for c in cases if c["map"] == "axial" and c["feasible"]][:1]
     plot_ids = list(dict.fromkeys(plot_ids))
     paths_by_case = {}
+    gap_paths = {}          # (case, seed, planner) -> path, for risk_gap
 
     loads = []              # 1-minute load average, sampled after each case
 
@@ -585,6 +587,8 @@ def main(argv=None) -> int:
                 out = run_sn(env, case, m, seed)
                 rec, res = out if isinstance(out, tuple) else (out, None)
                 records.append(rec)
+                if m in risk_gap.GAP_PLANNERS and res is not None and res.path is not None:
+                    gap_paths[(case["id"], seed, m)] = res.path
                 if seed == seeds[0] and case["id"] in plot_ids and res is not None and res.path is not None:
                     paths_by_case.setdefault(case["id"], {})[m] = res.path
         print(f"  {case['id']:<38} " + "  ".join(
@@ -621,6 +625,8 @@ def main(argv=None) -> int:
                 for name, planner in ompl_list:
                     rec, path = run_ompl(om, setups, env, case, name, planner, seed, budget)
                     records.append(rec)
+                    if name in risk_gap.GAP_PLANNERS and path is not None:
+                        gap_paths[(case["id"], seed, name)] = path
                     if seed == seeds[0] and case["id"] in plot_ids and path is not None:
                         paths_by_case.setdefault(case["id"], {})[name] = path
             print(f"  {case['id']:<38} " + "  ".join(
@@ -637,6 +643,9 @@ def main(argv=None) -> int:
 
     planners = methods + [n for n, _ in ompl_list]
     rows = summarise(records, planners)
+    by_id = {c["id"]: c for c in cases}
+    gap = risk_gap.attribute(records, gap_paths,
+                             lambda cid: env.cspace(by_id[cid]["map"], by_id[cid]["probe_diameter"]))
     scaling = []
     if not (args.quick or args.no_scaling):
         import scaling as bench_scaling
@@ -654,6 +663,7 @@ def main(argv=None) -> int:
         hs = hot_spots(profiler)
 
     md = render_md(mach, notes, cases, seeds, rows, records, env, ompl_setup, scaling, hs, profiled, budget, t_run)
+    md = md.replace("\n## Set-up (one-time", "\n".join(risk_gap.render(gap)) + "\n\n## Set-up (one-time", 1)
     print()
     print(md)
     (out_dir / "results.md").write_text(md)
@@ -662,7 +672,7 @@ def main(argv=None) -> int:
     doc = {"format": "stingnlp.bench-results/1", "machine": mach, "notes": notes, "quick": args.quick,
            "seeds": seeds, "bitstar_budget": budget, "summary": rows, "setup": env.setup,
            "nlp_setup": {f"{k[0]} rmin {k[1]:g}": v for k, v in env.nlp_setup.items()},
-           "ompl_setup": ompl_setup, "scaling": scaling,
+           "ompl_setup": ompl_setup, "scaling": scaling, "risk_gap": gap,
            "records": [{k: v for k, v in r.items() if k != "traceback"} for r in records]}
     (out_dir / "results.json").write_text(json.dumps(doc, indent=1, default=float) + "\n")
     figures(out_dir, env, [c for c in cases if c["id"] in plot_ids], paths_by_case, rows)

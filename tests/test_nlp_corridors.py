@@ -46,7 +46,7 @@ def test_solves_a_maze_that_rgrrt_cannot_warm_start():
     assert sn.plan_rgrrt(cs, probe, start, target, rng=0, time_limit=600.0).status is sn.Status.NO_PATH
     # ~1 m of path: a coarser mesh than the default keeps the solver small
     res = plan_nlp(cs, probe, start, target, rng=0, options=NLPOptions(
-        spacing=4.0, n_max=320, search=SearchOptions(time_limit=600.0)))
+        spacing=4.0, n_max=320, search=SearchOptions()))
     assert res.status is sn.Status.SOLVED, res.message
     assert sn.validate(res.path, cs, probe, start, target, ds=0.5).ok
     assert res.path.length > 900.0

@@ -82,7 +82,8 @@ def test_registry_plan_turns_every_malformed_call_into_bad_input(case, method, b
 
 
 WRONG = [("max_tries", 0), ("tries", 0), ("time_limit", math.inf), ("time_limit", float("nan")),
-         ("goal_bias", 1.5), ("max_iter", 2.5), ("max_iter", True), ("prune", "yes"), ("kappa_start", math.nan)]
+         ("goal_bias", 1.5), ("max_iter", 2.5), ("max_iter", True), ("prune", "yes"), ("kappa_start", math.nan),
+         ("max_expansions", 0)]
 
 
 @pytest.mark.parametrize("method", NON_NLP)

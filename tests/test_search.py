@@ -125,8 +125,8 @@ def test_solves_a_maze_that_rgrrt_cannot_warm_start():
     # iteration-bound (not time-bound), so the RG-RRT outcome is deterministic
     rr = sn.plan_rgrrt(cs, probe, start, target, rng=0, time_limit=600.0)
     assert rr.status is sn.Status.NO_PATH
-    # the default 5 s limit could bind on a loaded machine: bound by expansions instead
-    res = plan_search(cs, probe, start, target, options=SearchOptions(time_limit=600.0))
+    # the search is bound by expansions only (no clock), so the outcome is deterministic too
+    res = plan_search(cs, probe, start, target)
     check_valid(res, cs, probe)
     assert res.path.length > 900.0
 

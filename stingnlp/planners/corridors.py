@@ -42,9 +42,12 @@ TUBE_MM = 3.0
 #: (nor a quarter-pixel sampled arc) slips through it diagonally.
 CUT_PX = 3
 #: Searches after the first look for alternatives only: at most this many refinements
-#: and seconds each (the first search keeps the options given).
+#: and expansions each (the first search keeps the options given).  A count, not a
+#: time: the warm starts, hence the NLP's answer, do not depend on the machine's load.
+#: On the 35 non-held-out benchmark cases every later search that found a path took
+#: ≤ 500 expansions (about 0.05 s); 3000 is about what the former 0.25 s allowed.
 LATER_REFINEMENTS = 0
-LATER_TIME_LIMIT = 0.25
+LATER_MAX_EXPANSIONS = 3000
 #: Risk from which tissue components make corridors too (raw risk, level / 5).
 HIGH_RISK = 0.6
 #: Smaller generator components are ignored (pixels).
@@ -91,7 +94,8 @@ def path_cost(path: Path, cspace, weights=None) -> float:
 
 
 def corridor_warm_starts(cspace, probe, start, target, *, k: int = 3, weights=None, options=None,
-                         ds: float = 0.5, tube: float = TUBE_MM, max_searches: int | None = None) -> list[Path]:
+                         ds: float = 0.5, tube: float = TUBE_MM, max_searches: int | None = None,
+                         log: list | None = None) -> list[Path]:
     """Warm starts in the ``k`` cheapest distinct homotopy classes found (module doc).
 
     Parameters
@@ -110,6 +114,9 @@ def corridor_warm_starts(cspace, probe, start, target, *, k: int = 3, weights=No
         Sets the discs around the start and target that cuts leave free (module doc).
     max_searches : int, optional
         Searches at most (default 3·k).
+    log : list, optional
+        Receives each search's ``info`` dict (expansions, levels, why it stopped), with
+        ``"cut"`` (None for the first search, else the index of the cut).
 
     Returns
     -------
@@ -130,13 +137,15 @@ def corridor_warm_starts(cspace, probe, start, target, *, k: int = 3, weights=No
         _disc(cspace, target.x, target.y, 2 * tube)
     first = _check_options(options)
     later = replace(first, refinements=min(first.refinements, LATER_REFINEMENTS),
-                    time_limit=min(first.time_limit, LATER_TIME_LIMIT))
+                    max_expansions=min(first.max_expansions, LATER_MAX_EXPANSIONS))
     generators = class_generators(cspace, weights)
     kept: list[Path] = []
+    searches: list[dict] = [] if log is None else log
 
-    def run(blocked, opts, field=None):
-        arcs, _ = search_refined(cspace, probe, start, target, weights=weights, options=opts, blocked=blocked,
+    def run(blocked, opts, field=None, cut=None):
+        arcs, info = search_refined(cspace, probe, start, target, weights=weights, options=opts, blocked=blocked,
                                  field=field)
+        searches.append(dict(info, cut=cut))
         if arcs is None:
             return None
         path, report = finish(chain_samples(arcs_to_edges(start, arcs), DENSE_STEP), cspace, probe, start,
@@ -150,14 +159,14 @@ def corridor_warm_starts(cspace, probe, start, target, *, k: int = 3, weights=No
         base = _start_cost(cost_to_go(cspace, target, weights), cspace, start)
         # one cut per generator component, nearest to the cheapest path first; a cut
         # whose cost-to-go (curvature ignored) is far above the best is not searched
-        for cut in _cuts(cspace, best, generators, max_searches - 1):
+        for n_cut, cut in enumerate(_cuts(cspace, best, generators, max_searches - 1)):
             if len(kept) >= k:
                 break
             blocked = cut & ~keep_free
             field = cost_to_go(cspace, target, weights, blocked=blocked)
             if not _start_cost(field, cspace, start) <= base * (1.0 + CLASS_SLACK):
                 continue
-            run(blocked, later, field)
+            run(blocked, later, field, n_cut)
     kept.sort(key=lambda p: p.costs["search_cost"])
     return kept
 

@@ -27,17 +27,22 @@ returns one — the cheapest in G.  This is weaker than the resolution completen
 state lattice with exact end points (Pivtoraiko & Kelly): which pose represents a class
 depends on the search order, so a path of primitive sequences that passes through a
 class by a pose other than its representative may be missed; refining ``cell``,
-``headings`` and ``step`` refines G.  A budget (``max_expansions``, ``time_limit``)
-ends the search with NO_PATH and says so in the message.
+``headings`` and ``step`` refines G.  A budget of expanded poses (``max_expansions``,
+shared by the refinement levels) ends the search with NO_PATH and says so in the
+message.  The budget is a count, never a clock: the same query gives the same path on
+an idle and on a loaded machine.
 
 Budget and defaults: ``cell`` = step/1.5 = 2 mm and 64 headings first, refined twice
 (1 mm / 128, 0.5 mm / 256) only while the graph is exhausted without a path; on the 35
 bundled benchmark cases every feasible one is solved (the first level is
 enough except on two narrow corridors; median 0.05 s per query in benchmarks/compare.py).
 The collision test is conservative (a square of ±0.15 px around each quarter-pixel
-sample), so a returned path always passes the
-validator.  Primitives are precomputed once per (probe, options) in the local frame and
-rotated per expansion (numpy, all primitives at once).
+sample), so a returned path always passes the validator; it reads four entries per
+sample of a bad-pixel grid padded by one pixel of "bad" (so no bounds test).  A goal arc
+is first checked at one sample per pixel against that sample's own pixel (a necessary
+condition), which rejects most of them cheaply.  Primitives are precomputed once per
+(probe, options) in the local frame and rotated per expansion, and the children of an
+expansion (cost, heuristic, class key) are computed all at once in numpy.
 
 Not done: a continuous-κ version (clothoid transitions between the arcs).  The NLP takes
 the arc chains as warm starts as it does RG-RRT's.
@@ -47,7 +52,6 @@ from __future__ import annotations
 
 import heapq
 import math
-import time
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -65,6 +69,9 @@ METHOD = "search"
 #: the sample spacing (0.125 px), with room for the resampled path's chord and
 #: interpolation error (≤ 0.002 px at ds = 0.5 mm, rmin ≥ 15 mm).
 CHECK_MARGIN_PX = 0.15
+#: Span of the (shifted) cell row index in a class key, which is one integer per class:
+#: more than any map's rows of cells (a 0.5 mm cell on a 1 m map: 2000).
+KEY_SPAN = 1 << 24
 
 
 def _odd_at_least_3(name, v):
@@ -95,10 +102,9 @@ class SearchOptions(PlannerOptions):
     #: when G holds no path (every class expanded), search again this many times, each
     #: time with half the cell and twice the heading bins
     refinements: int = opt(2, integer(0))
-    #: budget per search: poses expanded
+    #: budget of a search, over all its refinement levels: poses expanded (a count, not a
+    #: time, so that a query's answer does not depend on the machine's load)
     max_expansions: int = opt(100_000, integer(1))
-    #: budget per search (s)
-    time_limit: float = opt(5.0, real(0.0, strict=True))
 
 
 def _check_options(options) -> SearchOptions:
@@ -146,44 +152,69 @@ class LatticeSearch:
         self.prims = _Primitives(self.kappas, opts.step, 0.25 * cspace.resolution)
         self.cell = opts.cell if opts.cell is not None else opts.step / 1.5
         self.shot_radius = opts.shot_radius if opts.shot_radius is not None else 3.0 * probe.rmin
+        self._grid_key: tuple | None = None
+        # a circular arc inside the map box is at most π × its diagonal long (more than a
+        # half circle: diameter ≤ diagonal; less: length ≤ π/2 × chord)
+        self.longest_arc = math.pi * math.hypot(*cspace.shape) * cspace.resolution
 
     # ------------------------------------------------------------------ geometry
+    def _grids(self, blocked):
+        """Padded (one pixel of ``True`` all round) bad-pixel grids, flattened: away from
+        the entry and within it (CONVENTIONS' entry rule), with ``blocked`` added; cached
+        for the last ``blocked`` mask seen (the corridor search reuses one per cut)."""
+        if self._grid_key is not None and self._grid_key[0] is blocked:
+            return self._grid_key[1]
+        cs = self.cspace
+
+        def pad(grid):
+            g = np.asarray(grid, bool)
+            if blocked is not None:
+                g = g | np.asarray(blocked, bool)
+            return np.pad(g, 1, constant_values=True).ravel()
+
+        grids = (pad(cs.obstacle), pad(cs.avoid))
+        self._grid_key = (blocked, grids)
+        return grids
+
     def _free(self, x, y, s, blocked):
         """Per point: free under the entry rule (and not in ``blocked``), conservatively.
 
         A point is free only if every pixel touched by the square of half-side
-        :data:`CHECK_MARGIN_PX` pixels around it is free.  The samples are a quarter pixel
-        apart, so every point of the curve lies within that square of a sample: a curve
-        passed by the search has no point in an obstacle pixel (the validator's own
-        quarter-pixel samples, of the resampled path, cannot find one it missed).
+        :data:`CHECK_MARGIN_PX` pixels around it is free (and inside the map).  The
+        samples are a quarter pixel apart, so every point of the curve lies within that
+        square of a sample: a curve passed by the search has no point in an obstacle pixel
+        (the validator's own quarter-pixel samples, of the resampled path, cannot find one
+        it missed).
 
         Returns ``free, i, j`` (the nearest pixel's indices, for the cost lookup).
         """
         cs = self.cspace
         h, w = cs.shape
+        wp = w + 2
         fy = y / cs.resolution
         fx = x / cs.resolution
         d = CHECK_MARGIN_PX
-        i0, i1 = np.rint(fy - d).astype(np.int64), np.rint(fy + d).astype(np.int64)
-        j0, j1 = np.rint(fx - d).astype(np.int64), np.rint(fx + d).astype(np.int64)
-        inside = (i0 >= 0) & (j0 >= 0) & (i1 < h) & (j1 < w)
-        i0, i1 = np.clip(i0, 0, h - 1), np.clip(i1, 0, h - 1)
-        j0, j1 = np.clip(j0, 0, w - 1), np.clip(j1, 0, w - 1)
+        # indices in the padded grid, clipped into its border ring (which is bad): the
+        # same test as "inside the map and no touched pixel bad"
+        i0 = np.minimum(np.maximum(np.rint(fy - d) + 1, 0), h + 1).astype(np.intp) * wp
+        i1 = np.minimum(np.maximum(np.rint(fy + d) + 1, 0), h + 1).astype(np.intp) * wp
+        j0 = np.minimum(np.maximum(np.rint(fx - d) + 1, 0), w + 1).astype(np.intp)
+        j1 = np.minimum(np.maximum(np.rint(fx + d) + 1, 0), w + 1).astype(np.intp)
+        a, b, c, e = i0 + j0, i0 + j1, i1 + j0, i1 + j1
+        obst, avoid = self._grids(blocked)
 
         def hit(grid):
-            return grid[i0, j0] | grid[i0, j1] | grid[i1, j0] | grid[i1, j1]
+            return grid[a] | grid[b] | grid[c] | grid[e]
 
-        bad = hit(cs.obstacle)
+        bad = hit(obst)
         entry = s < self.probe.diameter
-        if np.any(entry):
-            bad = np.where(entry, hit(cs.avoid), bad)
-        if blocked is not None:
-            bad = bad | hit(blocked)
+        if entry.any():
+            bad = np.where(entry, hit(avoid), bad)
         if self.probe.max_length is not None:
-            bad = bad | (s > self.probe.max_length)
-        i = np.clip(np.rint(fy).astype(np.int64), 0, h - 1)
-        j = np.clip(np.rint(fx).astype(np.int64), 0, w - 1)
-        return inside & ~bad, i, j
+            bad |= s > self.probe.max_length
+        i = np.minimum(np.maximum(np.rint(fy), 0), h - 1).astype(np.intp)
+        j = np.minimum(np.maximum(np.rint(fx), 0), w - 1).astype(np.intp)
+        return ~bad, i, j
 
     def _shot(self, pose, s0, target, cost, blocked):
         """The goal arc from ``pose`` through the target: (κ, length, cost) or None."""
@@ -192,18 +223,33 @@ class LatticeSearch:
             return None
         if target.has_heading and not target.heading_ok(pose[2] + phi, 1e-3):
             return None
-        # a coarse pass (one sample per pixel) rejects most shots cheaply; then the quarter pixel
-        for spacing in (self.cspace.resolution, 0.25 * self.cspace.resolution):
-            t = np.linspace(0.0, length, max(2, int(math.ceil(length / spacing)) + 1))
-            x, y = _arc_points(pose, kappa, t)
-            ok, i, j = self._free(x, y, s0 + t, blocked)
-            if not ok.all():
-                return None
+        if length > self.longest_arc:
+            return None                     # it leaves the map (e.g. a target just behind the pose)
+        # a coarse pass rejects most shots cheaply: one sample per pixel, its own pixel only
+        # (a necessary condition of the full test), past the entry margin
+        cs = self.cspace
+        t = np.linspace(0.0, length, max(2, int(math.ceil(length / cs.resolution)) + 1))
+        t = t[s0 + t >= self.probe.diameter]
+        x, y = _arc_points(pose, kappa, t)
+        h, w = cs.shape
+        pi = np.minimum(np.maximum(np.rint(y / cs.resolution) + 1, 0), h + 1).astype(np.intp)
+        pj = np.minimum(np.maximum(np.rint(x / cs.resolution) + 1, 0), w + 1).astype(np.intp)
+        if self._grids(blocked)[0][pi * (w + 2) + pj].any():
+            return None
+        t = np.linspace(0.0, length, max(2, int(math.ceil(length / (0.25 * cs.resolution))) + 1))
+        x, y = _arc_points(pose, kappa, t)
+        ok, i, j = self._free(x, y, s0 + t, blocked)
+        if not ok.all():
+            return None
         return kappa, length, float(np.mean(cost[i, j])) * length
 
     # ------------------------------------------------------------------ search
-    def search(self, start, target, *, weights=None, blocked=None, field=None):
+    def search(self, start, target, *, weights=None, blocked=None, field=None, max_expansions=None):
         """Cheapest κ-feasible chain of arcs in the graph G (module doc).
+
+        ``max_expansions`` (default ``options.max_expansions``) bounds the poses expanded;
+        nothing else (no clock) ends the search early, so the answer is the same on any
+        machine and load.
 
         Returns
         -------
@@ -218,6 +264,7 @@ class LatticeSearch:
             field = cost_to_go(cs, target, weights, blocked=blocked)
         alpha = float(np.min(cost))
         eps = opts.heuristic_weight
+        budget = opts.max_expansions if max_expansions is None else int(max_expansions)
         P = self.prims
         nbin = opts.headings
         binw = 2 * math.pi / nbin
@@ -233,33 +280,29 @@ class LatticeSearch:
             return v
 
         def key(x, y, th):
-            return (int(math.floor(x / self.cell)), int(math.floor(y / self.cell)),
-                    int(math.floor((th % (2 * math.pi)) / binw + 0.5)) % nbin)
+            return ((int(math.floor(x / self.cell)) * KEY_SPAN + int(math.floor(y / self.cell)) + 1) * nbin
+                    + int(math.floor((th % (2 * math.pi)) / binw + 0.5)) % nbin)
 
         poses = [(start.x, start.y, start.theta)]
         parent = [-1]
         via = [None]                         # (κ, length) of the arc into the node
-        g = [0.0]
         s = [0.0]
         goal = [False]
-        best = {key(*poses[0]): 0.0}
+        node_key = [key(*poses[0])]
+        best = {node_key[0]: 0.0}
         heap = [(eps * heur(start.x, start.y, True), 0.0, 0)]
         expansions = 0
-        t0 = time.perf_counter()
         stopped = "every reachable class expanded"
         while heap:
             f, gn, n = heapq.heappop(heap)
             if goal[n]:
                 return self._arcs(n, parent, via), {"expansions": expansions, "cost": gn, "nodes": len(poses)}
-            if gn > best.get(key(*poses[n]), math.inf) and not goal[n]:
+            if gn > best[node_key[n]]:
                 continue                    # its class has a cheaper pose now
+            if expansions >= budget:
+                stopped = f"budget of {budget} expansions spent"
+                break
             expansions += 1
-            if expansions > opts.max_expansions:
-                stopped = f"budget of {opts.max_expansions} expansions spent"
-                break
-            if (expansions & 255) == 0 and time.perf_counter() - t0 > opts.time_limit:
-                stopped = f"time limit of {opts.time_limit:g} s spent"
-                break
             x, y, th = poses[n]
             s0 = s[n]
             # goal arc
@@ -269,36 +312,44 @@ class LatticeSearch:
                     poses.append((tx, ty, th + sh[0] * sh[1]))
                     parent.append(n)
                     via.append((sh[0], sh[1]))
-                    g.append(gn + sh[2])
                     s.append(s0 + sh[1])
                     goal.append(True)
+                    node_key.append(-1)
                     heapq.heappush(heap, (gn + sh[2], gn + sh[2], len(poses) - 1))
             c, sn_ = math.cos(th), math.sin(th)
             X = x + c * P.dx - sn_ * P.dy
             Y = y + sn_ * P.dx + c * P.dy
             ok, I, J = self._free(X, Y, s0 + P.t[None, :], blocked)
-            good = ok.all(axis=1)
-            if not good.any():
+            good = np.flatnonzero(ok.all(axis=1))
+            if good.size == 0:
                 continue
-            ecost = cost[I, J].mean(axis=1) * P.step
-            entry = s0 + P.step < self.probe.diameter
-            for p in np.flatnonzero(good):
-                xe, ye, the = float(X[p, -1]), float(Y[p, -1]), th + float(P.dth[p])
-                hv = heur(xe, ye, entry)
-                if not math.isfinite(hv):
-                    continue                # not connected to the target even ignoring curvature
-                gc = gn + float(ecost[p])
-                k = key(xe, ye, the)
+            # the children, all at once: cost, heuristic, class key
+            ecost = cost[I[good], J[good]].mean(axis=1) * P.step
+            xe, ye, the = X[good, -1], Y[good, -1], th + P.dth[good]
+            hi, hj = np.rint(ye / res).astype(np.intp), np.rint(xe / res).astype(np.intp)
+            inside = (hi >= 0) & (hi < h) & (hj >= 0) & (hj < w)
+            hv = np.full(good.size, math.inf)
+            hv[inside] = field[hi[inside], hj[inside]]
+            if s0 + P.step < self.probe.diameter:       # in the entry margin: a weaker bound
+                far = np.isinf(hv)
+                hv[far] = alpha * np.hypot(tx - xe[far], ty - ye[far])
+            keys = ((np.floor(xe / self.cell).astype(np.int64) * KEY_SPAN
+                     + np.floor(ye / self.cell).astype(np.int64) + 1) * nbin
+                    + np.floor(np.mod(the, 2 * math.pi) / binw + 0.5).astype(np.int64) % nbin)
+            gcs = gn + ecost
+            for q in np.flatnonzero(np.isfinite(hv)):   # else not connected to the target
+                gc = float(gcs[q])
+                k = int(keys[q])
                 if best.get(k, math.inf) <= gc:
                     continue
                 best[k] = gc
-                poses.append((xe, ye, the))
+                poses.append((float(xe[q]), float(ye[q]), float(the[q])))
                 parent.append(n)
-                via.append((float(P.kappas[p]), P.step))
-                g.append(gc)
+                via.append((float(P.kappas[good[q]]), P.step))
                 s.append(s0 + P.step)
                 goal.append(False)
-                heapq.heappush(heap, (gc + eps * hv, gc, len(poses) - 1))
+                node_key.append(k)
+                heapq.heappush(heap, (gc + eps * float(hv[q]), gc, len(poses) - 1))
         return None, {"expansions": expansions, "stopped": stopped, "nodes": len(poses)}
 
     @staticmethod
@@ -325,7 +376,8 @@ def searcher_for(cspace, probe, options: SearchOptions | None = None) -> Lattice
 
 def search_refined(cspace, probe, start, target, *, weights=None, options=None, blocked=None, field=None):
     """:meth:`LatticeSearch.search`, refined (cell / 2, headings × 2) up to
-    ``options.refinements`` times while the graph is exhausted without a path.
+    ``options.refinements`` times while the graph is exhausted without a path; the
+    levels share one budget of ``options.max_expansions`` expansions.
 
     Returns ``(arcs, info)`` as :meth:`LatticeSearch.search`, with ``levels`` searched.
     """
@@ -337,10 +389,13 @@ def search_refined(cspace, probe, start, target, *, weights=None, options=None, 
     for level in range(opts.refinements + 1):
         o = replace(opts, cell=cell / 2 ** level, headings=opts.headings * 2 ** level)
         arcs, info = searcher_for(cspace, probe, o).search(start, target, weights=weights, blocked=blocked,
-                                                           field=field)
+                                                           field=field,
+                                                           max_expansions=opts.max_expansions - expansions)
         expansions += info["expansions"]
         info = dict(info, levels=level + 1, expansions=expansions, cell=o.cell, headings=o.headings)
         if arcs is not None or not info["stopped"].startswith("every"):
+            if arcs is None:
+                info["stopped"] = f"budget of {opts.max_expansions} expansions spent"
             break
     return arcs, info
 
