@@ -72,6 +72,8 @@ CHECK_MARGIN_PX = 0.15
 #: Span of the (shifted) cell row index in a class key, which is one integer per class:
 #: more than any map's rows of cells (a 0.5 mm cell on a 1 m map: 2000).
 KEY_SPAN = 1 << 24
+#: Largest field (pixels) copied to nested Python lists for the heuristic look-ups (8 MB).
+LIST_FIELD_MAX = 1_000_000
 
 
 def _odd_at_least_3(name, v):
@@ -271,10 +273,15 @@ class LatticeSearch:
         res = cs.resolution
         h, w = cs.shape
         tx, ty = target.x, target.y
+        n_prims = len(P.kappas)
+        dth, kappas = P.dth.tolist(), P.kappas.tolist()
+
+        # Python floats are faster to index one by one (on maps of up to LIST_FIELD_MAX pixels)
+        field_rows = field.tolist() if field.size <= LIST_FIELD_MAX else field
 
         def heur(x, y, entry=False):
-            i, j = int(round(y / res)), int(round(x / res))
-            v = field[i, j] if 0 <= i < h and 0 <= j < w else math.inf
+            i, j = round(y / res), round(x / res)
+            v = field_rows[i][j] if 0 <= i < h and 0 <= j < w else math.inf
             if math.isinf(v) and entry:
                 return alpha * math.hypot(tx - x, ty - y)   # in the entry margin: a weaker bound
             return v
@@ -320,36 +327,32 @@ class LatticeSearch:
             X = x + c * P.dx - sn_ * P.dy
             Y = y + sn_ * P.dx + c * P.dy
             ok, I, J = self._free(X, Y, s0 + P.t[None, :], blocked)
-            good = np.flatnonzero(ok.all(axis=1))
-            if good.size == 0:
+            good = ok.all(axis=1).tolist()
+            if not any(good):
                 continue
-            # the children, all at once: cost, heuristic, class key
-            ecost = cost[I[good], J[good]].mean(axis=1) * P.step
-            xe, ye, the = X[good, -1], Y[good, -1], th + P.dth[good]
-            hi, hj = np.rint(ye / res).astype(np.intp), np.rint(xe / res).astype(np.intp)
-            inside = (hi >= 0) & (hi < h) & (hj >= 0) & (hj < w)
-            hv = np.full(good.size, math.inf)
-            hv[inside] = field[hi[inside], hj[inside]]
-            if s0 + P.step < self.probe.diameter:       # in the entry margin: a weaker bound
-                far = np.isinf(hv)
-                hv[far] = alpha * np.hypot(tx - xe[far], ty - ye[far])
-            keys = ((np.floor(xe / self.cell).astype(np.int64) * KEY_SPAN
-                     + np.floor(ye / self.cell).astype(np.int64) + 1) * nbin
-                    + np.floor(np.mod(the, 2 * math.pi) / binw + 0.5).astype(np.int64) % nbin)
-            gcs = gn + ecost
-            for q in np.flatnonzero(np.isfinite(hv)):   # else not connected to the target
-                gc = float(gcs[q])
-                k = int(keys[q])
+            # the children: few, so plain Python floats beat numpy calls per child
+            ecost = (cost[I, J].mean(axis=1) * P.step).tolist()
+            xs, ys = X[:, -1].tolist(), Y[:, -1].tolist()
+            entry = s0 + P.step < self.probe.diameter
+            for q in range(n_prims):
+                if not good[q]:
+                    continue
+                xe, ye, the = xs[q], ys[q], th + dth[q]
+                hv = heur(xe, ye, entry)
+                if hv == math.inf:
+                    continue                # not connected to the target even ignoring curvature
+                gc = gn + ecost[q]
+                k = key(xe, ye, the)
                 if best.get(k, math.inf) <= gc:
                     continue
                 best[k] = gc
-                poses.append((float(xe[q]), float(ye[q]), float(the[q])))
+                poses.append((xe, ye, the))
                 parent.append(n)
-                via.append((float(P.kappas[good[q]]), P.step))
+                via.append((kappas[q], P.step))
                 s.append(s0 + P.step)
                 goal.append(False)
                 node_key.append(k)
-                heapq.heappush(heap, (gc + eps * float(hv[q]), gc, len(poses) - 1))
+                heapq.heappush(heap, (gc + eps * hv, gc, len(poses) - 1))
         return None, {"expansions": expansions, "stopped": stopped, "nodes": len(poses)}
 
     @staticmethod
