@@ -33,9 +33,10 @@ message.  The budget is a count, never a clock: the same query gives the same pa
 an idle and on a loaded machine.
 
 Budget and defaults: ``cell`` = step/1.5 = 2 mm and 64 headings first, refined twice
-(1 mm / 128, 0.5 mm / 256) only while the graph is exhausted without a path; on the 35
-bundled benchmark cases every feasible one is solved (the first level is
-enough except on two narrow corridors; median 0.05 s per query in benchmarks/compare.py).
+(1 mm / 128, 0.5 mm / 256) only while the graph is exhausted without a path, all within
+100 000 expansions; on the 41 benchmark cases every feasible one is solved (the first
+level is enough except on two narrow corridors and the two longest detours, ~190 mm
+round a ventricle, which take 43 000 and 54 000 expansions; about 80 µs of CPU each).
 The collision test is conservative (a square of ±0.15 px around each quarter-pixel
 sample), so a returned path always passes the validator; it reads four entries per
 sample of a bad-pixel grid padded by one pixel of "bad" (so no bounds test).  A goal arc
