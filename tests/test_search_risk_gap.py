@@ -1,0 +1,66 @@
+"""benchmarks/risk_gap.py: the attribution of a risk gap to corridor, local optimum or metric."""
+
+import sys
+from pathlib import Path as FsPath
+
+import numpy as np
+import pytest
+
+import stingnlp as sn
+from stingnlp.path import path_costs
+from stingnlp.planners.corridors import corridor_warm_starts
+
+sys.path.insert(0, str(FsPath(__file__).resolve().parent.parent / "benchmarks"))
+
+import risk_gap  # noqa: E402
+
+
+def two_corridors():
+    img = np.full((130, 160), 51, np.uint8)
+    img[40:101, 60:101] = 255
+    img[:40, 55:106] = 204
+    img[101:, 55:106] = 0
+    return sn.ConfigurationSpace.from_array(img), sn.Probe(rmin=15.0), sn.Pose(10, 60, 0.0), sn.Target(150, 60)
+
+
+def record(case, planner, path, cs, probe):
+    c = path_costs(path, cs, probe)
+    return {"case": case, "seed": 0, "planner": planner, "valid": True, "valid_no_rate": True,
+            "risk": c["risk"], "length": c["length"]}
+
+
+@pytest.fixture(scope="module")
+def setting():
+    cs, probe, start, target = two_corridors()
+    safe, risky = corridor_warm_starts(cs, probe, start, target, k=2)
+    return cs, probe, safe, risky
+
+
+def test_another_corridor_is_named(setting):
+    cs, probe, safe, risky = setting
+    # the "NLP" took the risky corridor, "BIT*-risk" the safe one
+    recs = [record("c", "nlp", risky, cs, probe), record("c", "ompl-bitstar-risk", safe, cs, probe)]
+    rows = risk_gap.attribute(recs, {("c", 0, "nlp"): risky, ("c", 0, "ompl-bitstar-risk"): safe}, lambda _: cs)
+    assert len(rows) == 1
+    r = rows[0]
+    assert not r["same_corridor"] and r["cause"] == "corridor" and r["ratio"] > 1.05
+    text = "\n".join(risk_gap.render(rows))
+    assert "| c | 0 |" in text and "corridor" in text
+
+
+def test_same_path_is_no_gap(setting):
+    cs, probe, safe, _ = setting
+    recs = [record("c", "nlp", safe, cs, probe), record("c", "ompl-bitstar-risk", safe, cs, probe)]
+    rows = risk_gap.attribute(recs, {("c", 0, "nlp"): safe, ("c", 0, "ompl-bitstar-risk"): safe}, lambda _: cs)
+    r = rows[0]
+    assert r["same_corridor"] and r["ratio"] == pytest.approx(1.0) and r["cost_ratio"] == pytest.approx(1.0)
+    assert r["cause"] == "metric"
+    assert r["nlp_smoothed"] == pytest.approx(risk_gap.smoothed_risk(safe, cs))
+
+
+def test_pairs_without_a_valid_partner_are_left_out(setting):
+    cs, probe, safe, risky = setting
+    recs = [record("c", "nlp", safe, cs, probe), dict(record("c", "ompl-bitstar-risk", risky, cs, probe),
+                                                       valid_no_rate=False)]
+    rows = risk_gap.attribute(recs, {("c", 0, "nlp"): safe, ("c", 0, "ompl-bitstar-risk"): risky}, lambda _: cs)
+    assert rows == [] and risk_gap.render(rows) == []
