@@ -244,7 +244,7 @@ def run_sn(env, case, method, seed, profiler=None):
                 profiler.disable()
             build = float(r.timings.get("build", 0.0))
             extra = {"build_in_query": build, "timings": {k: float(v) for k, v in r.timings.items()},
-                     "fallback": r.fallback, "message": r.message[:300]}
+                     "fallback": r.fallback, "message": r.message[:300], "objective": r.info.get("objective")}
             if method == "nlp-corridors":
                 extra.update(extra_c)
             wall -= build
@@ -263,6 +263,17 @@ def run_sn(env, case, method, seed, profiler=None):
     claimed = r.status is sn.Status.SOLVED
     return make_record(case, method, seed, r.path, cs, probe, time_s=wall, claimed=claimed,
                        status=r.status.value, extra=extra), r
+
+
+def resolve_from(env, case, seed, path):
+    """The nlp planner of the run warm-started from ``path`` alone: (J, raw risk) or None."""
+    cs = env.cspace(case["map"], case["probe_diameter"])
+    probe = probe_of(case)
+    r = env.nlp_planner(case, cs, probe, seed).plan(sn.Pose(*case["start"]), sn.Target(*case["target"]),
+                                                    initial=[path], rng=seed, ds=DS)
+    if r.status is not sn.Status.SOLVED or r.fallback:
+        return None
+    return float(r.info["objective"]), float(path_costs(r.path, cs, probe)["risk"])
 
 
 def run_ompl(om, setups, env, case, name, planner, seed, budget):
@@ -645,7 +656,8 @@ def main(argv=None) -> int:
     rows = summarise(records, planners)
     by_id = {c["id"]: c for c in cases}
     gap = risk_gap.attribute(records, gap_paths,
-                             lambda cid: env.cspace(by_id[cid]["map"], by_id[cid]["probe_diameter"]))
+                             lambda cid: env.cspace(by_id[cid]["map"], by_id[cid]["probe_diameter"]),
+                             resolve=lambda cid, seed, q: resolve_from(env, by_id[cid], seed, q))
     scaling = []
     if not (args.quick or args.no_scaling):
         import scaling as bench_scaling

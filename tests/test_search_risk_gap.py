@@ -64,3 +64,26 @@ def test_pairs_without_a_valid_partner_are_left_out(setting):
                                                        valid_no_rate=False)]
     rows = risk_gap.attribute(recs, {("c", 0, "nlp"): safe, ("c", 0, "ompl-bitstar-risk"): risky}, lambda _: cs)
     assert rows == [] and risk_gap.render(rows) == []
+
+
+@pytest.mark.parametrize("j_from_bit, length_factor, cause", [
+    (0.5, 1.0, "local optimum"),      # BIT*'s path leads the NLP to a lower J
+    (1.0, 1.0, "metric"),             # back to its own J; the same smoothed cost
+    (1.0, 1.1, "objective"),          # back to its own J; a higher smoothed cost
+])
+def test_resolving_from_bits_path_tells_local_optima_apart(setting, j_from_bit, length_factor, cause):
+    cs, probe, safe, _ = setting
+    nlp = dict(record("c", "nlp", safe, cs, probe), objective=1.0)
+    nlp.update(risk=1.2 * nlp["risk"], length=length_factor * nlp["length"])   # a gap, in the same corridor
+    calls = []
+
+    def resolve(cid, seed, path):
+        calls.append((cid, seed))
+        return j_from_bit, 1.0
+
+    rows = risk_gap.attribute([nlp, record("c", "ompl-bitstar-risk", safe, cs, probe)],
+                              {("c", 0, "nlp"): safe, ("c", 0, "ompl-bitstar-risk"): safe}, lambda _: cs,
+                              resolve=resolve)
+    assert calls == [("c", 0)]
+    assert rows[0]["cause"] == cause and rows[0]["from_bit_objective"] == j_from_bit
+    assert cause in "\n".join(risk_gap.render(rows))
