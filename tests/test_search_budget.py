@@ -6,7 +6,6 @@ budget at once.  Also: the levels of the refined search share one budget, and th
 padded-grid collision test is the same test as the straightforward one.
 """
 
-import math
 import time
 
 import numpy as np
@@ -16,15 +15,7 @@ import stingnlp as sn
 from stingnlp.planners import corridors as corridors_mod
 from stingnlp.planners.corridors import corridor_warm_starts
 from stingnlp.planners.search import CHECK_MARGIN_PX, LatticeSearch, SearchOptions, plan_search, search_refined
-
-
-def two_corridors():
-    """A block in the middle; the upper corridor is short and risky, the lower one long and safe."""
-    img = np.full((130, 160), 51, np.uint8)
-    img[40:101, 60:101] = 255
-    img[:40, 55:106] = 204
-    img[101:, 55:106] = 0
-    return sn.ConfigurationSpace.from_array(img), sn.Probe(rmin=15.0), sn.Pose(10, 60, 0.0), sn.Target(150, 60)
+from test_search import two_corridors
 
 
 def detour():

@@ -3,24 +3,15 @@
 import sys
 from pathlib import Path as FsPath
 
-import numpy as np
 import pytest
 
-import stingnlp as sn
 from stingnlp.path import path_costs
 from stingnlp.planners.corridors import corridor_warm_starts
 
 sys.path.insert(0, str(FsPath(__file__).resolve().parent.parent / "benchmarks"))
 
 import risk_gap  # noqa: E402
-
-
-def two_corridors():
-    img = np.full((130, 160), 51, np.uint8)
-    img[40:101, 60:101] = 255
-    img[:40, 55:106] = 204
-    img[101:, 55:106] = 0
-    return sn.ConfigurationSpace.from_array(img), sn.Probe(rmin=15.0), sn.Pose(10, 60, 0.0), sn.Target(150, 60)
+from test_search import two_corridors  # noqa: E402
 
 
 def record(case, planner, path, cs, probe):
