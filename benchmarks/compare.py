@@ -49,6 +49,7 @@ from stingnlp.path import Path, path_costs  # noqa: E402
 from stingnlp.planners import registry  # noqa: E402
 
 import cases as bench_cases  # noqa: E402
+import risk_gap  # noqa: E402
 
 DS = 0.5
 #: RRT stops at its first solution; this caps a query that finds none.
@@ -243,7 +244,7 @@ def run_sn(env, case, method, seed, profiler=None):
                 profiler.disable()
             build = float(r.timings.get("build", 0.0))
             extra = {"build_in_query": build, "timings": {k: float(v) for k, v in r.timings.items()},
-                     "fallback": r.fallback, "message": r.message[:300]}
+                     "fallback": r.fallback, "message": r.message[:300], "objective": r.info.get("objective")}
             if method == "nlp-corridors":
                 extra.update(extra_c)
             wall -= build
@@ -262,6 +263,17 @@ def run_sn(env, case, method, seed, profiler=None):
     claimed = r.status is sn.Status.SOLVED
     return make_record(case, method, seed, r.path, cs, probe, time_s=wall, claimed=claimed,
                        status=r.status.value, extra=extra), r
+
+
+def resolve_from(env, case, seed, path):
+    """The nlp planner of the run warm-started from ``path`` alone: (J, raw risk) or None."""
+    cs = env.cspace(case["map"], case["probe_diameter"])
+    probe = probe_of(case)
+    r = env.nlp_planner(case, cs, probe, seed).plan(sn.Pose(*case["start"]), sn.Target(*case["target"]),
+                                                    initial=[path], rng=seed, ds=DS)
+    if r.status is not sn.Status.SOLVED or r.fallback:
+        return None
+    return float(r.info["objective"]), float(path_costs(r.path, cs, probe)["risk"])
 
 
 def run_ompl(om, setups, env, case, name, planner, seed, budget):
@@ -570,6 +582,7 @@ def main(argv=None) -> int:
         [c["id"] for c in cases if c["map"] == "axial" and c["feasible"]][:1]
     plot_ids = list(dict.fromkeys(plot_ids))
     paths_by_case = {}
+    gap_paths = {}          # (case, seed, planner) -> path, for risk_gap
 
     loads = []              # 1-minute load average, sampled after each case
 
@@ -585,6 +598,8 @@ def main(argv=None) -> int:
                 out = run_sn(env, case, m, seed)
                 rec, res = out if isinstance(out, tuple) else (out, None)
                 records.append(rec)
+                if m in risk_gap.GAP_PLANNERS and res is not None and res.path is not None:
+                    gap_paths[(case["id"], seed, m)] = res.path
                 if seed == seeds[0] and case["id"] in plot_ids and res is not None and res.path is not None:
                     paths_by_case.setdefault(case["id"], {})[m] = res.path
         print(f"  {case['id']:<38} " + "  ".join(
@@ -621,6 +636,8 @@ def main(argv=None) -> int:
                 for name, planner in ompl_list:
                     rec, path = run_ompl(om, setups, env, case, name, planner, seed, budget)
                     records.append(rec)
+                    if name in risk_gap.GAP_PLANNERS and path is not None:
+                        gap_paths[(case["id"], seed, name)] = path
                     if seed == seeds[0] and case["id"] in plot_ids and path is not None:
                         paths_by_case.setdefault(case["id"], {})[name] = path
             print(f"  {case['id']:<38} " + "  ".join(
@@ -637,6 +654,10 @@ def main(argv=None) -> int:
 
     planners = methods + [n for n, _ in ompl_list]
     rows = summarise(records, planners)
+    by_id = {c["id"]: c for c in cases}
+    gap = risk_gap.attribute(records, gap_paths,
+                             lambda cid: env.cspace(by_id[cid]["map"], by_id[cid]["probe_diameter"]),
+                             resolve=lambda cid, seed, q: resolve_from(env, by_id[cid], seed, q))
     scaling = []
     if not (args.quick or args.no_scaling):
         import scaling as bench_scaling
@@ -654,6 +675,7 @@ def main(argv=None) -> int:
         hs = hot_spots(profiler)
 
     md = render_md(mach, notes, cases, seeds, rows, records, env, ompl_setup, scaling, hs, profiled, budget, t_run)
+    md = md.replace("\n## Set-up (one-time", "\n".join(risk_gap.render(gap)) + "\n\n## Set-up (one-time", 1)
     print()
     print(md)
     (out_dir / "results.md").write_text(md)
@@ -662,7 +684,7 @@ def main(argv=None) -> int:
     doc = {"format": "stingnlp.bench-results/1", "machine": mach, "notes": notes, "quick": args.quick,
            "seeds": seeds, "bitstar_budget": budget, "summary": rows, "setup": env.setup,
            "nlp_setup": {f"{k[0]} rmin {k[1]:g}": v for k, v in env.nlp_setup.items()},
-           "ompl_setup": ompl_setup, "scaling": scaling,
+           "ompl_setup": ompl_setup, "scaling": scaling, "risk_gap": gap,
            "records": [{k: v for k, v in r.items() if k != "traceback"} for r in records]}
     (out_dir / "results.json").write_text(json.dumps(doc, indent=1, default=float) + "\n")
     figures(out_dir, env, [c for c in cases if c["id"] in plot_ids], paths_by_case, rows)
