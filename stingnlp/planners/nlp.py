@@ -50,6 +50,7 @@ from ..result import PlanResult, Status
 from ..validate import validate
 from ..weights import NLP_WEIGHTS, check_weights
 from ._common import Stopwatch, as_rng, check_ds, check_inputs, finish, result
+from .nlp_paths import _as_paths, _remainder, _with_corridors, same_homotopy
 
 #: Mesh sizes are rounded up to a multiple of this many intervals, so that nearby
 #: queries share a solver.
@@ -93,6 +94,9 @@ class NLPOptions:
     #: when none gives a valid optimum, RG-RRT and globally-smooth guesses follow),
     #: "rgrrt", "globally-smooth", or "both" (alternating, RG-RRT first)
     warm_start: str = "corridors"
+    #: with "corridors": first solve from the single arc through the target and skip the
+    #: corridor search when no other class can be cheaper (:mod:`~stingnlp.planners.nlp_quick`)
+    quick: bool = True
     #: homotopy classes (corridors) asked of :func:`~stingnlp.planners.corridors.corridor_warm_starts`
     corridors: int = 3
     #: lattice-search settings for the corridors (:class:`~stingnlp.planners.search.SearchOptions`;
@@ -323,7 +327,9 @@ class NLPPlanner:
 
         global_ok = False
         corridors = []          # the corridor warm starts, kept for replanning
-        for g in self._candidates(guesses, provided, rng, start, target, weights, ds, sw, attempts, corridors):
+        quick: list = []        # the quick route's arc, if it was tried
+        for g in self._candidates(guesses, provided, rng, start, target, weights, ds, sw, attempts, corridors,
+                                  quick):
             if g is _END_GLOBAL:
                 if solutions:     # a valid optimum in some corridor: no random guesses
                     break
@@ -347,6 +353,8 @@ class NLPPlanner:
             if not record_attempt(path, report, att, broken, attempts, failures):
                 continue
             solutions.append((path, report, att, g))
+            if quick and g is quick[0] and self._certified(path, att, start, target, weights, sw, attempts):
+                break
             if len(solutions) >= opts.n_solutions and (global_ok or opts.warm_start != "corridors" or provided):
                 break
         base_info = {"attempts": attempts, "weights": tuple(weights), "corridors": tuple(corridors)}
@@ -372,7 +380,18 @@ class NLPPlanner:
         return result(Status.NO_PATH, None, None, "nlp", start, target, sw, base_info,
                       f"no valid path: {what} ({'; '.join(attempts) or 'no attempts'})")
 
-    def _candidates(self, guesses, provided, rng, start, target, weights, ds, sw, attempts, corridors):
+    def _certified(self, path, att, start, target, weights, sw, attempts) -> bool:
+        """Whether the quick route's solution needs no corridor search (its J beats
+        every other class's lower bound, :func:`~stingnlp.planners.nlp_quick.certified`)."""
+        from .nlp_quick import certified
+
+        with sw("certificate"):
+            ok = certified(self.cspace, path, att.objective, target, weights,
+                           self._query(start, target, weights, path.length).distance)
+        attempts.append("arc: certified, no cheaper corridor" if ok else "arc: not certified, corridor search")
+        return ok
+
+    def _candidates(self, guesses, provided, rng, start, target, weights, ds, sw, attempts, corridors, quick):
         yield from guesses
         if provided:
             return
@@ -380,6 +399,15 @@ class NLPPlanner:
         from .corridors import corridor_warm_starts
         from .rgrrt import plan_rgrrt
 
+        o = self.options
+        if o.warm_start == "corridors" and o.quick and not (o.extra_costs or o.extra_constraints) and weights[0] > 0:
+            from .nlp_quick import arc_guess
+
+            with sw("warm_start"):
+                arc = arc_guess(self.cspace, self.probe, start, target, ds)
+            if arc is not None:
+                quick.append(arc)
+                yield arc
         if self.options.warm_start == "corridors":
             try:
                 with sw("warm_start"):
@@ -408,53 +436,6 @@ class NLPPlanner:
             attempts.append(f"{g.method}:{g.status.value}")
             if g.path is not None:
                 yield g
-
-
-def same_homotopy(cspace, a: Path, b: Path) -> bool:
-    """Whether two paths with the same end points enclose no obstacle between them
-    (:func:`stingnlp.planners.corridors.same_class`)."""
-    from .corridors import same_class
-
-    return same_class(cspace, a, b)
-
-
-def _with_corridors(res: PlanResult, previous: PlanResult) -> PlanResult:
-    """``res`` keeping the previous query's corridors (``info["corridors"]``) for the next replan."""
-    if res.info.get("corridors") or not previous.info.get("corridors"):
-        return res
-    return replace(res, info=dict(res.info, corridors=previous.info["corridors"]))
-
-
-def _remainder(p: Path, start) -> Path:
-    """The part of ``p`` from its point nearest to ``start`` on, shifted so that it
-    starts at the ``start`` pose, the offset blended out along s."""
-    i = int(np.argmin(np.hypot(p.x - start.x, p.y - start.y)))
-    s0 = p.s[i]
-    rest = p.s >= s0
-    dx, dy, dth = start.x - p.x[i], start.y - p.y[i], start.theta - p.theta[i]
-    sr = p.s[rest] - s0
-    fade = np.clip(1 - sr / max(sr[-1], 1e-9), 0, 1)
-    return Path(sr, np.column_stack([p.x[rest] + dx * fade, p.y[rest] + dy * fade,
-                                     p.theta[rest] + dth * fade, p.kappa[rest]]), "replan-guess")
-
-
-def _as_paths(initial, path_type=Path):
-    """The warm starts in ``initial`` (None, a PlanResult or a ``path_type``, or a list
-    of them) as a list; results without a path are dropped."""
-    if initial is None:
-        return []
-    items = initial if isinstance(initial, (list, tuple)) else [initial]
-    out = []
-    for g in items:
-        if isinstance(g, PlanResult):
-            if g.path is not None:
-                out.append(g)
-        elif isinstance(g, path_type):
-            out.append(g)
-        else:
-            raise InputError(f"initial: expected a PlanResult or {path_type.__name__} (or a list of them), "
-                             f"got {type(g).__name__}")
-    return out
 
 
 def _check_options(options) -> NLPOptions:

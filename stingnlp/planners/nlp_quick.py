@@ -1,0 +1,178 @@
+"""The quick route of the 2-D NLP: one arc as the warm start, and a certificate that
+no other corridor can be cheaper, so that the corridor search can be skipped.
+
+The default warm start of :class:`~stingnlp.planners.nlp.NLPPlanner` enumerates the
+cheapest homotopy classes with the lattice search (:mod:`stingnlp.planners.corridors`):
+one search per class, 20–450 ms per query on the bundled maps, against 20–50 ms for the
+NLP solve itself.  Most queries do not need it:
+
+1. :func:`arc_guess`: the circular arc from the start pose through the target (what
+   the lattice search tries first from every node, its "shot"), when it is valid for
+   the query with the κ' check waived.  On the straight and gently curved cases the
+   NLP converges from it in the same iterations as from a searched corridor.
+2. :func:`certified`: after the NLP has solved from that arc, with objective J*, a
+   lower bound of J over every *other* class.  A path Q in another class than the
+   solution P encloses, with P, some generator component c
+   (:func:`~stingnlp.planners.corridors.class_generators`, the components that the
+   corridor search cuts: not touching the border, ≥ ``MIN_COMPONENT_PX`` pixels), so Q
+   crosses every ray from a pixel p of c to the map border that P does not cross.  If
+   Q crosses such a ray at r, its cost ∫(α + γ·risk) ds is at least
+   α·|start − r| + T(r), T the cached cost-to-go field to the target (curvature
+   ignored, so a lower bound of the κ-feasible paths too).  The best ray over the
+   directions tried bounds the class around c from below; J of Q is at least that
+   bound / D − β (the clearance reward is at most β; the regulariser is ≥ 0).  When
+   every component's bound, less :data:`BOUND_SLACK` for the field's discretisation
+   and the smoothed risk, is at least J*, no other class can beat the solution and the
+   corridor search is skipped.  Otherwise the planner runs it as before, the quick
+   solution kept among the candidates, so the best corridor still wins.
+
+Everything is deterministic for a fixed map and query.
+"""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+
+from ..errors import InputError
+from ..path import Path
+from ._common import finish
+from .arcs import solve_arc
+from .corridors import MIN_COMPONENT_PX, class_generators
+from .cost_to_go import cost_per_mm
+from .rgrrt import DENSE_STEP
+from .rrt import chain_samples
+from .search import arcs_to_edges
+
+#: Fraction taken off each class's lower bound before it is compared with J*: the
+#: fast-marching error (≤ 5 % next to the source, 0.3 % median on the bundled maps)
+#: and the NLP's smoothed risk field, which lies below the raw risk on thin peaks.
+BOUND_SLACK = 0.15
+#: Ray directions tried from each generator component.
+RAY_DIRECTIONS = 24
+#: Half width (pixels) of the band round the solution's polyline that a ray may not
+#: enter (it would cross the path) and that splits the tissue the path crosses.
+PATH_GUARD_PX = 1
+
+
+def arc_guess(cspace, probe, start, target, ds: float) -> Path | None:
+    """The single circular arc from ``start`` through the target, or None.
+
+    None when it needs |κ| > κmax, misses a target heading, or is not valid for the
+    query with the κ' check waived (collision, entry rule, map box).
+    """
+    kappa, phi, length = solve_arc((start.x, start.y, start.theta), (target.x, target.y))
+    if not (math.isfinite(length) and length > 1e-9) or abs(kappa) > probe.kappa_max * (1 - 1e-9):
+        return None
+    if target.has_heading and not target.heading_ok(start.theta + phi, 1e-3):
+        return None
+    try:
+        path, report = finish(chain_samples(arcs_to_edges(start, [(kappa, length)]), DENSE_STEP), cspace, probe,
+                              start, target, ds=ds, method="arc", check_kappa_rate=False)
+    except InputError:
+        return None
+    return path if report.ok else None
+
+
+def class_bounds(cspace, path: Path, target, weights) -> np.ndarray:
+    """Lower bounds (weighted mm) of ∫(α + γ·risk) ds over the paths that go round a
+    whole generator component on the other side than ``path``, one per component
+    (module doc); empty when the map has none, ``-inf`` for a component with no ray
+    clear of ``path``."""
+    ends = ((float(path.x[0]), float(path.y[0])), (float(target.x), float(target.y)))
+    free = _relaxed_free(cspace, ends)
+    # a lower bound of the cheapest path from the start through each pixel to the target
+    both = _cost_from(cspace, *ends[0], weights, free) + _cost_from(cspace, *ends[1], weights, free)
+    gen = class_generators(cspace, weights)
+    obst = np.asarray(cspace.obstacle, bool)
+    h, w = cspace.shape
+    guard = np.zeros(cspace.shape, np.uint8)
+    row, col = cspace.world_to_pixel(path.x, path.y)
+    pts = np.round(np.column_stack([col, row]) * 16).astype(np.int32)
+    cv2.polylines(guard, [pts], False, 1, thickness=1 + 2 * PATH_GUARD_PX, lineType=cv2.LINE_8, shift=4)
+    guard = guard.astype(bool)
+    # obstacle and high-risk tissue apart, as the corridor search cuts them; tissue that
+    # the path crosses is split by it (passing a piece on either side is one corridor)
+    n1, lab1 = cv2.connectedComponents(obst.astype(np.uint8), connectivity=8)
+    n2, lab2 = cv2.connectedComponents((gen & ~obst & ~guard).astype(np.uint8), connectivity=8)
+    labels = np.where(lab2 > 0, lab2 + n1 - 1, lab1).astype(np.int32)
+    n = n1 + n2 - 1
+    if n <= 1:
+        return np.zeros(0)
+    area = np.bincount(labels.ravel(), minlength=n)
+    border = np.unique(np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]]))
+    ids = np.arange(1, n)
+    ids = ids[~np.isin(ids, border) & (area[ids] >= MIN_COMPONENT_PX)]
+    if ids.size == 0:
+        return np.zeros(0)
+    dist = cv2.distanceTransform((~guard).astype(np.uint8), cv2.DIST_L2, 3)
+    # one sample per pixel along each ray, out past the border
+    t = np.arange(int(math.ceil(math.hypot(h, w))) + 1, dtype=float)
+    ang = np.linspace(0.0, 2 * math.pi, RAY_DIRECTIONS, endpoint=False)
+    dr, dc = np.sin(ang)[:, None] * t, np.cos(ang)[:, None] * t
+    bounds = np.full(ids.size, -np.inf)
+    for k, lab in enumerate(ids):
+        rr, cc = np.nonzero(labels == lab)
+        m = int(np.argmin(dist[rr, cc]))
+        ri, ci = np.rint(rr[m] + dr).astype(int), np.rint(cc[m] + dc).astype(int)
+        inside = (ri >= 0) & (ri < h) & (ci >= 0) & (ci < w)
+        ri, ci = np.clip(ri, 0, h - 1), np.clip(ci, 0, w - 1)
+        crosses = np.any(guard[ri, ci] & inside, axis=1)
+        # a path round the whole component crosses the ray past its last pixel there
+        own = (labels[ri, ci] == lab) & inside
+        last = np.where(own.any(axis=1), own.shape[1] - 1 - np.argmax(own[:, ::-1], axis=1), 0)
+        beyond = np.arange(own.shape[1])[None, :] > last[:, None]
+        v = np.where(inside & beyond, both[ri, ci], np.inf)
+        best = np.min(v, axis=1)
+        if (~crosses).any():
+            bounds[k] = float(np.max(best[~crosses]))
+    return bounds
+
+
+def _relaxed_free(cspace, points) -> np.ndarray:
+    """The free pixels, and every pixel within a probe diameter (+ 2 pixels) of the
+    ``points`` (mm): an entry and a target may lie in the dilated margin."""
+    res = cspace.resolution
+    h, w = cspace.shape
+    ii, jj = np.ogrid[0:h, 0:w]
+    free = ~np.asarray(cspace.obstacle, bool)
+    for x, y in points:
+        row, col = cspace.world_to_pixel(x, y)
+        free = free | (np.hypot((ii - row) * res, (jj - col) * res) <= cspace.probe_diameter + 2 * res)
+    return free
+
+
+def _cost_from(cspace, x: float, y: float, weights, free: np.ndarray) -> np.ndarray:
+    """A lower bound of the cost (weighted mm) of the cheapest path from (x, y) (mm)
+    through ``free`` to every pixel, by fast marching (``inf`` where not connected;
+    0 everywhere when the point is not in ``free``)."""
+    import skfmm
+
+    cost = cost_per_mm(cspace, weights)
+    res = cspace.resolution
+    h, w = cspace.shape
+    row, col = cspace.world_to_pixel(x, y)
+    ii, jj = np.ogrid[0:h, 0:w]
+    # zero level set a pixel round the point, so that it passes between pixel centres
+    # wherever the point is; the field is 0 inside and short by at most α·res·(1+γ/α)
+    phi = np.hypot((ii - row) * res, (jj - col) * res) - res
+    try:
+        out = skfmm.travel_time(np.ma.MaskedArray(phi, ~free), 1.0 / cost, dx=res, order=2)
+    except ValueError:
+        return np.zeros(cspace.shape)            # no bound from this side
+    out = np.maximum(np.ma.filled(out.astype(float), np.inf), 0.0)
+    out[~free] = np.inf
+    return out
+
+
+def certified(cspace, path: Path, objective: float, target, weights, distance: float) -> bool:
+    """Whether no other homotopy class than ``path``'s can reach an NLP objective
+    below ``objective`` (module doc); ``distance`` is the query's D (mm)."""
+    bounds = class_bounds(cspace, path, target, weights)
+    if bounds.size == 0:
+        return True
+    beta = float(weights[1])
+    lower = (1.0 - BOUND_SLACK) * bounds / distance - beta
+    return bool(np.all(lower >= objective))
