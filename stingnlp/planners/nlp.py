@@ -113,6 +113,10 @@ class NLPOptions:
     n_solutions: int = 1
     #: warm-start :meth:`NLPPlanner.replan` with the previous solution's multipliers too
     replan_duals: bool = True
+    #: :meth:`NLPPlanner.replan` re-solves only this much (mm) of the previous path from
+    #: the tip and splices the rest on (:mod:`~stingnlp.planners.nlp_replan`); 0: the
+    #: whole remainder every time
+    replan_window: float = 30.0
     #: when the warm replan fails, plan again from new warm-start trees
     replan_fresh: bool = True
     #: Gauss–Legendre points per interval for the position quadrature
@@ -130,7 +134,7 @@ class NLPOptions:
                              f"got {self.warm_start!r}")
         for name, lo in (("spacing", 0.0), ("clearance_cap", 0.0), ("tol", 0.0)):
             _real(name, getattr(self, name), lo, strict=True)
-        for name in ("margin", "clearance_from", "regulariser"):
+        for name in ("margin", "clearance_from", "regulariser", "replan_window"):
             _real(name, getattr(self, name), 0.0)
         for name, lo in (("n_min", 1), ("n_max", 1), ("max_iter", 1), ("n_guesses", 1), ("n_solutions", 1), ("corridors", 1),
                          ("quadrature", 1), ("refinements", 0)):
@@ -207,6 +211,15 @@ class NLPPlanner:
     def _query(self, start, target, weights, length):
         return Query(start, target, tuple(weights), self.probe.diameter, float(length), self.model)
 
+    def solve_window(self, start, join, guess, n, weights, kappa0, check, sw, lam, extra_pins):
+        """:func:`~stingnlp.nlp.refine.solve_refined` from ``start`` to the pose ``join``
+        (a Target with a heading) with ``extra_pins`` too and the caller's ``check``."""
+        return solve_refined(
+            self, guess, n, lambda g: self._query(start, join, weights, float(np.ravel(g["L"])[0])),
+            lambda margin, backoff: {"margin": margin, "backoff": backoff},
+            lambda g: self.model.pinned(join, kappa0, g) + list(extra_pins), check, sw, margin_step=MARGIN_STEP_MM,
+            lam=lam)
+
     def _optimise(self, start, target, guess, n, weights, kappa0, ds, sw, lam=None):
         """Solve from ``guess`` (block values), then refine until the dense path passes
         the validator and the dense extra constraints (:func:`~stingnlp.nlp.refine.solve_refined`).
@@ -280,6 +293,13 @@ class NLPPlanner:
         ds = previous.path.ds if ds is None else check_ds(ds)
         self._check_kappa0(entry_curvature)
         rng = as_rng(rng)
+        weights = previous.info.get("weights", self.weights)
+        if self.options.replan_window > 0 and not (self.options.extra_costs or self.options.extra_constraints):
+            from .nlp_replan import local_replan
+
+            local = local_replan(self, previous, start, target, ds, weights, entry_curvature, sw)
+            if local is not None:
+                return local
         att = previous.info.get("attempt")
         guess_path = _remainder(previous.path, start)
         lam = n = None
@@ -288,7 +308,6 @@ class NLPPlanner:
             tr = self.transcription(n)
             if (att.lam_x.size, att.lam_g.size) == (tr.x.size, tr.g.size):   # the same problem
                 lam = att.duals
-        weights = previous.info.get("weights", self.weights)
         res = self._run(start, target, [guess_path], True, None, ds, weights, entry_curvature, sw=sw,
                         n_fixed=n, lam=lam)
         if res.ok:

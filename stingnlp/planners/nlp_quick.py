@@ -36,20 +36,21 @@ import math
 import cv2
 import numpy as np
 
-from ..errors import InputError
-from ..path import Path
-from ._common import finish
+from scipy import ndimage
+
+from ..path import Path, path_costs
 from .arcs import solve_arc
 from .corridors import MIN_COMPONENT_PX, class_generators
 from .cost_to_go import cost_per_mm
-from .rgrrt import DENSE_STEP
-from .rrt import chain_samples
-from .search import arcs_to_edges
+from .rgrrt import arc_edge
 
 #: Fraction taken off each class's lower bound before it is compared with J*: the
 #: fast-marching error (≤ 5 % next to the source, 0.3 % median on the bundled maps)
 #: and the NLP's smoothed risk field, which lies below the raw risk on thin peaks.
 BOUND_SLACK = 0.15
+#: Cache (on the map) of the target-side fields, and how many are kept.
+_CACHE_KEY = ("nlp_quick_to_target",)
+CACHE_SIZE = 16
 #: Ray directions tried from each generator component.
 RAY_DIRECTIONS = 24
 #: Half width (pixels) of the band round the solution's polyline that a ray may not
@@ -60,20 +61,28 @@ PATH_GUARD_PX = 1
 def arc_guess(cspace, probe, start, target, ds: float) -> Path | None:
     """The single circular arc from ``start`` through the target, or None.
 
-    None when it needs |κ| > κmax, misses a target heading, or is not valid for the
-    query with the κ' check waived (collision, entry rule, map box).
+    None when it needs |κ| > κmax, misses a target heading, or leaves the free pixels
+    of the configuration space past the entry (the first probe diameter, as the
+    validator's entry rule) at quarter-pixel samples.  It is only a warm start: the
+    NLP's solution is validated.
     """
     kappa, phi, length = solve_arc((start.x, start.y, start.theta), (target.x, target.y))
     if not (math.isfinite(length) and length > 1e-9) or abs(kappa) > probe.kappa_max * (1 - 1e-9):
         return None
     if target.has_heading and not target.heading_ok(start.theta + phi, 1e-3):
         return None
-    try:
-        path, report = finish(chain_samples(arcs_to_edges(start, [(kappa, length)]), DENSE_STEP), cspace, probe,
-                              start, target, ds=ds, method="arc", check_kappa_rate=False)
-    except InputError:
+    rows = arc_edge((start.x, start.y, start.theta), kappa, length).samples(min(ds, 0.25 * cspace.resolution))
+    s, x, y = rows[:, 0], rows[:, 1], rows[:, 2]
+    row, col = cspace.world_to_pixel(x, y)
+    i, j = np.rint(row).astype(int), np.rint(col).astype(int)
+    h, w = cspace.shape
+    inside = (i >= 0) & (i < h) & (j >= 0) & (j < w)
+    if not inside.all():
         return None
-    return path if report.ok else None
+    if np.any(np.asarray(cspace.obstacle, bool)[i, j] & (s > probe.diameter)):
+        return None
+    path = Path.from_samples(s, x, y, rows[:, 3], rows[:, 4], ds=ds, method="arc")
+    return path.with_costs(path_costs(path, cspace, probe))
 
 
 def class_bounds(cspace, path: Path, target, weights) -> np.ndarray:
@@ -81,10 +90,22 @@ def class_bounds(cspace, path: Path, target, weights) -> np.ndarray:
     whole generator component on the other side than ``path``, one per component
     (module doc); empty when the map has none, ``-inf`` for a component with no ray
     clear of ``path``."""
-    ends = ((float(path.x[0]), float(path.y[0])), (float(target.x), float(target.y)))
-    free = _relaxed_free(cspace, ends)
-    # a lower bound of the cheapest path from the start through each pixel to the target
-    both = _cost_from(cspace, *ends[0], weights, free) + _cost_from(cspace, *ends[1], weights, free)
+    sx, sy = float(path.x[0]), float(path.y[0])
+    tx, ty = float(target.x), float(target.y)
+    # a lower bound of the cheapest path from the start through each pixel to the target;
+    # the target's side is cached per (target, weights), as the corridor search's field
+    key = (tx, ty, tuple(float(v) for v in weights))
+    cache = cspace.cache(_CACHE_KEY, dict)
+    if key not in cache:
+        if len(cache) >= CACHE_SIZE:
+            cache.pop(next(iter(cache)))
+        cache[key] = _cost_from(cspace, tx, ty, weights, _relaxed_free(cspace, [(tx, ty)]))
+    to_target = cache[key]
+    from_start = _cost_from(cspace, sx, sy, weights, _relaxed_free(cspace, [(sx, sy)]))
+    # in the other end's disc a field may be inf (margin): 0 is a lower bound there
+    near_start = _relaxed_free(cspace, [(sx, sy)]) & ~np.isfinite(to_target)
+    near_target = _relaxed_free(cspace, [(tx, ty)]) & ~np.isfinite(from_start)
+    both = np.where(near_start, 0.0, to_target) + np.where(near_target, 0.0, from_start)
     gen = class_generators(cspace, weights)
     obst = np.asarray(cspace.obstacle, bool)
     h, w = cspace.shape
@@ -112,22 +133,21 @@ def class_bounds(cspace, path: Path, target, weights) -> np.ndarray:
     t = np.arange(int(math.ceil(math.hypot(h, w))) + 1, dtype=float)
     ang = np.linspace(0.0, 2 * math.pi, RAY_DIRECTIONS, endpoint=False)
     dr, dc = np.sin(ang)[:, None] * t, np.cos(ang)[:, None] * t
-    bounds = np.full(ids.size, -np.inf)
-    for k, lab in enumerate(ids):
-        rr, cc = np.nonzero(labels == lab)
-        m = int(np.argmin(dist[rr, cc]))
-        ri, ci = np.rint(rr[m] + dr).astype(int), np.rint(cc[m] + dc).astype(int)
-        inside = (ri >= 0) & (ri < h) & (ci >= 0) & (ci < w)
-        ri, ci = np.clip(ri, 0, h - 1), np.clip(ci, 0, w - 1)
-        crosses = np.any(guard[ri, ci] & inside, axis=1)
-        # a path round the whole component crosses the ray past its last pixel there
-        own = (labels[ri, ci] == lab) & inside
-        last = np.where(own.any(axis=1), own.shape[1] - 1 - np.argmax(own[:, ::-1], axis=1), 0)
-        beyond = np.arange(own.shape[1])[None, :] > last[:, None]
-        v = np.where(inside & beyond, both[ri, ci], np.inf)
-        best = np.min(v, axis=1)
-        if (~crosses).any():
-            bounds[k] = float(np.max(best[~crosses]))
+    # every component at once: (component, direction, sample) along the rays from the
+    # component's pixel nearest the path
+    r0, c0 = (np.array(v, float)[:, None, None] for v in zip(*ndimage.minimum_position(dist, labels, ids)))
+    ri, ci = np.rint(r0 + dr[None]).astype(int), np.rint(c0 + dc[None]).astype(int)
+    inside = (ri >= 0) & (ri < h) & (ci >= 0) & (ci < w)
+    ri, ci = np.clip(ri, 0, h - 1), np.clip(ci, 0, w - 1)
+    crosses = np.any(guard[ri, ci] & inside, axis=2)
+    # a path round the whole component crosses the ray past its last pixel there
+    own = (labels[ri, ci] == ids[:, None, None]) & inside
+    m = own.shape[2]
+    last = np.where(own.any(axis=2), m - 1 - np.argmax(own[:, :, ::-1], axis=2), 0)
+    beyond = np.arange(m)[None, None, :] > last[:, :, None]
+    best = np.min(np.where(inside & beyond, both[ri, ci], np.inf), axis=2)
+    best = np.where(crosses, -np.inf, best)           # a ray across the path bounds nothing
+    bounds = np.max(best, axis=1)
     return bounds
 
 

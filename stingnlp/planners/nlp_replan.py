@@ -1,0 +1,94 @@
+"""Replanning at control rate: re-solve only the next stretch of the previous solution.
+
+A tip moved by a millimetre or turned by a few hundredths of a radian needs a new path
+near the tip only; further on, the previous optimum is still the optimum (the risk and
+clearance there have not changed).  :func:`local_replan` re-solves the NLP on the
+window from the tip to the point :attr:`~stingnlp.planners.nlp.NLPOptions.replan_window`
+mm further along the previous path, with that point's position, heading and curvature
+pinned (so the curvature stays continuous and the κ' bound holds at the junction),
+splices the rest of the previous path on, and validates the whole path from the tip to
+the target with the usual refinement loop (:func:`~stingnlp.nlp.refine.solve_refined`).
+The window's mesh has a fixed size (a multiple of the planner's mesh bucket), so its
+solver is built once per planner.  Where the window reaches the target, or the local
+solve gives no valid path, the caller replans the whole remainder as before.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..geometry import Target
+from ..path import Path
+from ..result import PlanResult, Status
+from ._common import finish, result
+from .nlp_paths import _remainder
+
+#: The junction must leave at least this much of the previous path (mm); else the
+#: whole remainder is re-solved.
+MIN_TAIL_MM = 5.0
+#: The previous path must have this much clearance beyond the margin (mm) ...
+JOIN_CLEARANCE_MM = 1.0
+#: ... and at most this fraction of κmax (a path arriving beside an arc at κmax with
+#: its pose and κ would have to turn tighter) ...
+JOIN_KAPPA = 0.5
+#: ... for this far either side of the junction (mm).
+JOIN_FREE_MM = 5.0
+
+
+def window_intervals(planner, length: float) -> int:
+    """Mesh intervals of a window of ``length`` mm: the planner's spacing, rounded up
+    to its mesh bucket (at least one bucket)."""
+    from .nlp import MESH_BUCKET
+
+    n = max(1, int(math.ceil(length / planner.options.spacing)))
+    return int(MESH_BUCKET * math.ceil(n / MESH_BUCKET))
+
+
+def local_replan(planner, previous: PlanResult, start, target, ds: float, weights, kappa0, sw) -> PlanResult | None:
+    """The previous path re-solved from ``start`` over the next window and spliced on
+    (module doc), or None when the window does not apply or gives no valid path."""
+    p = previous.path
+    window = planner.options.replan_window
+    i = int(np.argmin(np.hypot(p.x - start.x, p.y - start.y)))
+    # the junction: the first point one to two windows on where the previous path keeps clear of
+    # its margin and of κmax for JOIN_FREE_MM either side (where it touches either, a
+    # path arriving from the side with the same pose and κ cannot stay within it)
+    free = (np.asarray(planner.cspace.clearance_at(p.x, p.y), float) >= planner.options.margin + JOIN_CLEARANCE_MM) \
+        & (np.abs(p.kappa) <= JOIN_KAPPA * planner.probe.kappa_max)
+    run = max(1, int(math.ceil(JOIN_FREE_MM / max(p.ds, 1e-9))))
+    ok = np.convolve(free.astype(int), np.ones(2 * run + 1, int), mode="same") == 2 * run + 1
+    cand = np.nonzero(ok & (p.s >= p.s[i] + window) & (p.s <= min(p.s[i] + 2 * window, p.length - MIN_TAIL_MM)))[0]
+    if cand.size == 0:
+        return None
+    j = int(cand[0])
+    head = Path(p.s[:j + 1], p.points[:j + 1], "replan-window")
+    guess_path = _remainder(head, start)
+    join = Target(float(p.x[j]), float(p.y[j]), heading=float(p.theta[j]))
+    k_join = float(p.kappa[j])
+    n = window_intervals(planner, guess_path.length)
+    model = planner.model
+    guess = model.guess(guess_path, n)
+    tail = tuple(np.asarray(v)[j + 1:] for v in (p.s, p.x, p.y, p.theta, p.kappa))
+
+    def check(att, tr, query):
+        s, x, y, th, k = model.curve(att.values).samples()
+        rows = (np.concatenate([s, tail[0] - p.s[j] + s[-1]]),
+                *(np.concatenate([a, b]) for a, b in zip((x, y, th, k), tail[1:])))
+        path, report = finish(rows, planner.cspace, planner.probe, start, target, ds=ds, method="nlp")
+        return path, report, {}
+
+    local = previous.info.get("local_attempt")
+    lam = local.duals if local is not None and local.n == n else None
+    path, report, att, _ = planner.solve_window(
+        start, join, guess, n, weights, kappa0, check, sw, lam,
+        extra_pins=[("kappa", -1, k_join, k_join)])
+    attempts = [f"window {window:g} mm: {att.status}" + ("" if path is not None and report.ok else " but invalid")]
+    if path is None or not report.ok:
+        return None
+    info = {k: v for k, v in previous.info.items() if k in ("weights", "corridors", "attempt", "initial")}
+    info.update(attempts=attempts, local_attempt=att, ipopt_status=att.status, iterations=att.iterations,
+                n_intervals=att.n, margin=att.margin, solve_time=att.solve_time, window=window)
+    return result(Status.SOLVED, path, report, "nlp", start, target, sw, info,
+                  f"IPOPT {att.status} in {att.iterations} iterations on the {window:g} mm window")
