@@ -2,9 +2,12 @@
 query and replans from a perturbed tip (5 mm along the path, 1 mm to either side,
 ±0.05 rad: four per run) on the same map, as ratios to the second (fresh, everything
 built) query and to the cold plan, each replan checked by the validator, and the NLP's risk
-against the best of five globally smooth runs.
+against the best of five globally smooth runs.  "Everything built" includes the replan
+window's solver (one untimed replan first).  A replan that fails counts against the
+planner unless its tip is shown infeasible (:func:`tip_evidence`).  The second query's
+time is broken down by stage (warm start, certificate, IPOPT, validation).
 
-    python benchmarks/nlp.py [--repeats 3]
+    python benchmarks/nlp.py [--repeats 3] [--cases coronal-default,axial-r80]
     python benchmarks/nlp.py --transcription   # mesh spacing × quadrature order
 
 It prints and never asserts.  "Cold" starts from the map file: configuration space,
@@ -28,6 +31,8 @@ from stingnlp.planners.nlp import NLPOptions, NLPPlanner
 ROOT = FsPath(__file__).resolve().parents[1]
 CASES = json.loads((ROOT / "tests" / "data" / "nlp_regression.json").read_text())["cases"]
 STAGES = ("cspace", "warm_start", "build", "solve", "validate")
+#: Stages of the second (everything built) query.
+SECOND_STAGES = ("warm_start", "certificate", "solve", "validate")
 
 
 def tip_pose(path, s=5.0, offset=1.0, dtheta=0.05):
@@ -35,6 +40,35 @@ def tip_pose(path, s=5.0, offset=1.0, dtheta=0.05):
     i = int(np.searchsorted(path.s, s))
     n = path.theta[i] + math.pi / 2
     return sn.Pose(path.x[i] + offset * math.cos(n), path.y[i] + offset * math.sin(n), path.theta[i] + dtheta)
+
+
+#: A failed replan's tip is classified infeasible only with evidence: every arc with
+#: |κ| ≤ κmax (this many, evenly spaced) from the tip enters raw ``avoid`` within
+#: TIP_AVOID_MM (a κ-bounded path stays within s²/(2·rmin) of them: 0.02 mm at 1 mm for
+#: rmin 35), or the lattice search from the tip, refined twice, expands every class of
+#: its graph without a path (resolution-complete up to that discretisation).
+TIP_ARCS = 21
+TIP_AVOID_MM = 2.0
+TIP_SEARCH_S = 60.0
+
+
+def tip_evidence(cs, probe, tip, target):
+    """Why a replan from ``tip`` may have no valid path: a sentence, or None (no evidence:
+    the tip counts as feasible)."""
+    from stingnlp.planners.rgrrt import arc_edge
+    from stingnlp.planners.search import SearchOptions, search_refined
+
+    hits = []
+    for k in np.linspace(-probe.kappa_max, probe.kappa_max, TIP_ARCS):
+        rows = arc_edge((tip.x, tip.y, tip.theta), float(k), TIP_AVOID_MM).samples(0.02)
+        bad = ~np.asarray(cs.is_free(rows[:, 1], rows[:, 2], dilated=False), bool)
+        hits.append(float(rows[np.argmax(bad), 0]) if bad.any() else math.inf)
+    if max(hits) <= TIP_AVOID_MM:
+        return f"tip turned into avoid (every arc |κ| ≤ κmax reaches raw avoid within {max(hits):.2f} mm)"
+    arcs, info = search_refined(cs, probe, tip, target, options=SearchOptions(time_limit=TIP_SEARCH_S))
+    if arcs is None and info["stopped"].startswith("every"):
+        return f"no κ-feasible path (lattice search, {info['levels']} levels: {info['stopped']})"
+    return None
 
 
 def measure(case, repeat):
@@ -50,7 +84,10 @@ def measure(case, repeat):
     t0 = time.perf_counter()
     second = planner.plan(case["start"], target, rng=repeat + 100)
     t_second = time.perf_counter() - t0
+    # everything built: one replan (not timed) builds the replan window's solver
+    planner.replan(cold, tip_pose(cold.path, offset=0.5, dtheta=0.0))
     replans = []
+    evidence = []
     for offset in (1.0, -1.0):          # 1 mm to either side, turned by ±0.05 rad
         for dtheta in (0.05, -0.05):
             tip = tip_pose(cold.path, offset=offset, dtheta=dtheta)
@@ -59,13 +96,20 @@ def measure(case, repeat):
             dt = time.perf_counter() - t0
             # valid: the independent validator, κ' bound on, from the tip (not an entry)
             ok = again.ok and sn.validate(again.path, cs, probe, again.start, target, ds=0.5).ok
-            replans.append((ok, dt))
-    t_replan = statistics.median(t for ok, t in replans if ok) if any(ok for ok, _ in replans) else math.nan
+            why = None if ok else tip_evidence(cs, probe, again.start, target)
+            replans.append((ok, dt, why is not None, "window" in again.info))
+            if why:
+                evidence.append(f"{case['name']} tip {offset:+g} mm {dtheta:+g} rad: {why}")
+    t_replan = statistics.median(t for ok, t, *_ in replans if ok) if any(r[0] for r in replans) else math.nan
     best_gs = min((r.costs["risk"] for r in (sn.plan_globally_smooth(cs, probe, case["start"], target, rng=k)
                                               for k in range(5)) if r.ok), default=math.nan)
     stages = dict(cold.timings, cspace=t_cspace)
     return {
-        "ok": cold.ok and second.ok, "replans_ok": sum(ok for ok, _ in replans),
+        "ok": cold.ok and second.ok, "replans_ok": sum(r[0] for r in replans),
+        "replans_infeasible": sum(r[2] for r in replans), "replans_window": sum(r[0] and r[3] for r in replans),
+        "replan_times": [r[1] for r in replans if r[0]], "evidence": evidence,
+        "second_stages": {k: float(v) for k, v in second.timings.items()},
+        "second_iterations": second.info.get("iterations"), "second_route": "; ".join(second.info.get("attempts", [])),
         "cold": t_cold, "stages": {k: stages.get(k, 0.0) for k in STAGES},
         "second": t_second, "replan": t_replan,
         "risk": cold.costs.get("risk", math.nan), "risk_gs": best_gs,
@@ -112,6 +156,7 @@ def transcription_study(cases=("coronal-default", "coronal-around-ventricle")):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=3, help="cold runs per case (medians are printed)")
+    ap.add_argument("--cases", default="", help="comma-separated case names (default: all)")
     ap.add_argument("--transcription", action="store_true",
                     help="instead: mesh spacing and quadrature order against time and accuracy")
     args = ap.parse_args(argv)
@@ -125,6 +170,8 @@ def main(argv=None):
           "best-of-5 GS risk | risk ratio |")
     print("|" + "---|" * (13 + len(STAGES) - 1))
     for case in CASES:
+        if args.cases and case["name"] not in args.cases.split(","):
+            continue
         runs = [measure(case, r) for r in range(args.repeats)]
         all_runs.append(runs)
         med = {k: statistics.median(r[k] for r in runs) for k in ("cold", "second", "risk", "risk_gs")}
@@ -145,9 +192,26 @@ def main(argv=None):
     replan_s = [r[2]["replan"] for r in rows if math.isfinite(r[2]["replan"])]
     risk = [r[2]["risk"] / r[2]["risk_gs"] for r in rows if math.isfinite(r[2]["risk_gs"])]
     second = [r[2]["second"] / r[2]["cold"] for r in rows]
+    n_all = sum(4 * len(rr) for rr in all_runs)
+    n_inf = sum(r["replans_infeasible"] for rr in all_runs for r in rr)
+    n_ok = sum(r["replans_ok"] for rr in all_runs for r in rr)
+    every = [t for rr in all_runs for r in rr for t in r["replan_times"]]
+    print("\n| case | 2nd query s | " + " | ".join(f"{k} s" for k in SECOND_STAGES) + " | iterations | route |")
+    print("|" + "---|" * (4 + len(SECOND_STAGES)))
+    for case, runs in zip([c for c in CASES if not args.cases or c["name"] in args.cases.split(",")], all_runs):
+        st = {k: statistics.median(r["second_stages"].get(k, 0.0) for r in runs) for k in SECOND_STAGES}
+        print(f"| {case['name']} | {statistics.median(r['second'] for r in runs):.3f} | "
+              + " | ".join(f"{st[k]:.3f}" for k in SECOND_STAGES)
+              + f" | {runs[0]['second_iterations']} | {runs[0]['second_route']} |")
+    print("\nfailed replans classified infeasible (with evidence):")
+    for line in sorted({e for rr in all_runs for r in rr for e in r["evidence"]}):
+        print(f"- {line}")
     print(f"\nmedian over cases: replan / fresh built query (2nd) {statistics.median(ratios):.2f} (aim <= 0.2), "
-          f"replan {1e3 * statistics.median(replan_s):.1f} ms (aim <= 10 ms), "
-          f"replans valid {sum(r['replans_ok'] for rr in all_runs for r in rr)}/{sum(4 * len(rr) for rr in all_runs)}, "
+          f"replan {1e3 * statistics.median(replan_s):.1f} ms (aim <= 10 ms; over every valid replan "
+          f"{1e3 * statistics.median(every):.1f} ms), "
+          f"replans of feasible tips valid {n_ok}/{n_all - n_inf} ({n_inf} of {n_all} tips infeasible with evidence; "
+          f"{sum(r['replans_window'] for rr in all_runs for r in rr)} solved on the window), "
+          f"median 2nd query {statistics.median(r[2]['second'] for r in rows):.3f} s, "
           f"replan/cold {statistics.median(cold_ratios):.2f} (cold includes the build), "
           f"second/cold {statistics.median(second):.2f}, "
           f"risk / best-of-5 globally smooth {statistics.median(risk):.2f} (aim <= 0.7) "

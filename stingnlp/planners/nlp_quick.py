@@ -168,7 +168,7 @@ def _cost_from(cspace, x: float, y: float, weights, free: np.ndarray) -> np.ndar
     """A lower bound of the cost (weighted mm) of the cheapest path from (x, y) (mm)
     through ``free`` to every pixel, by fast marching (``inf`` where not connected;
     0 everywhere when the point is not in ``free``)."""
-    import skfmm
+    import skfmm  # type: ignore[import-untyped]
 
     cost = cost_per_mm(cspace, weights)
     res = cspace.resolution

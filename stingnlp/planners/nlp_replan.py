@@ -50,12 +50,14 @@ def local_replan(planner, previous: PlanResult, start, target, ds: float, weight
     """The previous path re-solved from ``start`` over the next window and spliced on
     (module doc), or None when the window does not apply or gives no valid path."""
     p = previous.path
+    if p is None:
+        return None
     window = planner.options.replan_window
     i = int(np.argmin(np.hypot(p.x - start.x, p.y - start.y)))
     # the junction: the first point one to two windows on where the previous path keeps clear of
     # its margin and of κmax for JOIN_FREE_MM either side (where it touches either, a
     # path arriving from the side with the same pose and κ cannot stay within it)
-    free = (np.asarray(planner.cspace.clearance_at(p.x, p.y), float) >= planner.options.margin + JOIN_CLEARANCE_MM) \
+    free = (np.asarray(planner.cspace.clearance_at(p.x, p.y), dtype=float) >= planner.options.margin + JOIN_CLEARANCE_MM) \
         & (np.abs(p.kappa) <= JOIN_KAPPA * planner.probe.kappa_max)
     run = max(1, int(math.ceil(JOIN_FREE_MM / max(p.ds, 1e-9))))
     ok = np.convolve(free.astype(int), np.ones(2 * run + 1, int), mode="same") == 2 * run + 1
