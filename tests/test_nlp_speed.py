@@ -1,0 +1,134 @@
+"""The 2-D NLP's quick route (one arc + a certificate that no other corridor is
+cheaper) and its windowed replan: same optimum, the best corridor still wins, every
+returned path valid, deterministic (issue 10)."""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from pathlib import Path as FsPath
+
+import numpy as np
+import pytest
+
+import stingnlp as sn
+from stingnlp.planners.corridors import corridor_warm_starts, path_cost
+from stingnlp.planners.nlp import NLPOptions, NLPPlanner, plan_nlp
+from stingnlp.planners.nlp_quick import arc_guess, certified, class_bounds
+
+from conftest import MAPS
+from test_search import two_corridors
+
+ROOT = FsPath(__file__).resolve().parents[1]
+CASES = {c["name"]: c for c in json.loads((ROOT / "tests" / "data" / "nlp_regression.json").read_text())["cases"]}
+#: J of the quick route against the corridor route's (the same local optimum, IPOPT tol 1e-6)
+J_RTOL = 1e-4
+
+
+def _case(name):
+    c = CASES[name]
+    cs = sn.ConfigurationSpace.from_image(MAPS / f"{c['map']}.png")
+    return cs, sn.Probe(rmin=c["rmin"]), sn.Pose(*c["start"]), sn.Target(*c["target"], heading=c["target_heading"])
+
+
+@pytest.fixture(scope="module")
+def straight():
+    return _case("coronal-straight")
+
+
+def test_quick_route_skips_the_corridor_search_and_finds_the_same_optimum(straight):
+    cs, probe, start, target = straight
+    quick = NLPPlanner(cs, probe).plan(start, target, rng=0)
+    slow = NLPPlanner(cs, probe, options=NLPOptions(quick=False)).plan(start, target, rng=0)
+    assert quick.ok and slow.ok
+    assert "arc: certified, no cheaper corridor" in quick.info["attempts"]
+    assert quick.info["corridors"] == () and slow.info["corridors"]      # no lattice search ran
+    assert sn.validate(quick.path, cs, probe, start, target, ds=0.5).ok
+    assert quick.info["objective"] == pytest.approx(slow.info["objective"], rel=J_RTOL)
+    # deterministic: no dependence on the seed
+    again = NLPPlanner(cs, probe).plan(start, target, rng=7)
+    np.testing.assert_array_equal(again.path.points, quick.path.points)
+
+
+def test_the_arc_guess_is_none_through_an_obstacle():
+    cs, probe, start, target = two_corridors()     # the block lies on the straight line
+    assert arc_guess(cs, probe, start, target, 0.5) is None
+
+
+def test_the_short_risky_corridor_is_not_certified_and_its_bound_holds():
+    """The two-corridor map: solved in the short risky corridor, the certificate must
+    not skip the search (the longer corridor is cheaper), and the bound of the class
+    round the block is below the cheaper path's cost (a lower bound)."""
+    cs, probe, start, target = two_corridors()
+    found = corridor_warm_starts(cs, probe, start, target, k=3)
+    short = next(p for p in found if p.y.min() < 40.0)
+    risky = plan_nlp(cs, probe, start, target, initial=short)
+    best = plan_nlp(cs, probe, start, target, rng=0)
+    assert risky.ok and best.ok and risky.path.y.min() < 40.0 < best.path.y.min()
+    assert best.info["objective"] < risky.info["objective"]
+    w = risky.info["weights"]
+    d = math.hypot(target.x - start.x, target.y - start.y)
+    assert not certified(cs, risky.path, risky.info["objective"], target, w, d)
+    bounds = class_bounds(cs, risky.path, target, w)
+    assert bounds.size >= 1 and np.min(bounds) <= path_cost(best.path, cs, w)
+
+
+def risky_straight_line():
+    """The straight line runs through a long 'dangerous' band (risk 0.8) over a block;
+    the detour under the block is ~2× longer but risk-free (cost per mm 0.83 vs 0.25),
+    so its lower bound is below the band's cost."""
+    img = np.zeros((130, 160), np.uint8)
+    img[40:101, 20:141] = 255
+    img[:40, 20:141] = 204
+    return sn.ConfigurationSpace.from_array(img), sn.Probe(rmin=15.0), sn.Pose(10, 20, 0.0), sn.Target(150, 20)
+
+
+@pytest.mark.parametrize("seed", (0, 1))
+def test_a_valid_arc_in_the_dearer_corridor_does_not_skip_the_search(seed):
+    cs, probe, start, target = risky_straight_line()
+    assert arc_guess(cs, probe, start, target, 0.5) is not None
+    res = plan_nlp(cs, probe, start, target, rng=seed)
+    assert res.ok, res.message
+    # the detour's lower bound is below J in the band: the corridor search runs ...
+    assert "arc: not certified, corridor search" in res.info["attempts"]
+    assert sn.validate(res.path, cs, probe, start, target, ds=0.5).ok
+    # ... and the answer is the corridor route's, for every seed
+    slow = plan_nlp(cs, probe, start, target, rng=seed, options=NLPOptions(quick=False))
+    assert res.info["objective"] <= slow.info["objective"] * (1 + J_RTOL)
+
+
+def test_windowed_replan_is_valid_keeps_the_tail_and_is_deterministic():
+    cs, probe, start, target = _case("coronal-around-ventricle")
+    planner = NLPPlanner(cs, probe)
+    res = planner.plan(start, target, rng=0)
+    assert res.ok
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    from nlp import tip_pose
+
+    tip = tip_pose(res.path, offset=-1.0, dtheta=0.05)
+    again = planner.replan(res, tip)
+    assert again.ok, again.message
+    assert "window" in again.info, again.info["attempts"]
+    assert sn.validate(again.path, cs, probe, again.start, target, ds=0.5).ok    # κ' held at the junction too
+    # the rest of the previous path is kept: its last 10 mm are unchanged
+    tail = res.path.s > res.path.length - 10.0
+    far = np.hypot(again.path.x[-5:, None] - res.path.x[tail][None], again.path.y[-5:, None] - res.path.y[tail][None])
+    assert far.min(axis=1).max() < 0.05
+    twice = planner.replan(res, tip)
+    np.testing.assert_array_equal(twice.path.points, again.path.points)
+    # without the window: the whole remainder is re-solved (and valid too)
+    whole = NLPPlanner(cs, probe, options=NLPOptions(replan_window=0.0)).replan(res, tip)
+    assert whole.ok and "window" not in whole.info
+
+
+def test_a_tip_turned_into_avoid_is_classified_infeasible_with_evidence():
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    from nlp import tip_evidence, tip_pose
+
+    cs, probe, start, target = _case("axial-csf")
+    res = NLPPlanner(cs, probe).plan(start, target, rng=0)
+    bad = tip_pose(res.path, offset=1.0, dtheta=0.05)
+    assert "tip turned into avoid" in (tip_evidence(cs, probe, bad, target) or "")
+    good = tip_pose(res.path, offset=-1.0, dtheta=0.05)
+    assert tip_evidence(cs, probe, good, target) is None
