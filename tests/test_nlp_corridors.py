@@ -22,8 +22,11 @@ def test_the_cheaper_longer_corridor_for_every_seed():
         assert sn.validate(res.path, cs, probe, start, target, ds=0.5).ok     # κ' bound held
         assert res.path.y.max() > 100.0 and res.path.y.min() > 40.0 - 1.0  # the lower, longer corridor
         assert res.path.length > np.hypot(target.x - start.x, target.y - start.y) + 10.0
-        # several classes were solved (the risky short one among them), the best kept
-        assert int(res.info["attempts"][0].split(":")[1]) >= 2
+        # several classes were solved (the risky short one among them), the best kept;
+        # or the quick route's solution was certified: no other class can be cheaper
+        att = res.info["attempts"]
+        assert any(a.startswith("corridors:") and int(a.split(":")[1]) >= 2 for a in att) or \
+            "arc: certified, no cheaper corridor" in att
         paths.append(res.path)
     # deterministic: no dependence on the seed
     for p in paths[1:]:

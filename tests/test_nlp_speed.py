@@ -51,9 +51,19 @@ def test_quick_route_skips_the_corridor_search_and_finds_the_same_optimum(straig
     np.testing.assert_array_equal(again.path.points, quick.path.points)
 
 
-def test_the_arc_guess_is_none_through_an_obstacle():
+def test_the_arc_guess_goes_round_an_obstacle_on_the_line():
     cs, probe, start, target = two_corridors()     # the block lies on the straight line
-    assert arc_guess(cs, probe, start, target, 0.5) is None
+    g = arc_guess(cs, probe, start, target, 0.5)
+    assert g is not None and g.method == "arcs"     # two arcs: the single one is blocked
+    assert np.hypot(g.x[-1] - target.x, g.y[-1] - target.y) < 1e-6
+    assert np.max(np.abs(g.kappa)) <= probe.kappa_max * (1 + 1e-9)
+    past = g.s > probe.diameter
+    assert cs.is_free(g.x[past], g.y[past]).all()
+    # no first arc reaches round a wall across the map
+    img = np.zeros((60, 100), np.uint8)
+    img[:, 50:53] = 255
+    wall = sn.ConfigurationSpace.from_array(img)
+    assert arc_guess(wall, probe, sn.Pose(10, 30, 0.0), sn.Target(90, 30), 0.5) is None
 
 
 def test_the_short_risky_corridor_is_not_certified_and_its_bound_holds():

@@ -7,9 +7,10 @@ one search per class, 20–450 ms per query on the bundled maps, against 20–50
 NLP solve itself.  Most queries do not need it:
 
 1. :func:`arc_guess`: the circular arc from the start pose through the target (what
-   the lattice search tries first from every node, its "shot"), when it is valid for
-   the query with the κ' check waived.  On the straight and gently curved cases the
-   NLP converges from it in the same iterations as from a searched corridor.
+   the lattice search tries from every node, its "shot"), or else the cheapest clear
+   chain of two arcs, when it is clear of the obstacle.  On the straight and gently
+   curved cases the NLP converges from it in the same iterations as from a searched
+   corridor.
 2. :func:`certified`: after the NLP has solved from that arc, with objective J*, a
    lower bound of J over every *other* class.  A path Q in another class than the
    solution P encloses, with P, some generator component c
@@ -48,6 +49,9 @@ from .rgrrt import arc_edge
 #: fast-marching error (≤ 5 % next to the source, 0.3 % median on the bundled maps)
 #: and the NLP's smoothed risk field, which lies below the raw risk on thin peaks.
 BOUND_SLACK = 0.15
+#: First arcs of the two-arc guesses: curvatures (odd: includes 0) and lengths (mm).
+FIRST_KAPPAS = 9
+FIRST_LENGTHS_MM = (5.0, 10.0, 20.0, 30.0, 45.0)
 #: Cache (on the map) of the target-side fields, and how many are kept.
 _CACHE_KEY = ("nlp_quick_to_target",)
 CACHE_SIZE = 16
@@ -59,29 +63,69 @@ PATH_GUARD_PX = 1
 
 
 def arc_guess(cspace, probe, start, target, ds: float) -> Path | None:
-    """The single circular arc from ``start`` through the target, or None.
+    """The cheapest one- or two-arc path from ``start`` through the target, or None.
 
-    None when it needs |κ| > κmax, misses a target heading, or leaves the free pixels
-    of the configuration space past the entry (the first probe diameter, as the
-    validator's entry rule) at quarter-pixel samples.  It is only a warm start: the
-    NLP's solution is validated.
+    First the single arc through the target; if it is not clear, the chains of a first
+    arc (κ ∈ :data:`FIRST_KAPPAS` steps of [−κmax, κmax], length ∈ :data:`FIRST_LENGTHS_MM`)
+    and the arc from its end through the target, the cheapest by ∫(α + γ·risk) ds
+    (default weights) among those that keep |κ| ≤ κmax, meet a target heading and stay
+    in the free pixels of the configuration space past the entry (the first probe
+    diameter, as the validator's entry rule) at quarter-pixel samples.  It is only a
+    warm start: the NLP's solution is validated.
     """
-    kappa, phi, length = solve_arc((start.x, start.y, start.theta), (target.x, target.y))
+    pose0 = (start.x, start.y, start.theta)
+    step = min(ds, 0.25 * cspace.resolution)
+    one = _chain(cspace, probe, target, [pose0], step)
+    if one is not None:
+        return _as_path(cspace, probe, one, ds)
+    cost = cost_per_mm(cspace, None)
+    best, best_cost = None, math.inf
+    for k1 in np.linspace(-probe.kappa_max, probe.kappa_max, FIRST_KAPPAS):
+        for l1 in FIRST_LENGTHS_MM:
+            first = arc_edge(pose0, float(k1), float(l1))
+            rows = _chain(cspace, probe, target, [pose0, first], step)
+            if rows is None:
+                continue
+            i, j = _pixels(cspace, rows[:, 1], rows[:, 2])
+            c = float(np.sum(cost[i, j][:-1] * np.diff(rows[:, 0])))
+            if c < best_cost:
+                best, best_cost = rows, c
+    return None if best is None else _as_path(cspace, probe, best, ds)
+
+
+def _pixels(cspace, x, y):
+    row, col = cspace.world_to_pixel(x, y)
+    return np.rint(row).astype(int), np.rint(col).astype(int)
+
+
+def _chain(cspace, probe, target, legs, step):
+    """Rows (s, x, y, θ, κ) of the arcs ``legs[1:]`` (Edges) from ``legs[0]`` and then
+    the arc through the target, or None when that is not feasible or not clear."""
+    pose = legs[-1].end if len(legs) > 1 else legs[0]
+    kappa, phi, length = solve_arc(pose, (target.x, target.y))
     if not (math.isfinite(length) and length > 1e-9) or abs(kappa) > probe.kappa_max * (1 - 1e-9):
         return None
-    if target.has_heading and not target.heading_ok(start.theta + phi, 1e-3):
+    if target.has_heading and not target.heading_ok(pose[2] + phi, 1e-3):
         return None
-    rows = arc_edge((start.x, start.y, start.theta), kappa, length).samples(min(ds, 0.25 * cspace.resolution))
-    s, x, y = rows[:, 0], rows[:, 1], rows[:, 2]
-    row, col = cspace.world_to_pixel(x, y)
-    i, j = np.rint(row).astype(int), np.rint(col).astype(int)
+    edges = list(legs[1:]) + [arc_edge(pose, kappa, length)]
+    rows, s0 = [], 0.0
+    for e in edges:
+        r = e.samples(step).copy()
+        r[:, 0] += s0
+        rows.append(r[:-1] if e is not edges[-1] else r)
+        s0 += e.length
+    out = np.vstack(rows)
+    i, j = _pixels(cspace, out[:, 1], out[:, 2])
     h, w = cspace.shape
-    inside = (i >= 0) & (i < h) & (j >= 0) & (j < w)
-    if not inside.all():
+    if not ((i >= 0) & (i < h) & (j >= 0) & (j < w)).all():
         return None
-    if np.any(np.asarray(cspace.obstacle, bool)[i, j] & (s > probe.diameter)):
+    if np.any(np.asarray(cspace.obstacle, bool)[i, j] & (out[:, 0] > probe.diameter)):
         return None
-    path = Path.from_samples(s, x, y, rows[:, 3], rows[:, 4], ds=ds, method="arc")
+    return out
+
+
+def _as_path(cspace, probe, rows, ds) -> Path:
+    path = Path.from_samples(rows[:, 0], rows[:, 1], rows[:, 2], rows[:, 3], rows[:, 4], ds=ds, method="arcs")
     return path.with_costs(path_costs(path, cspace, probe))
 
 
