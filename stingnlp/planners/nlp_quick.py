@@ -68,10 +68,10 @@ def arc_guess(cspace, probe, start, target, ds: float) -> Path | None:
     First the single arc through the target; if it is not clear, the chains of a first
     arc (κ ∈ :data:`FIRST_KAPPAS` steps of [−κmax, κmax], length ∈ :data:`FIRST_LENGTHS_MM`)
     and the arc from its end through the target, the cheapest by ∫(α + γ·risk) ds
-    (default weights) among those that keep |κ| ≤ κmax, meet a target heading and stay
-    in the free pixels of the configuration space past the entry (the first probe
+    (default weights) among those that keep |κ| ≤ κmax and stay in the free pixels of the configuration space past the entry (the first probe
     diameter, as the validator's entry rule) at quarter-pixel samples.  It is only a
-    warm start: the NLP's solution is validated.
+    warm start: a target heading is not imposed (the NLP imposes it, as for the other
+    warm starts), and the NLP's solution is validated.
     """
     pose0 = (start.x, start.y, start.theta)
     step = min(ds, 0.25 * cspace.resolution)
@@ -104,8 +104,6 @@ def _chain(cspace, probe, target, legs, step):
     pose = legs[-1].end if len(legs) > 1 else legs[0]
     kappa, phi, length = solve_arc(pose, (target.x, target.y))
     if not (math.isfinite(length) and length > 1e-9) or abs(kappa) > probe.kappa_max * (1 - 1e-9):
-        return None
-    if target.has_heading and not target.heading_ok(pose[2] + phi, 1e-3):
         return None
     edges = list(legs[1:]) + [arc_edge(pose, kappa, length)]
     rows, s0 = [], 0.0
