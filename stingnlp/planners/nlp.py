@@ -21,10 +21,10 @@ path (and every ``dense`` extra constraint is checked on it); where it fails the
 grows by :data:`MARGIN_STEP_MM` (doubling) and the mesh is refined, and the NLP is solved
 again, warm-started from the previous primal and dual solution.
 
-Warm starts (``options.warm_start``): by default the lattice search's cheapest distinct
-corridors (:func:`~stingnlp.planners.corridors.corridor_warm_starts`; deterministic for a
-fixed map and query), each solved, the valid optimum of lowest J kept; RG-RRT and
-globally-smooth guesses (seeded from ``rng``) only when no corridor gives one.
+Warm starts (``options.warm_start``), by default: arcs to the target, kept when no other
+corridor can be cheaper (:mod:`~stingnlp.planners.nlp_quick`), else the lattice search's
+cheapest corridors (:mod:`~stingnlp.planners.corridors`), each solved, the lowest valid J
+kept (deterministic); RG-RRT and globally-smooth guesses (``rng``) when no corridor gives one.
 
 Solvers are built once per (map, probe, options, N) with start, target, weights and the
 entry masks as NLP parameters, so a second query or :meth:`NLPPlanner.replan` builds
@@ -283,9 +283,9 @@ class NLPPlanner:
         the tissue, so its heading is not checked as an entry; the first ``diameter`` mm
         keep the entry rule (a perturbed tip may sit in the dilated margin), and κ(0) is
         free unless ``entry_curvature`` is given (e.g. the tip's measured curvature).
-        When the warm replan fails and ``options.replan_fresh``, new warm-start trees
-        are grown with seeds drawn from ``rng``.
-        """
+        First only ``options.replan_window`` mm are re-solved (the rest spliced on) where
+        a junction qualifies.  When the warm replan fails and ``options.replan_fresh``,
+        new warm-start trees are grown with seeds drawn from ``rng``."""
         sw = Stopwatch()
         if not isinstance(previous, PlanResult) or previous.path is None:
             raise InputError("previous: expected a result with a path to replan from, got none")

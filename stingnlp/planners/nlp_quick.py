@@ -72,6 +72,18 @@ def arc_guess(cspace, probe, start, target, ds: float) -> Path | None:
     diameter, as the validator's entry rule) at quarter-pixel samples.  It is only a
     warm start: a target heading is not imposed (the NLP imposes it, as for the other
     warm starts), and the NLP's solution is validated.
+
+    Parameters
+    ----------
+    cspace, probe, start, target
+        The query (checked by the caller).
+    ds : float
+        Output spacing bound (mm).
+
+    Returns
+    -------
+    Path or None
+        Method ``"arcs"``, with its costs; κ jumps between the arcs (κ' not held).
     """
     pose0 = (start.x, start.y, start.theta)
     step = min(ds, 0.25 * cspace.resolution)
@@ -128,10 +140,23 @@ def _as_path(cspace, probe, rows, ds) -> Path:
 
 
 def class_bounds(cspace, path: Path, target, weights) -> np.ndarray:
-    """Lower bounds (weighted mm) of ∫(α + γ·risk) ds over the paths that go round a
-    whole generator component on the other side than ``path``, one per component
-    (module doc); empty when the map has none, ``-inf`` for a component with no ray
-    clear of ``path``."""
+    """Lower bounds of ∫(α + γ·risk) ds over the paths that go round a whole generator
+    component on the other side than ``path`` (module doc).
+
+    Parameters
+    ----------
+    cspace : ConfigurationSpace
+    path : Path
+        A path from the query's start to ``target``.
+    target : Target
+    weights : (α, β, γ)
+
+    Returns
+    -------
+    ndarray
+        One bound (weighted mm) per component; empty when the map has none, ``-inf``
+        for a component with no ray clear of ``path``.
+    """
     sx, sy = float(path.x[0]), float(path.y[0])
     tx, ty = float(target.x), float(target.y)
     # a lower bound of the cheapest path from the start through each pixel to the target;
@@ -231,7 +256,23 @@ def _cost_from(cspace, x: float, y: float, weights, free: np.ndarray) -> np.ndar
 
 def certified(cspace, path: Path, objective: float, target, weights, distance: float) -> bool:
     """Whether no other homotopy class than ``path``'s can reach an NLP objective
-    below ``objective`` (module doc); ``distance`` is the query's D (mm)."""
+    below ``objective`` (module doc).
+
+    Parameters
+    ----------
+    cspace, path, target, weights
+        As for :func:`class_bounds`.
+    objective : float
+        J of the NLP's solution along ``path``.
+    distance : float
+        The query's D (mm), J's length scale.
+
+    Returns
+    -------
+    bool
+        True when every component's bound, less :data:`BOUND_SLACK`, divided by D and
+        less β (the most the clearance term can take off), is at least ``objective``.
+    """
     bounds = class_bounds(cspace, path, target, weights)
     if bounds.size == 0:
         return True

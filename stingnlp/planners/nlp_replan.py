@@ -48,7 +48,29 @@ def window_intervals(planner, length: float) -> int:
 
 def local_replan(planner, previous: PlanResult, start, target, ds: float, weights, kappa0, sw) -> PlanResult | None:
     """The previous path re-solved from ``start`` over the next window and spliced on
-    (module doc), or None when the window does not apply or gives no valid path."""
+    (module doc).
+
+    Parameters
+    ----------
+    planner : NLPPlanner
+    previous : PlanResult
+        The result replanned from (its path and, for a chain of window replans, its
+        ``info["local_attempt"]`` multipliers).
+    start, target
+        The tip pose and the target (checked by the caller).
+    ds : float
+        Output spacing bound (mm).
+    weights : (α, β, γ)
+    kappa0 : float or None
+        κ at the tip, or free.
+    sw : Stopwatch
+
+    Returns
+    -------
+    PlanResult or None
+        SOLVED with the validated spliced path (``info["window"]`` the window in mm),
+        or None when no junction qualifies or the window gives no valid path.
+    """
     p = previous.path
     if p is None:
         return None
