@@ -21,10 +21,10 @@ path (and every ``dense`` extra constraint is checked on it); where it fails the
 grows by :data:`MARGIN_STEP_MM` (doubling) and the mesh is refined, and the NLP is solved
 again, warm-started from the previous primal and dual solution.
 
-Warm starts (``options.warm_start``): by default the lattice search's cheapest distinct
-corridors (:func:`~stingnlp.planners.corridors.corridor_warm_starts`; deterministic for a
-fixed map and query), each solved, the valid optimum of lowest J kept; RG-RRT and
-globally-smooth guesses (seeded from ``rng``) only when no corridor gives one.
+Warm starts (``options.warm_start``), by default: arcs to the target, kept when no other
+corridor can be cheaper (:mod:`~stingnlp.planners.nlp_quick`), else the lattice search's
+cheapest corridors (:mod:`~stingnlp.planners.corridors`), each solved, the lowest valid J
+kept (deterministic); RG-RRT and globally-smooth guesses (``rng``) when no corridor gives one.
 
 Solvers are built once per (map, probe, options, N) with start, target, weights and the
 entry masks as NLP parameters, so a second query or :meth:`NLPPlanner.replan` builds
@@ -50,6 +50,7 @@ from ..result import PlanResult, Status
 from ..validate import validate
 from ..weights import NLP_WEIGHTS, check_weights
 from ._common import Stopwatch, as_rng, check_ds, check_inputs, finish, result
+from .nlp_paths import _as_paths, _remainder, _with_corridors, same_homotopy
 
 #: Mesh sizes are rounded up to a multiple of this many intervals, so that nearby
 #: queries share a solver.
@@ -93,6 +94,9 @@ class NLPOptions:
     #: when none gives a valid optimum, RG-RRT and globally-smooth guesses follow),
     #: "rgrrt", "globally-smooth", or "both" (alternating, RG-RRT first)
     warm_start: str = "corridors"
+    #: with "corridors": first solve from the single arc through the target and skip the
+    #: corridor search when no other class can be cheaper (:mod:`~stingnlp.planners.nlp_quick`)
+    quick: bool = True
     #: homotopy classes (corridors) asked of :func:`~stingnlp.planners.corridors.corridor_warm_starts`
     corridors: int = 3
     #: lattice-search settings for the corridors (:class:`~stingnlp.planners.search.SearchOptions`;
@@ -109,6 +113,10 @@ class NLPOptions:
     n_solutions: int = 1
     #: warm-start :meth:`NLPPlanner.replan` with the previous solution's multipliers too
     replan_duals: bool = True
+    #: :meth:`NLPPlanner.replan` re-solves only this much (mm) of the previous path from
+    #: the tip and splices the rest on (:mod:`~stingnlp.planners.nlp_replan`); 0: the
+    #: whole remainder every time
+    replan_window: float = 30.0
     #: when the warm replan fails, plan again from new warm-start trees
     replan_fresh: bool = True
     #: Gauss–Legendre points per interval for the position quadrature
@@ -126,7 +134,7 @@ class NLPOptions:
                              f"got {self.warm_start!r}")
         for name, lo in (("spacing", 0.0), ("clearance_cap", 0.0), ("tol", 0.0)):
             _real(name, getattr(self, name), lo, strict=True)
-        for name in ("margin", "clearance_from", "regulariser"):
+        for name in ("margin", "clearance_from", "regulariser", "replan_window"):
             _real(name, getattr(self, name), 0.0)
         for name, lo in (("n_min", 1), ("n_max", 1), ("max_iter", 1), ("n_guesses", 1), ("n_solutions", 1), ("corridors", 1),
                          ("quadrature", 1), ("refinements", 0)):
@@ -203,6 +211,15 @@ class NLPPlanner:
     def _query(self, start, target, weights, length):
         return Query(start, target, tuple(weights), self.probe.diameter, float(length), self.model)
 
+    def solve_window(self, start, join, guess, n, weights, kappa0, check, sw, lam, extra_pins):
+        """:func:`~stingnlp.nlp.refine.solve_refined` from ``start`` to the pose ``join``
+        (a Target with a heading) with ``extra_pins`` too and the caller's ``check``."""
+        return solve_refined(
+            self, guess, n, lambda g: self._query(start, join, weights, float(np.ravel(g["L"])[0])),
+            lambda margin, backoff: {"margin": margin, "backoff": backoff},
+            lambda g: self.model.pinned(join, kappa0, g) + list(extra_pins), check, sw, margin_step=MARGIN_STEP_MM,
+            lam=lam)
+
     def _optimise(self, start, target, guess, n, weights, kappa0, ds, sw, lam=None):
         """Solve from ``guess`` (block values), then refine until the dense path passes
         the validator and the dense extra constraints (:func:`~stingnlp.nlp.refine.solve_refined`).
@@ -266,9 +283,9 @@ class NLPPlanner:
         the tissue, so its heading is not checked as an entry; the first ``diameter`` mm
         keep the entry rule (a perturbed tip may sit in the dilated margin), and κ(0) is
         free unless ``entry_curvature`` is given (e.g. the tip's measured curvature).
-        When the warm replan fails and ``options.replan_fresh``, new warm-start trees
-        are grown with seeds drawn from ``rng``.
-        """
+        First only ``options.replan_window`` mm are re-solved (the rest spliced on) where
+        a junction qualifies.  When the warm replan fails and ``options.replan_fresh``,
+        new warm-start trees are grown with seeds drawn from ``rng``."""
         sw = Stopwatch()
         if not isinstance(previous, PlanResult) or previous.path is None:
             raise InputError("previous: expected a result with a path to replan from, got none")
@@ -276,6 +293,13 @@ class NLPPlanner:
         ds = previous.path.ds if ds is None else check_ds(ds)
         self._check_kappa0(entry_curvature)
         rng = as_rng(rng)
+        weights = previous.info.get("weights", self.weights)
+        if self.options.replan_window > 0 and not (self.options.extra_costs or self.options.extra_constraints):
+            from .nlp_replan import local_replan
+
+            local = local_replan(self, previous, start, target, ds, weights, entry_curvature, sw)
+            if local is not None:
+                return local
         att = previous.info.get("attempt")
         guess_path = _remainder(previous.path, start)
         lam = n = None
@@ -284,7 +308,6 @@ class NLPPlanner:
             tr = self.transcription(n)
             if (att.lam_x.size, att.lam_g.size) == (tr.x.size, tr.g.size):   # the same problem
                 lam = att.duals
-        weights = previous.info.get("weights", self.weights)
         res = self._run(start, target, [guess_path], True, None, ds, weights, entry_curvature, sw=sw,
                         n_fixed=n, lam=lam)
         if res.ok:
@@ -323,7 +346,9 @@ class NLPPlanner:
 
         global_ok = False
         corridors = []          # the corridor warm starts, kept for replanning
-        for g in self._candidates(guesses, provided, rng, start, target, weights, ds, sw, attempts, corridors):
+        quick: list = []        # the quick route's arc, if it was tried
+        for g in self._candidates(guesses, provided, rng, start, target, weights, ds, sw, attempts, corridors,
+                                  quick):
             if g is _END_GLOBAL:
                 if solutions:     # a valid optimum in some corridor: no random guesses
                     break
@@ -347,6 +372,8 @@ class NLPPlanner:
             if not record_attempt(path, report, att, broken, attempts, failures):
                 continue
             solutions.append((path, report, att, g))
+            if quick and g is quick[0] and self._certified(path, att, start, target, weights, sw, attempts):
+                break
             if len(solutions) >= opts.n_solutions and (global_ok or opts.warm_start != "corridors" or provided):
                 break
         base_info = {"attempts": attempts, "weights": tuple(weights), "corridors": tuple(corridors)}
@@ -372,7 +399,18 @@ class NLPPlanner:
         return result(Status.NO_PATH, None, None, "nlp", start, target, sw, base_info,
                       f"no valid path: {what} ({'; '.join(attempts) or 'no attempts'})")
 
-    def _candidates(self, guesses, provided, rng, start, target, weights, ds, sw, attempts, corridors):
+    def _certified(self, path, att, start, target, weights, sw, attempts) -> bool:
+        """Whether the quick route's solution needs no corridor search (its J beats
+        every other class's lower bound, :func:`~stingnlp.planners.nlp_quick.certified`)."""
+        from .nlp_quick import certified
+
+        with sw("certificate"):
+            ok = certified(self.cspace, path, att.objective, target, weights,
+                           self._query(start, target, weights, path.length).distance)
+        attempts.append("arc: certified, no cheaper corridor" if ok else "arc: not certified, corridor search")
+        return ok
+
+    def _candidates(self, guesses, provided, rng, start, target, weights, ds, sw, attempts, corridors, quick):
         yield from guesses
         if provided:
             return
@@ -380,6 +418,15 @@ class NLPPlanner:
         from .corridors import corridor_warm_starts
         from .rgrrt import plan_rgrrt
 
+        o = self.options
+        if o.warm_start == "corridors" and o.quick and not (o.extra_costs or o.extra_constraints) and weights[0] > 0:
+            from .nlp_quick import arc_guess
+
+            with sw("warm_start"):
+                arc = arc_guess(self.cspace, self.probe, start, target, ds)
+            if arc is not None:
+                quick.append(arc)
+                yield arc
         if self.options.warm_start == "corridors":
             try:
                 with sw("warm_start"):
@@ -408,53 +455,6 @@ class NLPPlanner:
             attempts.append(f"{g.method}:{g.status.value}")
             if g.path is not None:
                 yield g
-
-
-def same_homotopy(cspace, a: Path, b: Path) -> bool:
-    """Whether two paths with the same end points enclose no obstacle between them
-    (:func:`stingnlp.planners.corridors.same_class`)."""
-    from .corridors import same_class
-
-    return same_class(cspace, a, b)
-
-
-def _with_corridors(res: PlanResult, previous: PlanResult) -> PlanResult:
-    """``res`` keeping the previous query's corridors (``info["corridors"]``) for the next replan."""
-    if res.info.get("corridors") or not previous.info.get("corridors"):
-        return res
-    return replace(res, info=dict(res.info, corridors=previous.info["corridors"]))
-
-
-def _remainder(p: Path, start) -> Path:
-    """The part of ``p`` from its point nearest to ``start`` on, shifted so that it
-    starts at the ``start`` pose, the offset blended out along s."""
-    i = int(np.argmin(np.hypot(p.x - start.x, p.y - start.y)))
-    s0 = p.s[i]
-    rest = p.s >= s0
-    dx, dy, dth = start.x - p.x[i], start.y - p.y[i], start.theta - p.theta[i]
-    sr = p.s[rest] - s0
-    fade = np.clip(1 - sr / max(sr[-1], 1e-9), 0, 1)
-    return Path(sr, np.column_stack([p.x[rest] + dx * fade, p.y[rest] + dy * fade,
-                                     p.theta[rest] + dth * fade, p.kappa[rest]]), "replan-guess")
-
-
-def _as_paths(initial, path_type=Path):
-    """The warm starts in ``initial`` (None, a PlanResult or a ``path_type``, or a list
-    of them) as a list; results without a path are dropped."""
-    if initial is None:
-        return []
-    items = initial if isinstance(initial, (list, tuple)) else [initial]
-    out = []
-    for g in items:
-        if isinstance(g, PlanResult):
-            if g.path is not None:
-                out.append(g)
-        elif isinstance(g, path_type):
-            out.append(g)
-        else:
-            raise InputError(f"initial: expected a PlanResult or {path_type.__name__} (or a list of them), "
-                             f"got {type(g).__name__}")
-    return out
 
 
 def _check_options(options) -> NLPOptions:

@@ -1,0 +1,281 @@
+"""The quick route of the 2-D NLP: one arc as the warm start, and a certificate that
+no other corridor can be cheaper, so that the corridor search can be skipped.
+
+The default warm start of :class:`~stingnlp.planners.nlp.NLPPlanner` enumerates the
+cheapest homotopy classes with the lattice search (:mod:`stingnlp.planners.corridors`):
+one search per class, 20–450 ms per query on the bundled maps, against 20–50 ms for the
+NLP solve itself.  Most queries do not need it:
+
+1. :func:`arc_guess`: the circular arc from the start pose through the target (what
+   the lattice search tries from every node, its "shot"), or else the cheapest clear
+   chain of two arcs, when it is clear of the obstacle.  On the straight and gently
+   curved cases the NLP converges from it in the same iterations as from a searched
+   corridor.
+2. :func:`certified`: after the NLP has solved from that arc, with objective J*, a
+   lower bound of J over every *other* class.  A path Q in another class than the
+   solution P encloses, with P, some generator component c
+   (:func:`~stingnlp.planners.corridors.class_generators`, the components that the
+   corridor search cuts: not touching the border, ≥ ``MIN_COMPONENT_PX`` pixels), so Q
+   crosses every ray from a pixel p of c to the map border that P does not cross.  If
+   Q crosses such a ray at r, its cost ∫(α + γ·risk) ds is at least
+   α·|start − r| + T(r), T the cached cost-to-go field to the target (curvature
+   ignored, so a lower bound of the κ-feasible paths too).  The best ray over the
+   directions tried bounds the class around c from below; J of Q is at least that
+   bound / D − β (the clearance reward is at most β; the regulariser is ≥ 0).  When
+   every component's bound, less :data:`BOUND_SLACK` for the field's discretisation
+   and the smoothed risk, is at least J*, no other class can beat the solution and the
+   corridor search is skipped.  Otherwise the planner runs it as before, the quick
+   solution kept among the candidates, so the best corridor still wins.
+
+Everything is deterministic for a fixed map and query.
+"""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+
+from scipy import ndimage
+
+from ..path import Path, path_costs
+from .arcs import solve_arc
+from .corridors import MIN_COMPONENT_PX, class_generators
+from .cost_to_go import cost_per_mm
+from .rgrrt import arc_edge
+
+#: Fraction taken off each class's lower bound before it is compared with J*: the
+#: fast-marching error (≤ 5 % next to the source, 0.3 % median on the bundled maps)
+#: and the NLP's smoothed risk field, which lies below the raw risk on thin peaks.
+BOUND_SLACK = 0.15
+#: First arcs of the two-arc guesses: curvatures (odd: includes 0) and lengths (mm).
+FIRST_KAPPAS = 9
+FIRST_LENGTHS_MM = (5.0, 10.0, 20.0, 30.0, 45.0)
+#: Cache (on the map) of the target-side fields, and how many are kept.
+_CACHE_KEY = ("nlp_quick_to_target",)
+CACHE_SIZE = 16
+#: Ray directions tried from each generator component.
+RAY_DIRECTIONS = 24
+#: Half width (pixels) of the band round the solution's polyline that a ray may not
+#: enter (it would cross the path) and that splits the tissue the path crosses.
+PATH_GUARD_PX = 1
+
+
+def arc_guess(cspace, probe, start, target, ds: float) -> Path | None:
+    """The cheapest one- or two-arc path from ``start`` through the target, or None.
+
+    First the single arc through the target; if it is not clear, the chains of a first
+    arc (κ ∈ :data:`FIRST_KAPPAS` steps of [−κmax, κmax], length ∈ :data:`FIRST_LENGTHS_MM`)
+    and the arc from its end through the target, the cheapest by ∫(α + γ·risk) ds
+    (default weights) among those that keep |κ| ≤ κmax and stay in the free pixels of the configuration space past the entry (the first probe
+    diameter, as the validator's entry rule) at quarter-pixel samples.  It is only a
+    warm start: a target heading is not imposed (the NLP imposes it, as for the other
+    warm starts), and the NLP's solution is validated.
+
+    Parameters
+    ----------
+    cspace, probe, start, target
+        The query (checked by the caller).
+    ds : float
+        Output spacing bound (mm).
+
+    Returns
+    -------
+    Path or None
+        Method ``"arcs"``, with its costs; κ jumps between the arcs (κ' not held).
+    """
+    pose0 = (start.x, start.y, start.theta)
+    step = min(ds, 0.25 * cspace.resolution)
+    one = _chain(cspace, probe, target, [pose0], step)
+    if one is not None:
+        return _as_path(cspace, probe, one, ds)
+    cost = cost_per_mm(cspace, None)
+    best, best_cost = None, math.inf
+    for k1 in np.linspace(-probe.kappa_max, probe.kappa_max, FIRST_KAPPAS):
+        for l1 in FIRST_LENGTHS_MM:
+            first = arc_edge(pose0, float(k1), float(l1))
+            rows = _chain(cspace, probe, target, [pose0, first], step)
+            if rows is None:
+                continue
+            i, j = _pixels(cspace, rows[:, 1], rows[:, 2])
+            c = float(np.sum(cost[i, j][:-1] * np.diff(rows[:, 0])))
+            if c < best_cost:
+                best, best_cost = rows, c
+    return None if best is None else _as_path(cspace, probe, best, ds)
+
+
+def _pixels(cspace, x, y):
+    row, col = cspace.world_to_pixel(x, y)
+    return np.rint(row).astype(int), np.rint(col).astype(int)
+
+
+def _chain(cspace, probe, target, legs, step):
+    """Rows (s, x, y, θ, κ) of the arcs ``legs[1:]`` (Edges) from ``legs[0]`` and then
+    the arc through the target, or None when that is not feasible or not clear."""
+    pose = legs[-1].end if len(legs) > 1 else legs[0]
+    kappa, phi, length = solve_arc(pose, (target.x, target.y))
+    if not (math.isfinite(length) and length > 1e-9) or abs(kappa) > probe.kappa_max * (1 - 1e-9):
+        return None
+    edges = list(legs[1:]) + [arc_edge(pose, kappa, length)]
+    rows, s0 = [], 0.0
+    for e in edges:
+        r = e.samples(step).copy()
+        r[:, 0] += s0
+        rows.append(r[:-1] if e is not edges[-1] else r)
+        s0 += e.length
+    out = np.vstack(rows)
+    i, j = _pixels(cspace, out[:, 1], out[:, 2])
+    h, w = cspace.shape
+    if not ((i >= 0) & (i < h) & (j >= 0) & (j < w)).all():
+        return None
+    if np.any(np.asarray(cspace.obstacle, bool)[i, j] & (out[:, 0] > probe.diameter)):
+        return None
+    return out
+
+
+def _as_path(cspace, probe, rows, ds) -> Path:
+    path = Path.from_samples(rows[:, 0], rows[:, 1], rows[:, 2], rows[:, 3], rows[:, 4], ds=ds, method="arcs")
+    return path.with_costs(path_costs(path, cspace, probe))
+
+
+def class_bounds(cspace, path: Path, target, weights) -> np.ndarray:
+    """Lower bounds of ∫(α + γ·risk) ds over the paths that go round a whole generator
+    component on the other side than ``path`` (module doc).
+
+    Parameters
+    ----------
+    cspace : ConfigurationSpace
+    path : Path
+        A path from the query's start to ``target``.
+    target : Target
+    weights : (α, β, γ)
+
+    Returns
+    -------
+    ndarray
+        One bound (weighted mm) per component; empty when the map has none, ``-inf``
+        for a component with no ray clear of ``path``.
+    """
+    sx, sy = float(path.x[0]), float(path.y[0])
+    tx, ty = float(target.x), float(target.y)
+    # a lower bound of the cheapest path from the start through each pixel to the target;
+    # the target's side is cached per (target, weights), as the corridor search's field
+    key = (tx, ty, tuple(float(v) for v in weights))
+    cache = cspace.cache(_CACHE_KEY, dict)
+    if key not in cache:
+        if len(cache) >= CACHE_SIZE:
+            cache.pop(next(iter(cache)))
+        cache[key] = _cost_from(cspace, tx, ty, weights, _relaxed_free(cspace, [(tx, ty)]))
+    to_target = cache[key]
+    from_start = _cost_from(cspace, sx, sy, weights, _relaxed_free(cspace, [(sx, sy)]))
+    # in the other end's disc a field may be inf (margin): 0 is a lower bound there
+    near_start = _relaxed_free(cspace, [(sx, sy)]) & ~np.isfinite(to_target)
+    near_target = _relaxed_free(cspace, [(tx, ty)]) & ~np.isfinite(from_start)
+    both = np.where(near_start, 0.0, to_target) + np.where(near_target, 0.0, from_start)
+    gen = class_generators(cspace, weights)
+    obst = np.asarray(cspace.obstacle, bool)
+    h, w = cspace.shape
+    guard = np.zeros(cspace.shape, np.uint8)
+    row, col = cspace.world_to_pixel(path.x, path.y)
+    pts = np.round(np.column_stack([col, row]) * 16).astype(np.int32)
+    cv2.polylines(guard, [pts], False, 1, thickness=1 + 2 * PATH_GUARD_PX, lineType=cv2.LINE_8, shift=4)
+    guard = guard.astype(bool)
+    # obstacle and high-risk tissue apart, as the corridor search cuts them; tissue that
+    # the path crosses is split by it (passing a piece on either side is one corridor)
+    n1, lab1 = cv2.connectedComponents(obst.astype(np.uint8), connectivity=8)
+    n2, lab2 = cv2.connectedComponents((gen & ~obst & ~guard).astype(np.uint8), connectivity=8)
+    labels = np.where(lab2 > 0, lab2 + n1 - 1, lab1).astype(np.int32)
+    n = n1 + n2 - 1
+    if n <= 1:
+        return np.zeros(0)
+    area = np.bincount(labels.ravel(), minlength=n)
+    border = np.unique(np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]]))
+    ids = np.arange(1, n)
+    ids = ids[~np.isin(ids, border) & (area[ids] >= MIN_COMPONENT_PX)]
+    if ids.size == 0:
+        return np.zeros(0)
+    dist = cv2.distanceTransform((~guard).astype(np.uint8), cv2.DIST_L2, 3)
+    # one sample per pixel along each ray, out past the border
+    t = np.arange(int(math.ceil(math.hypot(h, w))) + 1, dtype=float)
+    ang = np.linspace(0.0, 2 * math.pi, RAY_DIRECTIONS, endpoint=False)
+    dr, dc = np.sin(ang)[:, None] * t, np.cos(ang)[:, None] * t
+    # every component at once: (component, direction, sample) along the rays from the
+    # component's pixel nearest the path
+    r0, c0 = (np.array(v, float)[:, None, None] for v in zip(*ndimage.minimum_position(dist, labels, ids)))
+    ri, ci = np.rint(r0 + dr[None]).astype(int), np.rint(c0 + dc[None]).astype(int)
+    inside = (ri >= 0) & (ri < h) & (ci >= 0) & (ci < w)
+    ri, ci = np.clip(ri, 0, h - 1), np.clip(ci, 0, w - 1)
+    crosses = np.any(guard[ri, ci] & inside, axis=2)
+    # a path round the whole component crosses the ray past its last pixel there
+    own = (labels[ri, ci] == ids[:, None, None]) & inside
+    m = own.shape[2]
+    last = np.where(own.any(axis=2), m - 1 - np.argmax(own[:, :, ::-1], axis=2), 0)
+    beyond = np.arange(m)[None, None, :] > last[:, :, None]
+    best = np.min(np.where(inside & beyond, both[ri, ci], np.inf), axis=2)
+    best = np.where(crosses, -np.inf, best)           # a ray across the path bounds nothing
+    bounds = np.max(best, axis=1)
+    return bounds
+
+
+def _relaxed_free(cspace, points) -> np.ndarray:
+    """The free pixels, and every pixel within a probe diameter (+ 2 pixels) of the
+    ``points`` (mm): an entry and a target may lie in the dilated margin."""
+    res = cspace.resolution
+    h, w = cspace.shape
+    ii, jj = np.ogrid[0:h, 0:w]
+    free = ~np.asarray(cspace.obstacle, bool)
+    for x, y in points:
+        row, col = cspace.world_to_pixel(x, y)
+        free = free | (np.hypot((ii - row) * res, (jj - col) * res) <= cspace.probe_diameter + 2 * res)
+    return free
+
+
+def _cost_from(cspace, x: float, y: float, weights, free: np.ndarray) -> np.ndarray:
+    """A lower bound of the cost (weighted mm) of the cheapest path from (x, y) (mm)
+    through ``free`` to every pixel, by fast marching (``inf`` where not connected;
+    0 everywhere when the point is not in ``free``)."""
+    import skfmm  # type: ignore[import-untyped]
+
+    cost = cost_per_mm(cspace, weights)
+    res = cspace.resolution
+    h, w = cspace.shape
+    row, col = cspace.world_to_pixel(x, y)
+    ii, jj = np.ogrid[0:h, 0:w]
+    # zero level set a pixel round the point, so that it passes between pixel centres
+    # wherever the point is; the field is 0 inside and short by at most α·res·(1+γ/α)
+    phi = np.hypot((ii - row) * res, (jj - col) * res) - res
+    try:
+        out = skfmm.travel_time(np.ma.MaskedArray(phi, ~free), 1.0 / cost, dx=res, order=2)
+    except ValueError:
+        return np.zeros(cspace.shape)            # no bound from this side
+    out = np.maximum(np.ma.filled(out.astype(float), np.inf), 0.0)
+    out[~free] = np.inf
+    return out
+
+
+def certified(cspace, path: Path, objective: float, target, weights, distance: float) -> bool:
+    """Whether no other homotopy class than ``path``'s can reach an NLP objective
+    below ``objective`` (module doc).
+
+    Parameters
+    ----------
+    cspace, path, target, weights
+        As for :func:`class_bounds`.
+    objective : float
+        J of the NLP's solution along ``path``.
+    distance : float
+        The query's D (mm), J's length scale.
+
+    Returns
+    -------
+    bool
+        True when every component's bound, less :data:`BOUND_SLACK`, divided by D and
+        less β (the most the clearance term can take off), is at least ``objective``.
+    """
+    bounds = class_bounds(cspace, path, target, weights)
+    if bounds.size == 0:
+        return True
+    beta = float(weights[1])
+    lower = (1.0 - BOUND_SLACK) * bounds / distance - beta
+    return bool(np.all(lower >= objective))
