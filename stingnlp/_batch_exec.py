@@ -48,7 +48,7 @@ def _register(specs) -> None:
         except InputError:
             known = None
         if known != s:
-            registry.register(s.name, s.modules, s.function, s.description, s.waives)
+            registry.register(s.name, s.modules, s.function, s.description, s.waives, s.dims)
 
 
 def _cspace_for(map_ref, resolution, diameter):
@@ -63,8 +63,64 @@ def _cspace_for(map_ref, resolution, diameter):
     st = os.stat(map_ref)
     key = (os.path.abspath(map_ref), st.st_size, st.st_mtime_ns, resolution, diameter)
     if key not in _STATE["maps"]:
-        _STATE["maps"][key] = ConfigurationSpace.from_image(map_ref, resolution=resolution, probe_diameter=diameter)
+        if _is_volume(map_ref):
+            from .volume import Volume
+
+            _STATE["maps"][key] = Volume.from_nifti(map_ref, probe_diameter=diameter)
+        else:
+            _STATE["maps"][key] = ConfigurationSpace.from_image(map_ref, resolution=resolution,
+                                                                probe_diameter=diameter)
     return _STATE["maps"][key]
+
+
+def _is_volume(map_ref) -> bool:
+    """Whether a query's map is a 3-D volume (a NIfTI file or a ``Volume`` object)."""
+    from .cli3d import is_volume_file
+
+    if isinstance(map_ref, dict):
+        return len(getattr(_STATE["objects"][map_ref["object"]], "shape", ())) == 3
+    return isinstance(map_ref, str) and is_volume_file(map_ref)
+
+
+def _solve3d(q, rec):
+    """:func:`_solve` on a volume: the 3-D command line's planning and validation."""
+    from . import cli3d
+    from .batch import QUERY3D
+    from .geometry3d import Pose3D, Target3D
+    from .probe import DEFAULT_KAPPA_RATE_MAX, Probe
+
+    m = q["map"]
+    QUERY3D.check({k: v for k, v in q.items() if not (k == "map" and isinstance(v, dict))}, "query")
+    meta = {} if isinstance(m, dict) else cli3d.read_sidecar(m)
+    ns = argparse.Namespace(map=m if isinstance(m, str) else f"<volume object {m['object']}>",
+                            start=q.get("start"), target=q.get("target"), case=q.get("case"), default_case=False)
+    case, case_name = cli3d.resolve_case(ns, meta)
+    case = case or {}
+    pick = (lambda k, default: q[k] if q.get(k) is not None else case.get(k, default))
+    for k in ("start", "target"):
+        if pick(k, None) is None:
+            raise InputError(f"query.{k}: expected a value (or a case), got none")
+    probe = Probe(rmin=pick("rmin", cli3d.DEFAULT_RMIN), diameter=pick("probe_diameter", cli3d.DEFAULT_DIAMETER),
+                  kappa_rate_max=pick("kappa_rate_max", DEFAULT_KAPPA_RATE_MAX))
+    tdir = pick("target_direction", None)
+    start = Pose3D(*pick("start", None))
+    target = Target3D(*pick("target", None), direction=tuple(tdir) if tdir else None, cone=pick("target_cone", None))
+    ds, seed = q.get("ds", 0.5), q.get("seed", 0)
+    method = q.get("method") or cli3d.default_method()
+    vol = _cspace_for(m, None, probe.diameter)
+    start, target = vol.check_query(start, target, probe)
+    rec.update(method=method, seed=seed, case=case_name)
+    result, report, waived, why = cli3d.plan_validated3d(vol, probe, start, target, method, seed, ds)
+    rec["time"]["plan"] = result.time
+    rec["planner_status"] = result.status.value
+    if report is None:
+        rec.update(status=result.status.value if not result.ok else "invalid", message=why)
+        return None
+    costs = result.path.costs(vol, probe)
+    doc = result.path.to_json(volume=vol, valid=True, waived=waived, costs=costs,
+                              extra={"status": result.status.value, "seed": seed, "measured": dict(report.measured)})
+    rec.update(status="solved", ok=True, costs=doc["costs"], measured=doc["measured"], waived=waived)
+    return doc
 
 
 def _text(v):
@@ -82,6 +138,10 @@ def _solve(q, rec):
     from .sidecar import read_sidecar
 
     m = q.get("map")
+    if m is not None and _is_volume(m):
+        if isinstance(m, str) and not os.path.isfile(m):
+            raise InputError(f"query.map: expected a NIfTI file, got {m!r} (no such file)")
+        return _solve3d(q, rec)
     QUERY.check({k: v for k, v in q.items() if not (k == "map" and isinstance(v, dict))}, "query")
     if m is None:
         raise InputError("query.map: expected a map image file (or a map object), got none")

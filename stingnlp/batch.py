@@ -29,7 +29,7 @@ import time
 
 from .errors import InputError
 from .outputs import write_outputs
-from .sidecar import CASE, Number, Object, String, ListOf
+from .sidecar import CASE, ListOf, Number, Numbers, Object, String
 
 #: Record and index formats.
 FORMAT = "stingnlp.batch/1"
@@ -70,12 +70,16 @@ QUERY_FIELDS = dict(CASE.fields, **{
     "map": String(), "case": String(), "resolution": Number(0.0), "method": String(),
     "seed": Integer(0), "ds": Number(0.0)})
 QUERY = Object(fields=QUERY_FIELDS)
+#: One query on a 3-D volume (a ``.nii``/``.nii.gz`` file or a ``Volume``): the start
+#: ``[x, y, z, dx, dy, dz]``, the target ``[x, y, z]`` and its optional arrival.
+QUERY3D = Object(fields=dict(QUERY_FIELDS, start=Numbers(6), target=Numbers(3), target_direction=Numbers(3),
+                             target_cone=Number(0.0)))
 #: A QUERIES.json file: a list of queries, or an object with ``queries`` and ``defaults``.
 QUERIES = Object(fields={"format": String(), "defaults": QUERY, "queries": ListOf(QUERY)},
                  required=("queries",))
 #: Keys of a query that go to the planner; others (``name``, ``note``, ``feasible``) are labels.
 PLAN_KEYS = ("map", "case", "start", "target", "target_heading", "rmin", "probe_diameter",
-             "kappa_rate_max", "resolution", "method", "seed", "ds")
+             "kappa_rate_max", "resolution", "method", "seed", "ds", "target_direction", "target_cone")
 
 
 def read_queries(file) -> list[dict]:

@@ -250,32 +250,42 @@ def _summary(result, method, case_name, costs, total, out=None):
     print("\n".join(lines), file=out or sys.stdout)
 
 
-def cmd_plan(args) -> int:
-    """``stingnlp plan VOLUME …``; returns the exit status."""
+def plan_validated3d(vol, probe, start, target, method, seed, ds):
+    """Plan once with ``method`` and validate the path again, independently.
+
+    Returns ``(result, report, waived, why)``: ``report`` is ``None`` and ``why`` says
+    why when there is no valid path.  Raises :class:`InputError` for a query the planner
+    calls bad input."""
     from .result import Status
     from .validate3d import validate3d
 
+    result = planner(method)(vol, probe, start, target, rng=seed, ds=ds)
+    if result.status is Status.BAD_INPUT:
+        raise InputError(result.message or "bad input")
+    if not result.ok or result.path is None:
+        why = f": {result.message}" if result.message else ""
+        return result, None, None, f"no valid path found by {method} ({result.status.value}){why}"
+    # never write an invalid path as a success: validate again, independently
+    waived = sorted(set(waives(method)) | set(getattr(result.report, "waived", ()) or ()))
+    report = validate3d(result.path, vol, probe, start, target, waive=waived, ds=ds)
+    if not report.ok:
+        first = str(report.violations[0]) if report.violations else "?"
+        return result, None, None, f"{method} returned a path that fails the validator ({first})"
+    return result, report, waived, ""
+
+
+def cmd_plan(args) -> int:
+    """``stingnlp plan VOLUME …``; returns the exit status."""
     t0 = time.perf_counter()
     vol, probe, start, target, case_name, method = query(args)
     if vol is None:
         _err(f"no valid path: the volume {args.map!r} has no free space (all 'avoid' after dilation by the "
              f"probe radius); nothing written to {args.out}")
         return EXIT_NO_PATH
-    result = planner(method)(vol, probe, start, target, rng=args.seed, ds=args.ds)
-    if result.status is Status.BAD_INPUT:
-        raise InputError(result.message or "bad input")
-    if not result.ok or result.path is None:
+    result, report, waived, why = plan_validated3d(vol, probe, start, target, method, args.seed, args.ds)
+    if report is None:
         _summary(result, method, case_name, {}, time.perf_counter() - t0)
-        why = f": {result.message}" if result.message else ""
-        _err(f"no valid path found by {method} ({result.status.value}){why}; nothing written to {args.out}")
-        return EXIT_NO_PATH
-    # never write an invalid path as a success: validate again, independently
-    waived = sorted(set(waives(method)) | set(getattr(result.report, "waived", ()) or ()))
-    report = validate3d(result.path, vol, probe, start, target, waive=waived, ds=args.ds)
-    if not report.ok:
-        _summary(result, method, case_name, {}, time.perf_counter() - t0)
-        first = str(report.violations[0]) if report.violations else "?"
-        _err(f"{method} returned a path that fails the validator ({first}); nothing written to {args.out}")
+        _err(f"{why}; nothing written to {args.out}")
         return EXIT_NO_PATH
     if waived:
         _warn(f"method {method}: validator check(s) waived: {', '.join(waived)} (its curvature jumps at arc "

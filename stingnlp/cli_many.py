@@ -4,6 +4,8 @@
     stingnlp entries MAP --target X,Y [probe options] [--region-box X0,Y0,X1,Y1 | --region-mask PNG]
                      [--max-angle RAD] [--top 20] [--method M] [--seed 0] [--ds 0.5] [--workers N]
                      --out entries.json [--plot PNG]
+    stingnlp entries VOLUME.nii.gz --target=X,Y,Z [probe options]
+                     [--region-box=X0,Y0,Z0,X1,Y1,Z1 | --region-mask MASK.nii.gz] [--max-angle RAD] [...]
 """
 
 from __future__ import annotations
@@ -45,17 +47,21 @@ def add_batch_parsers(sub, methods) -> None:
                     "target, and the shortest κmax-bounded length); plan the best --top with --method in "
                     "parallel, validate them, print the ranked table and the Pareto front (risk vs length) and "
                     "write them as JSON.",
-        epilog="Paths go to OUT's folder OUT_STEM.paths/ as batch records. Exit status: 0 at least one "
-               "valid entry, 2 bad input, 3 none of the planned entries has a valid path.")
-    en.add_argument("map", metavar="MAP", help="8-bit grayscale risk map (PNG); a MAP.json sidecar is read if present")
-    en.add_argument("--target", metavar="X,Y", required=True, help="target position in mm")
+        epilog="MAP may be a 3-D volume (.nii/.nii.gz): then --target=X,Y,Z (RAS mm), --region-box=X0,Y0,Z0,X1,Y1,Z1 "
+               "or --region-mask MASK.nii.gz (non-zero voxels, the volume's grid), and every path is also written "
+               "as a 3D Slicer markup. Paths go to OUT's folder OUT_STEM.paths/ as batch records. Exit status: 0 at "
+               "least one valid entry, 2 bad input, 3 none of the planned entries has a valid path.")
+    en.add_argument("map", metavar="MAP", help="8-bit grayscale risk map (PNG; a MAP.json sidecar is read if present) "
+                                               "or a risk volume (.nii/.nii.gz)")
+    en.add_argument("--target", metavar="X,Y[,Z]", required=True, help="target position in mm")
     en.add_argument("--target-heading", metavar="THETA", type=float, help="required arrival heading in rad")
     en.add_argument("--rmin", type=float, default=DEFAULT_RMIN, metavar="MM")
     en.add_argument("--probe-diameter", type=float, default=DEFAULT_DIAMETER, metavar="MM")
     en.add_argument("--kappa-rate-max", type=float, default=DEFAULT_KAPPA_RATE_MAX, metavar="K")
     en.add_argument("--resolution", type=float, metavar="MM_PER_PX")
-    en.add_argument("--region-box", metavar="X0,Y0,X1,Y1", help="entries only in this box (mm)")
-    en.add_argument("--region-mask", metavar="PNG", help="entries only on non-zero pixels of this image")
+    en.add_argument("--region-box", metavar="X0,Y0,X1,Y1", help="entries only in this box (mm; 3-D: X0,Y0,Z0,X1,Y1,Z1)")
+    en.add_argument("--region-mask", metavar="PNG", help="entries only on non-zero pixels of this image (3-D: voxels "
+                                                         "of a NIfTI mask)")
     en.add_argument("--max-angle", type=float, default=0.0, metavar="RAD",
                     help="largest angle between entry heading and surface normal (default 0: the normal)")
     en.add_argument("--top", type=int, default=20, metavar="K", help="candidates planned (default 20)")
@@ -101,17 +107,18 @@ def cmd_batch(args) -> int:
 
 def cmd_entries(args) -> int:
     """``stingnlp entries``: exit 0 with a valid entry, 3 none (2 for bad input, raised)."""
-    import json
-
     import cv2
 
-    from .cli import EXIT_NO_PATH, EXIT_OK, _check_plot_format, _err, _numbers
+    from .cli import _check_plot_format, _numbers
     from .cspace import ConfigurationSpace
     from .entries import search_entries
     from .geometry import Target
-    from .planners import registry
+
+    from .cli3d import is_volume_file
 
     t0 = time.perf_counter()
+    if is_volume_file(args.map):
+        return _cmd_entries3d(args, t0)
     if not os.path.isfile(args.map):
         raise InputError(f"map: expected an image file, got {args.map!r} (no such file)")
     paths_dir = os.path.splitext(args.out)[0] + ".paths"
@@ -134,27 +141,98 @@ def cmd_entries(args) -> int:
         if img is None:
             raise InputError(f"--region-mask: expected a readable image, got {args.region_mask!r}")
         region = img > 0
-    if args.workers is not None and args.workers < 1:
-        raise InputError(f"--workers: expected an integer >= 1, got {args.workers}")
-    if not (math.isfinite(args.ds) and args.ds > 0):
-        raise InputError(f"--ds: expected a finite spacing > 0 mm, got {args.ds!r}")
+    _check_common(args)
     search = search_entries(cs, probe, Target(tx, ty, heading=args.target_heading), region=region,
-                            max_angle=args.max_angle, top=args.top, method=args.method or registry.default_method(),
+                            max_angle=args.max_angle, top=args.top, method=args.method,
                             seed=args.seed, ds=args.ds, workers=args.workers, out_dir=paths_dir, progress=None)
-    doc = search.to_json_dict()
-    doc.update(map=args.map, paths=paths_dir, probe=probe.to_dict())
 
     def picture(f):
         from . import plot
 
         plot.entries(search, cs, f)
 
+    return _report(args, t0, search, probe, paths_dir, picture, [])
+
+
+def _check_common(args) -> None:
+    if args.workers is not None and args.workers < 1:
+        raise InputError(f"--workers: expected an integer >= 1, got {args.workers}")
+    if not (math.isfinite(args.ds) and args.ds > 0):
+        raise InputError(f"--ds: expected a finite spacing > 0 mm, got {args.ds!r}")
+
+
+def _cmd_entries3d(args, t0) -> int:
+    """``stingnlp entries VOLUME.nii.gz --target=X,Y,Z …``: the 3-D search; every path also
+    as a 3D Slicer markup next to its record (``qNNNNN.mrk.json``)."""
+    import numpy as np
+
+    from .cli import _check_plot_format, _numbers
+    from .cli3d import is_volume_file
+    from .cli3d import sidecar_path as sidecar3d
+    from .entries import search_entries
+    from .geometry3d import Target3D
+    from .path3d import Path3D
+    from .volume import Volume
+
+    if not os.path.isfile(args.map):
+        raise InputError(f"volume: expected a NIfTI file, got {args.map!r} (no such file)")
+    paths_dir = os.path.splitext(args.out)[0] + ".paths"
+    check_outputs([("--out", args.out), ("--plot", args.plot)],
+                  (("the volume", args.map), ("its sidecar", sidecar3d(args.map))))
+    if args.plot is not None:
+        _check_plot_format(args.plot)
+    if args.target_heading is not None or args.resolution is not None:
+        raise InputError("--target-heading/--resolution: expected neither for a 3-D volume (2-D map options), got one")
+    target = Target3D(*_numbers(args.target, 3, "X,Y,Z", "--target", " for a 3-D volume"))
+    probe = Probe(rmin=args.rmin, diameter=args.probe_diameter, kappa_rate_max=args.kappa_rate_max)
+    _check_common(args)
+    if args.region_box is not None and args.region_mask is not None:
+        raise InputError("--region-box: expected either --region-box or --region-mask, got both")
+    vol = Volume.from_nifti(args.map, probe_diameter=probe.diameter)
+    region = None
+    if args.region_box is not None:
+        region = _numbers(args.region_box, 6, "X0,Y0,Z0,X1,Y1,Z1", "--region-box", " for a 3-D volume")
+    if args.region_mask is not None:
+        if not is_volume_file(args.region_mask) or not os.path.isfile(args.region_mask):
+            raise InputError(f"--region-mask: expected a NIfTI file on the volume's grid, got {args.region_mask!r}")
+        import nibabel as nib
+
+        region = np.asarray(nib.load(args.region_mask).dataobj) != 0
+        if region.shape != vol.shape:
+            raise InputError(f"--region-mask: expected the volume's shape {vol.shape}, got {region.shape}")
+    search = search_entries(vol, probe, target, region=region, max_angle=args.max_angle, top=args.top,
+                            method=args.method, seed=args.seed, ds=args.ds, workers=args.workers,
+                            out_dir=paths_dir, progress=None)
+
+    def picture(f):
+        from . import plot3d
+
+        plot3d.entries3d(search, vol, f)
+
+    slicer = []
+    for r in search.ranked:
+        if r["record"].get("path") and r["record"].get("path_file"):
+            path = Path3D.from_json(r["record"]["path"])
+            name = os.path.join(paths_dir, r["record"]["path_file"].replace(".path.json", ".mrk.json"))
+            slicer.append((name, lambda f, p=path: p.save_slicer(f, volume=vol)))
+    return _report(args, t0, search, probe, paths_dir, picture, slicer)
+
+
+def _report(args, t0, search, probe, paths_dir, picture, extra_outputs) -> int:
+    """Write the table (and the picture, and ``extra_outputs``), print it; the exit status."""
+    import json
+
+    from .cli import EXIT_NO_PATH, EXIT_OK, _err
+
+    doc = search.to_json_dict()
+    doc.update(map=args.map, paths=paths_dir, probe=probe.to_dict())
+
     def table(f):
         with open(f, "w") as fh:
             json.dump(doc, fh, indent=1)
             fh.write("\n")
 
-    write_outputs([(args.plot, picture), (args.out, table)])
+    write_outputs(extra_outputs + [(args.plot, picture), (args.out, table)])
     c = search.candidates
     print(f"candidates:    {len(c['x'])} screened, {int(c['reachable'].sum())} reachable, "
           f"{int(c['kept'].sum())} not dominated, {int(c['planned'].sum())} planned "

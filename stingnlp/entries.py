@@ -23,12 +23,21 @@
    up to the field's discretisation error (fast marching, a few per cent next to the
    target).  Of candidates closer than ``spacing`` to a better-screened one, only the
    better is kept (a dominated candidate: nearly the same entry and no better bound).
-3. **Planning**: the NLP (``method``) on the best ``top`` candidates, in parallel with
-   :func:`stingnlp.batch.plan_many`, each path validated again.  The solved ones are
-   ranked by W; the Pareto front is over (∫risk ds, length).  ``certified`` says whether
-   the best planned W is no more than the bound of every candidate that was neither
-   planned nor dominated (within ``spacing`` of a better-screened one): then no such
-   candidate can do better (up to the NLP's local optimality and the field's error).
+3. **Planning**: the NLP on the best ``top`` candidates, in parallel with
+   :func:`stingnlp.batch.plan_many`, each path validated again.  The default method,
+   :data:`~stingnlp.entries_plan.ENTRY_METHOD` (:func:`~stingnlp.entries_plan.plan_entry`), is the NLP warm-started only by the
+   deterministic lattice-search corridors: a candidate for which the search finds no
+   curvature-bounded corridor is not planned further (no random RG-RRT or
+   globally-smooth fallbacks), it is ranked out and the next kept candidate is planned
+   instead (spares, and at most :data:`~stingnlp.entries_plan.MAX_ROUNDS` rounds;
+   :mod:`stingnlp.entries_plan`).  The solved ones are ranked by W; the
+   Pareto front is over (∫risk ds, length).  ``certified`` says whether the best planned
+   W is no more than the bound of every candidate that was neither planned nor
+   dominated (within ``spacing`` of a better-screened one): then no such candidate can
+   do better (up to the NLP's local optimality and the field's error).
+
+On a 3-D :class:`~stingnlp.volume.Volume` the same search runs with the volume's surface
+voxels (:mod:`stingnlp.entries3d`).
 """
 
 from __future__ import annotations
@@ -51,7 +60,9 @@ SULCUS_CLOSING_MM = 6.0
 DEFAULT_TOP = 20
 #: Default minimum distance (mm) between planned candidates.
 DEFAULT_SPACING = 2.0
-
+#: A turning angle within this (rad) of 2π is a rounding of 0 (a target straight ahead).
+SWEEP_ROUNDING = 1e-9
+#: The planner of each candidate (registered for the search's duration, see :func:`plan_entry`).
 
 @dataclass
 class EntrySearch:
@@ -89,25 +100,40 @@ class EntrySearch:
     def best(self):
         return self.ranked[0] if self.ranked else None
 
+    @property
+    def dims(self) -> int:
+        return len(self.target)
+
     def to_json_dict(self) -> dict:
+        """The ``stingnlp.entries/1`` document.  ``screened`` holds every candidate in 2-D;
+        in 3-D (hundreds of thousands of surface voxels) only the kept ones
+        (``screened_subset``: ``"kept"``)."""
         c = self.candidates
-        return {"format": "stingnlp.entries/1", "target": list(self.target), "weights": list(self.weights),
-                "n_candidates": int(len(c["x"])), "n_reachable": int(np.sum(c["reachable"])),
-                "n_kept": int(np.sum(c["kept"])), "n_planned": int(np.sum(c["planned"])),
-                "certified": bool(self.certified), "timings": self.timings,
-                "ranked": [{k: v for k, v in r.items() if k != "record"} | {"path_file": r["record"].get("path_file")}
-                           for r in self.ranked],
-                "failed": self.failed, "pareto": self.pareto,
-                "screened": {k: [float(v) for v in c[k]] for k in ("x", "y", "theta", "angle", "bound")}}
+        keys = ("x", "y", "theta", "angle", "bound") if self.dims == 2 else ("x", "y", "z", "dx", "dy", "dz",
+                                                                             "angle", "bound")
+        sel = np.ones(len(c["x"]), bool) if self.dims == 2 else c["kept"]
+        doc = {"format": "stingnlp.entries/1", "target": list(self.target), "weights": list(self.weights),
+               "n_candidates": int(len(c["x"])), "n_reachable": int(np.sum(c["reachable"])),
+               "n_kept": int(np.sum(c["kept"])), "n_planned": int(np.sum(c["planned"])),
+               "certified": bool(self.certified), "timings": self.timings,
+               "ranked": [{k: v for k, v in r.items() if k != "record"} | {"path_file": r["record"].get("path_file")}
+                          for r in self.ranked],
+               "failed": self.failed, "pareto": self.pareto,
+               "screened": {k: [float(v) for v in c[k][sel]] for k in keys}}
+        if self.dims == 3:
+            doc["screened_subset"] = "kept"
+        return doc
 
     def table(self) -> str:
-        rows = [f"{'rank':>4} {'x':>7} {'y':>7} {'theta':>7} {'angle':>6} {'bound':>8} {'objective':>9} "
+        """The ranked table, one line per planned entry with a valid path."""
+        pos = ("x", "y", "theta") if self.dims == 2 else ("x", "y", "z")
+        rows = [" ".join(f"{h:>7}" for h in ("rank",) + pos) + f" {'angle':>6} {'bound':>8} {'objective':>9} "
                 f"{'risk':>8} {'length':>8} {'max_k':>7} {'min_clear':>9} {'pareto':>6}"]
         for r in self.ranked:
-            x, y, th = r["entry"]
-            rows.append(f"{r['rank']:>4} {x:7.2f} {y:7.2f} {th:7.3f} {math.degrees(r['angle']):6.1f} "
-                        f"{r['bound']:8.3f} {r['objective']:9.3f} {r['risk']:8.3f} {r['length']:8.2f} "
-                        f"{r['max_kappa']:7.4f} {r['min_clearance']:9.3f} {'*' if r['rank'] in self.pareto else '':>6}")
+            rows.append(f"{r['rank']:>7} " + " ".join(f"{v:7.2f}" for v in r["entry"][:3]) +
+                        f" {math.degrees(r['angle']):6.1f} {r['bound']:8.3f} {r['objective']:9.3f} {r['risk']:8.3f} "
+                        f"{r['length']:8.2f} {r['max_kappa']:7.4f} {r['min_clearance']:9.3f} "
+                        f"{'*' if r['rank'] in self.pareto else '':>6}")
         return "\n".join(rows)
 
 
@@ -198,14 +224,30 @@ def shortest_length(x, y, theta, tx, ty, rmin):
     side, then the tangent line; ``inf`` when the target is inside that circle."""
     dx, dy = tx - np.asarray(x, float), ty - np.asarray(y, float)
     c, s = np.cos(theta), np.sin(theta)
-    f = dx * c + dy * s                     # target ahead of the pose
-    lat = np.abs(-dx * s + dy * c)          # and to its side (mirrored onto the turning side)
+    return point_length(dx * c + dy * s, np.abs(-dx * s + dy * c), rmin)
+
+
+def point_length(f, lat, rmin):
+    """Length (mm) of the shortest forward path under curvature 1/rmin from a pose to a
+    point ``f`` mm ahead and ``lat`` ≥ 0 mm to the side, ignoring obstacles (``inf``
+    inside the turning circle).  In 3-D, with f and lat in the plane of the entry
+    direction and the target, it is the same bound (the shortest such path to a point
+    with a free arrival direction lies in that plane)."""
+    f, lat = np.asarray(f, float), np.asarray(lat, float)
     ux, uy = f, lat - rmin                  # target seen from the turning centre (0, rmin)
     d = np.hypot(ux, uy)
     ok = d >= rmin
     dd = np.where(ok, d, rmin)
-    sweep = np.mod(np.arctan2(uy, ux) + np.arcsin(np.clip(rmin / dd, -1.0, 1.0)), 2 * math.pi)
+    sweep = turn_sweep(ux, uy, dd, rmin)
     return np.where(ok, rmin * sweep + np.sqrt(np.maximum(dd * dd - rmin * rmin, 0.0)), np.inf)
+
+
+def turn_sweep(ux, uy, d, r):
+    """Turning angle (rad, in [0, 2π)) on the circle of radius ``r`` before the tangent
+    line to a point seen at (ux, uy) from the centre, ``d`` = |(ux, uy)| ≥ r.  A point
+    straight ahead gives 0 (not 2π by rounding)."""
+    sweep = np.mod(np.arctan2(uy, ux) + np.arcsin(np.clip(r / d, -1.0, 1.0)), 2 * math.pi)
+    return np.where(sweep > 2 * math.pi - SWEEP_ROUNDING, 0.0, sweep)
 
 
 def _min_filter(field, radius_px):
@@ -232,76 +274,51 @@ def screen(cs, probe, target, cand, weights=None) -> np.ndarray:
     return np.maximum(t, a * L)
 
 
-def _keep(cs, probe, target, cand, bound, spacing, top):
-    """Best bound first: a candidate within ``spacing`` of a kept one with a better bound
-    is dominated (nearly the same entry, no better bound) and dropped, and so is a pose
-    that :meth:`ConfigurationSpace.check_query` refuses (its heading leaves through
-    ``avoid``).  Returns the kept mask and the indices of the first ``top`` kept, best
-    first (the rest are kept without the pose check: only their bounds are used)."""
-    order = np.argsort(bound, kind="stable")
-    kept = np.zeros(len(bound), bool)
-    xs, ys = cand["x"], cand["y"]
-    chosen = []
-    for k in order:
-        if not math.isfinite(bound[k]):
-            break
-        if chosen and np.min(np.hypot(xs[chosen] - xs[k], ys[chosen] - ys[k])) < spacing:
-            continue
-        if len(chosen) < top:
-            try:
-                cs.check_query((xs[k], ys[k], cand["theta"][k]), target, probe)
-            except InputError:
-                continue
-        kept[k] = True
-        chosen.append(k)
-    return kept, [int(k) for k in chosen[:top]]
-
-
-def _pareto(rows):
-    front = []
-    for r in rows:
-        dominated = any(o["risk"] <= r["risk"] and o["length"] <= r["length"] and
-                        (o["risk"] < r["risk"] or o["length"] < r["length"]) for o in rows)
-        if not dominated:
-            front.append(r["rank"])
-    return front
-
-
 # ---------------------------------------------------------------------- the search
 def search_entries(cspace, probe, target, *, region=None, max_angle=0.0, top=DEFAULT_TOP, weights=None,
-                   method="nlp", seed=0, ds=0.5, spacing=DEFAULT_SPACING, workers=None, out_dir=None,
+                   method=None, seed=0, ds=0.5, spacing=DEFAULT_SPACING, workers=None, out_dir=None,
                    progress=False) -> EntrySearch:
     """Find the best entry poses on the brain surface for ``target`` (see the module doc).
 
     Parameters
     ----------
-    cspace : ConfigurationSpace
+    cspace : ConfigurationSpace or Volume
+        A 3-D volume is searched by :func:`stingnlp.entries3d.search_entries3d` (its
+        ``region`` a voxel mask or a box ``(x0, y0, z0, x1, y1, z1)``).
     probe : Probe
-    target : Target or (x, y)
+    target : Target or (x, y); Target3D or (x, y, z) on a volume
     region : bool ndarray or (x0, y0, x1, y1), optional
         Entry region: a pixel mask, or a box in mm.
     max_angle : float
         Largest angle (rad) between the entry heading and the inward surface normal.
     top : int
-        Candidates planned with ``method`` (default 20).
+        Candidates planned (default 20).
     weights : (α, β, γ), optional
         Of W = α·length + γ·∫risk ds; default the NLP's.
-    method, seed, ds
-        The planner of each candidate (``plan_many`` query fields).
+    method : str, optional
+        A registered planner for every candidate; default
+        :data:`stingnlp.entries_plan.ENTRY_METHOD` (:func:`~stingnlp.entries_plan.plan_entry`).
+    seed, ds
+        ``plan_many`` query fields.
     spacing : float
         Minimum distance (mm) between planned entries.
     workers, out_dir, progress
         Passed to :func:`stingnlp.batch.plan_many`.
     """
-    from .batch import plan_many
+    from .entries_plan import check_top, plan_ranked
     from .geometry import Target
     from .planners.cost_to_go import DEFAULT_WEIGHTS
 
+    if len(getattr(cspace, "shape", ())) == 3:
+        from .entries3d import search_entries3d
+
+        return search_entries3d(cspace, probe, target, region=region, max_angle=max_angle, top=top,
+                                weights=weights, method=method, seed=seed, ds=ds, spacing=spacing,
+                                workers=workers, out_dir=out_dir, progress=progress)
     if not hasattr(target, "x"):
         target = Target(*target)
     w = tuple(DEFAULT_WEIGHTS if weights is None else weights)
-    if not (isinstance(top, int) and not isinstance(top, bool) and top >= 1):
-        raise InputError(f"top: expected an integer >= 1, got {top!r}")
+    check_top(top)
     cspace.check_probe(probe)
     if not bool(cspace.is_free(target.x, target.y)):
         raise InputError(f"target: expected a point in free space, got ({target.x:g}, {target.y:g})")
@@ -309,34 +326,26 @@ def search_entries(cspace, probe, target, *, region=None, max_angle=0.0, top=DEF
     cand = candidates(cspace, probe, target, region=region, max_angle=max_angle)
     t1 = time.perf_counter()
     bound = screen(cspace, probe, target, cand, w)
-    kept, chosen = _keep(cspace, probe, target, cand, bound, spacing, top)
     t2 = time.perf_counter()
-    qs = [{"map": cspace, "start": [float(cand["x"][k]), float(cand["y"][k]), float(cand["theta"][k])],
-           "target": [target.x, target.y], "target_heading": target.heading, "rmin": probe.rmin,
-           "probe_diameter": probe.diameter, "kappa_rate_max": probe.kappa_rate_max, "method": method,
-           "seed": seed, "ds": ds, "name": f"entry{n + 1:02d}"} for n, k in enumerate(chosen)]
-    records = plan_many(qs, workers=workers, out_dir=out_dir, progress=progress) if qs else []
-    t3 = time.perf_counter()
-    rows, failed = [], []
-    for k, rec in zip(chosen, records):
-        entry = [float(cand["x"][k]), float(cand["y"][k]), float(cand["theta"][k])]
-        if not rec["ok"]:
-            failed.append({"entry": entry, "bound": float(bound[k]), "status": rec["status"], "message": rec["message"]})
-            continue
-        c = rec["costs"]
-        rows.append({"entry": entry, "angle": float(cand["angle"][k]), "bound": float(bound[k]),
-                     "objective": w[0] * c["length"] + w[2] * c["risk"], "risk": c["risk"], "length": c["length"],
-                     "max_kappa": c["max_kappa"], "min_clearance": c["min_clearance"], "record": rec})
-    rows.sort(key=lambda r: r["objective"])
-    for n, r in enumerate(rows):
-        r["rank"] = n + 1
-    planned = np.zeros(len(bound), bool)
-    planned[chosen] = True
-    rest = bound[kept & ~planned]
-    certified = bool(rows) and (rest.size == 0 or rows[0]["objective"] <= float(np.min(rest)))
-    cand.update(bound=bound, reachable=np.isfinite(bound), kept=kept, planned=planned)
-    return EntrySearch((target.x, target.y), w, cand, rows, failed, _pareto(rows), certified,
-                       {"candidates": t1 - t0, "screen": t2 - t1, "plan": t3 - t2})
+
+    def entry(k):
+        return [float(cand["x"][k]), float(cand["y"][k]), float(cand["theta"][k])]
+
+    def pose_ok(k):
+        try:
+            cspace.check_query(tuple(entry(k)), target, probe)
+        except InputError:
+            return False
+        return True
+
+    def query(k):
+        return {"map": cspace, "start": entry(k), "target": [target.x, target.y], "target_heading": target.heading,
+                "rmin": probe.rmin, "probe_diameter": probe.diameter, "kappa_rate_max": probe.kappa_rate_max,
+                "seed": seed, "ds": ds}
+
+    return plan_ranked(cspace, probe, (target.x, target.y), cand, bound, entry=entry, query=query, top=top,
+                       spacing=spacing, pose_ok=pose_ok, weights=w, method=method, out_dir=out_dir,
+                       workers=workers, progress=progress, timings={"candidates": t1 - t0, "screen": t2 - t1})
 
 
-__all__ = ["search_entries", "EntrySearch", "candidates", "screen", "surface", "shortest_length"]
+__all__ = ["search_entries", "EntrySearch", "candidates", "screen", "surface", "shortest_length", "point_length"]

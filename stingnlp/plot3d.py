@@ -283,3 +283,41 @@ def save_figure3d(result, volume, probe, file, *, point=None, where: str = "min_
     FigureCanvasAgg(fig)
     _fill(fig, result, volume, probe, point, where)
     fig.savefig(file, dpi=dpi)
+
+
+def entries3d(search, volume, file=None, *, top: int = 5, dpi: int = 100):
+    """A 3-D entry search (:func:`stingnlp.entries.search_entries` on a volume): three
+    orthogonal slices through the target, on each the kept candidates' surface points
+    projected and coloured by their screening bound (weighted mm), the best ``top``
+    paths (rank 1 thickest) and the target.  Saves to ``file`` if given; returns the
+    figure."""
+    import matplotlib.pyplot as plt
+
+    from .path3d import Path3D
+
+    fig, axes = plt.subplots(1, 3, figsize=(16, 5.6))
+    c = search.candidates
+    sel = np.nonzero(c["kept"])[0]
+    sel = sel[np.argsort(-c["bound"][sel])]              # the best drawn last
+    pts = np.column_stack([c["x"][sel], c["y"][sel], c["z"][sel]])
+    target = np.asarray(search.target, float)
+    paths = [(r, Path3D.from_json(r["record"]["path"])) for r in search.ranked[:top] if r["record"].get("path")]
+    sc = None
+    for axis, ax in zip((0, 1, 2), axes):
+        name, a, b = PLANES[axis]
+        slice_plane(volume, axis, float(target[axis]), ax, margin=False)
+        sc = ax.scatter(pts[:, a], pts[:, b], s=3, c=c["bound"][sel], cmap="viridis_r", label="candidate (kept)")
+        for r, p in reversed(paths):
+            projection(p, axis, ax, query=False, lw=3.0 if r["rank"] == 1 else 1.3,
+                       color="tab:red" if r["rank"] == 1 else "tab:orange",
+                       label=f"rank {r['rank']}: W = {r['objective']:.2f}" if r["rank"] <= 3 else None)
+        ax.plot(target[a], target[b], **TARGET_STYLE, label="target")
+        ax.set_title(f"{name} slice through the target")
+    if sc is not None:
+        fig.colorbar(sc, ax=list(axes), fraction=0.02, pad=0.01, label="screening bound of W [weighted mm]")
+    axes[0].legend(loc="upper center", bbox_to_anchor=(1.7, -0.1), ncol=5, fontsize=8)
+    fig.suptitle(f"entry search: {len(c['x'])} candidates ({len(sel)} kept), best {len(search.ranked)} planned")
+    if file is not None:
+        fig.savefig(file, dpi=dpi)
+        plt.close(fig)
+    return fig

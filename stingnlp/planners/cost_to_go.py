@@ -54,18 +54,19 @@ CACHE_SIZE = 16
 
 
 def cost_per_mm(cspace, weights=None) -> np.ndarray:
-    """``α + γ · risk`` per pixel (weighted mm per mm), risk = level/5.
+    """``α + γ · risk`` per pixel (or voxel; weighted mm per mm), risk = level/5.
 
     Parameters
     ----------
-    cspace : ConfigurationSpace
+    cspace : ConfigurationSpace or Volume
     weights : (α, β, γ), optional
         Default :data:`DEFAULT_WEIGHTS`; β (clearance) has no per-mm form and is unused.
     """
     a, _, g = check_weights(DEFAULT_WEIGHTS if weights is None else weights)
     if not a > 0:
         raise InputError(f"weights: expected a length weight α > 0 for the cost-to-go field, got {a!r}")
-    return a + g * np.asarray(cspace.risk, float)
+    risk = cspace.risk if not callable(cspace.risk) else cspace.levels / 5.0    # a Volume: risk = level/5
+    return a + g * np.asarray(risk, float)
 
 
 def cost_to_go(cspace, target, weights=None, *, blocked=None) -> np.ndarray:
@@ -73,8 +74,8 @@ def cost_to_go(cspace, target, weights=None, *, blocked=None) -> np.ndarray:
 
     Parameters
     ----------
-    cspace : ConfigurationSpace
-    target : Target or (x, y)
+    cspace : ConfigurationSpace or Volume
+    target : Target or (x, y); Target3D or (x, y, z) on a Volume
         Target position in mm (its heading, if any, is ignored).
     weights : (α, β, γ), optional
         See :func:`cost_per_mm`.
@@ -88,37 +89,26 @@ def cost_to_go(cspace, target, weights=None, *, blocked=None) -> np.ndarray:
         ∫ (α + γ·risk) ds in weighted mm along the cheapest path (any curvature) through
         the free pixels of the configuration space; ``inf`` in obstacles and in free
         pixels not connected to the target.  Cached on the map per (target, weights).
+        On a :class:`~stingnlp.volume.Volume` (``target`` a Target3D or (x, y, z)) the
+        same field per voxel, in the volume's voxel frame.
     """
-    import skfmm
-
-    tx, ty = (float(target.x), float(target.y)) if hasattr(target, "x") else (float(target[0]), float(target[1]))
-    w = tuple(float(v) for v in (DEFAULT_WEIGHTS if weights is None else weights))
-    key = (tx, ty, w)
-    cache = cspace.cache(_CACHE_KEY, dict)      # the map's own cache; bounded below
+    if len(cspace.shape) == 3:                  # a Volume: the target in world mm, any voxel frame
+        pos = np.asarray(target.position if hasattr(target, "position") else target, float)
+        key = (*(float(v) for v in pos), tuple(float(v) for v in (DEFAULT_WEIGHTS if weights is None else weights)))
+        src, spacing = tuple(cspace.world_to_voxel(pos)), tuple(float(h) for h in cspace.spacing)
+    else:
+        tx, ty = (float(target.x), float(target.y)) if hasattr(target, "x") else (float(target[0]), float(target[1]))
+        key = (tx, ty, tuple(float(v) for v in (DEFAULT_WEIGHTS if weights is None else weights)))
+        src, spacing = tuple(cspace.world_to_pixel(tx, ty)), (cspace.resolution,) * 2
+    w = key[-1]
+    cache = cspace.cache(_CACHE_KEY, dict) if hasattr(cspace, "cache") else cspace.__dict__.setdefault("_cost_to_go", {})
     if blocked is None and key in cache:
         return cache[key]
     cost = cost_per_mm(cspace, w)
     free = ~np.asarray(cspace.obstacle, bool)
     if blocked is not None:
         free &= ~np.asarray(blocked, bool)
-    res = cspace.resolution
-    h, wid = cspace.shape
-    row, col = cspace.world_to_pixel(tx, ty)
-    ii, jj = np.ogrid[0:h, 0:wid]
-    # zero level set: a circle of half a pixel around the target (resolved by the grid)
-    r0 = 0.5 * res
-    phi = np.hypot((ii - row) * res, (jj - col) * res) - r0
-    field = np.full(cspace.shape, np.inf)
-    if _near_free(free, row, col):
-        try:
-            t = skfmm.travel_time(np.ma.MaskedArray(phi, ~free), 1.0 / cost, dx=res, order=2)
-            # inside the circle the value is the (negative) time to the circle; add the
-            # circle's own cost so the target pixel gets ≈ 0 and the rest ≈ the integral
-            field = np.ma.filled(t.astype(float), np.inf) + r0 * cost[int(round(row)), int(round(col))]
-            field[~free] = np.inf
-            field = np.maximum(field, 0.0)
-        except ValueError:          # no zero level set in the free region: unreachable target
-            field = np.full(cspace.shape, np.inf)
+    field = travel_cost(free, cost, src, spacing)
     field.setflags(write=False)
     if blocked is None:
         if len(cache) >= CACHE_SIZE:
@@ -127,10 +117,52 @@ def cost_to_go(cspace, target, weights=None, *, blocked=None) -> np.ndarray:
     return field
 
 
-def _near_free(free, row, col) -> bool:
-    i, j = int(round(row)), int(round(col))
-    h, w = free.shape
-    return 0 <= i < h and 0 <= j < w and bool(free[i, j])
+def travel_cost(free, cost, source, spacing) -> np.ndarray:
+    """∫ cost ds along the cheapest path to ``source`` through ``free``, in any dimension.
+
+    Parameters
+    ----------
+    free : ndarray bool (2-D or 3-D)
+    cost : ndarray float, same shape
+        Cost per mm (> 0).
+    source : sequence of float
+        Continuous grid index of the source (the target).
+    spacing : sequence of float
+        Grid step per axis (mm); the axes are orthogonal.
+
+    Returns
+    -------
+    ndarray float
+        Weighted mm; ``inf`` in ``~free`` and where not connected to the source.
+    """
+    import skfmm
+
+    spacing = tuple(float(h) for h in spacing)
+    grids = np.ogrid[tuple(slice(0, n) for n in free.shape)]
+    # zero level set: a sphere of half a voxel around the target (resolved by the grid)
+    r0 = 0.5 * min(spacing)
+    dist = (grids[0] - source[0]) * spacing[0]
+    for g, c, h in zip(grids[1:], source[1:], spacing[1:]):
+        dist = np.hypot(dist, (g - c) * h)
+    phi = dist - r0
+    field = np.full(free.shape, np.inf)
+    if _near_free(free, source):
+        try:
+            t = skfmm.travel_time(np.ma.MaskedArray(phi, ~free), 1.0 / cost,
+                                  dx=spacing if len(set(spacing)) > 1 else spacing[0], order=2)
+            # inside the circle the value is the (negative) time to the circle; add the
+            # circle's own cost so the target pixel gets ≈ 0 and the rest ≈ the integral
+            field = np.ma.filled(t.astype(float), np.inf) + r0 * cost[tuple(int(round(c)) for c in source)]
+            field[~free] = np.inf
+            field = np.maximum(field, 0.0)
+        except ValueError:          # no zero level set in the free region: unreachable target
+            field = np.full(free.shape, np.inf)
+    return field
+
+
+def _near_free(free, source) -> bool:
+    idx = tuple(int(round(c)) for c in source)
+    return all(0 <= i < n for i, n in zip(idx, free.shape)) and bool(free[idx])
 
 
 def lookup(field: np.ndarray, cspace, x, y) -> np.ndarray:
