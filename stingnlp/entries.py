@@ -177,22 +177,32 @@ def surface(cs):
     return rows[ok], cols[ok], nx[ok] / norm[ok], ny[ok] / norm[ok]
 
 
-def _region_mask(cs, region):
+def region_mask(space, region):
+    """``region`` (None, a boolean pixel/voxel mask, or a world box ``(x0, y0, x1, y1)``,
+    3-D ``(x0, y0, z0, x1, y1, z1)``, in mm) as a mask of ``space``'s shape (or None)."""
     if region is None:
         return None
+    dims = len(space.shape)
+    names = "xyz"[:dims]
     if isinstance(region, np.ndarray) and region.dtype == bool:
-        if region.shape != cs.shape:
-            raise InputError(f"region: expected a mask of the map's shape {cs.shape}, got {region.shape}")
+        if region.shape != space.shape:
+            noun = "map" if dims == 2 else "volume"
+            raise InputError(f"region: expected a mask of the {noun}'s shape {space.shape}, got {region.shape}")
         return region
+    spec = ", ".join([f"{a}0" for a in names] + [f"{a}1" for a in names])
     try:
-        x0, y0, x1, y1 = (float(v) for v in region)
+        box = [float(v) for v in region]
     except (TypeError, ValueError):
-        raise InputError(f"region: expected a boolean mask or a box (x0, y0, x1, y1) in mm, got {region!r}") from None
-    if not (x0 < x1 and y0 < y1) or not all(map(math.isfinite, (x0, y0, x1, y1))):
-        raise InputError(f"region: expected a box with x0 < x1 and y0 < y1, got {region!r}")
-    ii, jj = np.mgrid[0:cs.shape[0], 0:cs.shape[1]]
-    x, y = cs.pixel_to_world(ii, jj)
-    return (x >= x0) & (x <= x1) & (y >= y0) & (y <= y1)
+        raise InputError(f"region: expected a boolean mask or a box ({spec}) in mm, got {region!r}") from None
+    if len(box) != 2 * dims or not all(map(math.isfinite, box)) or not all(box[a] < box[a + dims] for a in range(dims)):
+        raise InputError(f"region: expected a box ({spec}) with {', '.join(f'{a}0 < {a}1' for a in names)}, "
+                         f"got {region!r}")
+    idx = np.indices(space.shape).reshape(dims, -1)
+    if dims == 2:
+        world = np.column_stack(space.pixel_to_world(idx[0], idx[1]))
+    else:
+        world = space.voxel_to_world(idx.T)
+    return np.all((world >= box[:dims]) & (world <= box[dims:]), axis=1).reshape(space.shape)
 
 
 def candidates(cs, probe, target, *, region=None, max_angle=0.0) -> dict:
@@ -200,7 +210,7 @@ def candidates(cs, probe, target, *, region=None, max_angle=0.0) -> dict:
     if not (isinstance(max_angle, (int, float)) and math.isfinite(max_angle) and 0 <= max_angle < math.pi / 2):
         raise InputError(f"max_angle: expected a number of radians in [0, π/2), got {max_angle!r}")
     rows, cols, nx, ny = surface(cs)
-    mask = _region_mask(cs, region)
+    mask = region_mask(cs, region)
     if mask is not None:
         keep = mask[rows, cols]
         rows, cols, nx, ny = rows[keep], cols[keep], nx[keep], ny[keep]
@@ -331,21 +341,15 @@ def search_entries(cspace, probe, target, *, region=None, max_angle=0.0, top=DEF
     def entry(k):
         return [float(cand["x"][k]), float(cand["y"][k]), float(cand["theta"][k])]
 
-    def pose_ok(k):
-        try:
-            cspace.check_query(tuple(entry(k)), target, probe)
-        except InputError:
-            return False
-        return True
-
     def query(k):
         return {"map": cspace, "start": entry(k), "target": [target.x, target.y], "target_heading": target.heading,
                 "rmin": probe.rmin, "probe_diameter": probe.diameter, "kappa_rate_max": probe.kappa_rate_max,
                 "seed": seed, "ds": ds}
 
-    return plan_ranked(cspace, probe, (target.x, target.y), cand, bound, entry=entry, query=query, top=top,
-                       spacing=spacing, pose_ok=pose_ok, weights=w, method=method, out_dir=out_dir,
+    return plan_ranked(cspace, probe, target, (target.x, target.y), cand, bound, entry=entry, query=query, top=top,
+                       spacing=spacing, weights=w, method=method, out_dir=out_dir,
                        workers=workers, progress=progress, timings={"candidates": t1 - t0, "screen": t2 - t1})
 
 
-__all__ = ["search_entries", "EntrySearch", "candidates", "screen", "surface", "shortest_length", "point_length"]
+__all__ = ["search_entries", "EntrySearch", "candidates", "screen", "surface", "shortest_length", "point_length",
+           "region_mask"]

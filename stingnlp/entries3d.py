@@ -117,27 +117,6 @@ def surface3d(volume):
     return out
 
 
-def region_mask(volume, region):
-    """``region`` (None, a voxel mask or a world box) as a voxel mask (or None)."""
-    if region is None:
-        return None
-    if isinstance(region, np.ndarray) and region.dtype == bool:
-        if region.shape != volume.shape:
-            raise InputError(f"region: expected a mask of the volume's shape {volume.shape}, got {region.shape}")
-        return region
-    try:
-        box = [float(v) for v in region]
-    except (TypeError, ValueError):
-        raise InputError(f"region: expected a boolean voxel mask or a box (x0, y0, z0, x1, y1, z1) in mm, "
-                         f"got {region!r}") from None
-    if len(box) != 6 or not all(map(math.isfinite, box)) or not all(box[a] < box[a + 3] for a in range(3)):
-        raise InputError(f"region: expected a box (x0, y0, z0, x1, y1, z1) with x0 < x1, y0 < y1, z0 < z1, "
-                         f"got {region!r}")
-    lo, hi = np.array(box[:3]), np.array(box[3:])
-    xyz = volume.voxel_to_world(np.indices(volume.shape).reshape(3, -1).T)
-    return np.all((xyz >= lo) & (xyz <= hi), axis=1).reshape(volume.shape)
-
-
 def _cone(normals, max_angle):
     """Directions on rings around each normal up to ``max_angle``: (N·M, 3) and angles (M,)."""
     from .planners.arcs3d import perpendicular
@@ -160,6 +139,8 @@ def candidates3d(volume, *, region=None, max_angle=0.0) -> dict:
     """Candidate entries (module doc): arrays ``x, y, z, dx, dy, dz, angle`` (mm, unit, rad)."""
     if not (isinstance(max_angle, (int, float)) and math.isfinite(max_angle) and 0 <= max_angle < math.pi / 2):
         raise InputError(f"max_angle: expected a number of radians in [0, π/2), got {max_angle!r}")
+    from .entries import region_mask
+
     pts, normals = surface3d(volume)
     mask = region_mask(volume, region)
     if mask is not None:
@@ -256,13 +237,6 @@ def search_entries3d(volume, probe, target, *, region=None, max_angle=0.0, top=2
     def entry(k):
         return [float(cand[a][k]) for a in ("x", "y", "z", "dx", "dy", "dz")]
 
-    def pose_ok(k):
-        try:
-            volume.check_query(tuple(entry(k)), target, probe)
-        except InputError:
-            return False
-        return True
-
     def query(k):
         q = {"map": volume, "start": entry(k), "target": target.to_list(), "rmin": probe.rmin,
              "probe_diameter": probe.diameter, "kappa_rate_max": probe.kappa_rate_max, "seed": seed, "ds": ds}
@@ -272,10 +246,10 @@ def search_entries3d(volume, probe, target, *, region=None, max_angle=0.0, top=2
             q["target_cone"] = float(target.cone)
         return q
 
-    return plan_ranked(volume, probe, target.to_list(), cand, bound, entry=entry, query=query, top=top,
-                       spacing=spacing, pose_ok=pose_ok, weights=w, method=method, out_dir=out_dir,
+    return plan_ranked(volume, probe, target, target.to_list(), cand, bound, entry=entry, query=query, top=top,
+                       spacing=spacing, weights=w, method=method, out_dir=out_dir,
                        workers=workers, progress=progress, timings={"candidates": t1 - t0, "screen": t2 - t1},
                        rounds=ROUNDS)
 
 
-__all__ = ["search_entries3d", "surface3d", "candidates3d", "screen3d", "region_mask", "turn_line_guess", "near_min"]
+__all__ = ["search_entries3d", "surface3d", "candidates3d", "screen3d", "turn_line_guess", "near_min"]

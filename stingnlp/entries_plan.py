@@ -32,6 +32,11 @@ SPARE_FACTOR = 3
 #: best 20 candidates' first searches take 9–494 expansions; an entry with no corridor
 #: spent its 5 s time limit (10 198 expansions) before this budget.
 ENTRY_EXPANSIONS = 2000
+#: Corridors (homotopy classes) per 2-D candidate.  One: on the bundled coronal map
+#: (the default case's target, max angle 0.35) the 20 best entries and the top 8
+#: objectives were the same with 1 and 3 (the planner's default), in 3.3 s against 9.0 s
+#: in one process; a cheaper class than the first is rare next to the best entries.
+ENTRY_CORRIDORS = 1
 #: IPOPT iterations and refinements per 3-D candidate: a deterministic budget.  From the
 #: turn-then-line warm start, solved candidates took 28–176 iterations on the test
 #: volumes; one without a path ran to the default 400 (10–25 s each under load).
@@ -80,9 +85,10 @@ def _pareto(rows):
 def plan_entry(space, probe, start, target, *, rng=None, ds: float = 0.5):
     """The NLP for one entry candidate, without random fallbacks (:data:`ENTRY_METHOD`).
 
-    2-D: the lattice search's corridors (:func:`~stingnlp.planners.corridors.corridor_warm_starts`,
-    deterministic, at most :data:`ENTRY_EXPANSIONS` expansions per search) are the only
-    warm starts, each solved and the best valid optimum by J kept; without a corridor the
+    2-D: the lattice search's :data:`ENTRY_CORRIDORS` cheapest corridors
+    (:func:`~stingnlp.planners.corridors.corridor_warm_starts`, deterministic, at most
+    :data:`ENTRY_EXPANSIONS` expansions per search) are the only warm starts, each solved
+    and the best valid optimum by J kept; without a corridor the
     result is NO_PATH at once.  3-D: the 3-D NLP with :func:`entry_options3d`, warm-started
     only by the deterministic turn-then-line curve
     (:func:`stingnlp.entries3d.turn_line_guess`), no smooth3d trees.  Returns a :class:`~stingnlp.result.PlanResult`.
@@ -105,7 +111,7 @@ def plan_entry(space, probe, start, target, *, rng=None, ds: float = 0.5):
 
     start, target = check_inputs(space, probe, start, target)
     t0 = time.perf_counter()
-    found = corridor_warm_starts(space, probe, start, target, k=entry_options().corridors, ds=ds,
+    found = corridor_warm_starts(space, probe, start, target, k=ENTRY_CORRIDORS, ds=ds,
                                  options=_entry_search_options())
     if not found:
         return PlanResult(Status.NO_PATH, None, None, "nlp", start, target,
@@ -120,13 +126,12 @@ def plan_entry(space, probe, start, target, *, rng=None, ds: float = 0.5):
 
 @lru_cache(maxsize=None)
 def entry_options():
-    """2-D NLP options of :func:`plan_entry`: the defaults, with every corridor solved
-    (``n_solutions`` = ``corridors``; the warm starts are given, so the planner stops at
-    ``n_solutions`` valid ones) and the best by J kept — as the default planner does."""
+    """2-D NLP options of :func:`plan_entry`: the defaults with :data:`ENTRY_CORRIDORS`
+    corridors, every one solved (``n_solutions``; the warm starts are given, so the
+    planner stops at ``n_solutions`` valid ones) and the best by J kept."""
     from .planners.nlp import NLPOptions
 
-    o = NLPOptions()
-    return NLPOptions(n_solutions=o.corridors)
+    return NLPOptions(corridors=ENTRY_CORRIDORS, n_solutions=ENTRY_CORRIDORS)
 
 
 @lru_cache(maxsize=None)
@@ -163,21 +168,30 @@ def _entry_method():
             registry._METHODS.pop(ENTRY_METHOD, None)
 
 
-def plan_ranked(space, probe, target, cand, bound, *, entry, query, top, spacing, pose_ok, weights, method,
+def plan_ranked(space, probe, target, position, cand, bound, *, entry, query, top, spacing, weights, method,
                 out_dir, workers, progress, timings, rounds=MAX_ROUNDS):
     """Keep the non-dominated candidates, plan the best ``top`` (and spares for those
     without a valid path, up to :data:`MAX_ROUNDS` rounds) and rank them: the part of
     :func:`search_entries` shared by 2-D and 3-D.
 
-    ``entry(k)`` is candidate k's start (a list), ``query(k)`` its plan_many query;
-    ``rounds`` the rounds of planning at most.
+    ``target`` is the query's target, ``position`` its coordinates; ``entry(k)`` is
+    candidate k's start (a list), ``query(k)`` its plan_many query; ``rounds`` the rounds
+    of planning at most.  A candidate whose pose ``space.check_query`` refuses (its
+    heading leaves through ``avoid``) is not planned.
     Returns the :class:`EntrySearch`.
     """
     from .batch import plan_many
     from .entries import EntrySearch
 
+    def pose_ok(k):
+        try:
+            space.check_query(tuple(entry(k)), target, probe)
+        except InputError:
+            return False
+        return True
+
     t1 = time.perf_counter()
-    positions = np.column_stack([cand[a] for a in ("x", "y", "z")[:len(target)]])
+    positions = np.column_stack([cand[a] for a in ("x", "y", "z")[:len(position)]])
     kept, chosen = _keep(positions, bound, spacing, SPARE_FACTOR * top, pose_ok)
     t2 = time.perf_counter()
     queries, records = [], []
@@ -215,7 +229,7 @@ def plan_ranked(space, probe, target, cand, bound, *, entry, query, top, spacing
     certified = bool(rows) and (rest.size == 0 or rows[0]["objective"] <= float(np.min(rest)))
     cand.update(bound=bound, reachable=np.isfinite(bound), kept=kept, planned=planned)
     timings = dict(timings, keep=t2 - t1, plan=t3 - t2)
-    return EntrySearch(tuple(float(v) for v in target), tuple(weights), cand, rows, failed, _pareto(rows),
+    return EntrySearch(tuple(float(v) for v in position), tuple(weights), cand, rows, failed, _pareto(rows),
                        certified, timings)
 
 
