@@ -59,6 +59,18 @@ def _compare(res, s, hand) -> None:
     res["best_vs_median_planned"] = best["objective"] / res["median_planned_objective"]
 
 
+def time_split(s) -> dict:
+    """Seconds in the workers: set-up before each worker's first plan (maps, fields,
+    solvers: a record's total minus its planning time), planning of the solved and of the
+    candidates without a valid path."""
+    recs = [(r["record"]["time"], r["record"]["worker"], True) for r in s.ranked] + \
+        [(f["time"], f["worker"], False) for f in s.failed]
+    setup = sum(t.get("total", 0.0) - t.get("plan", 0.0) for t, _, _ in recs)
+    return {"setup_s": setup, "plan_solved_s": sum(t.get("plan", 0.0) for t, _, ok in recs if ok),
+            "plan_failed_s": sum(t.get("plan", 0.0) for t, _, ok in recs if not ok),
+            "workers": len({w for _, w, _ in recs}), "records": len(recs)}
+
+
 def main3d(args):
     from stingnlp.planners.nlp import plan_nlp
     from stingnlp.volume import Volume
@@ -93,6 +105,7 @@ def main3d(args):
                      "objective": _objective(w, r.path.costs(fresh, probe)) if r.ok else None})
     _compare(res, s, hand)
     res["failed"] = [{k: f[k] for k in ("bound", "status", "message")} for f in s.failed]
+    res["where_the_time_goes"] = time_split(s)
     res["load_after"] = os.getloadavg()
     FsPath(args.out).write_text(json.dumps(res, indent=1) + "\n")
     for k, v in res.items():
@@ -130,7 +143,8 @@ def main(argv=None):
                 "n_planned": int(s.candidates["planned"].sum()), "n_valid": len(s.ranked),
                 f"time_workers{args.workers}_s": t, "time_workers1_s": runs[1][1],
                 "speedup": runs[1][1] / t, "timings": s.timings, "certified": s.certified,
-                "same_best_with_1_worker": runs[1][0].best["entry"] == s.best["entry"]})
+                "same_best_with_1_worker": runs[1][0].best["entry"] == s.best["entry"],
+                "where_the_time_goes": time_split(s)})
     hand = [dict(case, name="default")] + [c for c in meta["cases"] if c.get("target") == case["target"]
                                            and c["name"] != "default"]
     qs = [{"map": str(CORONAL), "case": c["name"], "method": args.method, "seed": 0, "name": c["name"]} for c in hand]

@@ -37,11 +37,12 @@ ENTRY_EXPANSIONS = 2000
 #: objectives were the same with 1 and 3 (the planner's default), in 3.3 s against 9.0 s
 #: in one process; a cheaper class than the first is rare next to the best entries.
 ENTRY_CORRIDORS = 1
-#: IPOPT iterations and refinements per 3-D candidate: a deterministic budget.  From the
-#: turn-then-line warm start, solved candidates took 28–176 iterations on the test
-#: volumes; one without a path ran to the default 400 (10–25 s each under load).
-ENTRY_MAX_ITER_3D = 200
-ENTRY_REFINEMENTS_3D = 1
+#: IPOPT iterations and refinements per 3-D candidate: a deterministic budget (a
+#: candidate that needs more is ranked out; the spares stand in).  On the bundled volume
+#: the candidates without a path cost 16 s each at 200 iterations, 4 of 25, under load 6
+#: (64 of 150 worker-seconds); the best entry is the same at 100, 200 and 400.
+ENTRY_MAX_ITER_3D = 100
+ENTRY_REFINEMENTS_3D = 0
 
 
 def _keep(positions, bound, spacing, need, pose_ok):
@@ -213,7 +214,7 @@ def plan_ranked(space, probe, target, position, cand, bound, *, entry, query, to
     for k, rec in zip(planned_idx, records):
         if not rec["ok"]:
             failed.append({"entry": entry(k), "bound": float(bound[k]), "status": rec["status"],
-                           "message": rec["message"]})
+                           "message": rec["message"], "time": rec.get("time", {}), "worker": rec.get("worker")})
             continue
         c = rec["costs"]
         rows.append({"entry": entry(k), "angle": float(cand["angle"][k]), "bound": float(bound[k]),
