@@ -10,7 +10,8 @@ The same three steps as in 2-D (:mod:`stingnlp.entries`), with the volume's geom
    the volume's shape, or a world box ``(x0, y0, z0, x1, y1, z1)`` in mm) restricts
    them; ``max_angle`` > 0 adds directions on cones around the normal up to that angle
    (rings :data:`CONE_STEP` apart, :data:`RING_DIRECTIONS` directions per ring).
-2. **Screening** by the lower bound max(T, α·L) of W = α·length + γ·∫risk ds: T the
+2. **Screening** by the lower bound max((1 − :data:`FIELD_SLACK_3D`)·T, α·L) of
+   W = α·length + γ·∫risk ds: T the
    risk-weighted cost-to-go from the target (:func:`stingnlp.planners.cost_to_go.cost_to_go`,
    one fast-marching computation on the voxel grid, the same code as 2-D) at the
    cheapest free voxel within ``diameter`` (+ one voxel) of the entry; L the shortest
@@ -36,6 +37,11 @@ from .errors import InputError
 CONE_STEP = math.radians(10.0)
 #: Directions per ring around the normal.
 RING_DIRECTIONS = 6
+#: Relative overestimate of the 3-D fast-marching field taken off before it bounds W:
+#: on a free 40³ grid (1 mm and 1 × 1.5 × 1 mm voxels) T / (α·distance) was 0.99–1.056
+#: at 10–14 mm from the target, highest on the diagonals (the grid's error near the
+#: source), so (1 − FIELD_SLACK_3D)·T stays a lower bound there.
+FIELD_SLACK_3D = 0.06
 #: Rounds of planning: one (the best ``top`` and the spares of
 #: :data:`stingnlp.entries.SPARE_SHARE`), since a new round's worker processes build the
 #: volume's NLP fields and solvers again (several seconds each).
@@ -183,7 +189,7 @@ def near_min(field, volume, xyz, radius_mm, chunk=20000):
 
 
 def screen3d(volume, probe, target, cand, weights=None) -> np.ndarray:
-    """The lower bound max(T, α·L) of W for every candidate (weighted mm; module doc)."""
+    """The lower bound max((1 − FIELD_SLACK_3D)·T, α·L) of W for every candidate (weighted mm; module doc)."""
     from .entries import point_length
     from .planners.cost_to_go import DEFAULT_WEIGHTS, cost_to_go
 
@@ -197,7 +203,7 @@ def screen3d(volume, probe, target, cand, weights=None) -> np.ndarray:
     d = target.position - P
     f = np.einsum("ij,ij->i", d, D)
     lat = np.linalg.norm(np.cross(d, D), axis=1)
-    return np.maximum(t, w[0] * point_length(f, lat, probe.rmin))
+    return np.maximum((1.0 - FIELD_SLACK_3D) * t, w[0] * point_length(f, lat, probe.rmin))
 
 
 # ---------------------------------------------------------------------- the search

@@ -315,7 +315,9 @@ def entries3d(search, volume, file=None, *, top: int = 5, dpi: int = 100):
         ax.set_title(f"{name} slice through the target")
     if sc is not None:
         fig.colorbar(sc, ax=list(axes), fraction=0.02, pad=0.01, label="screening bound of W [weighted mm]")
-    axes[0].legend(loc="upper center", bbox_to_anchor=(1.7, -0.1), ncol=5, fontsize=8)
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=5, fontsize=8)
+    fig.subplots_adjust(bottom=0.2)
     fig.suptitle(f"entry search: {len(c['x'])} candidates ({len(sel)} kept), best {len(search.ranked)} planned")
     if file is not None:
         fig.savefig(file, dpi=dpi)

@@ -12,7 +12,7 @@ import pytest
 
 import stingnlp as sn
 from stingnlp.entries import search_entries
-from stingnlp.entries3d import candidates3d, surface3d, turn_line_guess
+from stingnlp.entries3d import FIELD_SLACK_3D, candidates3d, surface3d, turn_line_guess
 from stingnlp.geometry3d import Pose3D, Target3D
 from stingnlp.path3d import Path3D
 from stingnlp.validate3d import validate3d
@@ -25,8 +25,8 @@ N = 40
 LO, HI = 4, 36
 TARGET = (22.0, 20.0, 16.0)
 HALF = 3
-#: Fast marching's discretisation error allowed in the screening bound.
-BOUND_TOL = 0.05
+#: Tolerance of the bound check (the 3-D bound already takes FIELD_SLACK_3D off).
+BOUND_TOL = 0.01
 PROBE = sn.Probe(rmin=20.0, diameter=2.0, kappa_rate_max=0.01)
 
 
@@ -170,3 +170,18 @@ def test_cli_entries3d_bad_input(tmp_path, capsys, extra, match):
     assert main(["entries", str(f), *extra, "--rmin", "20", "--workers", "1", "--out", str(out)]) == 2
     err = capsys.readouterr().err
     assert match in err and "Traceback" not in err and not out.exists()
+
+
+def test_cost_to_go_in_3d_is_the_weighted_distance():
+    from stingnlp.planners.cost_to_go import DEFAULT_WEIGHTS, cost_to_go
+
+    g = np.full((N, N, N), 255, np.uint8)
+    g[LO:HI, LO:HI, LO:HI] = 0                          # accessible: cost α per mm
+    vol = Volume.from_array(g, np.diag([1.0, 1.5, 1.0, 1.0]), probe_diameter=PROBE.diameter)
+    target = vol.voxel_to_world([20, 20, 20])
+    T = cost_to_go(vol, target)
+    for ijk in ([30, 20, 20], [20, 28, 20], [26, 26, 14], [30, 30, 30], [12, 27, 28]):
+        d = np.linalg.norm(vol.voxel_to_world(ijk) - target)
+        ratio = T[tuple(ijk)] / (DEFAULT_WEIGHTS[0] * d)
+        assert 0.97 < ratio and (1 - FIELD_SLACK_3D) * ratio <= 1.0     # the slack keeps the bound below
+    assert np.isinf(T[0, 0, 0]) and T[20, 20, 20] < 0.5
