@@ -55,12 +55,15 @@ def test_weights_are_the_nlps():
     assert DEFAULT_WEIGHTS == tuple(NLP_WEIGHTS)
 
 
-def test_field_matches_euclidean_distance_on_a_free_map():
+@pytest.mark.parametrize("tx, ty", [(40.0, 70.0), (40.5, 70.0), (40.5, 70.5), (40.3, 69.6)],
+                         ids=["pixel-centre", "edge", "pixel-corner", "off-grid"])
+def test_field_matches_euclidean_distance_on_a_free_map(tx, ty):
+    # a target on a pixel corner once gave an all-inf field (no node inside the source circle)
     cs = sn.ConfigurationSpace.from_array(np.zeros((120, 120), np.uint8), probe_diameter=0.0)
-    t = sn.Target(40.0, 70.0)
+    t = sn.Target(tx, ty)
     f = cost_to_go(cs, t)
     ii, jj = np.mgrid[0:120, 0:120]
-    d = np.hypot(jj - 40.0, ii - 70.0)
+    d = np.hypot(jj - tx, ii - ty)
     far = d > 10
     alpha = DEFAULT_WEIGHTS[0]                  # risk 0: cost per mm is α
     rel = np.abs(f[far] / alpha - d[far]) / d[far]

@@ -139,11 +139,15 @@ def travel_cost(free, cost, source, spacing) -> np.ndarray:
 
     spacing = tuple(float(h) for h in spacing)
     grids = np.ogrid[tuple(slice(0, n) for n in free.shape)]
-    # zero level set: a sphere of half a voxel around the target (resolved by the grid)
-    r0 = 0.5 * min(spacing)
     dist = (grids[0] - source[0]) * spacing[0]
     for g, c, h in zip(grids[1:], source[1:], spacing[1:]):
         dist = np.hypot(dist, (g - c) * h)
+    # zero level set: a sphere around the target of half a voxel plus the target's
+    # distance to its nearest node, so that node lies well inside it (a half-voxel sphere
+    # around a target on a pixel corner, 0.71 px from every node, would hold none, and the
+    # field would be all inf); a target on a node keeps the half-voxel sphere
+    nearest = float(np.sqrt(sum(((round(c) - c) * h) ** 2 for c, h in zip(source, spacing))))
+    r0 = 0.5 * min(spacing) + nearest
     phi = dist - r0
     field = np.full(free.shape, np.inf)
     if _near_free(free, source):
