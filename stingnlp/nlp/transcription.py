@@ -13,6 +13,11 @@ The model's propagation is built in SX (fast derivatives) and called from the MX
 that holds the map's B-spline fields, evaluated once per field point (nodes, then
 interval midpoints).  Two solvers are built for each N: a cold one and one started from
 primal and dual values (refinements, replanning), so that a replan builds nothing.
+With ``derivatives="taylor"`` the whole NLP is one SX graph on the fields' exact
+second-order Taylor data at each iterate (:mod:`stingnlp.nlp.taylor`): the same values
+and derivatives to rounding, and on the 3-D NLP (N = 24) the Hessian of the Lagrangian
+in 2.6 ms instead of 6.1 ms, the constraint Jacobian in 0.64 ms instead of 1.36 ms
+(same iterates: iteration counts and objectives unchanged on six bundled-volume cases).
 
 Why this transcription (``python benchmarks/nlp.py --transcription``): with h = 1, 2 or
 3 mm and 2, 3 or 4 quadrature points the position defect against a 12-point integration
@@ -34,6 +39,12 @@ import numpy as np
 
 from .layout import Block, Layout
 from .problem import Points, Problem, Query
+from .taylor import FieldTaylor
+
+#: How the NLP's derivatives are made: ``"mx"``, CasADi's AD of the MX graph (the model
+#: in SX, the fields as MX B-splines); ``"taylor"``, the whole NLP in SX on the fields'
+#: exact second-order Taylor data (:mod:`stingnlp.nlp.taylor`).
+DERIVATIVES = ("mx", "taylor")
 
 #: IPOPT settings of every solve (besides ``max_iter`` and ``tol`` from the options):
 #: quiet, stop at an acceptable point after 10 iterations at tolerance 1e-4 (of the
@@ -117,8 +128,36 @@ class Stage:
 
 
 def _vec(e, size):
-    e = ca.MX(e) if not isinstance(e, (ca.MX, ca.SX, ca.DM)) else e
+    e = ca.DM(e) if not isinstance(e, (ca.MX, ca.SX, ca.DM)) else e
     return e * ca.DM.ones(size) if e.numel() == 1 else e
+
+
+def _taylor_nlp(ft: FieldTaylor, kin, w, P, J, g, terms):
+    """The MX NLP and its ``grad_f`` / ``jac_g`` / ``hess_lag`` from the SX expressions
+    ``J``, ``g`` (and the named ``terms``) of ``w``, ``P`` and the field data
+    ``ft.sym`` (:mod:`stingnlp.nlp.taylor`): exact at the data of the iterate."""
+    D = ca.vec(ft.sym)
+    lam_f, lam_g = ca.SX.sym("lam_f"), ca.SX.sym("lam_g", g.numel())
+    fg = ca.Function("nlp_fg_sx", [w, P, D], [J, g])
+    grad = ca.Function("grad_f_sx", [w, P, D], [J, ca.gradient(J, w)])
+    jac = ca.Function("jac_g_sx", [w, P, D], [g, ca.jacobian(g, w)])
+    hess = ca.Function("nlp_hess_sx", [w, P, lam_f, lam_g, D],
+                       [ca.triu(ca.hessian(lam_f * J + ca.dot(lam_g, g), w)[0])])
+    cost = ca.Function("costs_sx", [w, P, D], [J, terms])
+    wm, Pm = ca.MX.sym("w", w.numel()), ca.MX.sym("P", P.numel())
+    lfm, lgm = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", g.numel())
+    q0 = kin(wm)[1]
+
+    def data(order):
+        return ca.vec(ft.data(q0, order))
+
+    Jm, gm = fg(wm, Pm, data(0))
+    d1 = data(1)
+    derivs = {"grad_f": ca.Function("grad_f", [wm, Pm], list(grad(wm, Pm, d1))),
+              "jac_g": ca.Function("jac_g", [wm, Pm], list(jac(wm, Pm, d1))),
+              "hess_lag": ca.Function("hess_lag", [wm, Pm, lfm, lgm], [hess(wm, Pm, lfm, lgm, data(2))])}
+    costs = ca.Function("costs", [wm, Pm], list(cost(wm, Pm, data(0))))
+    return {"x": wm, "p": Pm, "f": Jm, "g": gm}, derivs, costs
 
 
 class Transcription:
@@ -137,7 +176,10 @@ class Transcription:
         IPOPT's iteration limit and tolerance.
     """
 
-    def __init__(self, problem: Problem, model, fields, n: int, *, max_iter: int, tol: float):
+    def __init__(self, problem: Problem, model, fields, n: int, *, max_iter: int, tol: float,
+                 derivatives: str = "mx", ipopt: dict | None = None, ipopt_warm: dict | None = None):
+        if derivatives not in DERIVATIVES:
+            raise ValueError(f"derivatives: expected one of {DERIVATIVES}, got {derivatives!r}")
         self.problem, self.model, self.n = problem, model, n
         m = self.n_points = 2 * n + 1
         blocks = [Block(v.name, v.size, v.lower, v.upper) for v in problem.variables]
@@ -160,11 +202,17 @@ class Transcription:
         kin = ca.Function("kinematics", [ws], [defects, ca.horzcat(*model.position(at_points)).T])
         states = ca.Function("states_at_points", [ws], [ca.horzcat(*at_points.values()).T])
 
-        w = ca.MX.sym("w", self.x.size)
-        P = ca.MX.sym("P", self.p.size)
+        taylor = derivatives == "taylor"
+        sym = ca.SX if taylor else ca.MX
+        w = sym.sym("w", self.x.size)
+        P = sym.sym("P", self.p.size)
         var, param = self.x.split(w), self.p.split(P)
         g_dyn, pos = kin(w)
-        f = fields.map(m)(pos)
+        if taylor:
+            ft = FieldTaylor(fields, pos.size1(), m)
+            f = ft.model(pos)
+        else:
+            f = fields.map(m)(pos)
         values = {"clearance": f[0, :].T, "risk": f[1, :].T,
                   "s": ca.DM(np.concatenate([np.arange(n + 1), np.arange(n) + 0.5])) * var["L"] / n}
         values.update({q.name: param[q.name] for q in problem.parameters if q.size == "points"})
@@ -197,13 +245,19 @@ class Transcription:
         for t in terms[1:]:
             J = J + t
         self.term_names = tuple(t.name for t in problem.costs)
-        self.cost = ca.Function("costs", [w, P], [J, ca.vertcat(*terms)])
-        nlp = {"x": w, "p": P, "f": J, "g": ca.vertcat(*g_exprs)}
-        ipopt: dict[str, Any] = dict(IPOPT_OPTIONS, max_iter=max_iter, tol=tol)
+        g = ca.vertcat(*g_exprs)
+        opts: dict[str, Any] = {"print_time": False}
         t0 = time.perf_counter()
-        self.solver = ca.nlpsol("stingnlp_nlp", "ipopt", nlp, {"ipopt": ipopt, "print_time": False})
+        if taylor:
+            nlp, derivs, self.cost = _taylor_nlp(ft, kin, w, P, J, g, ca.vertcat(*terms))
+            opts.update(derivs)
+        else:
+            self.cost = ca.Function("costs", [w, P], [J, ca.vertcat(*terms)])
+            nlp = {"x": w, "p": P, "f": J, "g": g}
+        cold: dict[str, Any] = {**IPOPT_OPTIONS, "max_iter": max_iter, "tol": tol, **(ipopt or {})}
+        self.solver = ca.nlpsol("stingnlp_nlp", "ipopt", nlp, dict(opts, ipopt=cold))
         self.solver_warm = ca.nlpsol("stingnlp_nlp_warm", "ipopt", nlp,
-                                     {"ipopt": dict(ipopt, **IPOPT_WARM_OPTIONS), "print_time": False})
+                                     dict(opts, ipopt={**cold, **IPOPT_WARM_OPTIONS, **(ipopt_warm or {})}))
         self.build_time = time.perf_counter() - t0
 
     # ------------------------------------------------------------------ packing

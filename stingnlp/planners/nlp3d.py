@@ -62,6 +62,11 @@ CLEARANCE_STEP_MM = 2.0
 #: Options of the warm-start planner (smooth3d); ``time_limit`` (s) is the budget of
 #: all the guesses of one query together.
 WARM_OPTIONS = {"time_limit": 5.0, "max_tries": 4}
+#: How the transcription differentiates (:data:`stingnlp.nlp.transcription.DERIVATIVES`).
+DERIVATIVES = "taylor"
+#: IPOPT settings of the 3-D solves on top of the shared ones (cold and warm solver).
+IPOPT3D: dict = {}
+IPOPT3D_WARM: dict = {}
 
 
 def _arrival(target) -> np.ndarray:
@@ -156,7 +161,8 @@ class NLP3DPlanner:
     def transcription(self, n: int) -> Transcription:
         if n not in self._solvers:
             self._solvers[n] = Transcription(self.problem, self.model, self.fields, n,
-                                             max_iter=self.options.max_iter, tol=self.options.tol)
+                                             max_iter=self.options.max_iter, tol=self.options.tol,
+                                             derivatives=DERIVATIVES, ipopt=IPOPT3D, ipopt_warm=IPOPT3D_WARM)
         return self._solvers[n]
 
     def _query(self, start, target, weights, length):
