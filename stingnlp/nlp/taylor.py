@@ -57,7 +57,7 @@ class FieldTaylor:
             out = out + D[g0 + i * nf:g0 + (i + 1) * nf, :] * ca.repmat(delta[i, :], nf, 1)
         rows = []
         for k in range(nf):
-            acc = 0
+            acc: ca.SX = ca.SX(1, self.m)
             for i in range(d):
                 for j in range(d):
                     acc = acc + D[h0 + k * d * d + j * d + i, :] * delta[i, :] * delta[j, :]

@@ -203,11 +203,12 @@ class Transcription:
         states = ca.Function("states_at_points", [ws], [ca.horzcat(*at_points.values()).T])
 
         taylor = derivatives == "taylor"
-        sym = ca.SX if taylor else ca.MX
-        w = sym.sym("w", self.x.size)
-        P = sym.sym("P", self.p.size)
+        sym: Any = ca.SX if taylor else ca.MX
+        w: Any = sym.sym("w", self.x.size)
+        P: Any = sym.sym("P", self.p.size)
         var, param = self.x.split(w), self.p.split(P)
         g_dyn, pos = kin(w)
+        f: Any
         if taylor:
             ft = FieldTaylor(fields, pos.size1(), m)
             f = ft.model(pos)
