@@ -2,7 +2,9 @@
 
 The ``taylor`` transcription (:mod:`stingnlp.nlp.taylor`) must give the same f, g, ∇f,
 constraint Jacobian and Hessian of the Lagrangian as CasADi's AD of the MX graph, at
-arbitrary points and multipliers — exactly, not approximately.
+arbitrary points and multipliers — exactly, not approximately.  A replan
+(:mod:`stingnlp.nlp.warm`) starts from the previous solved curve turned to the tip's
+start frame, keeps the probe's curvature at the tip, and returns a valid path.
 """
 
 from __future__ import annotations
@@ -11,11 +13,18 @@ import casadi as ca
 import numpy as np
 import pytest
 
+import math
+
+from stingnlp.geometry3d import Pose3D
+from stingnlp.nlp.models3d import FRAME
 from stingnlp.nlp.taylor import FieldTaylor
 from stingnlp.nlp.transcription import Transcription
+from stingnlp.nlp.warm import moved_duals, remaining_values
 from stingnlp.planners.nlp3d import planner_for3d
 from stingnlp.probe import Probe
-from test_rrt3d import DIAMETER, START, ball_volume
+from stingnlp.result import Status
+from stingnlp.validate3d import validate3d
+from test_rrt3d import DIAMETER, START, TARGET, ball_volume, independent_check
 
 PROBE = Probe(rmin=35.0, diameter=DIAMETER)
 
@@ -77,3 +86,66 @@ def test_taylor_model_is_exact_to_second_order_at_its_point():
     # and away from the point it is only a model (so the data must be refreshed per iterate)
     val2 = np.asarray(fn(q0 + 0.5, data)[0])
     assert not np.allclose(val2, np.asarray(rfn(q0 + 0.5)[0]))
+
+
+@pytest.fixture(scope="module")
+def solved(planner):
+    return planner.plan(START, TARGET, rng=0)
+
+
+def _tip(path, at=20.0, offset=0.3, deg=0.5):
+    i = int(np.searchsorted(path.s, at))
+    t = path.tangents[i] / np.linalg.norm(path.tangents[i])
+    side = np.cross(t, [1.0, 0.0, 0.0])
+    side /= np.linalg.norm(side)
+    rot = math.radians(deg)
+    return Pose3D(*(path.points[i] + offset * side), *(t * math.cos(rot) + side * math.sin(rot)))
+
+
+def test_moved_duals_on_the_same_mesh_are_the_solution_s(planner, solved):
+    att = solved.info["attempt"]
+    tr = planner.transcription(att.n)
+    lam_x, lam_g = moved_duals(att, tr, tr, 0.0, float(att.values["L"][0]))
+    # the start multipliers are rebuilt as the costate at s = 0: the rest is unchanged
+    keep = np.ones(tr.g.size, bool)
+    keep[tr.g.slices["start"]] = False
+    assert np.array_equal(lam_x, att.lam_x) and np.array_equal(lam_g[keep], att.lam_g[keep])
+
+
+def test_remaining_part_starts_in_the_tips_frame_with_the_same_curvature(planner, solved):
+    curve, p = solved.info["curve"], solved.path
+    tip = _tip(p)
+    s0 = float(p.s[int(np.argmin(np.linalg.norm(p.points - tip.position, axis=1)))])
+    values, twist = remaining_values(planner.model, curve, s0, 16, tip)
+    assert abs(math.hypot(*twist) - 1.0) < 1e-12
+    frame0 = np.array([values[k][0] for k in FRAME]).reshape(3, 3).T
+    assert np.allclose(frame0, planner.model.start_frame(tip.direction), atol=0.02)   # T is 0.5° off
+    assert np.allclose(frame0[:, 1], planner.model.start_frame(tip.direction)[:, 1], atol=1e-2)
+    assert np.allclose([values[k][0] for k in "xyz"], tip.position, atol=1e-12)
+    # the curvature vector κ1 M1 + κ2 M2 is the previous curve's (a rotation of the frame
+    # about T changes its components, not the vector)
+    _, F, k = curve(np.array([s0]))
+    before = F[0, :, 1] * k[0, 0] + F[0, :, 2] * k[0, 1]
+    after = frame0[:, 1] * values["k1"][0] + frame0[:, 2] * values["k2"][0]
+    assert np.allclose(before, after, atol=1e-9)
+    assert values["L"] == pytest.approx(curve.length - s0)
+
+
+def test_replan_is_valid_and_keeps_the_tip_curvature(planner, solved):
+    tip = _tip(solved.path)
+    r = planner.replan(solved, tip, rng=0)
+    assert r.status is Status.SOLVED, r.message
+    assert r.info["attempts"] == ["Solve_Succeeded"]          # the warm replan itself, no new trees
+    assert validate3d(r.path, planner.volume, PROBE, tip, TARGET).ok
+    independent_check(r.path, PROBE, tip, TARGET)
+    # κ does not jump at the tip: the new path starts with the old path's curvature there
+    # (the same magnitude; the vector turned only with the tip's 0.5° misalignment)
+    p = solved.path
+    i = int(np.argmin(np.linalg.norm(p.points - tip.position, axis=1)))
+    _, F, k = solved.info["curve"](np.array([p.s[i]]))
+    _, G, q = r.info["curve"](np.array([0.0]))
+    before = F[0, :, 1] * k[0, 0] + F[0, :, 2] * k[0, 1]
+    after = G[0, :, 1] * q[0, 0] + G[0, :, 2] * q[0, 1]
+    assert np.linalg.norm(before) > 0.1 * PROBE.kappa_max                 # a curved part: the check bites
+    assert np.linalg.norm(after) == pytest.approx(np.linalg.norm(before), rel=1e-6)
+    assert np.linalg.norm(after - before) < math.radians(1.0) * np.linalg.norm(before)

@@ -210,8 +210,7 @@ class SpatialModel:
 
     def start_residual(self, nodes: dict, start) -> list:
         """Start position and frame (hence direction) fixed: 12 residuals."""
-        names = ("x", "y", "z", *FRAME)
-        return [nodes[k][0] - start[j] for j, k in enumerate(names)]
+        return [nodes[k][0] - start[j] for j, k in enumerate(self.start_states)]
 
     def target_residual(self, nodes: dict, target) -> list:
         return [nodes[k][-1] - target[j] for j, k in enumerate("xyz")]
@@ -255,6 +254,22 @@ class SpatialModel:
     @staticmethod
     def target_values(target) -> np.ndarray:
         return target.position
+
+    #: Blocks that a rotation of the frame about T by a constant angle mixes (M1, M2 and
+    #: κ, κ' components): a rotation-minimising frame stays one, and the path is the same.
+    #: The states the start constraint fixes, in its order (:meth:`start_residual`).
+    start_states = ("x", "y", "z", *FRAME)
+    normal_pairs = (("ax", "bx"), ("ay", "by"), ("az", "bz"), ("k1", "k2"), ("u1", "u2"))
+
+    def twist_to(self, values: dict, pose) -> tuple[float, float]:
+        """(cos ψ, sin ψ) of the rotation about T that takes node 0's M1 in ``values`` to
+        the start frame's M1 of ``pose`` (its direction within a small angle of T)."""
+        m1 = self.start_frame(pose.direction)[:, 1]
+        a = np.array([values[k][0] for k in FRAME[3:6]])
+        b = np.array([values[k][0] for k in FRAME[6:]])
+        c, s = float(a @ m1), float(b @ m1)
+        r = math.hypot(c, s)
+        return (c / r, s / r) if r > 1e-12 else (1.0, 0.0)
 
     def pinned(self, target, kappa0, guess: dict) -> list:
         """κ(0) = ``kappa0`` (a pair (κ1, κ2) in the start frame) when given."""

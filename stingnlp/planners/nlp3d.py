@@ -36,6 +36,7 @@ from ..nlp.models3d import SpatialModel
 from ..nlp.problem import Constraint, Parameter, Problem, Query, standard_problem
 from ..nlp.refine import record_attempt, solve_refined
 from ..nlp.transcription import Attempt, Transcription
+from ..nlp.warm import moved_duals, remaining_values
 from ..result import PlanResult, Status
 from ..weights import check_weights
 from ._common import Stopwatch, as_rng, check_ds, result
@@ -62,11 +63,22 @@ CLEARANCE_STEP_MM = 2.0
 #: Options of the warm-start planner (smooth3d); ``time_limit`` (s) is the budget of
 #: all the guesses of one query together.
 WARM_OPTIONS = {"time_limit": 5.0, "max_tries": 4}
+#: Replan from the previous solved curve and its multipliers moved along s
+#: (:mod:`stingnlp.nlp.warm`) rather than from the dense path re-fitted.
+REPLAN_EXACT = True
+#: Pin the replan's κ(0) to the previous curve's at the tip: the probe's curvature
+#: cannot jump (κ' is bounded), and the tail of the previous optimum is then optimal
+#: for the same costs.
+PIN_KAPPA = True
 #: How the transcription differentiates (:data:`stingnlp.nlp.transcription.DERIVATIVES`).
 DERIVATIVES = "taylor"
 #: IPOPT settings of the 3-D solves on top of the shared ones (cold and warm solver).
 IPOPT3D: dict = {}
 IPOPT3D_WARM: dict = {}
+#: A replan starts from a solution of a problem that differs only a little: keep the
+#: start (push 1e-9 off the bounds) and a monotone barrier from 1e-8.
+IPOPT3D_REPLAN: dict = {"mu_strategy": "monotone", "mu_init": 1e-8, "warm_start_bound_push": 1e-9,
+                        "warm_start_mult_bound_push": 1e-9, "warm_start_slack_bound_push": 1e-9}
 
 
 def _arrival(target) -> np.ndarray:
@@ -162,14 +174,15 @@ class NLP3DPlanner:
         if n not in self._solvers:
             self._solvers[n] = Transcription(self.problem, self.model, self.fields, n,
                                              max_iter=self.options.max_iter, tol=self.options.tol,
-                                             derivatives=DERIVATIVES, ipopt=IPOPT3D, ipopt_warm=IPOPT3D_WARM)
+                                             derivatives=DERIVATIVES, ipopt=IPOPT3D, ipopt_warm=IPOPT3D_WARM,
+                                             solvers={"replan": IPOPT3D_REPLAN})
         return self._solvers[n]
 
     def _query(self, start, target, weights, length):
         return Query(start, target, tuple(weights), self.probe.diameter, float(length), self.model)
 
-    def _settings(self, target, margin, backoff):
-        st = {"margin": margin, "backoff": dict(backoff)}
+    def _settings(self, target, margin, backoff, solver=None):
+        st = {"margin": margin, "backoff": dict(backoff), "solver": solver}
         st.update(arrival_settings(target))
         st["arrival_lo"] = -st["arrival_perp"]
         return st
@@ -184,7 +197,7 @@ class NLP3DPlanner:
         path = make_path(s, pts, F[:, :, 0], cur, METHOD, start, target, self.probe, volume=self.volume)
         return path, validate_path(path, self.volume, self.probe, start, target, ds=ds), curve
 
-    def _optimise(self, start, target, guess, n, weights, ds, sw, lam=None):
+    def _optimise(self, start, target, guess, n, weights, ds, sw, lam=None, solver=None, kappa0=None):
         """Solve from ``guess``, then refine until the dense path passes validate3d
         (:func:`~stingnlp.nlp.refine.solve_refined`, as in 2-D)."""
         def check(att, tr, query):
@@ -193,8 +206,8 @@ class NLP3DPlanner:
 
         return solve_refined(
             self, guess, n, lambda g: self._query(start, target, weights, float(np.ravel(g["L"])[0])),
-            lambda margin, backoff: self._settings(target, margin, backoff),
-            lambda g: self.model.pinned(target, None, g), check, sw, margin_step=MARGIN_STEP_MM, lam=lam)
+            lambda margin, backoff: self._settings(target, margin, backoff, solver),
+            lambda g: self.model.pinned(target, kappa0, g), check, sw, margin_step=MARGIN_STEP_MM, lam=lam)
 
     # ------------------------------------------------------------------ public
     def plan(self, start, target, *, initial=None, rng=None, ds: float = 0.5, weights=None) -> PlanResult:
@@ -208,12 +221,16 @@ class NLP3DPlanner:
         return self._run(start, target, guesses, bool(guesses), as_rng(rng), ds, weights, sw)
 
     def replan(self, previous: PlanResult, tip_pose, *, rng=None, ds: float | None = None) -> PlanResult:
-        """Replan from a new tip pose during insertion, warm-started from ``previous``:
-        its remaining part from the point nearest the tip (the offset blended out along
-        s) on the mesh of its length, with the multipliers of ``previous.info["attempt"]``
-        when that mesh is the previous one.  The
-        tip is inside the tissue, so it is not checked as an entry.  When the warm
-        replan fails and ``options.replan_fresh``, new warm starts are grown."""
+        """Replan from a new tip pose during insertion, warm-started from ``previous``.
+
+        With :data:`REPLAN_EXACT`: the previous solved curve past the point nearest the
+        tip (the tip's offset blended out along s, the frame turned about T to the tip's
+        start frame), on the mesh of the remaining length, with the previous multipliers
+        moved along s (:mod:`stingnlp.nlp.warm`), κ(0) pinned to the curve's
+        (:data:`PIN_KAPPA`), solved by the ``replan`` solver (:data:`IPOPT3D_REPLAN`).
+        Otherwise the dense path re-fitted as a warm start.  The tip is inside the
+        tissue, so it is not checked as an entry.  When the warm replan fails and
+        ``options.replan_fresh``, new warm starts are grown."""
         sw = Stopwatch()
         if not isinstance(previous, PlanResult) or previous.path is None:
             raise InputError("previous: expected a result with a path to replan from, got none")
@@ -230,18 +247,37 @@ class NLP3DPlanner:
         tan[0] = start.direction
         guess_path = SimpleNamespace(length=float(sr[-1]), s=sr, points=pts, tangents=tan,
                                      curvature=p.curvature[i:])
-        # the mesh of the remaining length: on eight bundled-volume cases a replan on it
-        # took 0.7x the time of one on the previous mesh with the previous multipliers
-        # (the same iterations), so those are used only when the mesh is the same
-        att = previous.info.get("attempt")
-        n = self._n_for(guess_path.length)
-        lam = None
-        if isinstance(att, Attempt) and self.options.replan_duals and att.n == n:
-            tr = self.transcription(n)
-            if (att.lam_x.size, att.lam_g.size) == (tr.x.size, tr.g.size):
-                lam = att.duals
+        att, curve = previous.info.get("attempt"), previous.info.get("curve")
+        lam, kappa0 = None, None
+        if REPLAN_EXACT and isinstance(att, Attempt) and curve is not None:
+            # the previous solved curve itself on the remaining part, its multipliers moved along s
+            s0 = float(p.s[i])
+            n = self._n_for(curve.length - s0)
+            guess_path.values, twist = remaining_values(self.model, curve, s0, n, start)
+            guess_path.values["cmin"] = float(np.ravel(att.values["cmin"])[0])
+            if PIN_KAPPA:       # the probe's curvature at the tip cannot jump (κ' is bounded)
+                kappa0 = (float(guess_path.values["k1"][0]), float(guess_path.values["k2"][0]))
+            if self.options.replan_duals:
+                with sw("build"):
+                    tr_old, tr = self.transcription(att.n), self.transcription(n)
+                d_old = float(tr_old.p.unpack(att.p)["D"][0])
+                d_new = self._query(start, target, self.weights, 1.0).distance
+                # J's terms are per mm of D = |target - start|, which the tip shortens
+                lam = moved_duals(att, tr_old, tr, s0, curve.length - s0, twist, d_old / d_new)
+        else:
+            n = self._n_for(guess_path.length)
+            if isinstance(att, Attempt) and self.options.replan_duals and att.n == n:
+                tr = self.transcription(n)
+                if (att.lam_x.size, att.lam_g.size) == (tr.x.size, tr.g.size):
+                    lam = att.duals
         weights = previous.info.get("weights", self.weights)
-        res = self._run(start, target, [guess_path], True, None, ds, weights, sw, n_fixed=n, lam=lam)
+        solver = None
+        if lam is not None:
+            with sw("build"):
+                self.transcription(n).named_solver("replan")
+            solver = "replan"
+        res = self._run(start, target, [guess_path], True, None, ds, weights, sw, n_fixed=n, lam=lam, solver=solver,
+                        kappa0=kappa0)
         if res.ok or not self.options.replan_fresh:
             return res
         fresh = self._run(start, target, [], False, as_rng(rng), ds, weights, sw, entry=False)
@@ -250,7 +286,8 @@ class NLP3DPlanner:
         info = dict(fresh.info, attempts=res.info["attempts"] + fresh.info["attempts"])
         return replace(fresh, info=info, timings=dict(sw.timings))
 
-    def _run(self, start, target, guesses, provided, rng, ds, weights, sw, n_fixed=None, lam=None, entry=True):
+    def _run(self, start, target, guesses, provided, rng, ds, weights, sw, n_fixed=None, lam=None, entry=True,
+             solver=None, kappa0=None):
         attempts, solutions, fallbacks, failures, last = [], [], [], set(), None
         for g in self._candidates(guesses, provided, rng, start, target, ds, sw, attempts, entry):
             gpath = g.path if isinstance(g, PlanResult) else g
@@ -259,15 +296,17 @@ class NLP3DPlanner:
                 if rep.ok:
                     fallbacks.append(replace(g, report=rep))
             n = n_fixed or self._n_for(gpath.length)
-            guess = self.model.guess(gpath, n)
+            exact = getattr(gpath, "values", None)
+            guess = dict(exact) if exact is not None else self.model.guess(gpath, n)
             lam0 = lam
             if lam0 is None and WARM_PRIMAL:
                 with sw("build"):
                     tr = self.transcription(n)
                 lam0 = (np.zeros(tr.x.size), np.zeros(tr.g.size))
             cap = self.options.clearance_cap
-            guess["cmin"] = float(np.clip(np.min(self.volume.clearance(gpath.points)), -cap, cap))
-            path, report, att, broken = self._optimise(start, target, guess, n, weights, ds, sw, lam0)
+            if "cmin" not in guess:
+                guess["cmin"] = float(np.clip(np.min(self.volume.clearance(gpath.points)), -cap, cap))
+            path, report, att, broken = self._optimise(start, target, guess, n, weights, ds, sw, lam0, solver, kappa0)
             last = att
             if not record_attempt(path, report, att, broken, attempts, failures):
                 continue
