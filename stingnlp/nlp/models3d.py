@@ -37,8 +37,8 @@ Magnus-4 (this, 3 GL points)   3.9e-09 / 2.6e-07   1.3e-08 / 4.2e-07
 RK4, one step, re-normalised   5.6e-07 / 2.0e-05   1.4e-08 / 5.2e-07
 =============================  ==================  ==================
 
-Magnus-4 with 3 points is below IPOPT's tolerance (1e-6) at both mesh sizes (h = 2 mm is
-the planner's spacing), orthonormal by construction, and costs one cross product more
+Magnus-4 with 3 points is below IPOPT's constraint tolerance (1e-6) at both mesh sizes
+(h ≤ 4 mm is the 3-D planner's spacing), orthonormal by construction, and costs one cross product more
 than the frozen-curvature step, which is three orders worse in position; one RK4 step
 is 100× worse in position and leaves the frame off SO(3) (a re-orthonormalisation the
 NLP cannot express smoothly).

@@ -48,11 +48,13 @@ from .rrt3d import check_inputs3d, make_path, validate_path
 METHOD = "nlp"
 #: Fraction of the validator's arrival tolerance a fixed direction is held to.
 ARRIVAL_SLACK = 0.5
-#: The 3-D planner's default options: a 3 mm mesh (at least 16 intervals).  Against the
-#: 2-D default of 2 mm, on three bundled-volume cases (default, r35_01, curved_r50) the
-#: solve took 0.5–0.95× the time for J within 1e-4 (the Magnus step's defect at 4 mm is
-#: still 3e-7 mm, see :mod:`stingnlp.nlp.models3d`).
-DEFAULT_OPTIONS = NLPOptions(spacing=3.0, n_min=16)
+#: The 3-D planner's default options: a 4 mm mesh (at least 16 intervals) and IPOPT's
+#: tolerance 1e-4 on the scaled NLP error with the constraints held to 1e-6
+#: (:data:`IPOPT3D`; the validator's tolerances are 1e-3 and above).  Against 3 mm and
+#: 1e-6 on six bundled-volume cases (the Taylor derivatives): 0.66x the IPOPT time in
+#: total (iterations 42/27/20/58/18/16 -> 41/25/19/39/12/12), J within 7e-4 relative
+#: (the Magnus step's defect at 4 mm is 2.6e-7 mm, see :mod:`stingnlp.nlp.models3d`).
+DEFAULT_OPTIONS = NLPOptions(spacing=4.0, n_min=16, tol=1e-4)
 #: Start the first solve from a warm start with the warm solver (barrier 1e-4) and zero
 #: multipliers: the warm start is close to the optimum.  On six bundled-volume cases the
 #: same J (to 1e-5), 0.8× the IPOPT time in total (iterations 32/62/18/88/18/22 cold,
@@ -72,8 +74,8 @@ REPLAN_EXACT = True
 PIN_KAPPA = True
 #: How the transcription differentiates (:data:`stingnlp.nlp.transcription.DERIVATIVES`).
 DERIVATIVES = "taylor"
-#: IPOPT settings of the 3-D solves on top of the shared ones (cold and warm solver).
-IPOPT3D: dict = {}
+#: IPOPT settings of the 3-D solves on top of the shared ones (every solver).
+IPOPT3D: dict = {"constr_viol_tol": 1e-6}
 IPOPT3D_WARM: dict = {}
 #: A replan starts from a solution of a problem that differs only a little: keep the
 #: start (push 1e-9 off the bounds) and a monotone barrier from 1e-8.
