@@ -174,11 +174,14 @@ class Transcription:
     max_iter : int
     tol : float
         IPOPT's iteration limit and tolerance.
+    derivatives : str
+        One of :data:`DERIVATIVES`.
+    ipopt : dict, optional
+        IPOPT settings over :data:`IPOPT_OPTIONS` (both solvers).
     """
 
     def __init__(self, problem: Problem, model, fields, n: int, *, max_iter: int, tol: float,
-                 derivatives: str = "mx", ipopt: dict | None = None, ipopt_warm: dict | None = None,
-                 solvers: dict | None = None):
+                 derivatives: str = "mx", ipopt: dict | None = None):
         if derivatives not in DERIVATIVES:
             raise ValueError(f"derivatives: expected one of {DERIVATIVES}, got {derivatives!r}")
         self.problem, self.model, self.n = problem, model, n
@@ -257,21 +260,10 @@ class Transcription:
             self.cost = ca.Function("costs", [w, P], [J, ca.vertcat(*terms)])
             nlp = {"x": w, "p": P, "f": J, "g": g}
         cold: dict[str, Any] = {**IPOPT_OPTIONS, "max_iter": max_iter, "tol": tol, **(ipopt or {})}
-        warm = {**cold, **IPOPT_WARM_OPTIONS, **(ipopt_warm or {})}
+        warm = {**cold, **IPOPT_WARM_OPTIONS}
         self.solver = ca.nlpsol("stingnlp_nlp", "ipopt", nlp, dict(opts, ipopt=cold))
         self.solver_warm = ca.nlpsol("stingnlp_nlp_warm", "ipopt", nlp, dict(opts, ipopt=warm))
         self.build_time = time.perf_counter() - t0
-        self._named = {k: (nlp, dict(opts, ipopt={**warm, **v})) for k, v in (solvers or {}).items()}
-        self._built: dict[str, Any] = {}
-
-    def named_solver(self, name: str):
-        """The warm solver with the extra IPOPT settings ``solvers[name]`` (built on first use)."""
-        if name not in self._built:
-            t0 = time.perf_counter()
-            nlp, opts = self._named[name]
-            self._built[name] = ca.nlpsol(f"stingnlp_nlp_{name}", "ipopt", nlp, opts)
-            self.build_time += time.perf_counter() - t0
-        return self._built[name]
 
     # ------------------------------------------------------------------ packing
     def point_s(self, length: float) -> np.ndarray:
@@ -309,15 +301,13 @@ class Transcription:
     # ------------------------------------------------------------------ solving
     def solve(self, w0, p, bounds, settings: dict, lam=None) -> Attempt:
         """Solve from ``w0`` (clipped into the box); from multipliers ``lam = (lam_x,
-        lam_g)`` with the warm solver when given (the named one of ``settings["solver"]``
-        when there is one)."""
+        lam_g)`` with the warm solver when given."""
         lbx, ubx, lbg, ubg = bounds
         args = dict(x0=np.clip(w0, lbx, ubx), p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
         solver = self.solver
         if lam is not None:
             args.update(lam_x0=lam[0], lam_g0=lam[1])
-            name = str(settings.get("solver"))
-            solver = self.named_solver(name) if name in self._named else self.solver_warm
+            solver = self.solver_warm
         t0 = time.perf_counter()
         out = solver(**args)
         dt = time.perf_counter() - t0

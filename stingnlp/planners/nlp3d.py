@@ -74,13 +74,8 @@ REPLAN_EXACT = True
 PIN_KAPPA = True
 #: How the transcription differentiates (:data:`stingnlp.nlp.transcription.DERIVATIVES`).
 DERIVATIVES = "taylor"
-#: IPOPT settings of the 3-D solves on top of the shared ones (every solver).
+#: IPOPT settings of the 3-D solves on top of the shared ones (both solvers).
 IPOPT3D: dict = {"constr_viol_tol": 1e-6}
-IPOPT3D_WARM: dict = {}
-#: A replan starts from a solution of a problem that differs only a little: keep the
-#: start (push 1e-9 off the bounds) and a monotone barrier from 1e-8.
-IPOPT3D_REPLAN: dict = {"mu_strategy": "monotone", "mu_init": 1e-8, "warm_start_bound_push": 1e-9,
-                        "warm_start_mult_bound_push": 1e-9, "warm_start_slack_bound_push": 1e-9}
 
 
 def _arrival(target) -> np.ndarray:
@@ -176,15 +171,14 @@ class NLP3DPlanner:
         if n not in self._solvers:
             self._solvers[n] = Transcription(self.problem, self.model, self.fields, n,
                                              max_iter=self.options.max_iter, tol=self.options.tol,
-                                             derivatives=DERIVATIVES, ipopt=IPOPT3D, ipopt_warm=IPOPT3D_WARM,
-                                             solvers={"replan": IPOPT3D_REPLAN})
+                                             derivatives=DERIVATIVES, ipopt=IPOPT3D)
         return self._solvers[n]
 
     def _query(self, start, target, weights, length):
         return Query(start, target, tuple(weights), self.probe.diameter, float(length), self.model)
 
-    def _settings(self, target, margin, backoff, solver=None):
-        st = {"margin": margin, "backoff": dict(backoff), "solver": solver}
+    def _settings(self, target, margin, backoff):
+        st = {"margin": margin, "backoff": dict(backoff)}
         st.update(arrival_settings(target))
         st["arrival_lo"] = -st["arrival_perp"]
         return st
@@ -199,7 +193,7 @@ class NLP3DPlanner:
         path = make_path(s, pts, F[:, :, 0], cur, METHOD, start, target, self.probe, volume=self.volume)
         return path, validate_path(path, self.volume, self.probe, start, target, ds=ds), curve
 
-    def _optimise(self, start, target, guess, n, weights, ds, sw, lam=None, solver=None, kappa0=None):
+    def _optimise(self, start, target, guess, n, weights, ds, sw, lam=None, kappa0=None):
         """Solve from ``guess``, then refine until the dense path passes validate3d
         (:func:`~stingnlp.nlp.refine.solve_refined`, as in 2-D)."""
         def check(att, tr, query):
@@ -208,7 +202,7 @@ class NLP3DPlanner:
 
         return solve_refined(
             self, guess, n, lambda g: self._query(start, target, weights, float(np.ravel(g["L"])[0])),
-            lambda margin, backoff: self._settings(target, margin, backoff, solver),
+            lambda margin, backoff: self._settings(target, margin, backoff),
             lambda g: self.model.pinned(target, kappa0, g), check, sw, margin_step=MARGIN_STEP_MM, lam=lam)
 
     # ------------------------------------------------------------------ public
@@ -229,7 +223,7 @@ class NLP3DPlanner:
         tip (the tip's offset blended out along s, the frame turned about T to the tip's
         start frame), on the mesh of the remaining length, with the previous multipliers
         moved along s (:mod:`stingnlp.nlp.warm`), κ(0) pinned to the curve's
-        (:data:`PIN_KAPPA`), solved by the ``replan`` solver (:data:`IPOPT3D_REPLAN`).
+        (:data:`PIN_KAPPA`), by the warm solver.
         Otherwise the dense path re-fitted as a warm start.  The tip is inside the
         tissue, so it is not checked as an entry.  When the warm replan fails and
         ``options.replan_fresh``, new warm starts are grown."""
@@ -273,13 +267,7 @@ class NLP3DPlanner:
                 if (att.lam_x.size, att.lam_g.size) == (tr.x.size, tr.g.size):
                     lam = att.duals
         weights = previous.info.get("weights", self.weights)
-        solver = None
-        if lam is not None:
-            with sw("build"):
-                self.transcription(n).named_solver("replan")
-            solver = "replan"
-        res = self._run(start, target, [guess_path], True, None, ds, weights, sw, n_fixed=n, lam=lam, solver=solver,
-                        kappa0=kappa0)
+        res = self._run(start, target, [guess_path], True, None, ds, weights, sw, n_fixed=n, lam=lam, kappa0=kappa0)
         if res.ok or not self.options.replan_fresh:
             return res
         fresh = self._run(start, target, [], False, as_rng(rng), ds, weights, sw, entry=False)
@@ -289,7 +277,7 @@ class NLP3DPlanner:
         return replace(fresh, info=info, timings=dict(sw.timings))
 
     def _run(self, start, target, guesses, provided, rng, ds, weights, sw, n_fixed=None, lam=None, entry=True,
-             solver=None, kappa0=None):
+             kappa0=None):
         attempts, solutions, fallbacks, failures, last = [], [], [], set(), None
         for g in self._candidates(guesses, provided, rng, start, target, ds, sw, attempts, entry):
             gpath = g.path if isinstance(g, PlanResult) else g
@@ -308,7 +296,7 @@ class NLP3DPlanner:
             cap = self.options.clearance_cap
             if "cmin" not in guess:
                 guess["cmin"] = float(np.clip(np.min(self.volume.clearance(gpath.points)), -cap, cap))
-            path, report, att, broken = self._optimise(start, target, guess, n, weights, ds, sw, lam0, solver, kappa0)
+            path, report, att, broken = self._optimise(start, target, guess, n, weights, ds, sw, lam0, kappa0)
             last = att
             if not record_attempt(path, report, att, broken, attempts, failures):
                 continue
