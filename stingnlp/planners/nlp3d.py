@@ -16,7 +16,10 @@ continuous; up to ``options.n_guesses`` seeds, the target's direction left to th
 the best valid solution by J is kept.  After each solve :func:`~stingnlp.validate3d.validate3d`
 checks the dense path with no waiver; on a failure the margin grows and the mesh is
 refined as in 2-D.  Solvers are built once per (volume, probe, options, N), with start,
-target, arrival and weights as parameters, and cached on the volume.
+target, arrival and weights as parameters, and cached on the volume; their derivatives
+come from the fields' exact Taylor data with the rest of the NLP in SX
+(:mod:`stingnlp.nlp.taylor`, :data:`DERIVATIVES`).  A replan starts from the previous
+solved curve and its multipliers (:mod:`stingnlp.nlp.warm`), κ(0) kept.
 """
 
 from __future__ import annotations
@@ -65,6 +68,10 @@ CLEARANCE_STEP_MM = 2.0
 #: Options of the warm-start planner (smooth3d); ``time_limit`` (s) is the budget of
 #: all the guesses of one query together.
 WARM_OPTIONS = {"time_limit": 5.0, "max_tries": 4}
+#: Fraction of the warm-start budget left that one guess may take (the last takes all):
+#: on r50_07_behind, seed 2, the first tree took the whole 5 s under load, where a
+#: second seed finds a path in tens of milliseconds.
+WARM_FIRST_SHARE = 0.5
 #: Replan from the previous solved curve and its multipliers moved along s
 #: (:mod:`stingnlp.nlp.warm`) rather than from the dense path re-fitted.
 REPLAN_EXACT = True
@@ -344,8 +351,10 @@ class NLP3DPlanner:
             tgt = target if (k == self.options.n_guesses - 1 and k > 0 and target.direction is not None) else free
             try:
                 with sw("warm_start"):
+                    # one unlucky tree may not spend the whole budget of the later seeds
+                    share = left if k == self.options.n_guesses - 1 else WARM_FIRST_SHARE * left
                     g = plan_smooth3d(self.volume, self.probe, start, tgt, rng=seed, ds=ds,
-                                      options=dict(WARM_OPTIONS, time_limit=left))
+                                      options=dict(WARM_OPTIONS, time_limit=share))
             except InputError as exc:          # a replanning tip the tree rejects as an entry
                 attempts.append(f"no warm start: {exc}")
                 return
