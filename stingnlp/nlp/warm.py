@@ -33,12 +33,12 @@ def _grids(n: int, length: float, s0: float = 0.0):
     return nodes, 0.5 * (nodes[:-1] + nodes[1:])
 
 
-def _move(vec, layout, n_old, old, new, ratio, n_states, scale=1.0, unscaled=()):
+def _move(vec, layout, n_old, old, new, ratio, n_states, scale=1.0):
     """One multiplier vector on ``layout`` (old mesh) → the new mesh's, block by block."""
     (on, om), (nn, nm) = old, new
     out = []
     for b in layout.blocks:
-        v = np.asarray(vec[layout.slices[b.name]], float) * (1.0 if b.name in unscaled else scale)
+        v = np.asarray(vec[layout.slices[b.name]], float) * scale
         if b.name == DYNAMICS and v.size == n_states * n_old:
             rows = v.reshape(n_states, n_old)
             out.append(np.concatenate([np.interp(nn[1:], on[1:], r) for r in rows]))
@@ -63,18 +63,18 @@ def _rotate(blocks: dict, pairs, cs) -> dict:
     return out
 
 
-def moved_duals(attempt, previous, current, s0: float, length: float, twist=(1.0, 0.0), scale=1.0,
-                unscaled=()):
+def moved_duals(attempt, previous, current, s0: float, length: float, twist=(1.0, 0.0), scale=1.0):
     """``(lam_x, lam_g)`` of ``attempt`` (solved on the transcription ``previous``) moved
     onto the mesh of the transcription ``current`` over [s0, s0 + length] of the previous
-    path, turned by ``twist`` = (cos ψ, sin ψ) (module doc)."""
+    path, turned by ``twist`` = (cos ψ, sin ψ) and multiplied by ``scale`` (the ratio of
+    the objectives' scales, e.g. D_old / D_new) (module doc)."""
     n_old, n = attempt.n, current.n
     L_old = float(np.ravel(attempt.values["L"])[0])
     old, new = _grids(n_old, L_old), _grids(n, length, s0)
     ratio = (length / n) / max(L_old / n_old, 1e-12)
     states = previous.model.states
-    lam_x = _move(attempt.lam_x, previous.x, n_old, old, new, ratio, len(states), scale, unscaled)
-    lam_g = _move(attempt.lam_g, previous.g, n_old, old, new, ratio, len(states), scale, unscaled)
+    lam_x = _move(attempt.lam_x, previous.x, n_old, old, new, ratio, len(states), scale)
+    lam_g = _move(attempt.lam_g, previous.g, n_old, old, new, ratio, len(states), scale)
     # the start constraint's multipliers are the costate at the new start: the defect
     # multipliers of the old interval ending there (the tail of an optimum is optimal)
     first = getattr(current.model, "start_states", ())
