@@ -49,7 +49,7 @@ def tip_pose(path, s=5.0, offset=1.0, dtheta=0.05):
 #: its graph without a path (resolution-complete up to that discretisation).
 TIP_ARCS = 21
 TIP_AVOID_MM = 2.0
-TIP_SEARCH_S = 60.0
+TIP_SEARCH_EXPANSIONS = 2_000_000     # poses the evidence search may expand (no clock)
 
 
 def tip_evidence(cs, probe, tip, target):
@@ -65,7 +65,7 @@ def tip_evidence(cs, probe, tip, target):
         hits.append(float(rows[np.argmax(bad), 0]) if bad.any() else math.inf)
     if max(hits) <= TIP_AVOID_MM:
         return f"tip turned into avoid (every arc |κ| ≤ κmax reaches raw avoid within {max(hits):.2f} mm)"
-    arcs, info = search_refined(cs, probe, tip, target, options=SearchOptions(time_limit=TIP_SEARCH_S))
+    arcs, info = search_refined(cs, probe, tip, target, options=SearchOptions(max_expansions=TIP_SEARCH_EXPANSIONS))
     if arcs is None and info["stopped"].startswith("every"):
         return f"no κ-feasible path (lattice search, {info['levels']} levels: {info['stopped']})"
     return None
