@@ -43,6 +43,10 @@ ENTRY_CORRIDORS = 1
 #: (64 of 150 worker-seconds); the best entry is the same at 100, 200 and 400.
 ENTRY_MAX_ITER_3D = 100
 ENTRY_REFINEMENTS_3D = 0
+#: The planner, with its default options, for candidates left without a path by their
+#: budget although their bound beats the best objective found (at most RESCUE_MAX).
+RESCUE_METHOD = "nlp"
+RESCUE_MAX = 8
 
 
 def _keep(positions, bound, spacing, need, pose_ok):
@@ -208,6 +212,8 @@ def plan_ranked(space, probe, target, position, cand, bound, *, entry, query, to
                 records = plan_many(queries, workers=workers, out_dir=out_dir, progress=progress)
             else:
                 records += plan_many(queries[len(records):], workers=workers, progress=progress)
+        records = _rescue(queries, records, [float(bound[k]) for k in chosen[:len(queries)]], weights, m,
+                          out_dir=out_dir, workers=workers, progress=progress)
     t3 = time.perf_counter()
     planned_idx = chosen[:len(queries)]
     rows, failed = [], []
@@ -232,6 +238,30 @@ def plan_ranked(space, probe, target, position, cand, bound, *, entry, query, to
     timings = dict(timings, keep=t2 - t1, plan=t3 - t2)
     return EntrySearch(tuple(float(v) for v in position), tuple(weights), cand, rows, failed, _pareto(rows),
                        certified, timings)
+
+
+def _rescue(queries, records, bounds, weights, method, *, out_dir, workers, progress):
+    """Plan again, with the full default planner (:data:`RESCUE_METHOD`: every warm start,
+    the default budgets), the candidates that ``method`` left without a valid path
+    although their bound is below the best objective found: the entry search's budget
+    must not rank out the entry that may be the best.  Returns ``records`` with those
+    that now have a valid path replaced."""
+    from .batch import plan_many
+
+    if method != ENTRY_METHOD:
+        return records
+    objective = [weights[0] * r["costs"]["length"] + weights[2] * r["costs"]["risk"] for r in records if r["ok"]]
+    best = min(objective, default=math.inf)
+    retry = [i for i, r in enumerate(records) if not r["ok"] and bounds[i] < best][:RESCUE_MAX]
+    if not retry:
+        return records
+    again = plan_many([dict(queries[i], method=RESCUE_METHOD, name=queries[i]["name"] + "-rescue") for i in retry],
+                      workers=workers, out_dir=out_dir, progress=progress)
+    records = list(records)
+    for i, rec in zip(retry, again):
+        if rec["ok"]:
+            records[i] = rec
+    return records
 
 
 @contextmanager
