@@ -48,6 +48,7 @@ from ompl import geometric as og
 from ompl import util as ou
 
 import dubins
+from risk_objective import IntegratedCost
 
 #: Goal threshold in mm (the validator's target tolerance is 0.5 mm).
 GOAL_THRESHOLD = 0.4
@@ -95,8 +96,9 @@ class _PositionGoal(ob.GoalSampleableRegion):
         return True
 
 
-class RiskObjective(ob.OptimizationObjective):
-    """α·length + γ·∫ risk ds along the Dubins motions (see the module doc).
+class RiskObjective(IntegratedCost):
+    """α·length + γ·∫ risk ds along the Dubins motions (see the module doc and
+    :mod:`risk_objective`; one sample per pixel).
 
     Parameters
     ----------
@@ -108,35 +110,16 @@ class RiskObjective(ob.OptimizationObjective):
     """
 
     def __init__(self, si, space, cspace, weights):
-        super().__init__(si)
-        self.space = space
         a, _, g = weights
-        self.alpha = float(a)
+        super().__init__(si, space, a, cspace.resolution)
         self.cost = (a + g * np.asarray(cspace.risk, float)).ravel().tolist()
         self.h, self.w = cspace.shape
         self.res = cspace.resolution
-        self.tmp = space.allocState()
-        self.setCostThreshold(ob.Cost(0.0))     # never "satisfied": BIT* uses its whole budget
 
-    def _c(self, st):
+    def point_cost(self, st):
         i = min(max(round(st.getY() / self.res), 0), self.h - 1)
         j = min(max(round(st.getX() / self.res), 0), self.w - 1)
         return self.cost[i * self.w + j]
-
-    def stateCost(self, s):
-        return ob.Cost(self._c(s))
-
-    def motionCost(self, s1, s2):
-        L = self.space.distance(s1, s2)
-        n = max(1, math.ceil(L / self.res))
-        total = 0.5 * (self._c(s1) + self._c(s2))
-        for k in range(1, n):
-            self.space.interpolate(s1, s2, k / n, self.tmp)
-            total += self._c(self.tmp)
-        return ob.Cost(total * L / n)
-
-    def motionCostHeuristic(self, s1, s2):
-        return ob.Cost(self.alpha * self.space.distance(s1, s2))
 
 
 class OMPLSetup:
