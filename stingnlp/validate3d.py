@@ -14,6 +14,14 @@ the first chord is checked against the start direction and the last chord agains
 stored arrival tangent (the angle between a chord of length h and the tangent at its
 end is at most κmax·h/2 on a curve with |κ| ≤ κmax); and the curvature these end angles
 imply may differ from the first/last interior curvature by at most kappa_rate_max·h.
+As in 2-D, on samples closer than ``GEOMETRY_MIN_STEP`` the chord estimates use every
+m-th sample (:func:`stingnlp.validate.stride_for`), so that rounding of the positions
+cannot pass for curvature rate; the stored frames are still checked at every sample.
+
+Planners with an analytic curve hand it in as ``dense`` samples, as in 2-D (at
+:func:`stingnlp.validate.dense_step`, non-uniform spacing allowed): the same curvature,
+end and stored-frame checks and the collision check then run on that curve too, so a
+bound broken between two output samples is seen.
 """
 
 from __future__ import annotations
@@ -21,11 +29,13 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from scipy import ndimage
 
 from .errors import InputError
 from .geometry3d import as_pose3d, as_target3d
 from .validate import KAPPA_CONSISTENCY, KAPPA_RATE_RTOL, KAPPA_RTOL, SPACING_RTOL, START_TOL, THETA_TOL
-from .validate import ValidationReport, Violation, _report_runs
+from .validate import dense_step  # noqa: F401  (re-exported: the 3-D planners' dense spacing)
+from .validate import ValidationReport, Violation, _report_runs, stride_for
 
 # The tolerances are 2-D's (one source, :mod:`stingnlp.validate`): KAPPA_RTOL and
 # KAPPA_RATE_RTOL (relative slack on the bounds), START_TOL (start position, mm, and
@@ -92,7 +102,107 @@ def _stored_rate(s, T, K):
     return np.linalg.norm(dk, axis=1)
 
 
-def validate3d(path, volume, probe, start, target, *, waive=(), ds=None) -> ValidationReport:
+def _curvature_checks(out, s, P, T, K, start_dir, probe, check_rate, where):
+    """κ and κ′ checks on one sampled curve (the path or a dense curve): from the chords,
+    at the two end chords, and on the stored frames (bounds and consistency).
+
+    Returns the maxima ``(geometric κ, geometric κ′, stored κ)``.
+    """
+    tag = f" ({where})" if where else ""
+    kmax, rmax = probe.kappa_max, probe.kappa_rate_max
+    # from the chords of every m-th sample (chords ≥ GEOMETRY_MIN_STEP, as in 2-D, so
+    # that rounding of the positions cannot pass for curvature rate on a fine curve)
+    m = stride_for(np.diff(s))
+    sel = np.unique(np.round(np.linspace(0, len(s) - 1, max(1, (len(s) - 1) // m) + 1)).astype(int))
+    ss, Ps = s[sel], P[sel]
+    hs = np.diff(ss)
+    sk, kg, sr, rate = geometric_curvature(Ps, ss)
+    kgn = np.linalg.norm(kg, axis=1)
+    _report_runs(out, "kappa", sk, kgn, kmax, kgn > kmax * (1 + KAPPA_RTOL), detail="chord turning" + tag)
+    if check_rate:
+        _report_runs(out, "kappa_rate", sr, rate, rmax, rate > rmax * (1 + KAPPA_RATE_RTOL),
+                     detail="chord turning" + tag)
+
+    # the ends: first chord against the start direction, last chord against the arrival
+    cs = _unit(np.diff(Ps, axis=0))
+    for tan, c, hj, side in ((start_dir, cs[0], hs[0], 0), (T[-1], cs[-1], hs[-1], -1)):
+        ang = float(_angle(tan, c))
+        k_end = 2.0 * ang / hj
+        s_at = float(s[0] if side == 0 else s[-1])
+        if k_end > kmax * (1 + KAPPA_RTOL) + 1e-12:
+            out.append(Violation("kappa", s_at, k_end, kmax, "end chord turns away from the end tangent" + tag))
+        if check_rate and len(kg):
+            # the end curvature is normal to the end tangent, towards (start) or away
+            # from (arrival) the chord; compare normal-plane parts across the step
+            perp = c - np.dot(c, tan) * tan
+            kv = k_end * _unit(perp if side == 0 else -perp)
+            dk = kv - kg[side]
+            jump = float(np.linalg.norm(dk - np.dot(dk, c) * c))
+            if jump > rmax * hj * (1 + KAPPA_RATE_RTOL) + KAPPA_RTOL * kmax:
+                out.append(Violation("kappa_rate", s_at, jump / hj, rmax, "curvature jump within the end step" + tag))
+
+    # stored frames: bounds at every sample, and consistency with the geometry
+    Kn = np.linalg.norm(K, axis=1)
+    _report_runs(out, "kappa", s, Kn, kmax, Kn > kmax * (1 + KAPPA_RTOL), detail="stored curvature" + tag)
+    srate = _stored_rate(s, T, K)
+    if check_rate:
+        _report_runs(out, "kappa_rate", s[:-1], srate, rmax, srate > rmax * (1 + KAPPA_RATE_RTOL),
+                     detail="stored curvature differences" + tag)
+    h = np.diff(s)
+    dK = np.linalg.norm(np.diff(K, axis=0), axis=1)
+    dt = _angle(_unit(np.diff(P, axis=0)), _unit(T[1:] + T[:-1]))
+    _report_runs(out, "tangent_consistency", s[:-1], dt, TANGENT_TOL, dt > TANGENT_TOL + 0.25 * dK * h,
+                 detail=where)
+    if len(kg):
+        # the stored curvature may change over the strided chords around a sample
+        hi = ndimage.maximum_filter1d(Kn, 2 * m + 1, mode="nearest")[sel[1:-1]]
+        lo = ndimage.minimum_filter1d(Kn, 2 * m + 1, mode="nearest")[sel[1:-1]]
+        dKs = np.linalg.norm(np.diff(K[sel], axis=0), axis=1)
+        local = np.maximum(np.maximum(dKs[:-1], dKs[1:]), hi - lo)
+        dk = np.linalg.norm(kg - K[sel[1:-1]], axis=1)
+        _report_runs(out, "kappa_consistency", sk, dk, KAPPA_CONSISTENCY * kmax, dk > KAPPA_CONSISTENCY * kmax + local,
+                     detail=where)
+
+    return float(kgn.max(initial=0.0)), float(rate.max(initial=0.0)), float(Kn.max())
+
+
+def _collision(out, s, P, volume, probe, where):
+    """Collision on the trilinear clearance along the chords (≤ CLEARANCE_STEP); returns
+    the clearance and the entry mask of the densified points."""
+    tag = f"; {where}" if where else ""
+    h = np.diff(s)
+    n = len(h)
+    m = np.maximum(1, np.ceil(h / CLEARANCE_STEP).astype(int))
+    idx = np.repeat(np.arange(n), m)
+    frac = np.concatenate([np.arange(mi) / mi for mi in m])
+    sd = np.append(s[idx] + frac * h[idx], s[-1])
+    pd = np.vstack([P[idx] + frac[:, None] * np.diff(P, axis=0)[idx], P[-1:]])
+    entry = sd < probe.diameter
+    clear = volume.clearance(pd)
+    hit = np.where(entry, volume.in_avoid(pd), clear < 0)
+    _report_runs(out, "collision", sd, -clear, 0.0, hit,
+                 detail="inside the dilated obstacle (raw 'avoid' within the entry length)" + tag)
+    return clear, entry
+
+
+def _as_dense(dense):
+    """``dense`` → float arrays (s (m,), points, tangents, curvature (m, 3)), s from 0,
+    repeated samples (junctions) dropped."""
+    if not isinstance(dense, (tuple, list)):
+        dense = (dense.s, dense.points, dense.tangents, dense.curvature)
+    if len(dense) != 4:
+        raise InputError(f"dense: expected (s, points, tangents, curvature), got {len(dense)} items")
+    s = np.asarray(dense[0], float).ravel()
+    arrs = [np.asarray(a, float).reshape(-1, 3) for a in dense[1:]]
+    if len(s) < 2 or any(len(a) != len(s) for a in arrs):
+        raise InputError(f"dense: expected at least 2 samples and (m, 3) arrays of m = {len(s)} rows, got "
+                         f"{[a.shape for a in arrs]}")
+    s = s - s[0]
+    keep = np.concatenate([[True], np.diff(s) > 0])
+    return s[keep], arrs[0][keep], _unit(arrs[1][keep]), arrs[2][keep]
+
+
+def validate3d(path, volume, probe, start, target, *, waive=(), ds=None, dense=None) -> ValidationReport:
     """Check a :class:`~stingnlp.path3d.Path3D` against the volume, the probe and the query.
 
     Parameters
@@ -107,6 +217,10 @@ def validate3d(path, volume, probe, start, target, *, waive=(), ds=None) -> Vali
         listed in the report's ``waived``.
     ds : float, optional
         The requested spacing; samples must be no further apart than it.
+    dense : tuple (s, points, tangents, curvature) or an object with those attributes, optional
+        The planner's analytic curve, densely sampled (s increasing, any spacing; see
+        :func:`~stingnlp.validate.dense_step`).  Its geometric and stored κ and κ′, its
+        end chords and its collision are checked too (violations say "dense curve").
 
     Returns
     -------
@@ -127,7 +241,6 @@ def validate3d(path, volume, probe, start, target, *, waive=(), ds=None) -> Vali
     h = np.diff(s)
     n = len(h)
     kmax = probe.kappa_max
-    rmax = probe.kappa_rate_max
     check_rate = "kappa_rate" not in waived
 
     # -- spacing: s_k = k·ds, a shorter last step allowed; chords match Δs
@@ -164,63 +277,24 @@ def validate3d(path, volume, probe, start, target, *, waive=(), ds=None) -> Vali
     if probe.max_length is not None and s[-1] > probe.max_length:
         out.append(Violation("length", float(s[-1]), float(s[-1]), probe.max_length, "longer than max insertion"))
 
-    # -- curvature and its rate, from the geometry
-    sk, kg, sr, rate = geometric_curvature(P, s)
-    kgn = np.linalg.norm(kg, axis=1)
-    _report_runs(out, "kappa", sk, kgn, kmax, kgn > kmax * (1 + KAPPA_RTOL))
-    if check_rate:
-        _report_runs(out, "kappa_rate", sr, rate, rmax, rate > rmax * (1 + KAPPA_RATE_RTOL))
+    # -- curvature, its rate, the ends and the stored frames; collision
+    kg_max, rate_max, ks_max = _curvature_checks(out, s, P, T, K, start.direction, probe, check_rate, "")
+    clear, entry = _collision(out, s, P, volume, probe, "")
 
-    # -- the ends: first chord against the start direction, last chord against the arrival
-    cu = _unit(np.diff(P, axis=0))
-    ends = [(0, start.direction, cu[0], h[0], 0), (n - 1, T[-1], cu[-1], h[-1], -1)]
-    for j, tan, c, hj, side in ends:
-        ang = float(_angle(tan, c))
-        k_end = 2.0 * ang / hj
-        s_at = float(s[0] if side == 0 else s[-1])
-        if k_end > kmax * (1 + KAPPA_RTOL) + 1e-12:
-            out.append(Violation("kappa", s_at, k_end, kmax, "end chord turns away from the end tangent"))
-        if check_rate and len(kg):
-            # the end curvature is normal to the end tangent, towards (start) or away
-            # from (arrival) the chord; compare normal-plane parts across the step
-            perp = c - np.dot(c, tan) * tan
-            kv = k_end * _unit(perp if side == 0 else -perp)
-            dk = kv - kg[side]
-            jump = float(np.linalg.norm(dk - np.dot(dk, c) * c))
-            if jump > rmax * hj * (1 + KAPPA_RATE_RTOL) + KAPPA_RTOL * kmax:
-                out.append(Violation("kappa_rate", s_at, jump / hj, rmax, "curvature jump within the end step"))
-
-    # -- stored frames: bounds at every sample, and consistency with the geometry
-    Kn = np.linalg.norm(K, axis=1)
-    _report_runs(out, "kappa", s, Kn, kmax, Kn > kmax * (1 + KAPPA_RTOL), detail="stored curvature")
-    srate = _stored_rate(s, T, K)
-    if check_rate:
-        _report_runs(out, "kappa_rate", s[:-1], srate, rmax, srate > rmax * (1 + KAPPA_RATE_RTOL),
-                     detail="stored curvature differences")
-    dK = np.linalg.norm(np.diff(K, axis=0), axis=1)
-    dt = _angle(cu, _unit(T[1:] + T[:-1]))
-    _report_runs(out, "tangent_consistency", s[:-1], dt, TANGENT_TOL, dt > TANGENT_TOL + 0.25 * dK * h)
-    if len(kg):
-        local = np.maximum(dK[:-1], dK[1:])
-        dk = np.linalg.norm(kg - K[1:-1], axis=1)
-        _report_runs(out, "kappa_consistency", sk, dk, KAPPA_CONSISTENCY * kmax, dk > KAPPA_CONSISTENCY * kmax + local)
-
-    # -- collision on the trilinear clearance along the chords
-    m = np.maximum(1, np.ceil(h / CLEARANCE_STEP).astype(int))
-    idx = np.repeat(np.arange(n), m)
-    frac = np.concatenate([np.arange(mi) / mi for mi in m])
-    sd = np.append(s[idx] + frac * h[idx], s[-1])
-    pd = np.vstack([P[idx] + frac[:, None] * np.diff(P, axis=0)[idx], P[-1:]])
-    entry = sd < probe.diameter
-    clear = volume.clearance(pd)
-    hit = np.where(entry, volume.in_avoid(pd), clear < 0)
-    _report_runs(out, "collision", sd, -clear, 0.0, hit,
-                 detail="inside the dilated obstacle (raw 'avoid' within the entry length)")
+    # -- the planner's dense curve, if any
+    if dense is not None:
+        ds_, dP, dT, dK = _as_dense(dense)
+        e = float(np.linalg.norm(dP[0] - start.position))
+        if e > START_TOL:
+            out.append(Violation("start", 0.0, e, START_TOL, "dense curve does not begin at the start position"))
+        g = _curvature_checks(out, ds_, dP, dT, dK, start.direction, probe, check_rate, "dense curve")
+        kg_max, rate_max, ks_max = max(kg_max, g[0]), max(rate_max, g[1]), max(ks_max, g[2])
+        _collision(out, ds_, dP, volume, probe, "dense curve")
 
     held = ~entry if (~entry).any() else np.ones_like(entry)
     measured = {
-        "max_kappa": float(max(kgn.max(initial=0.0), Kn.max())),
-        "max_kappa_rate": float(rate.max(initial=0.0)),
+        "max_kappa": float(max(kg_max, ks_max)),
+        "max_kappa_rate": float(rate_max),
         "min_clearance": float(np.min(clear[held])),
         "target_error": eT,
         "arrival_angle": float(arrival),

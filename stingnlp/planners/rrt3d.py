@@ -317,11 +317,21 @@ def make_path(s, pts, tan, cur, method, start, target, probe, waived=(), volume=
     return path.with_costs(path.costs(volume, probe)) if volume is not None else path
 
 
-def validate_path(path, volume, probe, start, target, waive=(), ds=None):
-    """The independent 3-D validator's report (samples at most ``ds`` mm apart)."""
-    from ..validate3d import validate3d
+def validate_path(path, volume, probe, start, target, waive=(), ds=None, dense=None):
+    """The independent 3-D validator's report (samples at most ``ds`` mm apart).
 
-    return validate3d(path, volume, probe, start, target, waive=tuple(waive), ds=ds)
+    ``dense``, if given, is a callable ``dense(step) -> (s, points, tangents, curvature)``
+    sampling the planner's own curve at spacing ≤ ``step``; when the path passes, that
+    curve is validated too, at :func:`~stingnlp.validate.dense_step` (as 2-D's
+    ``finish(dense=...)``), and the report is of both.
+    """
+    from ..validate3d import dense_step, validate3d
+
+    report = validate3d(path, volume, probe, start, target, waive=tuple(waive), ds=ds)
+    if report.ok and dense is not None:
+        report = validate3d(path, volume, probe, start, target, waive=tuple(waive), ds=ds,
+                            dense=dense(dense_step(probe, path.length)))
+    return report
 
 
 def plan_rgrrt3d(volume, probe, start, target, *, initial=None, rng=None, ds: float = 0.5, options=None):
@@ -329,7 +339,8 @@ def plan_rgrrt3d(volume, probe, start, target, *, initial=None, rng=None, ds: fl
 
     The path is a chain of arcs (each in its own plane, |k| ≤ 1/rmin) ending exactly at
     the target, validated by :func:`~stingnlp.validate3d.validate3d` with
-    ``kappa_rate`` waived (the curvature jumps at arc junctions).  A warm start, not a
+    ``kappa_rate`` waived (the curvature jumps at arc junctions), on its samples and on
+    the exact arcs at :func:`~stingnlp.validate.dense_step`.  A warm start, not a
     path the probe can follow as is.
 
     Parameters
@@ -361,7 +372,8 @@ def plan_rgrrt3d(volume, probe, start, target, *, initial=None, rng=None, ds: fl
     for arcs, res in search_arcs(volume, probe, start, target, gen, checker, opts, info, sw):
         with sw("validate"):
             path = make_path(*chain_frames(arcs, ds), METHOD, start, target, probe, ("kappa_rate",), volume)
-            report = validate_path(path, volume, probe, start, target, ("kappa_rate",), ds)
+            report = validate_path(path, volume, probe, start, target, ("kappa_rate",), ds,
+                                   dense=lambda step, arcs=arcs: chain_frames(arcs, step))
         info["arcs"] = [(a.kappa, a.length) for a in arcs]
         if report.ok:
             return result(Status.SOLVED, path, report, METHOD, start, target, sw, info,

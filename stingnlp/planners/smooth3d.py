@@ -164,6 +164,16 @@ class Profile:
         pts, frames = integrate(self.p0, f0, averaged(u, lens, w, s[:-1] + 0.5 * h), h)
         return s, pts, frames, averaged(u, lens, w, s)
 
+    def dense(self, x, f0, n_out, step):
+        """The curve the path is sampled from (its integration grid, every ≤ :data:`STEP`
+        mm, or finer when ``step`` asks), as ``(s, points, tangents, curvature)``."""
+        return _dense_frames(*self.curve(x, f0, n_out, step=min(STEP, step)))
+
+
+def _dense_frames(s, pts, frames, ub):
+    """``(s, points, tangents, curvature vectors)`` of a :meth:`Profile.curve`."""
+    return s, pts, frames[:, :, 0], frames[:, :, 1] * ub[:, :1] + frames[:, :, 2] * ub[:, 1:]
+
 
 def tree_target(target):
     """The target the arc tree aims at: an arrival direction narrower than
@@ -181,7 +191,8 @@ def plan_smooth3d(volume, probe, start, target, *, initial=None, rng=None, ds: f
     """Plan a κ-continuous path: RG-RRT arcs (:func:`~.rrt3d.plan_rgrrt3d`'s tree, grown
     with a radius ``rmin_factor``·rmin), averaged in the non-twisting frame and fitted
     back onto the target (see the module docstring).  Honours κmax and κ'max by
-    construction and is validated with no waiver.
+    construction and is validated with no waiver, on its samples and on the curve they
+    come from (its integration grid, :meth:`Profile.dense`).
 
     Parameters
     ----------
@@ -216,10 +227,10 @@ def plan_smooth3d(volume, probe, start, target, *, initial=None, rng=None, ds: f
             n_out = max(1, int(math.ceil(total / ds - 1e-9)))
             s, pts, frames, ub = prof.curve(x, f0, n_out)
             q = len(s) // n_out
-            s, pts, frames, ub = s[::q], pts[::q], frames[::q], ub[::q]
-            curv = frames[:, :, 1] * ub[:, :1] + frames[:, :, 2] * ub[:, 1:]
-            path = make_path(s, pts, frames[:, :, 0], curv, METHOD, start, target, probe, volume=volume)
-            report = validate_path(path, volume, probe, start, target, ds=ds)
+            s, pts, tan, curv = _dense_frames(s[::q], pts[::q], frames[::q], ub[::q])
+            path = make_path(s, pts, tan, curv, METHOD, start, target, probe, volume=volume)
+            report = validate_path(path, volume, probe, start, target, ds=ds,
+                                   dense=lambda step, x=x, n_out=n_out: prof.dense(x, f0, n_out, step))
         info["window"] = window(prof.unpack(x)[0], probe.kappa_rate_max)
         if report.ok:
             return result(Status.SOLVED, path, report, METHOD, start, target, sw, info,
