@@ -146,6 +146,32 @@ tip = Pose3D(*(p.points[i] + 0.3 * side), *(t * np.cos(np.radians(0.5)) + side *
 re = replan3d(nlp, volume, probe, tip, rng=0)
 print(re.status.value, re.message, f"{re.time:.2f} s;", "valid:", validate3d(re.path, volume, probe, tip, target).ok)
 print(f"remaining length {re.path.length:.1f} mm, risk {re.path.costs['risk']:.2f}")
+
+# %% [markdown]
+# The warm start, the NLP and the replan from the tracked tip, in coronal (x–z) and
+# sagittal (y–z) projection, and the replan's κ(s) continuing the plan's from the tip.
+
+# %%
+fig, ax = plt.subplots(1, 3, figsize=(11, 3.6))
+for name, path_, style in (("warm start", warm.path, ":"), ("NLP", nlp.path, "-"), ("replan", re.path, "--")):
+    ax[0].plot(path_.points[:, 0], path_.points[:, 2], style, label=name)
+    ax[1].plot(path_.points[:, 1], path_.points[:, 2], style, label=name)
+for a in ax[:2]:
+    a.plot(*tip.position[[0 if a is ax[0] else 1, 2]], "k^", label="tracked tip")
+    a.set_aspect("equal")
+ax[0].set_xlabel("x (mm)")
+ax[1].set_xlabel("y (mm)")
+ax[0].set_ylabel("z (mm)")
+ax[1].legend(fontsize=8)
+ax[2].plot(nlp.path.s, nlp.path.kappa, label="NLP")
+ax[2].plot(p.s[i] + re.path.s, re.path.kappa, "--", label="replan (from the tip)")
+ax[2].axhline(probe.kappa_max, color="k", ls="--", lw=0.8)
+ax[2].set_xlabel("s (mm)")
+ax[2].set_ylabel("κ (1/mm)")
+ax[2].legend(fontsize=8)
+fig.tight_layout()
+
+# %%
 best = nlp
 report = validate3d(best.path, volume, probe, start, target, ds=0.5)
 
