@@ -65,7 +65,7 @@ def stingnlp_case(vol, probe, start, target, method, seed):
         rep = validate3d(res.path, vol, probe, start, target, waive=waive)       # re-check, independently
         rec.update(valid=rep.ok and res.ok, kappa_ok="kappa" not in rep.kinds(), length=res.path.length,
                    max_kappa_ratio=float(rep.measured.get("max_kappa", float("nan")) * probe.rmin),
-                   risk=float(res.path.costs(vol, probe)["risk"]),
+                   risk=float(res.path.costs(vol, probe)["risk"]), path=res.path,
                    max_rate_ratio=float(rep.measured.get("max_kappa_rate", float("nan")) / probe.kappa_rate_max))
     return rec
 
@@ -114,6 +114,54 @@ def table(summary, reference="ompl-rrt") -> str:
     return "\n".join(lines)
 
 
+#: Planners drawn in the figure, and their colours.
+FIGURE_STYLE = {"rgrrt3d": "tab:gray", "smooth3d": "tab:green", "ompl-rrt": "tab:purple",
+                "ompl-rrtstar-risk": "tab:brown", "ompl-bitstar-risk": "tab:olive", "nlp": "tab:blue"}
+
+
+def pick_figure_case(rows) -> int | None:
+    """The first hard case (else the first behind a ventricle, else any) whose NLP path is
+    valid: the case the figure shows."""
+    for want in (lambda r: r.get("origin") == "hard", lambda r: r["behind_ventricle"], lambda r: True):
+        for i, r in enumerate(rows):
+            if want(r) and r["planners"].get("nlp", {}).get("valid"):
+                return i
+    return None
+
+
+def figure(row, paths, vol, probe, file) -> None:
+    """Every valid path of one case: three slices through the NLP path's closest approach
+    to ``avoid`` with all paths projected (top), κ(s), κ′(s) and risk along s (bottom)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    from stingnlp import plot3d
+
+    fig = Figure(figsize=(15, 9), layout="constrained")
+    FigureCanvasAgg(fig)
+    top, bottom = fig.subplots(2, 3)
+    plot3d.slices(paths["nlp"], vol, axes=top)
+    for name, path in paths.items():
+        style = {"color": FIGURE_STYLE.get(name, "k"), "lw": 2.0 if name == "nlp" else 1.2, "label": name}
+        for axis, ax in enumerate(top):
+            if name != "nlp":
+                plot3d.projection(path, axis, ax, query=False, **style)
+        last = name == list(paths)[-1]
+        plot3d.curvature3d(path, probe, bottom[0], bounds=last, **style)
+        if name in ("smooth3d", "nlp"):                   # the κ-continuous paths
+            plot3d.curvature_rate3d(path, probe, bottom[1], bounds=name == "nlp", **style)
+        bottom[2].plot(path.s, vol.risk(path.points), color=style["color"], lw=style["lw"],
+                       label=f"{name}: ∫ risk ds {row['planners'][name]['risk']:.1f}")
+    bottom[0].set_ylim(0, 1.2 * probe.kappa_max)         # autoscaling stops at the first profile
+    bottom[1].set_ylim(0, 1.2 * probe.kappa_rate_max)
+    bottom[2].set_xlabel("s [mm]")
+    bottom[2].set_ylabel("risk (level / 5)")
+    bottom[2].legend(fontsize="small")
+    top[0].legend(fontsize="small", loc="lower left")
+    fig.suptitle(f"3-D benchmark case {row['name']} (rmin {row['rmin']:g} mm): every valid path")
+    fig.savefig(file, dpi=80)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="first 4 cases, short OMPL budget")
@@ -126,6 +174,7 @@ def main(argv=None):
     ap.add_argument("--nlp-seeds", default="0,1,2", help="seeds of the NLP row (empty: no NLP row)")
     ap.add_argument("--no-scaling", action="store_true", help="skip the NLP's bundled/x2 scaling runs")
     ap.add_argument("--table", metavar="RESULTS.json", help="only re-summarise a saved run and print its table")
+    ap.add_argument("--figure", metavar="PNG", help="draw every valid path of one hard case (see pick_figure_case)")
     args = ap.parse_args(argv)
     if args.table:
         doc = json.loads(FsPath(args.table).read_text())
@@ -164,11 +213,12 @@ def main(argv=None):
         t1 = time.perf_counter()
         nlp3d_rows.nlp_fields(vol)
         setup["nlp_fields_s"] = time.perf_counter() - t1
-    rows = []
+    rows: list[dict] = []
+    paths: list[dict] = []
     for i, c in enumerate(cases):
         probe = Probe(rmin=c["rmin"], diameter=c["probe_diameter"], kappa_rate_max=c["kappa_rate_max"])
         start, target = Pose3D(*c["start"]), Target3D(*c["target"])
-        row = {"name": c["name"], "rmin": c["rmin"], "behind_ventricle": c["behind_ventricle"],
+        row = {"name": c["name"], "origin": c["origin"], "rmin": c["rmin"], "behind_ventricle": c["behind_ventricle"],
                "lower_bound": planar_lower_bound(start.position, start.direction, target.position, probe.rmin),
                "planners": {}}
         for m in METHODS:
@@ -182,11 +232,18 @@ def main(argv=None):
             for sd in nlp_seeds:
                 rec, res = nlp3d_rows.nlp_case(vol, probe, start, target, sd, DS)
                 recs.append(rec)
+                if sd == nlp_seeds[0]:
+                    first_path = res.path
                 first = first or (res if rec["valid"] else None)
             row["nlp_seeds"] = recs
             row["planners"]["nlp"] = dict(recs[0])
+            if recs[0]["valid"]:
+                row["planners"]["nlp"]["path"] = first_path
             if first is not None:
                 row["replan"] = nlp3d_rows.replan_case(vol, probe, first, target, DS)
+        paths.append({k: v.pop("path") for k, v in row["planners"].items() if v.get("valid") and "path" in v})
+        for v in row["planners"].values():
+            v.pop("path", None)
         rows.append(row)
         print(c["name"], {k: (v["valid"], round(v["time"], 2)) for k, v in row["planners"].items()}, flush=True)
     summary = summarise(rows, names)
@@ -200,6 +257,12 @@ def main(argv=None):
         doc["nlp_setup"] = setup
         if not args.no_scaling:
             doc["nlp_scaling"] = nlp3d_rows.scaling(cases[0])
+    k = pick_figure_case(rows) if args.figure else None
+    if k is not None:
+        c = cases[k]
+        figure(rows[k], paths[k], vol, Probe(rmin=c["rmin"], diameter=c["probe_diameter"],
+                                             kappa_rate_max=c["kappa_rate_max"]), args.figure)
+        doc["figure"] = {"file": args.figure, "case": rows[k]["name"]}
     out = FsPath(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(doc, indent=1) + "\n")

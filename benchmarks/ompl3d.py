@@ -249,7 +249,8 @@ def ompl_case(vol, probe, start, target, *, time_limit, seed, field=None, planne
     an optimising planner (runs ``time_limit`` per attempt, at most
     :data:`MAX_WIDEN_STAR` widenings), a result dict like ``compare3d.stingnlp_case``'s
     with ``first_time`` (s to the first solution of the first attempt that found one)
-    and the path's ``risk`` (∫ raw risk ds, mm)."""
+    and the path's ``risk`` (∫ raw risk ds, mm); ``path`` is the last Path3D found (kept in
+    memory for the figure, not written)."""
     radius, total = probe.rmin, 0.0
     rec = {"found": False, "valid": False, "kappa_ok": False, "first_time": None}
     star = planner != "RRT"
@@ -268,7 +269,7 @@ def ompl_case(vol, probe, start, target, *, time_limit, seed, field=None, planne
                                      waived=("kappa_rate",))
         rep = validate3d(path, vol, probe, start, target, waive=("kappa_rate",))
         kinds = sorted(rep.kinds())
-        rec.update(valid=rep.ok, kappa_ok="kappa" not in kinds, violations=kinds, radius=radius,
+        rec.update(valid=rep.ok, kappa_ok="kappa" not in kinds, violations=kinds, radius=radius, path=path,
                    length=path.length, max_kappa_ratio=float(rep.measured.get("max_kappa", float("nan")) * probe.rmin),
                    risk=float(path.costs(vol, probe)["risk"]))
         if rep.ok or "kappa" not in kinds or (not star and total >= time_limit):

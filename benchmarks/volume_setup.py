@@ -118,17 +118,33 @@ def measure(name: str) -> dict:
     }
 
 
-def run(cases=CASES) -> list[dict]:
-    """Each case in a fresh subprocess; returns their records."""
+def run_children(script, flag: str, names, key: str, extra=()) -> list[dict]:
+    """``python script flag NAME *extra`` for each name, each in a fresh subprocess (its
+    peak memory its own); the JSON record each prints last, or ``{key: name, "error": …}``."""
     out = []
     env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    for name in cases:
-        proc = subprocess.run([sys.executable, __file__, "--case", name], capture_output=True, text=True, env=env)
-        if proc.returncode != 0:
-            out.append({"case": name, "error": proc.stderr.strip().splitlines()[-1:]})
+    for name in names:
+        proc = subprocess.run([sys.executable, str(script), flag, name, *extra], capture_output=True, text=True,
+                              env=env)
+        lines = proc.stdout.strip().splitlines()
+        if proc.returncode != 0 or not lines:
+            out.append({key: name, "error": (proc.stderr.strip().splitlines() or ["?"])[-1:]})
             continue
-        out.append(json.loads(proc.stdout.strip().splitlines()[-1]))
+        out.append(json.loads(lines[-1]))
     return out
+
+
+def emit(rows, text: str, json_path=None) -> int:
+    """Print the report, write the records to ``json_path`` if given; exit status 0."""
+    print(text)
+    if json_path:
+        FsPath(json_path).write_text(json.dumps(rows, indent=1) + "\n")
+    return 0
+
+
+def run(cases=CASES) -> list[dict]:
+    """Each case in a fresh subprocess; returns their records."""
+    return run_children(__file__, "--case", cases, "case")
 
 
 def report(rows) -> str:
@@ -164,10 +180,7 @@ def main(argv=None):
         print(json.dumps(measure(args.case)))
         return 0
     rows = run(tuple(c for c in args.cases.split(",") if c))
-    print(report(rows))
-    if args.json:
-        FsPath(args.json).write_text(json.dumps(rows, indent=1) + "\n")
-    return 0
+    return emit(rows, report(rows), args.json)
 
 
 if __name__ == "__main__":

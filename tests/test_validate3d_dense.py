@@ -17,6 +17,7 @@ from stingnlp.probe import Probe
 from stingnlp.validate import dense_step
 from stingnlp.validate3d import validate3d
 from stingnlp.volume import Volume
+from test_validate3d import helix as helix_path
 
 RMIN = 35.0
 KMAX = 1.0 / RMIN
@@ -130,13 +131,8 @@ def circle(r, L, h):
 
 
 def helix(r, c, L, h):
-    a = math.hypot(r, c)
-    s = np.linspace(0.0, L, int(round(L / h)) + 1)
-    u = s / a
-    P = np.c_[r * np.cos(u) - r, r * np.sin(u), c * u - 20]
-    T = np.c_[-r * np.sin(u), r * np.cos(u), np.full_like(u, c)] / a
-    K = np.c_[-r * np.cos(u), -r * np.sin(u), np.zeros_like(u)] / a ** 2
-    return s, P, T, K
+    p = helix_path(r, c, L, ds=h)              # test_validate3d's closed form
+    return p.s, p.points, p.tangents, p.curvature
 
 
 def clothoid(rate, L, h):
