@@ -152,6 +152,8 @@ def run_ompl(vol, probe, start, target, *, radius, time_limit, seed, field=None,
     from ompl import base as ob
     from ompl import geometric as og
 
+    if planner not in PLANNERS:
+        raise ValueError(f"planner: expected one of {sorted(PLANNERS)}, got {planner!r}")
     rot = level_frame(start, target)
     p0 = start.position
     loc_t = rot @ (target.position - p0)
@@ -210,8 +212,6 @@ def run_ompl(vol, probe, start, target, *, radius, time_limit, seed, field=None,
     goal = Goal()
     pdef.setGoal(goal)
     kind, _, objective_name = planner.partition("-")
-    if planner not in PLANNERS:
-        raise ValueError(f"planner: expected one of {sorted(PLANNERS)}, got {planner!r}")
     pl = {"RRT": og.RRT, "RRTstar": og.RRTstar, "BITstar": og.BITstar}[kind](si)
     objective = None
     if objective_name == "risk":
