@@ -97,7 +97,10 @@ def summarise(rows, names, reference="ompl-rrt"):
                      "median_length_over_lb": _median(lb),
                      "success_behind": sum(r["planners"][name]["valid"] for r in rows
                                            if r["behind_ventricle"] and name in r["planners"]),
-                     "cases_behind": sum(1 for r in rows if r["behind_ventricle"])}
+                     "cases_behind": sum(1 for r in rows if r["behind_ventricle"]),
+                     "success_hard": sum(r["planners"][name]["valid"] for r in rows
+                                         if r.get("origin") == "hard" and name in r["planners"]),
+                     "cases_hard": sum(1 for r in rows if r.get("origin") == "hard")}
     return out
 
 
@@ -111,6 +114,19 @@ def table(summary, reference="ompl-rrt") -> str:
                      f"{s['kappa_ok']:>4}/{s['found']:<3}{s['median_time_s']:>11.3f}{s['time_ratio_to_rgrrt3d']:>11.2f}"
                      f"{s['median_time_solved_s']:>10.3f}{s['median_first_solution_s']:>9.3f}{s['median_risk']:>8.2f}"
                      f"{s[f'median_risk_over_{reference}']:>10.3f}{s['median_length_over_lb']:>8.3f}")
+    return "\n".join(lines)
+
+
+def markdown(summary, reference="ompl-rrt") -> str:
+    """The summary as the README's Markdown table."""
+    lines = ["| planner | success | behind a ventricle | hard cases | κ ok (of found) | median t (s) | "
+             "t to 1st solution (s) | median ∫ risk ds | risk / OMPL RRT's | L / planar LB |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    for name, v in summary.items():
+        lines.append(f"| {name} | {v['success']}/{v['cases']} | {v['success_behind']}/{v['cases_behind']} | "
+                     f"{v.get('success_hard', 0)}/{v.get('cases_hard', 0)} | {v['kappa_ok']}/{v['found']} | "
+                     f"{v['median_time_s']:.3f} | {v['median_first_solution_s']:.3f} | {v['median_risk']:.2f} | "
+                     f"{v[f'median_risk_over_{reference}']:.3f} | {v['median_length_over_lb']:.3f} |")
     return "\n".join(lines)
 
 
@@ -182,6 +198,8 @@ def main(argv=None):
         doc["summary"] = summarise(doc["cases"], names)
         FsPath(args.table).write_text(json.dumps(doc, indent=1) + "\n")
         print(table(doc["summary"]))
+        print()
+        print(markdown(doc["summary"]))
         return
     cases = cases3d.load()
     if args.quick:
