@@ -104,29 +104,32 @@ def summarise(rows, names, reference="ompl-rrt"):
     return out
 
 
-def table(summary, reference="ompl-rrt") -> str:
+#: The summary's columns: (text header, width, Markdown header, cell of a planner's summary).
+COLUMNS = (
+    ("success", 9, "success", lambda v: f"{v['success']}/{v['cases']}"),
+    ("behind", 8, "behind a ventricle", lambda v: f"{v['success_behind']}/{v['cases_behind']}"),
+    ("hard", 7, "hard cases", lambda v: f"{v.get('success_hard', 0)}/{v.get('cases_hard', 0)}"),
+    ("κ ok", 8, "κ ok (of found)", lambda v: f"{v['kappa_ok']}/{v['found']}"),
+    ("med t (s)", 10, "median t (s)", lambda v: f"{v['median_time_s']:.3f}"),
+    ("t/rgrrt3d", 10, "t / rgrrt3d's", lambda v: f"{v['time_ratio_to_rgrrt3d']:.2f}"),
+    ("t 1st", 8, "t to 1st solution (s)", lambda v: f"{v['median_first_solution_s']:.3f}"),
+    ("risk", 7, "median ∫ risk ds", lambda v: f"{v['median_risk']:.2f}"),
+    ("risk/RRT", 9, "risk / OMPL RRT's", lambda v: f"{v['median_risk_over_ompl-rrt']:.3f}"),
+    ("L/LB", 7, "L / planar LB", lambda v: f"{v['median_length_over_lb']:.3f}"),
+)
+
+
+def table(summary) -> str:
     """The summary as a fixed-width text table."""
-    head = (f"{'planner':<18}{'success':>9}{'behind':>8}{'κ ok':>8}{'med t (s)':>11}{'t/rgrrt3d':>11}"
-            f"{'t solved':>10}{'t first':>9}{'risk':>8}{'risk/RRT':>10}{'L/LB':>8}")
-    lines = [head, "-" * len(head)]
-    for name, s in summary.items():
-        lines.append(f"{name:<18}{s['success']:>4}/{s['cases']:<4}{s['success_behind']:>3}/{s['cases_behind']:<4}"
-                     f"{s['kappa_ok']:>4}/{s['found']:<3}{s['median_time_s']:>11.3f}{s['time_ratio_to_rgrrt3d']:>11.2f}"
-                     f"{s['median_time_solved_s']:>10.3f}{s['median_first_solution_s']:>9.3f}{s['median_risk']:>8.2f}"
-                     f"{s[f'median_risk_over_{reference}']:>10.3f}{s['median_length_over_lb']:>8.3f}")
-    return "\n".join(lines)
+    head = f"{'planner':<18}" + "".join(f"{h:>{w}}" for h, w, _, _ in COLUMNS)
+    rows = [f"{name:<18}" + "".join(f"{cell(v):>{w}}" for _, w, _, cell in COLUMNS) for name, v in summary.items()]
+    return "\n".join([head, "-" * len(head), *rows])
 
 
-def markdown(summary, reference="ompl-rrt") -> str:
+def markdown(summary) -> str:
     """The summary as the README's Markdown table."""
-    lines = ["| planner | success | behind a ventricle | hard cases | κ ok (of found) | median t (s) | "
-             "t to 1st solution (s) | median ∫ risk ds | risk / OMPL RRT's | L / planar LB |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
-    for name, v in summary.items():
-        lines.append(f"| {name} | {v['success']}/{v['cases']} | {v['success_behind']}/{v['cases_behind']} | "
-                     f"{v.get('success_hard', 0)}/{v.get('cases_hard', 0)} | {v['kappa_ok']}/{v['found']} | "
-                     f"{v['median_time_s']:.3f} | {v['median_first_solution_s']:.3f} | {v['median_risk']:.2f} | "
-                     f"{v[f'median_risk_over_{reference}']:.3f} | {v['median_length_over_lb']:.3f} |")
+    lines = ["| planner | " + " | ".join(m for _, _, m, _ in COLUMNS) + " |", "|---" * (len(COLUMNS) + 1) + "|"]
+    lines += [f"| {name} | " + " | ".join(cell(v) for _, _, _, cell in COLUMNS) + " |" for name, v in summary.items()]
     return "\n".join(lines)
 
 
