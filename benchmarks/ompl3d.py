@@ -223,16 +223,23 @@ def run_ompl(vol, probe, start, target, *, radius, time_limit, seed, field=None,
         pl.setRange(OMPL_RANGE)
     pl.setProblemDefinition(pdef)
     pl.setup()
-    # solve until the first exact solution (or the budget), then, for an optimising
-    # planner, go on from the same tree for the rest of the budget
+    # solve until the first exact solution (an optimising planner publishes its solution
+    # only when solve() returns, so its objective is made satisfiable by any path for
+    # the first call), then go on from the same tree for the rest of the budget
+    obj = pdef.getOptimizationObjective() if kind != "RRT" else None
+    threshold = obj.getCostThreshold() if obj is not None else None
+    if obj is not None:
+        obj.setCostThreshold(obj.infiniteCost())
     t0 = time.perf_counter()
     ptc = ob.plannerOrTerminationCondition(ob.timedPlannerTerminationCondition(float(time_limit)),
                                            ob.exactSolnPlannerTerminationCondition(pdef))
     pl.solve(ptc)
     t_first = time.perf_counter() - t0 if pdef.hasExactSolution() else None
     rest = float(time_limit) - (time.perf_counter() - t0)
-    if kind != "RRT" and t_first is not None and rest > 0:
-        pl.solve(rest)
+    if obj is not None:
+        obj.setCostThreshold(threshold)
+        if t_first is not None and rest > 0:
+            pl.solve(rest)
     dt = time.perf_counter() - t0
     pts = None
     if pdef.hasExactSolution():
