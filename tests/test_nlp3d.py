@@ -187,3 +187,20 @@ def test_bundled_volume_default_case():
     assert validate3d(r.path, vol, probe, start, target).ok
     # the NLP lowers the risk of its warm start
     assert r.path.costs["risk"] < r.info["initial"].path.costs["risk"]
+
+
+def test_rgrrt3d_arcs_warm_start_the_nlp_when_smooth3d_finds_none(vol, monkeypatch):
+    # smooth3d can lose an RG-RRT branch that threads a narrow gap (benchmarks: hard_r50_00,
+    # hard_r80_03); the branch's own arcs then warm-start the NLP, which makes κ continuous
+    import stingnlp.planners.smooth3d as smooth3d
+    from stingnlp.result import PlanResult
+
+    def nothing(volume, probe, start, target, **kw):
+        return PlanResult(Status.NO_PATH, None, None, "smooth3d", message="stubbed: no path")
+
+    monkeypatch.setattr(smooth3d, "plan_smooth3d", nothing)
+    res = plan_nlp3d(vol, PROBE, START, TARGET, rng=0)
+    assert res.status is Status.SOLVED, res.message
+    assert any(a.startswith("rgrrt3d:solved") for a in res.info["attempts"]), res.info["attempts"]
+    rep = validate3d(res.path, vol, PROBE, START, TARGET)     # κ′ bound held (rgrrt3d's own arcs break it)
+    assert rep.ok, rep.violations

@@ -72,6 +72,8 @@ WARM_OPTIONS = {"time_limit": 5.0, "max_tries": 4}
 #: on r50_07_behind, seed 2, the first tree took the whole 5 s under load, where a
 #: second seed finds a path in tens of milliseconds.
 WARM_FIRST_SHARE = 0.5
+#: Options of the last warm start, RG-RRT's own arcs, tried only when smooth3d found none.
+ARC_FALLBACK_OPTIONS = {"time_limit": 5.0, "max_tries": 3}
 #: Replan from the previous solved curve and its multipliers moved along s
 #: (:mod:`stingnlp.nlp.warm`) rather than from the dense path re-fitted.
 REPLAN_EXACT = True
@@ -341,11 +343,12 @@ class NLP3DPlanner:
 
         free = Target3D(target.x, target.y, target.z, tolerance=target.tolerance)
         t0 = time.perf_counter()
+        found = False
         for k in range(self.options.n_guesses):
             left = WARM_OPTIONS["time_limit"] - (time.perf_counter() - t0)
             if left <= 0:
                 attempts.append("warm-start budget spent")
-                return
+                break
             seed = int(rng.integers(2**31))
             # the last guess keeps the target's direction, in case the free ones arrive far off it
             tgt = target if (k == self.options.n_guesses - 1 and k > 0 and target.direction is not None) else free
@@ -356,6 +359,23 @@ class NLP3DPlanner:
                     g = plan_smooth3d(self.volume, self.probe, start, tgt, rng=seed, ds=ds,
                                       options=dict(WARM_OPTIONS, time_limit=share))
             except InputError as exc:          # a replanning tip the tree rejects as an entry
+                attempts.append(f"no warm start: {exc}")
+                return
+            attempts.append(f"{g.method}:{g.status.value}")
+            if g.path is not None:
+                found = True
+                yield g
+        if not found:
+            # smooth3d averages the arcs of an RG-RRT branch and can lose a branch that
+            # threads a narrow gap; the branch itself (κ jumps at its joints, so never a
+            # fallback answer) is still a warm start for the NLP, which makes κ continuous
+            from .rrt3d import plan_rgrrt3d
+
+            try:
+                with sw("warm_start"):
+                    g = plan_rgrrt3d(self.volume, self.probe, start, free, rng=int(rng.integers(2**31)), ds=ds,
+                                     options=ARC_FALLBACK_OPTIONS)
+            except InputError as exc:
                 attempts.append(f"no warm start: {exc}")
                 return
             attempts.append(f"{g.method}:{g.status.value}")
