@@ -26,7 +26,7 @@ import compare  # noqa: E402
 BEGIN = "<!-- BENCHMARK-RESULTS:BEGIN -->"
 END = "<!-- BENCHMARK-RESULTS:END -->"
 COMMAND = """python benchmarks/cases.py    # only when the maps change: rewrites benchmarks/cases.json
-python benchmarks/compare.py --seeds 3 --out benchmarks/results
+python benchmarks/compare.py --seeds 2 --no-scaling --out benchmarks/results   # scaling: benchmarks/scaling.py
 python benchmarks/compare.py --seeds 3 --planners nlp,ompl-rrt,ompl-bitstar --bit-budget 1 \\
     --no-scaling --no-profile --out benchmarks/results/bitstar_1s
 python benchmarks/readme.py --bitstar-long benchmarks/results/bitstar_1s/results.json"""
