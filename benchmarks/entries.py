@@ -36,13 +36,10 @@ sys.path.insert(0, str(ROOT))
 import stingnlp as sn  # noqa: E402
 from stingnlp.batch import plan_many  # noqa: E402
 from stingnlp.entries import search_entries  # noqa: E402
+from stingnlp.entries_plan import objective  # noqa: E402
 
 CORONAL = ROOT / "maps" / "coronal.png"
 VOLUME = ROOT / "maps" / "mni_brain.nii.gz"
-
-
-def _objective(w, costs):
-    return w[0] * costs["length"] + w[2] * costs["risk"]
 
 
 def _compare(res, s, hand) -> None:
@@ -102,7 +99,7 @@ def main3d(args):
                                              and c.get("name") != "default"]:
         r = one if c["name"] == "default" else plan_nlp(fresh, probe, c["start"], c["target"], rng=0)
         hand.append({"name": c["name"], "status": r.status.value,
-                     "objective": _objective(w, r.path.costs(fresh, probe)) if r.ok else None})
+                     "objective": objective(w, r.path.costs(fresh, probe)) if r.ok else None})
     _compare(res, s, hand)
     res["failed"] = [{k: f[k] for k in ("bound", "status", "message")} for f in s.failed]
     res["where_the_time_goes"] = time_split(s)
@@ -150,7 +147,7 @@ def main(argv=None):
     qs = [{"map": str(CORONAL), "case": c["name"], "method": args.method, "seed": 0, "name": c["name"]} for c in hand]
     recs = plan_many(qs, workers=1)
     _compare(res, s, [{"name": r["name"], "status": r["status"],
-                       "objective": _objective(w, r["costs"]) if r["ok"] else None} for r in recs])
+                       "objective": objective(w, r["costs"]) if r["ok"] else None} for r in recs])
     res["load_after"] = os.getloadavg()
     FsPath(args.out).write_text(json.dumps(res, indent=1) + "\n")
     for k, v in res.items():

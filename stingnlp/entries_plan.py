@@ -224,7 +224,7 @@ def plan_ranked(space, probe, target, position, cand, bound, *, entry, query, to
             continue
         c = rec["costs"]
         rows.append({"entry": entry(k), "angle": float(cand["angle"][k]), "bound": float(bound[k]),
-                     "objective": weights[0] * c["length"] + weights[2] * c["risk"], "risk": c["risk"],
+                     "objective": objective(weights, c), "risk": c["risk"],
                      "length": c["length"], "max_kappa": c["max_kappa"],
                      "min_clearance": c["min_clearance"], "record": rec})
     rows.sort(key=lambda r: r["objective"])
@@ -240,6 +240,11 @@ def plan_ranked(space, probe, target, position, cand, bound, *, entry, query, to
                        certified, timings)
 
 
+def objective(weights, costs) -> float:
+    """W = α·length + γ·∫risk ds (weighted mm) of a path's ``costs``: the entries' ranking."""
+    return weights[0] * costs["length"] + weights[2] * costs["risk"]
+
+
 def _rescue(queries, records, bounds, weights, method, *, out_dir, workers, progress):
     """Plan again, with the full default planner (:data:`RESCUE_METHOD`: every warm start,
     the default budgets), the candidates that ``method`` left without a valid path
@@ -250,8 +255,7 @@ def _rescue(queries, records, bounds, weights, method, *, out_dir, workers, prog
 
     if method != ENTRY_METHOD:
         return records
-    objective = [weights[0] * r["costs"]["length"] + weights[2] * r["costs"]["risk"] for r in records if r["ok"]]
-    best = min(objective, default=math.inf)
+    best = min((objective(weights, r["costs"]) for r in records if r["ok"]), default=math.inf)
     retry = [i for i, r in enumerate(records) if not r["ok"] and bounds[i] < best][:RESCUE_MAX]
     if not retry:
         return records

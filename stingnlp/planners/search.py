@@ -111,11 +111,8 @@ class SearchOptions(PlannerOptions):
 
 
 def _check_options(options) -> SearchOptions:
-    if options is None:
-        return SearchOptions()
-    if not isinstance(options, SearchOptions):
-        raise InputError(f"options: expected a SearchOptions, got {type(options).__name__}")
-    return options
+    """``options`` as :class:`SearchOptions` (None: the defaults)."""
+    return SearchOptions.from_call(options, {})
 
 
 def _arc_points(pose, kappa, t):
