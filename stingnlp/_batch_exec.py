@@ -15,6 +15,8 @@ a single query whose worker died is recorded as failed.
 
 from __future__ import annotations
 
+from typing import Any
+
 import argparse
 import multiprocessing
 import os
@@ -26,7 +28,7 @@ from concurrent.futures.process import BrokenProcessPool
 
 from .errors import InputError
 
-_STATE = {"objects": [], "maps": {}}
+_STATE: dict[str, Any] = {"objects": [], "maps": {}}
 _LOCK = threading.Lock()
 #: Message of the record of a query whose worker process died.
 DIED = "the worker process died while planning this query"
@@ -259,7 +261,7 @@ def _drain(chunks: deque, n_workers, objects, specs, done) -> list:
     in ``chunks``."""
     ctx = multiprocessing.get_context("spawn")
     ex = ProcessPoolExecutor(n_workers, mp_context=ctx, initializer=_setup, initargs=(objects, specs))
-    inflight = {}
+    inflight: dict[Any, Any] = {}
     try:
         while chunks or inflight:
             while chunks and len(inflight) < n_workers:

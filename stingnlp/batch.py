@@ -21,6 +21,8 @@ same batch again skips the queries whose record exists with the same query hash.
 
 from __future__ import annotations
 
+from typing import Any
+
 import hashlib
 import json
 import os
@@ -146,7 +148,8 @@ def _is_object(v) -> bool:
 def _map_digest(query, objects) -> str:
     m = query.get("map")
     if _is_object(m):                       # a map object: its levels, resolution and diameter
-        h = hashlib.sha256(getattr(m, "levels", b"").tobytes() if hasattr(m, "levels") else repr(m).encode())
+        levels = getattr(m, "levels", None)
+        h = hashlib.sha256(repr(m).encode() if levels is None else levels.tobytes())
         h.update(repr((getattr(m, "resolution", None), getattr(m, "probe_diameter", None))).encode())
         return "object:" + h.hexdigest()[:16]
     if not isinstance(m, str):
@@ -253,7 +256,7 @@ def plan_many(queries, *, workers=None, scheduler=None, chunk_size=None, out_dir
     for i, q in enumerate(queries):
         if not isinstance(q, dict):
             raise InputError(f"queries[{i}]: expected an object (dict), got {type(q).__name__}")
-    objects = []
+    objects: list[Any] = []
     for q in queries:
         if _is_object(q.get("map")) and not any(q["map"] is o for o in objects):
             objects.append(q["map"])
@@ -267,7 +270,7 @@ def plan_many(queries, *, workers=None, scheduler=None, chunk_size=None, out_dir
         hashes.append(query_hash(q, digests[k]))
     if out_dir is not None:
         os.makedirs(out_dir, exist_ok=True)
-    records = [None] * len(queries)
+    records: list[Any] = [None] * len(queries)
     if out_dir is not None and resume:
         for i, h in enumerate(hashes):
             rec = _load_record(out_dir, i, h)
@@ -320,7 +323,7 @@ def _portable_query(q, objects):
 
 def summary(records) -> dict:
     """Counts per status, and how many are not solved."""
-    counts = {}
+    counts: dict[str, int] = {}
     for r in records:
         counts[r["status"]] = counts.get(r["status"], 0) + 1
     return {"queries": len(records), "solved": counts.get(SOLVED, 0),

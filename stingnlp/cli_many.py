@@ -10,6 +10,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import math
 import os
 import time
@@ -131,7 +133,7 @@ def cmd_entries(args) -> int:
     probe = Probe(rmin=args.rmin, diameter=args.probe_diameter, kappa_rate_max=args.kappa_rate_max)
     resolution = args.resolution if args.resolution is not None else meta.get("resolution", 1.0)
     cs = ConfigurationSpace.from_image(args.map, resolution=resolution, probe_diameter=probe.diameter)
-    region = None
+    region: Any = None
     if args.region_box is not None and args.region_mask is not None:
         raise InputError("--region-box: expected either --region-box or --region-mask, got both")
     if args.region_box is not None:
@@ -183,7 +185,8 @@ def _cmd_entries3d(args, t0) -> int:
         _check_plot_format(args.plot)
     if args.target_heading is not None or args.resolution is not None:
         raise InputError("--target-heading/--resolution: expected neither for a 3-D volume (2-D map options), got one")
-    target = Target3D(*_numbers(args.target, 3, "X,Y,Z", "--target", " for a 3-D volume"))
+    tx, ty, tz = _numbers(args.target, 3, "X,Y,Z", "--target", " for a 3-D volume")
+    target = Target3D(tx, ty, tz)
     probe = Probe(rmin=args.rmin, diameter=args.probe_diameter, kappa_rate_max=args.kappa_rate_max)
     _check_common(args)
     if args.region_box is not None and args.region_mask is not None:
@@ -197,7 +200,8 @@ def _cmd_entries3d(args, t0) -> int:
             raise InputError(f"--region-mask: expected a NIfTI file on the volume's grid, got {args.region_mask!r}")
         import nibabel as nib
 
-        region = np.asarray(nib.load(args.region_mask).dataobj) != 0
+        mask: Any = nib.load(args.region_mask)
+        region = np.asarray(mask.dataobj) != 0
         if region.shape != vol.shape:
             raise InputError(f"--region-mask: expected the volume's shape {vol.shape}, got {region.shape}")
     search = search_entries(vol, probe, target, region=region, max_angle=args.max_angle, top=args.top,

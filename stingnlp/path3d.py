@@ -13,6 +13,7 @@ import json
 import math
 import os
 from dataclasses import dataclass, field, replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.interpolate import CubicSpline
@@ -20,6 +21,9 @@ from scipy.interpolate import CubicSpline
 from .errors import InputError
 from .geometry3d import Pose3D, Target3D
 from .path import MIN_SPACING_MM, ArcLengthSamples, check_format, reading, trapezoid, write_csv, write_json
+
+if TYPE_CHECKING:   # pragma: no cover
+    from .probe import Probe
 
 FORMAT = "stingnlp.path3d/1"
 CSV_HEADER = ("s", "x", "y", "z", "tx", "ty", "tz", "kx", "ky", "kz")
@@ -124,7 +128,7 @@ class Path3D(ArcLengthSamples):
     method: str = ""
     start: Pose3D | None = None
     target: Target3D | None = None
-    probe: object = None
+    probe: Probe | None = None
     waived: tuple = ()
     cost_values: dict = field(default_factory=dict)
 
@@ -332,7 +336,8 @@ class Path3D(ArcLengthSamples):
         start = Pose3D(*d["start"]) if d.get("start") is not None else None
         target = None
         if d.get("target") is not None:
-            target = Target3D(*d["target"], direction=d.get("target_direction"), cone=d.get("target_cone"))
+            tx, ty, tz = (float(v) for v in d["target"])
+            target = Target3D(tx, ty, tz, direction=d.get("target_direction"), cone=d.get("target_cone"))
         probe = Probe(**d["probe"]) if isinstance(d.get("probe"), dict) else None
         return cls(s, pts[:, :3], pts[:, 3:6], pts[:, 6:9], method=d.get("method", ""), start=start,
                    target=target, probe=probe, waived=tuple(d.get("waived", ())),

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import math
+from typing import Any
 
 import numpy as np
 
@@ -58,7 +59,7 @@ def control_point_indices(path, max_spacing: float = MAX_POINT_SPACING) -> np.nd
     return idx
 
 
-def slicer_markups(path, volume=None, *, name: str = "stingnlp path") -> dict:
+def slicer_markups(path, volume: Any = None, *, name: str = "stingnlp path") -> dict:
     """The Markups document (a dict) for a :class:`~stingnlp.path3d.Path3D`.
 
     Parameters
@@ -112,9 +113,10 @@ def slicer_markups(path, volume=None, *, name: str = "stingnlp path") -> dict:
         "measurements": [],
         "display": {"visibility": True, "opacity": 1.0, "color": [1.0, 0.5, 0.5], "glyphScale": 2.0},
     }
-    doc = {"@schema": SCHEMA_URL, "markups": [curve, fid]}
-    if volume is not None and getattr(volume, "name", ""):
-        doc["stingnlp"] = {"volume": volume.name, "frame_of_path": "RAS"}
+    doc: dict[str, Any] = {"@schema": SCHEMA_URL, "markups": [curve, fid]}
+    vname = str(getattr(volume, "name", None) or "")
+    if vname:
+        doc["stingnlp"] = {"volume": vname, "frame_of_path": "RAS"}
     return doc
 
 

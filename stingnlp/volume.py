@@ -37,6 +37,8 @@ peak; twice as fine (×8 voxels) ×7–8 the time in the same units and ×2 the 
 
 from __future__ import annotations
 
+from typing import Any
+
 import math
 import os
 from functools import cached_property
@@ -211,7 +213,7 @@ class Volume:
         if not os.path.isfile(path):
             raise InputError(f"volume: expected a NIfTI file, got {path!r} (no such file)")
         try:
-            img = nib.load(path)
+            img: Any = nib.load(path)
             shape = img.shape
         except Exception as exc:  # nibabel raises many kinds on a bad file
             raise InputError(f"volume: expected a NIfTI file nibabel can read, got {path!r}: {exc}") from None
@@ -333,9 +335,11 @@ class Volume:
         coef = np.empty(tuple(n + 2 for n in m), dtype=np.float64, order="F")
         coef[1:-1, 1:-1, 1:-1] = ndimage.spline_filter(np.asarray(g, np.float64), order=3, mode="mirror")
         for ax in range(3):
-            lo, hi = [slice(None)] * 3, [slice(None)] * 3
+            lo: list[Any] = [slice(None)] * 3
+            hi: list[Any] = [slice(None)] * 3
             lo[ax], hi[ax] = 0, -1
-            src_lo, src_hi = [slice(None)] * 3, [slice(None)] * 3
+            src_lo: list[Any] = [slice(None)] * 3
+            src_hi: list[Any] = [slice(None)] * 3
             src_lo[ax], src_hi[ax] = 2, -3
             coef[tuple(lo)] = coef[tuple(src_lo)]
             coef[tuple(hi)] = coef[tuple(src_hi)]
