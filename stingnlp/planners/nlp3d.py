@@ -12,8 +12,11 @@ solver serves free, fixed and cone targets)::
 
 Clearance ≥ margin from the volume's B-spline at nodes and midpoints past the entry;
 the box is the volume's.  Warm starts are :func:`~.smooth3d.plan_smooth3d` paths (κ
-continuous; up to ``options.n_guesses`` seeds, the target's direction left to the NLP);
-the best valid solution by J is kept.  After each solve :func:`~stingnlp.validate3d.validate3d`
+continuous; up to ``options.n_guesses`` seeds, the target's direction left to the NLP),
+preceded by the single clear arc through the target when there is one
+(:mod:`~stingnlp.planners.nlp3d_quick`: no tree is grown when the NLP solves from it);
+the best valid solution by J is kept.  The warm starts are validated as fallback answers
+only when no solve succeeds.  After each solve :func:`~stingnlp.validate3d.validate3d`
 checks the dense path with no waiver; on a failure the margin grows and the mesh is
 refined as in 2-D.  Solvers are built once per (volume, probe, options, N), with start,
 target, arrival and weights as parameters, and cached on the volume; their derivatives
@@ -57,7 +60,12 @@ ARRIVAL_SLACK = 0.5
 #: 1e-6 on six bundled-volume cases (the Taylor derivatives): 0.66x the IPOPT time in
 #: total (iterations 42/27/20/58/18/16 -> 41/25/19/39/12/12), J within 7e-4 relative
 #: (the Magnus step's defect at 4 mm is 2.6e-7 mm, see :mod:`stingnlp.nlp.models3d`).
-DEFAULT_OPTIONS = NLPOptions(spacing=4.0, n_min=16, tol=1e-4)
+#: Then 6 mm and at least 8 intervals (the mesh bucket): a path under 48 mm (e.g.
+#: sidecar_straight, 44 mm) is solved on 8 intervals, 0.7x the IPOPT time there (33
+#: iterations of about half the cost against 41), J 0.2 % and its risk 2 % higher;
+#: 48-96 mm on 16 (r35_07_behind: 24 -> 16, J within 1e-4 relative); the step angle
+#: h·κmax stays ≤ 0.2 rad (the Magnus step's series hold to 0.4).
+DEFAULT_OPTIONS = NLPOptions(spacing=6.0, n_min=8, tol=1e-4)
 #: Start the first solve from a warm start with the warm solver (barrier 1e-4) and zero
 #: multipliers: the warm start is close to the optimum.  On six bundled-volume cases the
 #: same J (to 1e-5), 0.8× the IPOPT time in total (iterations 32/62/18/88/18/22 cold,
@@ -83,8 +91,16 @@ REPLAN_EXACT = True
 PIN_KAPPA = True
 #: How the transcription differentiates (:data:`stingnlp.nlp.transcription.DERIVATIVES`).
 DERIVATIVES = "taylor"
-#: IPOPT settings of the 3-D solves on top of the shared ones (both solvers).
+#: IPOPT settings of the 3-D solves on top of the shared ones (both solvers).  The
+#: shared adaptive barrier is kept: IPOPT's monotone one took 149 iterations against
+#: 178 on eight bundled-volume cases (seed 0, the 6 mm mesh; r50_07_behind 42 -> 12)
+#: but more on the straight case (33 -> 42) and stopped inside the cone of
+#: test_nlp3d's cone arrival at a J 8e-4 above the adaptive one's; the probing and
+#: LOQO oracles, a cold start from mu 1e-3 and a limited-memory Hessian were slower.
 IPOPT3D: dict = {"constr_viol_tol": 1e-6}
+#: Try the single planar arc from the start pose through the target (:mod:`.nlp3d_quick`)
+#: as the first warm start, before any tree is grown.
+QUICK_ARC = True
 
 
 def _arrival(target) -> np.ndarray:
@@ -291,9 +307,7 @@ class NLP3DPlanner:
         for g in self._candidates(guesses, provided, rng, start, target, ds, sw, attempts, entry):
             gpath = g.path if isinstance(g, PlanResult) else g
             if isinstance(g, PlanResult) and g.ok:
-                rep = validate_path(g.path, self.volume, self.probe, start, target, ds=ds)
-                if rep.ok:
-                    fallbacks.append(replace(g, report=rep))
+                fallbacks.append(g)         # validated (no waiver) only if no solve succeeds
             n = n_fixed or self._n_for(gpath.length)
             exact = getattr(gpath, "values", None)
             guess = dict(exact) if exact is not None else self.model.guess(gpath, n)
@@ -323,8 +337,9 @@ class NLP3DPlanner:
                           f"IPOPT {att.status} in {att.iterations} iterations")
         if last is not None:
             base["last_attempt"] = last
-        if fallbacks:
-            g = fallbacks[0]
+        reports = ((g, validate_path(g.path, self.volume, self.probe, start, target, ds=ds)) for g in fallbacks)
+        g = next((replace(g, report=rep) for g, rep in reports if rep.ok), None)
+        if g is not None:
             return result(Status.SOLVER_FAILURE, g.path, g.report, METHOD, start, target, sw, base,
                           f"IPOPT found no valid solution ({'; '.join(attempts)}); returning the valid "
                           f"{g.method} warm start as a fallback", fallback=True)
@@ -339,6 +354,14 @@ class NLP3DPlanner:
         yield from guesses
         if provided:
             return
+        if QUICK_ARC and entry:
+            from .nlp3d_quick import quick_arc
+
+            with sw("warm_start"):
+                q = quick_arc(self.volume, self.probe, start, target, ds)
+            attempts.append(f"quick arc:{'clear' if q is not None else 'blocked'}")
+            if q is not None:
+                yield q
         from .smooth3d import plan_smooth3d
 
         free = Target3D(target.x, target.y, target.z, tolerance=target.tolerance)
