@@ -32,6 +32,7 @@ import cases3d  # noqa: E402
 import compare3d  # noqa: E402
 import nlp3d_rows  # noqa: E402
 from stingnlp.geometry3d import Pose3D, Target3D  # noqa: E402
+from stingnlp.planners.arcs3d import planar_lower_bound  # noqa: E402
 from stingnlp.probe import Probe  # noqa: E402
 from stingnlp.volume import Volume  # noqa: E402
 
@@ -58,7 +59,8 @@ def run(names, seeds, *, ompl: bool, time_limit: float) -> dict:
         probe = Probe(rmin=c["rmin"], diameter=c["probe_diameter"], kappa_rate_max=c["kappa_rate_max"])
         start, target = Pose3D(*c["start"]), Target3D(*c["target"])
         nlp3d_rows.nlp_case(vol, probe, start, target, seeds[0], compare3d.DS)      # builds the solvers
-        row: dict = {"name": name, "planners": {}}
+        row: dict = {"name": name, "planners": {},
+                     "lower_bound": planar_lower_bound(start.position, start.direction, target.position, probe.rmin)}
         if ompl:
             row["planners"]["ompl-rrt"] = compare3d.ompl_case(vol, probe, start, target, time_limit=time_limit,
                                                               seed=i, field=field)
@@ -89,12 +91,20 @@ def summary(rows) -> dict:
         if o and o.get("valid"):
             per_case[row["name"]] = [r["time_built"] / o["time"] for r in row["nlp_seeds"] if r["valid"]]
     ratios = [v for vs in per_case.values() for v in vs]
+    risk_ompl = [r["risk"] / row["planners"]["ompl-rrt"]["risk"] for row in rows for r in row["nlp_seeds"]
+                 if r["valid"] and row["planners"].get("ompl-rrt", {}).get("valid")
+                 and row["planners"]["ompl-rrt"].get("risk")]
+    risk_warm = [r["risk"] / r["warm_risk"] for r in recs if r["valid"] and r.get("warm_risk")]
+    lb = [r["length"] / row["lower_bound"] for row in rows for r in row["nlp_seeds"] if r["valid"]]
     rp = [row["replan"] for row in rows if "replan" in row]
     rr = [r["replan_built"] / r["fresh_built"] for r in rp if r["replan_ok"] and r.get("fresh_ok")]
     return {"queries": len(recs), "valid": sum(r["valid"] for r in recs),
             "median_time_built_s": float(np.median([r["time_built"] for r in recs if r["valid"]])),
             "ratio_to_ompl_median": float(np.median(ratios)) if ratios else math.nan,
             "ratio_to_ompl_le_1": f"{sum(v <= 1.0 for v in ratios)}/{len(ratios)}",
+            "median_risk_over_ompl_rrt": float(np.median(risk_ompl)) if risk_ompl else math.nan,
+            "median_risk_over_warm_start": float(np.median(risk_warm)) if risk_warm else math.nan,
+            "median_length_over_lb": float(np.median(lb)) if lb else math.nan,
             "replans_valid": f"{sum(r['replan_ok'] for r in rp)}/{len(rp)}",
             "median_replan_s": float(np.median([r["replan_built"] for r in rp if r["replan_ok"]])) if rp else math.nan,
             "median_replan_over_fresh": float(np.median(rr)) if rr else math.nan,
