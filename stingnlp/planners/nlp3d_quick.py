@@ -12,10 +12,16 @@ smoothed tree (:func:`~.smooth3d.plan_smooth3d`) returns that same single arc af
 
 It is only a warm start (κ jumps from 0 to the arc's at the start, so the κ' bound is
 waived on it, as on RG-RRT's arcs, and it is never a fallback answer: its status is
-NO_PATH): the NLP makes κ
-continuous, imposes the target's direction, and its solution is validated.  When the
-NLP finds no valid path from it, the planner grows the trees as before.  No randomness:
-the same query gives the same arc.
+NO_PATH): the NLP makes κ continuous, imposes the target's direction, and its solution
+is validated.  When the NLP finds no valid path from it, the planner grows the trees as
+before.  No randomness: the same query gives the same arc.
+
+Tried and left out: the shortest clear chain of two arcs (8 turning directions × κ of
+0, ½, 1 κmax × first lengths 5–45 mm) when the single arc is blocked.  With the edge
+check's margin it halved the summed time of 18 blocked queries (6 cases × 3 seeds; the
+trees' 1–2.4 s outliers gone) at the same J, but from a chain hugging the ventricle of
+``test_nlp3d``'s ball the NLP ended infeasible or in a worse local optimum (its cone
+arrival no longer active); with a 2 mm margin no chain was clear on those cases.
 """
 
 from __future__ import annotations
