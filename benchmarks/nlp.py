@@ -5,7 +5,8 @@ built) query and to the cold plan, each replan checked by the validator, and the
 against the best of five globally smooth runs.  "Everything built" includes the replan
 window's solver (one untimed replan first).  A replan that fails counts against the
 planner unless its tip is shown infeasible (:func:`tip_evidence`).  The second query's
-time is broken down by stage (warm start, certificate, IPOPT, validation).
+time is broken down by stage (warm start, certificate, IPOPT, validation), and so is a
+replan's.
 
     python benchmarks/nlp.py [--repeats 3] [--cases coronal-default,axial-r80]
     python benchmarks/nlp.py --transcription   # mesh spacing × quadrature order
@@ -33,6 +34,8 @@ CASES = json.loads((ROOT / "tests" / "data" / "nlp_regression.json").read_text()
 STAGES = ("cspace", "warm_start", "build", "solve", "validate")
 #: Stages of the second (everything built) query.
 SECOND_STAGES = ("warm_start", "certificate", "solve", "validate")
+#: Stages of a replan.
+REPLAN_STAGES = ("build", "solve", "validate")
 
 
 def tip_pose(path, s=5.0, offset=1.0, dtheta=0.05):
@@ -97,7 +100,8 @@ def measure(case, repeat):
             # valid: the independent validator, κ' bound on, from the tip (not an entry)
             ok = again.ok and sn.validate(again.path, cs, probe, again.start, target, ds=0.5).ok
             why = None if ok else tip_evidence(cs, probe, again.start, target)
-            replans.append((ok, dt, why is not None, "window" in again.info))
+            replans.append((ok, dt, why is not None, "window" in again.info,
+                            {k: float(v) for k, v in again.timings.items()}))
             if why:
                 evidence.append(f"{case['name']} tip {offset:+g} mm {dtheta:+g} rad: {why}")
     t_replan = statistics.median(t for ok, t, *_ in replans if ok) if any(r[0] for r in replans) else math.nan
@@ -108,6 +112,7 @@ def measure(case, repeat):
         "ok": cold.ok and second.ok, "replans_ok": sum(r[0] for r in replans),
         "replans_infeasible": sum(r[2] for r in replans), "replans_window": sum(r[0] and r[3] for r in replans),
         "replan_times": [r[1] for r in replans if r[0]], "evidence": evidence,
+        "replan_stages": [r[4] for r in replans if r[0]],
         "second_stages": {k: float(v) for k, v in second.timings.items()},
         "second_iterations": second.info.get("iterations"), "second_route": "; ".join(second.info.get("attempts", [])),
         "cold": t_cold, "stages": {k: stages.get(k, 0.0) for k in STAGES},
@@ -203,6 +208,14 @@ def main(argv=None):
         print(f"| {case['name']} | {statistics.median(r['second'] for r in runs):.3f} | "
               + " | ".join(f"{st[k]:.3f}" for k in SECOND_STAGES)
               + f" | {runs[0]['second_iterations']} | {runs[0]['second_route']} |")
+    print("\n| case | replans valid | replan s | " + " | ".join(f"{k} s" for k in REPLAN_STAGES) + " |")
+    print("|" + "---|" * (3 + len(REPLAN_STAGES)))
+    for case, runs in zip([c for c in CASES if not args.cases or c["name"] in args.cases.split(",")], all_runs):
+        st = {k: statistics.median([x.get(k, 0.0) for r in runs for x in r["replan_stages"]] or [math.nan])
+              for k in REPLAN_STAGES}
+        print(f"| {case['name']} | {sum(r['replans_ok'] for r in runs)}/{4 * len(runs)} | "
+              f"{statistics.median([t for r in runs for t in r['replan_times']] or [math.nan]):.4f} | "
+              + " | ".join(f"{st[k]:.4f}" for k in REPLAN_STAGES) + " |")
     print("\nfailed replans classified infeasible (with evidence):")
     for line in sorted({e for rr in all_runs for r in rr for e in r["evidence"]}):
         print(f"- {line}")

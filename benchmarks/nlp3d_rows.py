@@ -4,7 +4,8 @@ Called by :mod:`compare3d` (``--nlp-seeds 0,1,2``), in the same run as every oth
 planner.  Per case and seed: status, validity (validate3d, no waiver, re-checked here),
 time, the time with everything built (minus solver construction), risk, the warm start's
 risk, length.  Replanning: from the seed-0 solution, a tip 0.3 mm and 0.5° off the path at
-30 % of its length; the warm replan against a fresh query from that tip (solvers built).
+30 % of its length; the warm replan against a fresh query from that tip (solvers built),
+with the replan's stages and iterations.
 Scaling: the bundled volume and its ×2 refinement, each in its own process (peak RSS).
 """
 
@@ -64,7 +65,8 @@ def replan_case(vol, probe, res, target, ds):
     t_replan = time.perf_counter() - t0
     ok = r.path is not None and r.ok and validate3d(r.path, vol, probe, tip, target).ok
     rec = {"replan_time": t_replan, "replan_built": t_replan - r.timings.get("build", 0.0), "replan_ok": bool(ok),
-           "replan_attempts": r.info.get("attempts")}
+           "replan_attempts": r.info.get("attempts"), "replan_stages": {k: float(v) for k, v in r.timings.items()},
+           "replan_iterations": r.info.get("iterations")}
     # a fresh query from the same tip with everything built (the warm start included)
     try:
         t0 = time.perf_counter()
@@ -102,6 +104,7 @@ def summarise_nlp(rows, ompl_name="ompl-rrt"):
         "median_time_built_s": float(np.median([r["time_built"] for r in solved])) if solved else math.nan,
         "median_ratio_to_ompl_rrt_time": float(np.median(t_ratio)) if t_ratio else math.nan,
         "max_ratio_to_ompl_rrt_time": float(np.max(t_ratio)) if t_ratio else math.nan,
+        "ratio_to_ompl_rrt_time_within_1": f"{sum(t <= 1.0 for t in t_ratio)}/{len(t_ratio)}",
         "median_risk_over_ompl_rrt": float(np.median(risk_ompl)) if risk_ompl else math.nan,
         "median_risk_over_warm_start": float(np.median(warm)) if warm else math.nan,
         "median_length_over_lb": float(np.median(lb)) if lb else math.nan,
@@ -119,7 +122,7 @@ def table_nlp(s) -> str:
         f"({s['ompl_solved_cases']} cases; missed {s['missed_ompl_cases']})",
         f"  per query: median {s['median_time_s']:.3f} s, with solvers built {s['median_time_built_s']:.3f} s; "
         f"/ OMPL RRT first-solution time: median {s['median_ratio_to_ompl_rrt_time']:.2f}, max "
-        f"{s['max_ratio_to_ompl_rrt_time']:.2f}",
+        f"{s['max_ratio_to_ompl_rrt_time']:.2f}, ≤ 1× on {s.get('ratio_to_ompl_rrt_time_within_1', '?')} case-seeds",
         f"  risk / OMPL RRT's: {s['median_risk_over_ompl_rrt']:.3f}; risk / warm start's: "
         f"{s['median_risk_over_warm_start']:.3f}; length / planar LB: {s['median_length_over_lb']:.3f}",
         f"  replans: {s['replan_success']}/{s['replans']} valid; median {s['median_replan_s']:.3f} s vs fresh "

@@ -307,7 +307,9 @@ class NLPPlanner:
             n = att.n
             tr = self.transcription(n)
             if (att.lam_x.size, att.lam_g.size) == (tr.x.size, tr.g.size):   # the same problem
-                lam = att.duals
+                from .nlp_replan import moved_duals_2d      # moved along s onto the remainder's mesh
+
+                lam = moved_duals_2d(self, att, tr, previous.path, start, target)
         res = self._run(start, target, [guess_path], True, None, ds, weights, entry_curvature, sw=sw,
                         n_fixed=n, lam=lam)
         if res.ok:

@@ -10,7 +10,20 @@ splices the rest of the previous path on, and validates the whole path from the 
 the target with the usual refinement loop (:func:`~stingnlp.nlp.refine.solve_refined`).
 The window's mesh has a fixed size (a multiple of the planner's mesh bucket), so its
 solver is built once per planner.  Where the window reaches the target, or the local
-solve gives no valid path, the caller replans the whole remainder as before.
+solve gives no valid path, the caller replans the whole remainder as before, from the
+previous multipliers moved along s onto the remainder's mesh (:func:`moved_duals_2d`):
+on the 20 feasible replans of ``benchmarks/nlp.py`` (five coronal cases × four tips)
+IPOPT takes 5-9 iterations instead of 7-12 with the multipliers reused index by index,
+10-15 % less time, all valid.
+
+Tried and not kept (Dec 2026, measured): a few full SQP steps (CasADi ``sqpmethod``,
+exact Hessian, qpOASES) from the moved solution converge in 3 steps in 2-D and 4 in 3-D,
+but one QP costs 3.6 ms on the 2-D window (166 variables, 263 rows), more than an IPOPT
+iteration (1.7-2.5 ms), and 0.2-1.3 s in 3-D, where full steps also diverge on the
+ball-volume test case: replan / fresh built query 0.49 (2-D) and 4.1 (3-D) against
+IPOPT's warm replan's 0.42 and 0.73.  Convexification ("regularize") stalls on the
+linear c_min direction; qrqp, ipqp, OSQP, DAQP, HiGHS and proxqp fail on these
+indefinite QPs or are slower.
 """
 
 from __future__ import annotations
@@ -35,6 +48,19 @@ JOIN_CLEARANCE_MM = 1.0
 JOIN_KAPPA = 0.5
 #: ... for this far either side of the junction (mm).
 JOIN_FREE_MM = 5.0
+
+
+def moved_duals_2d(planner, att, tr, path, start, target):
+    """The previous attempt's multipliers moved onto the mesh of the remainder of
+    ``path`` from its point nearest ``start`` (same N), scaled by D_old / D_new (J's
+    terms are per mm of D = |target - start|, which the tip shortens)."""
+    from ..nlp.warm import moved_duals
+
+    i = int(np.argmin(np.hypot(path.x - start.x, path.y - start.y)))
+    s0 = float(path.s[i])
+    d_old = float(tr.p.unpack(att.p)["D"][0])
+    d_new = planner._query(start, target, planner.weights, 1.0).distance
+    return moved_duals(att, tr, tr, s0, float(path.length) - s0, scale=d_old / max(d_new, 1e-9))
 
 
 def window_intervals(planner, length: float) -> int:

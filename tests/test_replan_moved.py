@@ -1,0 +1,73 @@
+"""The 2-D whole-remainder replan starts IPOPT from the previous multipliers moved
+along s onto the remainder's mesh (:func:`stingnlp.planners.nlp_replan.moved_duals_2d`)."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import stingnlp as sn
+from stingnlp.planners import nlp_replan
+from stingnlp.planners.nlp import NLPOptions, NLPPlanner
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _tip(path, s=5.0, offset=1.0, dtheta=0.05):
+    i = int(np.searchsorted(path.s, s))
+    n = path.theta[i] + math.pi / 2
+    return sn.Pose(path.x[i] + offset * math.cos(n), path.y[i] + offset * math.sin(n), path.theta[i] + dtheta)
+
+
+@pytest.fixture(scope="module")
+def case2d():
+    c = next(c for c in json.loads((ROOT / "tests" / "data" / "nlp_regression.json").read_text())["cases"]
+             if c["name"] == "coronal-curved-r50")
+    planner = NLPPlanner(sn.ConfigurationSpace.from_image(ROOT / "maps" / f"{c['map']}.png"), sn.Probe(rmin=c["rmin"]))
+    target = sn.Target(*c["target"], heading=c["target_heading"])
+    res = planner.plan(c["start"], target, rng=0)
+    assert res.ok, res.message
+    return planner, res, target
+
+
+def test_moved_duals_from_the_start_are_the_previous_ones(case2d):
+    # from the path's own start the remainder is the whole path: nothing moves
+    planner, res, target = case2d
+    att = res.info["attempt"]
+    tr = planner.transcription(att.n)
+    p = res.path
+    start = sn.Pose(float(p.x[0]), float(p.y[0]), float(p.theta[0]))
+    lam_x, lam_g = nlp_replan.moved_duals_2d(planner, att, tr, p, start, target)
+    L = float(att.values["L"][0])
+    assert abs(p.length - L) < 1e-6 * L                     # the dense path is the solved curve
+    assert np.allclose(lam_x, att.lam_x, rtol=1e-6, atol=1e-12)
+    assert np.allclose(lam_g, att.lam_g, rtol=1e-6, atol=1e-12)
+
+
+def test_moved_duals_further_along_are_not_the_previous_ones(case2d):
+    # 20 mm along, the multipliers of the node blocks are resampled: they must differ
+    planner, res, target = case2d
+    att = res.info["attempt"]
+    tr = planner.transcription(att.n)
+    p = res.path
+    i = int(np.searchsorted(p.s, 20.0))
+    tip = sn.Pose(float(p.x[i]), float(p.y[i]), float(p.theta[i]))
+    lam_x, lam_g = nlp_replan.moved_duals_2d(planner, att, tr, p, tip, target)
+    assert lam_g.shape == att.lam_g.shape and np.all(np.isfinite(lam_g))
+    assert not np.allclose(lam_g, att.lam_g, rtol=1e-3, atol=1e-9)
+
+
+def test_whole_remainder_replan_from_moved_duals_is_valid(case2d):
+    # no window: the whole remainder is re-solved from the moved multipliers
+    planner, res, target = case2d
+    whole = NLPPlanner(planner.cspace, planner.probe, options=NLPOptions(replan_window=0.0))
+    prev = whole.plan(res.start, target, rng=0)
+    tip = _tip(prev.path, offset=-1.0, dtheta=-0.05)
+    r = whole.replan(prev, tip)
+    assert r.ok, r.message
+    assert "window" not in r.info
+    assert sn.validate(r.path, whole.cspace, whole.probe, r.start, target, ds=0.5).ok
