@@ -69,12 +69,17 @@ def geometric_curvature(points, s):
     Returns
     -------
     s_k : ndarray (N-2,)
-        Arc length of the interior samples.
+        Where each curvature vector applies: the interior sample moved by a quarter of
+        the difference of its two steps.  The turn between two chords is the integral of
+        κ between their midpoints, so with steps a (before) and b (after) it is κ at
+        s + (b − a)/4 to second order; placing it at s instead would bias the rate by
+        about κ′·|b − a|/(2·step) wherever the steps alternate (a strided selection of
+        uniform samples: 4 % at κ′max with steps 0.1 mm ± 0.014 mm).
     kvec : ndarray (N-2, 3)
         (turn of chord j against chord j-1) / (mean of the two steps), along the change
         of the chord direction.
     s_r : ndarray (N-3,)
-        Midpoints between interior samples.
+        Midpoints between those places.
     rate : ndarray (N-3,)
         |(I − T Tᵀ) Δk/Δs| with T the chord between the two samples.
     """
@@ -84,7 +89,7 @@ def geometric_curvature(points, s):
     turn = _angle(cu[:-1], cu[1:])
     span = 0.5 * (h[1:] + h[:-1])
     kvec = (turn / span)[:, None] * _unit(cu[1:] - cu[:-1])
-    sk = s[1:-1]
+    sk = s[1:-1] + 0.25 * (h[1:] - h[:-1])
     if len(sk) > 1:
         dk = np.diff(kvec, axis=0) / np.diff(sk)[:, None]
         t = cu[1:-1]
@@ -119,6 +124,14 @@ def _curvature_checks(out, s, P, T, K, start_dir, probe, check_rate, where):
     sk, kg, sr, rate = geometric_curvature(Ps, ss)
     kgn = np.linalg.norm(kg, axis=1)
     _report_runs(out, "kappa", sk, kgn, kmax, kgn > kmax * (1 + KAPPA_RTOL), detail="chord turning" + tag)
+    if m > 1:
+        # the rate on chords of exactly m samples, from every phase (as in 2-D): the
+        # selection above mixes chords of m and m + 1 samples, whose chord-midpoint
+        # errors (∝ κ′·h²) differ and leave about 1 % at κ′max in the rate
+        phases = [geometric_curvature(P[r::m], s[r::m])[2:] for r in range(m)]
+        sr, rate = (np.concatenate(a) for a in zip(*phases))
+        order = np.argsort(sr, kind="stable")
+        sr, rate = sr[order], rate[order]
     if check_rate:
         _report_runs(out, "kappa_rate", sr, rate, rmax, rate > rmax * (1 + KAPPA_RATE_RTOL),
                      detail="chord turning" + tag)

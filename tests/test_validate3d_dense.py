@@ -156,7 +156,9 @@ AT_BOUND = [
 ]
 
 
-@pytest.mark.parametrize("h", [0.001, 0.01, 0.1])
+#: 1/70 mm is dense_step at rmin 35 mm, κ′max 0.002 (what the planners use): the
+#: checker's 0.1 mm chords are then 7 or 8 samples, which must not bias the rate.
+@pytest.mark.parametrize("h", [0.001, 0.01, 1.0 / 70.0, 0.03, 0.1])
 @pytest.mark.parametrize("name,make,probe", AT_BOUND, ids=[a[0] for a in AT_BOUND])
 def test_curves_at_the_bounds_pass_densely(free_volume, name, make, probe, h):
     dense = make(h)
