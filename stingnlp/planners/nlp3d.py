@@ -209,14 +209,14 @@ class NLP3DPlanner:
         return st
 
     def _path(self, att, start, target, ds):
-        """The dense solved curve as a Path3D at spacing ≤ ``ds``, and its validation."""
+        """The solved curve as a Path3D at spacing ≤ ``ds``, and its validation, with the
+        curve itself handed to the validator at ``dense_step`` (what happens between the
+        path's samples is checked too)."""
         curve = self.model.curve(att.values, start)
-        m = max(1, int(math.ceil(curve.length / ds - 1e-9)))
-        s = np.linspace(0.0, curve.length, m + 1)
-        pts, F, k = curve(s)
-        cur = F[:, :, 1] * k[:, :1] + F[:, :, 2] * k[:, 1:]
-        path = make_path(s, pts, F[:, :, 0], cur, METHOD, start, target, self.probe, volume=self.volume)
-        return path, validate_path(path, self.volume, self.probe, start, target, ds=ds), curve
+        path = make_path(*_samples(curve, ds), METHOD, start, target, self.probe, volume=self.volume)
+        report = validate_path(path, self.volume, self.probe, start, target, ds=ds,
+                               dense=lambda step: _samples(curve, step))
+        return path, report, curve
 
     def _optimise(self, start, target, guess, n, weights, ds, sw, lam=None, kappa0=None):
         """Solve from ``guess``, then refine until the dense path passes validate3d
@@ -404,6 +404,15 @@ class NLP3DPlanner:
             attempts.append(f"{g.method}:{g.status.value}")
             if g.path is not None:
                 yield g
+
+
+def _samples(curve, step):
+    """``(s, points, tangents, curvature vectors)`` of a solved curve, uniform in s at
+    spacing ≤ ``step`` (mm)."""
+    m = max(1, int(math.ceil(curve.length / step - 1e-9)))
+    s = np.linspace(0.0, curve.length, m + 1)
+    pts, F, k = curve(s)
+    return s, pts, F[:, :, 0], F[:, :, 1] * k[:, :1] + F[:, :, 2] * k[:, 1:]
 
 
 def _as_paths(initial):
