@@ -95,7 +95,7 @@ def path_cost(path: Path, cspace, weights=None) -> float:
 
 def corridor_warm_starts(cspace, probe, start, target, *, k: int = 3, weights=None, options=None,
                          ds: float = 0.5, tube: float = TUBE_MM, max_searches: int | None = None,
-                         log: list | None = None) -> list[Path]:
+                         log: list | None = None, open_pixels: np.ndarray | None = None) -> list[Path]:
     """Warm starts in the ``k`` cheapest distinct homotopy classes found (module doc).
 
     Parameters
@@ -117,6 +117,11 @@ def corridor_warm_starts(cspace, probe, start, target, *, k: int = 3, weights=No
     log : list, optional
         Receives each search's ``info`` dict (expansions, levels, why it stopped), with
         ``"cut"`` (None for the first search, else the index of the cut).
+    open_pixels : ndarray of bool, optional
+        Where other classes may still be cheaper (the NLP's certificate,
+        :func:`~stingnlp.planners.nlp_quick.certify`): a cut round a component with no
+        such pixel is not searched (of the ``max_searches`` − 1 nearest cuts, only
+        those that meet them are).  None: every cut is searched.
 
     Returns
     -------
@@ -159,7 +164,7 @@ def corridor_warm_starts(cspace, probe, start, target, *, k: int = 3, weights=No
         base = _start_cost(cost_to_go(cspace, target, weights), cspace, start)
         # one cut per generator component, nearest to the cheapest path first; a cut
         # whose cost-to-go (curvature ignored) is far above the best is not searched
-        for n_cut, cut in enumerate(_cuts(cspace, best, generators, max_searches - 1)):
+        for n_cut, cut in enumerate(_cuts(cspace, best, generators, max_searches - 1, open_pixels)):
             if len(kept) >= k:
                 break
             blocked = cut & ~keep_free
@@ -194,7 +199,7 @@ def _start_cost(field, cspace, start) -> float:
     return float(win.min()) if win.size else math.inf
 
 
-def _cuts(cspace, path: Path, generators: np.ndarray, limit: int):
+def _cuts(cspace, path: Path, generators: np.ndarray, limit: int, open_pixels=None):
     """Blocked masks that force a path onto the other side of a generator component.
 
     For each component of ``generators`` not touching the map border (only those make
@@ -202,7 +207,8 @@ def _cuts(cspace, path: Path, generators: np.ndarray, limit: int):
     pixels, nearest to ``path`` first: the ray from the component's pixel nearest to the
     path through the path's nearest point, out to the border, :data:`CUT_PX` pixels
     thick.  The path crosses it; a path that may not cross it passes the component on
-    the other side (the loop of the two encloses it).
+    the other side (the loop of the two encloses it).  With ``open_pixels``, only the
+    components that meet them.
     """
     # obstacle and high-risk tissue apart: a risky band along the border must not join
     # an interior obstacle to the border
@@ -227,7 +233,10 @@ def _cuts(cspace, path: Path, generators: np.ndarray, limit: int):
     near = ndimage.minimum(dist, labels, ids)
     h, w = cspace.shape
     reach = 2.0 * math.hypot(h, w)
-    for lab in ids[np.argsort(near, kind="stable")][:max(limit, 0)]:
+    order = ids[np.argsort(near, kind="stable")][:max(limit, 0)]
+    if open_pixels is not None and order.size:
+        order = order[np.asarray(ndimage.maximum(open_pixels.astype(np.uint8), labels, order), bool)]
+    for lab in order:
         rr, cc = np.nonzero(labels == lab)
         m = int(np.argmin(dist[rr, cc]))
         r0, c0 = float(rr[m]), float(cc[m])

@@ -88,6 +88,11 @@ class NLPOptions:
     #: IPOPT iteration limit and tolerance
     max_iter: int = 400
     tol: float = 1e-6
+    #: further IPOPT settings of the solvers (name → value, over the transcription's
+    #: defaults; kept as a sorted tuple of pairs so that the options stay hashable)
+    ipopt: object = ()
+    #: how the solvers' derivatives are made (:data:`stingnlp.nlp.transcription.DERIVATIVES`)
+    derivatives: str = "mx"
     #: which planner makes the warm starts when none is given: "corridors" (the
     #: default: the lattice search's ``corridors`` cheapest distinct homotopy classes,
     #: deterministic; every one is solved and the best valid optimum by J kept; only
@@ -143,6 +148,15 @@ class NLPOptions:
                 raise InputError(f"{name}: expected an integer >= {lo}, got {v!r}")
         if self.n_min > self.n_max:
             raise InputError(f"n_min, n_max: expected n_min <= n_max, got {self.n_min}, {self.n_max}")
+        from ..nlp.transcription import DERIVATIVES
+
+        if self.derivatives not in DERIVATIVES:
+            raise InputError(f"derivatives: expected one of {', '.join(map(repr, DERIVATIVES))}, "
+                             f"got {self.derivatives!r}")
+        ip = dict(self.ipopt) if isinstance(self.ipopt, (dict, tuple, list)) else None
+        if ip is None or not all(isinstance(k, str) for k in ip):
+            raise InputError(f"ipopt: expected a dict of IPOPT settings, got {self.ipopt!r}")
+        object.__setattr__(self, "ipopt", tuple(sorted(ip.items())))
         if self.search is not None:
             from .search import SearchOptions
 
@@ -205,7 +219,8 @@ class NLPPlanner:
         """The (cached) transcription and solvers for N = ``n`` intervals."""
         if n not in self._solvers:
             self._solvers[n] = Transcription(self.problem, self.model, self.cspace.fields_function, n,
-                                             max_iter=self.options.max_iter, tol=self.options.tol)
+                                             max_iter=self.options.max_iter, tol=self.options.tol,
+                                             derivatives=self.options.derivatives, ipopt=dict(self.options.ipopt))
         return self._solvers[n]
 
     def _query(self, start, target, weights, length):
@@ -346,7 +361,7 @@ class NLPPlanner:
 
         global_ok = False
         corridors = []          # the corridor warm starts, kept for replanning
-        quick: list = []        # the quick route's arc, if it was tried
+        quick: list = []        # the quick route's arc, if it was tried, then its certificate's open pixels
         for g in self._candidates(guesses, provided, rng, start, target, weights, ds, sw, attempts, corridors,
                                   quick):
             if g is _END_GLOBAL:
@@ -372,7 +387,7 @@ class NLPPlanner:
             if not record_attempt(path, report, att, broken, attempts, failures):
                 continue
             solutions.append((path, report, att, g))
-            if quick and g is quick[0] and self._certified(path, att, start, target, weights, sw, attempts):
+            if quick and g is quick[0] and self._certified(path, att, start, target, weights, sw, attempts, quick):
                 break
             if len(solutions) >= opts.n_solutions and (global_ok or opts.warm_start != "corridors" or provided):
                 break
@@ -399,14 +414,16 @@ class NLPPlanner:
         return result(Status.NO_PATH, None, None, "nlp", start, target, sw, base_info,
                       f"no valid path: {what} ({'; '.join(attempts) or 'no attempts'})")
 
-    def _certified(self, path, att, start, target, weights, sw, attempts) -> bool:
+    def _certified(self, path, att, start, target, weights, sw, attempts, quick) -> bool:
         """Whether the quick route's solution needs no corridor search (its J beats
-        every other class's lower bound, :func:`~stingnlp.planners.nlp_quick.certified`)."""
-        from .nlp_quick import certified
+        every other class's lower bound, :func:`~stingnlp.planners.nlp_quick.certify`);
+        the pixels where other classes may still be cheaper are appended to ``quick``."""
+        from .nlp_quick import certify
 
         with sw("certificate"):
-            ok = certified(self.cspace, path, att.objective, target, weights,
-                           self._query(start, target, weights, path.length).distance)
+            ok, open_pixels = certify(self.cspace, path, att.objective, target, weights,
+                                      self._query(start, target, weights, path.length).distance)
+        quick.append(open_pixels)
         attempts.append("arc: certified, no cheaper corridor" if ok else "arc: not certified, corridor search")
         return ok
 
@@ -430,8 +447,11 @@ class NLPPlanner:
         if self.options.warm_start == "corridors":
             try:
                 with sw("warm_start"):
+                    # with a valid quick solution, only round the components its certificate left open
+                    open_pixels = quick[1] if len(quick) > 1 else None
                     found = corridor_warm_starts(self.cspace, self.probe, start, target, k=self.options.corridors,
-                                                 weights=weights, options=self.options.search, ds=ds)
+                                                 weights=weights, options=self.options.search, ds=ds,
+                                                 open_pixels=open_pixels)
             except InputError as exc:  # a replanning tip rejected as an entry
                 attempts.append(f"no corridor warm start: {exc}")
                 found = []

@@ -139,7 +139,7 @@ def _as_path(cspace, probe, rows, ds) -> Path:
     return path.with_costs(path_costs(path, cspace, probe))
 
 
-def class_bounds(cspace, path: Path, target, weights) -> np.ndarray:
+def class_bounds(cspace, path: Path, target, weights, *, components: bool = False):
     """Lower bounds of ∫(α + γ·risk) ds over the paths that go round a whole generator
     component on the other side than ``path`` (module doc).
 
@@ -151,11 +151,16 @@ def class_bounds(cspace, path: Path, target, weights) -> np.ndarray:
     target : Target
     weights : (α, β, γ)
 
+    components : bool
+        Also return the components' labels.
+
     Returns
     -------
     ndarray
         One bound (weighted mm) per component; empty when the map has none, ``-inf``
         for a component with no ray clear of ``path``.
+    (labels, ids) : (ndarray, ndarray), with ``components``
+        The label image and the label of each bound's component (None when there are none).
     """
     sx, sy = float(path.x[0]), float(path.y[0])
     tx, ty = float(target.x), float(target.y)
@@ -188,13 +193,13 @@ def class_bounds(cspace, path: Path, target, weights) -> np.ndarray:
     labels = np.where(lab2 > 0, lab2 + n1 - 1, lab1).astype(np.int32)
     n = n1 + n2 - 1
     if n <= 1:
-        return np.zeros(0)
+        return (np.zeros(0), None) if components else np.zeros(0)
     area = np.bincount(labels.ravel(), minlength=n)
     border = np.unique(np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]]))
     ids = np.arange(1, n)
     ids = ids[~np.isin(ids, border) & (area[ids] >= MIN_COMPONENT_PX)]
     if ids.size == 0:
-        return np.zeros(0)
+        return (np.zeros(0), None) if components else np.zeros(0)
     dist = cv2.distanceTransform((~guard).astype(np.uint8), cv2.DIST_L2, 3)
     # one sample per pixel along each ray, out past the border
     t = np.arange(int(math.ceil(math.hypot(h, w))) + 1, dtype=float)
@@ -215,7 +220,7 @@ def class_bounds(cspace, path: Path, target, weights) -> np.ndarray:
     best = np.min(np.where(inside & beyond, both[ri, ci], np.inf), axis=2)
     best = np.where(crosses, -np.inf, best)           # a ray across the path bounds nothing
     bounds = np.max(best, axis=1)
-    return bounds
+    return (bounds, (labels, ids)) if components else bounds
 
 
 def _relaxed_free(cspace, points) -> np.ndarray:
@@ -273,9 +278,24 @@ def certified(cspace, path: Path, objective: float, target, weights, distance: f
         True when every component's bound, less :data:`BOUND_SLACK`, divided by D and
         less β (the most the clearance term can take off), is at least ``objective``.
     """
-    bounds = class_bounds(cspace, path, target, weights)
+    return certify(cspace, path, objective, target, weights, distance)[0]
+
+
+def certify(cspace, path: Path, objective: float, target, weights, distance: float):
+    """:func:`certified`, and where the corridor search need not look when it is not.
+
+    Returns
+    -------
+    (bool, ndarray or None)
+        Whether certified, and the pixels of the components whose class is *not*
+        certified (None when there is no component).  A corridor cut that sends a path
+        round none of them cannot give a lower J
+        (:func:`~stingnlp.planners.corridors.corridor_warm_starts`, ``open_pixels``).
+    """
+    bounds, comp = class_bounds(cspace, path, target, weights, components=True)
     if bounds.size == 0:
-        return True
+        return True, None
     beta = float(weights[1])
-    lower = (1.0 - BOUND_SLACK) * bounds / distance - beta
-    return bool(np.all(lower >= objective))
+    good = (1.0 - BOUND_SLACK) * bounds / distance - beta >= objective
+    labels, ids = comp
+    return bool(np.all(good)), np.isin(labels, ids[~good])
