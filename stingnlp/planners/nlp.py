@@ -91,8 +91,10 @@ class NLPOptions:
     #: further IPOPT settings of the solvers (name → value, over the transcription's
     #: defaults; kept as a sorted tuple of pairs so that the options stay hashable)
     ipopt: object = ()
-    #: how the solvers' derivatives are made (:data:`stingnlp.nlp.transcription.DERIVATIVES`)
-    derivatives: str = "mx"
+    #: how the solvers' derivatives are made (:data:`stingnlp.nlp.transcription.DERIVATIVES`):
+    #: "taylor" (exact, the fields' Taylor data in one SX graph) took 0.86-0.88x the IPOPT time
+    #: of "mx" on the benchmark cases, with the same iterates (J equal to 1e-14)
+    derivatives: str = "taylor"
     #: which planner makes the warm starts when none is given: "corridors" (the
     #: default: the lattice search's ``corridors`` cheapest distinct homotopy classes,
     #: deterministic; every one is solved and the best valid optimum by J kept; only

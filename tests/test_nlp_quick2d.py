@@ -1,0 +1,104 @@
+"""The 2-D NLP's per-query savings (issue 10): the corridor search only goes round the
+components that the quick route's certificate left open, and the solver settings
+(``NLPOptions.derivatives``, ``NLPOptions.ipopt``) reach the transcription.  Same
+optimum as the full search, every returned path valid, deterministic."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import stingnlp as sn
+from stingnlp.planners.corridors import class_generators, corridor_warm_starts
+from stingnlp.planners.nlp import NLPOptions, NLPPlanner
+from stingnlp.planners.nlp_quick import arc_guess, certify
+
+from conftest import MAPS
+from test_search import two_corridors
+
+#: The coronal map's default query (benchmarks/cases.json "coronal/default"): the arc's
+#: solution is not certified (a small island beside it), the corridor search runs.
+DEFAULT = ((12.0, 52.0, 0.412486), (48.0, 94.0), 35.0)
+
+
+@pytest.fixture(scope="module")
+def default_query():
+    cs = sn.ConfigurationSpace.from_image(MAPS / "coronal.png")
+    start, target, rmin = DEFAULT
+    return cs, sn.Probe(rmin=rmin), sn.Pose(*start), sn.Target(*target)
+
+
+def _quick_solution(cs, probe, start, target):
+    pl = NLPPlanner(cs, probe)
+    arc = arc_guess(cs, probe, start, target, 0.5)
+    assert arc is not None
+    res = pl.plan(start, target, initial=[arc])
+    assert res.ok
+    d = float(np.hypot(target.x - start.x, target.y - start.y))
+    return pl, res, d
+
+
+def test_certificate_leaves_open_only_generator_components(default_query):
+    cs, probe, start, target = default_query
+    pl, res, d = _quick_solution(cs, probe, start, target)
+    ok, open_px = certify(cs, res.path, res.info["objective"], target, pl.weights, d)
+    assert not ok and open_px is not None and open_px.any()
+    assert not np.any(open_px & ~class_generators(cs, pl.weights))
+    # an objective every class beats: all open; one none can beat: certified, none open
+    ok_lo, open_lo = certify(cs, res.path, -1e9, target, pl.weights, d)
+    assert ok_lo and not open_lo.any()
+    ok_hi, open_hi = certify(cs, res.path, 1e9, target, pl.weights, d)
+    assert not ok_hi and open_hi.sum() > open_px.sum()
+
+
+def test_open_pixels_restrict_the_cuts_searched(default_query):
+    cs, probe, start, target = default_query
+    full, none, part = [], [], []
+    a = corridor_warm_starts(cs, probe, start, target, k=3, log=full)
+    b = corridor_warm_starts(cs, probe, start, target, k=3, log=none, open_pixels=np.zeros(cs.shape, bool))
+    pl, res, d = _quick_solution(cs, probe, start, target)
+    _, open_px = certify(cs, res.path, res.info["objective"], target, pl.weights, d)
+    corridor_warm_starts(cs, probe, start, target, k=3, log=part, open_pixels=open_px)
+    assert len(full) > len(part) > len(none) == 1         # the first (uncut) search always runs
+    assert [c["cut"] for c in none] == [None]
+    np.testing.assert_array_equal(a[0].points, b[0].points)   # the cheapest corridor is the same
+
+
+def test_restricted_search_finds_the_full_searchs_optimum(default_query):
+    cs, probe, start, target = default_query
+    res = NLPPlanner(cs, probe).plan(start, target, rng=0)
+    assert res.ok and sn.validate(res.path, cs, probe, start, target, ds=0.5).ok
+    assert "arc: not certified, corridor search" in res.info["attempts"]
+    # every corridor of the unrestricted search, solved: none is better
+    found = corridor_warm_starts(cs, probe, start, target, k=3)
+    best = NLPPlanner(cs, probe).plan(start, target, initial=found, rng=0)
+    assert best.ok
+    assert res.info["objective"] <= best.info["objective"] + 1e-6
+    again = NLPPlanner(cs, probe).plan(start, target, rng=5)
+    np.testing.assert_array_equal(again.path.points, res.path.points)
+
+
+def test_two_corridors_still_take_the_cheaper_longer_one():
+    cs, probe, start, target = two_corridors()
+    for seed in (0, 1):
+        res = NLPPlanner(cs, probe).plan(start, target, rng=seed)
+        assert res.ok and sn.validate(res.path, cs, probe, start, target, ds=0.5).ok
+        assert res.path.y.max() > 100.0                    # the lower, longer corridor
+
+
+def test_derivatives_and_ipopt_settings_reach_the_solver(default_query):
+    cs, probe, start, target = default_query
+    arc = arc_guess(cs, probe, start, target, 0.5)
+    js = {}
+    for der in ("mx", "taylor"):
+        pl = NLPPlanner(cs, probe, options=NLPOptions(derivatives=der))
+        js[der] = pl.plan(start, target, initial=[arc]).info["objective"]
+    assert js["mx"] == pytest.approx(js["taylor"], rel=1e-8)
+    capped = NLPPlanner(cs, probe, options=NLPOptions(ipopt={"max_iter": 2})).plan(start, target, initial=[arc])
+    assert capped.info["last_attempt"].status == "Maximum_Iterations_Exceeded"
+
+
+@pytest.mark.parametrize("kw", [{"derivatives": "fd"}, {"ipopt": 3}, {"ipopt": {1: 2}}])
+def test_bad_solver_options_are_input_errors(kw):
+    with pytest.raises(sn.InputError, match="expected"):
+        NLPOptions(**kw)
