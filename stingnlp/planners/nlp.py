@@ -104,6 +104,9 @@ class NLPOptions:
     #: with "corridors": first solve from the single arc through the target and skip the
     #: corridor search when no other class can be cheaper (:mod:`~stingnlp.planners.nlp_quick`)
     quick: bool = True
+    #: solve the quick route's arc with the warm solver (zero multipliers): the barrier
+    #: starts at 1e-4 and the arc is kept 1e-6 off the bounds (fewer IPOPT iterations)
+    quick_warm: bool = True
     #: homotopy classes (corridors) asked of :func:`~stingnlp.planners.corridors.corridor_warm_starts`
     corridors: int = 3
     #: lattice-search settings for the corridors (:class:`~stingnlp.planners.search.SearchOptions`;
@@ -384,7 +387,12 @@ class NLPPlanner:
                 continue
             n = n_fixed or self._n_for(gpath.length)
             guess = self.model.guess(gpath, n)
-            path, report, att, broken = self._optimise(start, target, guess, n, weights, kappa0, ds, sw, lam)
+            lam0 = lam
+            if quick and g is quick[0] and opts.quick_warm and lam is None:
+                # the arc is close to the optimum: start the barrier small, on the warm solver
+                tr = self.transcription(n)
+                lam0 = (np.zeros(tr.x.size), np.zeros(tr.g.size))
+            path, report, att, broken = self._optimise(start, target, guess, n, weights, kappa0, ds, sw, lam0)
             last = att
             if not record_attempt(path, report, att, broken, attempts, failures):
                 continue
