@@ -173,9 +173,10 @@ def class_bounds(cspace, path: Path, target, weights, *, components: bool = Fals
             cache.pop(next(iter(cache)))
         cache[key] = _cost_from(cspace, tx, ty, weights, _relaxed_free(cspace, [(tx, ty)]))
     to_target = cache[key]
-    from_start = _cost_from(cspace, sx, sy, weights, _relaxed_free(cspace, [(sx, sy)]))
+    free_start = _relaxed_free(cspace, [(sx, sy)])
+    from_start = _cost_from(cspace, sx, sy, weights, free_start)
     # in the other end's disc a field may be inf (margin): 0 is a lower bound there
-    near_start = _relaxed_free(cspace, [(sx, sy)]) & ~np.isfinite(to_target)
+    near_start = free_start & ~np.isfinite(to_target)
     near_target = _relaxed_free(cspace, [(tx, ty)]) & ~np.isfinite(from_start)
     both = np.where(near_start, 0.0, to_target) + np.where(near_target, 0.0, from_start)
     gen = class_generators(cspace, weights)
@@ -208,16 +209,16 @@ def class_bounds(cspace, path: Path, target, weights, *, components: bool = Fals
     # every component at once: (component, direction, sample) along the rays from the
     # component's pixel nearest the path
     r0, c0 = (np.array(v, float)[:, None, None] for v in zip(*ndimage.minimum_position(dist, labels, ids)))
-    ri, ci = np.rint(r0 + dr[None]).astype(int), np.rint(c0 + dc[None]).astype(int)
+    ri, ci = np.rint(r0 + dr[None]).astype(np.intp), np.rint(c0 + dc[None]).astype(np.intp)
     inside = (ri >= 0) & (ri < h) & (ci >= 0) & (ci < w)
-    ri, ci = np.clip(ri, 0, h - 1), np.clip(ci, 0, w - 1)
-    crosses = np.any(guard[ri, ci] & inside, axis=2)
+    flat = np.clip(ri, 0, h - 1) * w + np.clip(ci, 0, w - 1)      # flat pixel indices: one gather each
+    crosses = np.any(np.take(guard.ravel(), flat) & inside, axis=2)
     # a path round the whole component crosses the ray past its last pixel there
-    own = (labels[ri, ci] == ids[:, None, None]) & inside
+    own = (np.take(labels.ravel(), flat) == ids[:, None, None]) & inside
     m = own.shape[2]
     last = np.where(own.any(axis=2), m - 1 - np.argmax(own[:, :, ::-1], axis=2), 0)
     beyond = np.arange(m)[None, None, :] > last[:, :, None]
-    best = np.min(np.where(inside & beyond, both[ri, ci], np.inf), axis=2)
+    best = np.min(np.where(inside & beyond, np.take(both.ravel(), flat), np.inf), axis=2)
     best = np.where(crosses, -np.inf, best)           # a ray across the path bounds nothing
     bounds = np.max(best, axis=1)
     return (bounds, (labels, ids)) if components else bounds
