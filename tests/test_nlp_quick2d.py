@@ -14,7 +14,7 @@ from stingnlp.planners.nlp import NLPOptions, NLPPlanner
 from stingnlp.planners.nlp_quick import arc_guess, certify
 
 from conftest import MAPS
-from test_search import two_corridors
+from test_search import maze, two_corridors
 
 #: The coronal map's default query (benchmarks/cases.json "coronal/default"): the arc's
 #: solution is not certified (a small island beside it), the corridor search runs.
@@ -76,6 +76,17 @@ def test_restricted_search_finds_the_full_searchs_optimum(default_query):
     assert res.info["objective"] <= best.info["objective"] + 1e-6
     again = NLPPlanner(cs, probe).plan(start, target, rng=5)
     np.testing.assert_array_equal(again.path.points, res.path.points)
+
+
+def test_without_a_clear_arc_the_search_path_starts_the_quick_route():
+    cs, probe, start, target = maze()
+    assert arc_guess(cs, probe, start, target, 0.5) is None
+    res = NLPPlanner(cs, probe).plan(start, target, rng=0)
+    full = NLPPlanner(cs, probe, options=NLPOptions(quick=False)).plan(start, target, rng=0)
+    assert res.ok and full.ok and sn.validate(res.path, cs, probe, start, target, ds=0.5).ok
+    assert "search path: certified, no cheaper corridor" in res.info["attempts"]
+    assert len(res.info["corridors"]) == 1                  # the uncut search only: no cut searched
+    assert res.info["objective"] == pytest.approx(full.info["objective"], rel=1e-9)
 
 
 def test_two_corridors_still_take_the_cheaper_longer_one():

@@ -95,7 +95,8 @@ def path_cost(path: Path, cspace, weights=None) -> float:
 
 def corridor_warm_starts(cspace, probe, start, target, *, k: int = 3, weights=None, options=None,
                          ds: float = 0.5, tube: float = TUBE_MM, max_searches: int | None = None,
-                         log: list | None = None, open_pixels: np.ndarray | None = None) -> list[Path]:
+                         log: list | None = None, open_pixels: np.ndarray | None = None,
+                         uncut: Path | None = None) -> list[Path]:
     """Warm starts in the ``k`` cheapest distinct homotopy classes found (module doc).
 
     Parameters
@@ -122,6 +123,9 @@ def corridor_warm_starts(cspace, probe, start, target, *, k: int = 3, weights=No
         :func:`~stingnlp.planners.nlp_quick.certify`): a cut round a component with no
         such pixel is not searched (of the ``max_searches`` − 1 nearest cuts, only
         those that meet them are).  None: every cut is searched.
+    uncut : Path, optional
+        The first (uncut) search's path, from an earlier call with the same query
+        (``max_searches=1``): not searched again, and kept first.
 
     Returns
     -------
@@ -159,8 +163,12 @@ def corridor_warm_starts(cspace, probe, start, target, *, k: int = 3, weights=No
             kept.append(path.with_costs(dict(path.costs, search_cost=path_cost(path, cspace, weights))))
         return path
 
-    best = run(None, first)
-    if best is not None:
+    if uncut is None:
+        best = run(None, first)
+    else:
+        best = uncut
+        kept.append(uncut)
+    if best is not None and max_searches > 1:
         base = _start_cost(cost_to_go(cspace, target, weights), cspace, start)
         # one cut per generator component, nearest to the cheapest path first; a cut
         # whose cost-to-go (curvature ignored) is far above the best is not searched

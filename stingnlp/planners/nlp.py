@@ -21,9 +21,10 @@ path (and every ``dense`` extra constraint is checked on it); where it fails the
 grows by :data:`MARGIN_STEP_MM` (doubling) and the mesh is refined, and the NLP is solved
 again, warm-started from the previous primal and dual solution.
 
-Warm starts (``options.warm_start``), by default: arcs to the target, kept when no other
-corridor can be cheaper (:mod:`~stingnlp.planners.nlp_quick`), else the lattice search's
-cheapest corridors (:mod:`~stingnlp.planners.corridors`), each solved, the lowest valid J
+Warm starts (``options.warm_start``), by default: arcs to the target (or, where none is
+clear, the lattice search's cheapest path), kept when no other corridor can be cheaper
+(:mod:`~stingnlp.planners.nlp_quick`), else the lattice search's cheapest corridors round
+the components that the certificate left open (:mod:`~stingnlp.planners.corridors`), each solved, the lowest valid J
 kept (deterministic); RG-RRT and globally-smooth guesses (``rng``) when no corridor gives one.
 
 Solvers are built once per (map, probe, options, N) with start, target, weights and the
@@ -101,8 +102,10 @@ class NLPOptions:
     #: when none gives a valid optimum, RG-RRT and globally-smooth guesses follow),
     #: "rgrrt", "globally-smooth", or "both" (alternating, RG-RRT first)
     warm_start: str = "corridors"
-    #: with "corridors": first solve from the single arc through the target and skip the
-    #: corridor search when no other class can be cheaper (:mod:`~stingnlp.planners.nlp_quick`)
+    #: with "corridors": first solve from the single arc through the target (where no arc
+    #: is clear, from the lattice search's cheapest path) and skip the corridor search,
+    #: or its cuts round the components settled, when no other class can be cheaper
+    #: (:mod:`~stingnlp.planners.nlp_quick`)
     quick: bool = True
     #: solve the quick route's arc with the warm solver (zero multipliers): the barrier
     #: starts at 1e-4 and the arc is kept 1e-6 off the bounds (fewer IPOPT iterations)
@@ -388,7 +391,7 @@ class NLPPlanner:
             n = n_fixed or self._n_for(gpath.length)
             guess = self.model.guess(gpath, n)
             lam0 = lam
-            if quick and g is quick[0] and opts.quick_warm and lam is None:
+            if quick and g is quick[0] and g.method == "arcs" and opts.quick_warm and lam is None:
                 # the arc is close to the optimum: start the barrier small, on the warm solver
                 tr = self.transcription(n)
                 lam0 = (np.zeros(tr.x.size), np.zeros(tr.g.size))
@@ -397,7 +400,8 @@ class NLPPlanner:
             if not record_attempt(path, report, att, broken, attempts, failures):
                 continue
             solutions.append((path, report, att, g))
-            if quick and g is quick[0] and self._certified(path, att, start, target, weights, sw, attempts, quick):
+            if quick and g is quick[0] and self._certified(path, att, start, target, weights, sw, attempts, quick,
+                                                                 g.method == "arcs"):
                 break
             if len(solutions) >= opts.n_solutions and (global_ok or opts.warm_start != "corridors" or provided):
                 break
@@ -424,7 +428,7 @@ class NLPPlanner:
         return result(Status.NO_PATH, None, None, "nlp", start, target, sw, base_info,
                       f"no valid path: {what} ({'; '.join(attempts) or 'no attempts'})")
 
-    def _certified(self, path, att, start, target, weights, sw, attempts, quick) -> bool:
+    def _certified(self, path, att, start, target, weights, sw, attempts, quick, path_is_arc=True) -> bool:
         """Whether the quick route's solution needs no corridor search (its J beats
         every other class's lower bound, :func:`~stingnlp.planners.nlp_quick.certify`);
         the pixels where other classes may still be cheaper are appended to ``quick``."""
@@ -434,7 +438,8 @@ class NLPPlanner:
             ok, open_pixels = certify(self.cspace, path, att.objective, target, weights,
                                       self._query(start, target, weights, path.length).distance)
         quick.append(open_pixels)
-        attempts.append("arc: certified, no cheaper corridor" if ok else "arc: not certified, corridor search")
+        what = "arc" if path_is_arc else "search path"
+        attempts.append(f"{what}: certified, no cheaper corridor" if ok else f"{what}: not certified, corridor search")
         return ok
 
     def _candidates(self, guesses, provided, rng, start, target, weights, ds, sw, attempts, corridors, quick):
@@ -446,7 +451,8 @@ class NLPPlanner:
         from .rgrrt import plan_rgrrt
 
         o = self.options
-        if o.warm_start == "corridors" and o.quick and not (o.extra_costs or o.extra_constraints) and weights[0] > 0:
+        quick_ok = o.warm_start == "corridors" and o.quick and not (o.extra_costs or o.extra_constraints) and weights[0] > 0
+        if quick_ok:
             from .nlp_quick import arc_guess
 
             with sw("warm_start"):
@@ -455,17 +461,29 @@ class NLPPlanner:
                 quick.append(arc)
                 yield arc
         if self.options.warm_start == "corridors":
+            uncut = None
             try:
+                if quick_ok and not quick:
+                    # no clear arc: the lattice search's cheapest path starts the quick route instead
+                    with sw("warm_start"):
+                        one = corridor_warm_starts(self.cspace, self.probe, start, target, k=1, weights=weights,
+                                                   options=self.options.search, ds=ds, max_searches=1)
+                    if one:
+                        uncut = one[0]
+                        quick.append(uncut)
+                        corridors.append(uncut)
+                        yield uncut
                 with sw("warm_start"):
                     # with a valid quick solution, only round the components its certificate left open
                     open_pixels = quick[1] if len(quick) > 1 else None
                     found = corridor_warm_starts(self.cspace, self.probe, start, target, k=self.options.corridors,
                                                  weights=weights, options=self.options.search, ds=ds,
-                                                 open_pixels=open_pixels)
+                                                 open_pixels=open_pixels, uncut=uncut)
             except InputError as exc:  # a replanning tip rejected as an entry
                 attempts.append(f"no corridor warm start: {exc}")
                 found = []
             attempts.append(f"corridors:{len(found)}")
+            found = [f for f in found if f is not uncut]      # the uncut path was solved already
             corridors.extend(found)
             yield from found
             yield _END_GLOBAL
