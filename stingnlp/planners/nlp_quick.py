@@ -24,8 +24,15 @@ NLP solve itself.  Most queries do not need it:
    bound / D − β (the clearance reward is at most β; the regulariser is ≥ 0).  When
    every component's bound, less :data:`BOUND_SLACK` for the field's discretisation
    and the smoothed risk, is at least J*, no other class can beat the solution and the
-   corridor search is skipped.  Otherwise the planner runs it as before, the quick
-   solution kept among the candidates, so the best corridor still wins.
+   corridor search is skipped.  Otherwise the planner runs it, the quick solution kept
+   among the candidates, so the best corridor still wins; its cuts go only round the
+   components whose bound fell short (:func:`certify`'s open pixels): a class round
+   only settled components cannot beat J* either.
+
+Where no arc is clear, the lattice search's cheapest (uncut) path takes the arc's place:
+solved first, then certified the same way (the certificate holds for any valid solution).
+The arc is solved on the warm solver with zero multipliers (barrier from 1e-4; the arc is
+close to the optimum: 0.79x the IPOPT iterations on 33 benchmark cases, J within 1e-5).
 
 Everything is deterministic for a fixed map and query.
 """
