@@ -89,6 +89,14 @@ def test_without_a_clear_arc_the_search_path_starts_the_quick_route():
     assert res.info["objective"] == pytest.approx(full.info["objective"], rel=1e-9)
 
 
+def test_a_fresh_mesh_is_reported_as_build_not_query_time(default_query):
+    cs, probe, start, target = default_query
+    pl = NLPPlanner(cs, probe)
+    res = pl.plan(start, target, rng=0)             # the quick route builds its mesh's solvers
+    built = sum(pl.transcription(n).build_time for n in pl._solvers)
+    assert res.ok and res.timings.get("build", 0.0) >= built
+
+
 def test_two_corridors_still_take_the_cheaper_longer_one():
     cs, probe, start, target = two_corridors()
     for seed in (0, 1):

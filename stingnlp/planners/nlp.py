@@ -393,7 +393,8 @@ class NLPPlanner:
             lam0 = lam
             if quick and g is quick[0] and g.method == "arcs" and opts.quick_warm and lam is None:
                 # the arc is close to the optimum: start the barrier small, on the warm solver
-                tr = self.transcription(n)
+                with sw("build"):
+                    tr = self.transcription(n)
                 lam0 = (np.zeros(tr.x.size), np.zeros(tr.g.size))
             path, report, att, broken = self._optimise(start, target, guess, n, weights, kappa0, ds, sw, lam0)
             last = att
