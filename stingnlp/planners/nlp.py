@@ -21,9 +21,10 @@ path (and every ``dense`` extra constraint is checked on it); where it fails the
 grows by :data:`MARGIN_STEP_MM` (doubling) and the mesh is refined, and the NLP is solved
 again, warm-started from the previous primal and dual solution.
 
-Warm starts (``options.warm_start``), by default: arcs to the target, kept when no other
-corridor can be cheaper (:mod:`~stingnlp.planners.nlp_quick`), else the lattice search's
-cheapest corridors (:mod:`~stingnlp.planners.corridors`), each solved, the lowest valid J
+Warm starts (``options.warm_start``), by default: arcs to the target (or, where none is
+clear, the lattice search's cheapest path), kept when no other corridor can be cheaper
+(:mod:`~stingnlp.planners.nlp_quick`), else the lattice search's cheapest corridors round
+the components that the certificate left open (:mod:`~stingnlp.planners.corridors`), each solved, the lowest valid J
 kept (deterministic); RG-RRT and globally-smooth guesses (``rng``) when no corridor gives one.
 
 Solvers are built once per (map, probe, options, N) with start, target, weights and the
@@ -88,15 +89,27 @@ class NLPOptions:
     #: IPOPT iteration limit and tolerance
     max_iter: int = 400
     tol: float = 1e-6
+    #: further IPOPT settings of the solvers (name → value, over the transcription's
+    #: defaults; kept as a sorted tuple of pairs so that the options stay hashable)
+    ipopt: object = ()
+    #: how the solvers' derivatives are made (:data:`stingnlp.nlp.transcription.DERIVATIVES`):
+    #: "taylor" (exact, the fields' Taylor data in one SX graph) took 0.86-0.88x the IPOPT time
+    #: of "mx" on the benchmark cases, with the same iterates (J equal to 1e-14)
+    derivatives: str = "taylor"
     #: which planner makes the warm starts when none is given: "corridors" (the
     #: default: the lattice search's ``corridors`` cheapest distinct homotopy classes,
     #: deterministic; every one is solved and the best valid optimum by J kept; only
     #: when none gives a valid optimum, RG-RRT and globally-smooth guesses follow),
     #: "rgrrt", "globally-smooth", or "both" (alternating, RG-RRT first)
     warm_start: str = "corridors"
-    #: with "corridors": first solve from the single arc through the target and skip the
-    #: corridor search when no other class can be cheaper (:mod:`~stingnlp.planners.nlp_quick`)
+    #: with "corridors": first solve from the single arc through the target (where no arc
+    #: is clear, from the lattice search's cheapest path) and skip the corridor search,
+    #: or its cuts round the components settled, when no other class can be cheaper
+    #: (:mod:`~stingnlp.planners.nlp_quick`)
     quick: bool = True
+    #: solve the quick route's arc with the warm solver (zero multipliers): the barrier
+    #: starts at 1e-4 and the arc is kept 1e-6 off the bounds (fewer IPOPT iterations)
+    quick_warm: bool = True
     #: homotopy classes (corridors) asked of :func:`~stingnlp.planners.corridors.corridor_warm_starts`
     corridors: int = 3
     #: lattice-search settings for the corridors (:class:`~stingnlp.planners.search.SearchOptions`;
@@ -143,6 +156,15 @@ class NLPOptions:
                 raise InputError(f"{name}: expected an integer >= {lo}, got {v!r}")
         if self.n_min > self.n_max:
             raise InputError(f"n_min, n_max: expected n_min <= n_max, got {self.n_min}, {self.n_max}")
+        from ..nlp.transcription import DERIVATIVES
+
+        if self.derivatives not in DERIVATIVES:
+            raise InputError(f"derivatives: expected one of {', '.join(map(repr, DERIVATIVES))}, "
+                             f"got {self.derivatives!r}")
+        ip = dict(self.ipopt) if isinstance(self.ipopt, (dict, tuple, list)) else None
+        if ip is None or not all(isinstance(k, str) for k in ip):
+            raise InputError(f"ipopt: expected a dict of IPOPT settings, got {self.ipopt!r}")
+        object.__setattr__(self, "ipopt", tuple(sorted(ip.items())))
         if self.search is not None:
             from .search import SearchOptions
 
@@ -205,7 +227,8 @@ class NLPPlanner:
         """The (cached) transcription and solvers for N = ``n`` intervals."""
         if n not in self._solvers:
             self._solvers[n] = Transcription(self.problem, self.model, self.cspace.fields_function, n,
-                                             max_iter=self.options.max_iter, tol=self.options.tol)
+                                             max_iter=self.options.max_iter, tol=self.options.tol,
+                                             derivatives=self.options.derivatives, ipopt=dict(self.options.ipopt))
         return self._solvers[n]
 
     def _query(self, start, target, weights, length):
@@ -348,7 +371,7 @@ class NLPPlanner:
 
         global_ok = False
         corridors = []          # the corridor warm starts, kept for replanning
-        quick: list = []        # the quick route's arc, if it was tried
+        quick: list = []        # the quick route's arc, if it was tried, then its certificate's open pixels
         for g in self._candidates(guesses, provided, rng, start, target, weights, ds, sw, attempts, corridors,
                                   quick):
             if g is _END_GLOBAL:
@@ -369,12 +392,19 @@ class NLPPlanner:
                 continue
             n = n_fixed or self._n_for(gpath.length)
             guess = self.model.guess(gpath, n)
-            path, report, att, broken = self._optimise(start, target, guess, n, weights, kappa0, ds, sw, lam)
+            lam0 = lam
+            if quick and g is quick[0] and g.method == "arcs" and opts.quick_warm and lam is None:
+                # the arc is close to the optimum: start the barrier small, on the warm solver
+                with sw("build"):
+                    tr = self.transcription(n)
+                lam0 = (np.zeros(tr.x.size), np.zeros(tr.g.size))
+            path, report, att, broken = self._optimise(start, target, guess, n, weights, kappa0, ds, sw, lam0)
             last = att
             if not record_attempt(path, report, att, broken, attempts, failures):
                 continue
             solutions.append((path, report, att, g))
-            if quick and g is quick[0] and self._certified(path, att, start, target, weights, sw, attempts):
+            if quick and g is quick[0] and self._certified(path, att, start, target, weights, sw, attempts, quick,
+                                                                 g.method == "arcs"):
                 break
             if len(solutions) >= opts.n_solutions and (global_ok or opts.warm_start != "corridors" or provided):
                 break
@@ -401,15 +431,18 @@ class NLPPlanner:
         return result(Status.NO_PATH, None, None, "nlp", start, target, sw, base_info,
                       f"no valid path: {what} ({'; '.join(attempts) or 'no attempts'})")
 
-    def _certified(self, path, att, start, target, weights, sw, attempts) -> bool:
+    def _certified(self, path, att, start, target, weights, sw, attempts, quick, path_is_arc=True) -> bool:
         """Whether the quick route's solution needs no corridor search (its J beats
-        every other class's lower bound, :func:`~stingnlp.planners.nlp_quick.certified`)."""
-        from .nlp_quick import certified
+        every other class's lower bound, :func:`~stingnlp.planners.nlp_quick.certify`);
+        the pixels where other classes may still be cheaper are appended to ``quick``."""
+        from .nlp_quick import certify
 
         with sw("certificate"):
-            ok = certified(self.cspace, path, att.objective, target, weights,
-                           self._query(start, target, weights, path.length).distance)
-        attempts.append("arc: certified, no cheaper corridor" if ok else "arc: not certified, corridor search")
+            ok, open_pixels = certify(self.cspace, path, att.objective, target, weights,
+                                      self._query(start, target, weights, path.length).distance)
+        quick.append(open_pixels)
+        what = "arc" if path_is_arc else "search path"
+        attempts.append(f"{what}: certified, no cheaper corridor" if ok else f"{what}: not certified, corridor search")
         return ok
 
     def _candidates(self, guesses, provided, rng, start, target, weights, ds, sw, attempts, corridors, quick):
@@ -421,7 +454,8 @@ class NLPPlanner:
         from .rgrrt import plan_rgrrt
 
         o = self.options
-        if o.warm_start == "corridors" and o.quick and not (o.extra_costs or o.extra_constraints) and weights[0] > 0:
+        quick_ok = o.warm_start == "corridors" and o.quick and not (o.extra_costs or o.extra_constraints) and weights[0] > 0
+        if quick_ok:
             from .nlp_quick import arc_guess
 
             with sw("warm_start"):
@@ -430,14 +464,29 @@ class NLPPlanner:
                 quick.append(arc)
                 yield arc
         if self.options.warm_start == "corridors":
+            uncut = None
             try:
+                if quick_ok and not quick:
+                    # no clear arc: the lattice search's cheapest path starts the quick route instead
+                    with sw("warm_start"):
+                        one = corridor_warm_starts(self.cspace, self.probe, start, target, k=1, weights=weights,
+                                                   options=self.options.search, ds=ds, max_searches=1)
+                    if one:
+                        uncut = one[0]
+                        quick.append(uncut)
+                        corridors.append(uncut)
+                        yield uncut
                 with sw("warm_start"):
+                    # with a valid quick solution, only round the components its certificate left open
+                    open_pixels = quick[1] if len(quick) > 1 else None
                     found = corridor_warm_starts(self.cspace, self.probe, start, target, k=self.options.corridors,
-                                                 weights=weights, options=self.options.search, ds=ds)
+                                                 weights=weights, options=self.options.search, ds=ds,
+                                                 open_pixels=open_pixels, uncut=uncut)
             except InputError as exc:  # a replanning tip rejected as an entry
                 attempts.append(f"no corridor warm start: {exc}")
                 found = []
             attempts.append(f"corridors:{len(found)}")
+            found = [f for f in found if f is not uncut]      # the uncut path was solved already
             corridors.extend(found)
             yield from found
             yield _END_GLOBAL

@@ -24,8 +24,15 @@ NLP solve itself.  Most queries do not need it:
    bound / D − β (the clearance reward is at most β; the regulariser is ≥ 0).  When
    every component's bound, less :data:`BOUND_SLACK` for the field's discretisation
    and the smoothed risk, is at least J*, no other class can beat the solution and the
-   corridor search is skipped.  Otherwise the planner runs it as before, the quick
-   solution kept among the candidates, so the best corridor still wins.
+   corridor search is skipped.  Otherwise the planner runs it, the quick solution kept
+   among the candidates, so the best corridor still wins; its cuts go only round the
+   components whose bound fell short (:func:`certify`'s open pixels): a class round
+   only settled components cannot beat J* either.
+
+Where no arc is clear, the lattice search's cheapest (uncut) path takes the arc's place:
+solved first, then certified the same way (the certificate holds for any valid solution).
+The arc is solved on the warm solver with zero multipliers (barrier from 1e-4; the arc is
+close to the optimum: 0.79x the IPOPT iterations on 33 benchmark cases, J within 1e-5).
 
 Everything is deterministic for a fixed map and query.
 """
@@ -139,7 +146,7 @@ def _as_path(cspace, probe, rows, ds) -> Path:
     return path.with_costs(path_costs(path, cspace, probe))
 
 
-def class_bounds(cspace, path: Path, target, weights) -> np.ndarray:
+def class_bounds(cspace, path: Path, target, weights, *, components: bool = False):
     """Lower bounds of ∫(α + γ·risk) ds over the paths that go round a whole generator
     component on the other side than ``path`` (module doc).
 
@@ -151,11 +158,16 @@ def class_bounds(cspace, path: Path, target, weights) -> np.ndarray:
     target : Target
     weights : (α, β, γ)
 
+    components : bool
+        Also return the components' labels.
+
     Returns
     -------
     ndarray
         One bound (weighted mm) per component; empty when the map has none, ``-inf``
         for a component with no ray clear of ``path``.
+    (labels, ids) : (ndarray, ndarray), with ``components``
+        The label image and the label of each bound's component (None when there are none).
     """
     sx, sy = float(path.x[0]), float(path.y[0])
     tx, ty = float(target.x), float(target.y)
@@ -168,9 +180,10 @@ def class_bounds(cspace, path: Path, target, weights) -> np.ndarray:
             cache.pop(next(iter(cache)))
         cache[key] = _cost_from(cspace, tx, ty, weights, _relaxed_free(cspace, [(tx, ty)]))
     to_target = cache[key]
-    from_start = _cost_from(cspace, sx, sy, weights, _relaxed_free(cspace, [(sx, sy)]))
+    free_start = _relaxed_free(cspace, [(sx, sy)])
+    from_start = _cost_from(cspace, sx, sy, weights, free_start)
     # in the other end's disc a field may be inf (margin): 0 is a lower bound there
-    near_start = _relaxed_free(cspace, [(sx, sy)]) & ~np.isfinite(to_target)
+    near_start = free_start & ~np.isfinite(to_target)
     near_target = _relaxed_free(cspace, [(tx, ty)]) & ~np.isfinite(from_start)
     both = np.where(near_start, 0.0, to_target) + np.where(near_target, 0.0, from_start)
     gen = class_generators(cspace, weights)
@@ -188,13 +201,13 @@ def class_bounds(cspace, path: Path, target, weights) -> np.ndarray:
     labels = np.where(lab2 > 0, lab2 + n1 - 1, lab1).astype(np.int32)
     n = n1 + n2 - 1
     if n <= 1:
-        return np.zeros(0)
+        return (np.zeros(0), None) if components else np.zeros(0)
     area = np.bincount(labels.ravel(), minlength=n)
     border = np.unique(np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]]))
     ids = np.arange(1, n)
     ids = ids[~np.isin(ids, border) & (area[ids] >= MIN_COMPONENT_PX)]
     if ids.size == 0:
-        return np.zeros(0)
+        return (np.zeros(0), None) if components else np.zeros(0)
     dist = cv2.distanceTransform((~guard).astype(np.uint8), cv2.DIST_L2, 3)
     # one sample per pixel along each ray, out past the border
     t = np.arange(int(math.ceil(math.hypot(h, w))) + 1, dtype=float)
@@ -203,19 +216,19 @@ def class_bounds(cspace, path: Path, target, weights) -> np.ndarray:
     # every component at once: (component, direction, sample) along the rays from the
     # component's pixel nearest the path
     r0, c0 = (np.array(v, float)[:, None, None] for v in zip(*ndimage.minimum_position(dist, labels, ids)))
-    ri, ci = np.rint(r0 + dr[None]).astype(int), np.rint(c0 + dc[None]).astype(int)
+    ri, ci = np.rint(r0 + dr[None]).astype(np.intp), np.rint(c0 + dc[None]).astype(np.intp)
     inside = (ri >= 0) & (ri < h) & (ci >= 0) & (ci < w)
-    ri, ci = np.clip(ri, 0, h - 1), np.clip(ci, 0, w - 1)
-    crosses = np.any(guard[ri, ci] & inside, axis=2)
+    flat = np.clip(ri, 0, h - 1) * w + np.clip(ci, 0, w - 1)      # flat pixel indices: one gather each
+    crosses = np.any(np.take(guard.ravel(), flat) & inside, axis=2)
     # a path round the whole component crosses the ray past its last pixel there
-    own = (labels[ri, ci] == ids[:, None, None]) & inside
+    own = (np.take(labels.ravel(), flat) == ids[:, None, None]) & inside
     m = own.shape[2]
     last = np.where(own.any(axis=2), m - 1 - np.argmax(own[:, :, ::-1], axis=2), 0)
     beyond = np.arange(m)[None, None, :] > last[:, :, None]
-    best = np.min(np.where(inside & beyond, both[ri, ci], np.inf), axis=2)
+    best = np.min(np.where(inside & beyond, np.take(both.ravel(), flat), np.inf), axis=2)
     best = np.where(crosses, -np.inf, best)           # a ray across the path bounds nothing
     bounds = np.max(best, axis=1)
-    return bounds
+    return (bounds, (labels, ids)) if components else bounds
 
 
 def _relaxed_free(cspace, points) -> np.ndarray:
@@ -273,9 +286,24 @@ def certified(cspace, path: Path, objective: float, target, weights, distance: f
         True when every component's bound, less :data:`BOUND_SLACK`, divided by D and
         less β (the most the clearance term can take off), is at least ``objective``.
     """
-    bounds = class_bounds(cspace, path, target, weights)
+    return certify(cspace, path, objective, target, weights, distance)[0]
+
+
+def certify(cspace, path: Path, objective: float, target, weights, distance: float):
+    """:func:`certified`, and where the corridor search need not look when it is not.
+
+    Returns
+    -------
+    (bool, ndarray or None)
+        Whether certified, and the pixels of the components whose class is *not*
+        certified (None when there is no component).  A corridor cut that sends a path
+        round none of them cannot give a lower J
+        (:func:`~stingnlp.planners.corridors.corridor_warm_starts`, ``open_pixels``).
+    """
+    bounds, comp = class_bounds(cspace, path, target, weights, components=True)
     if bounds.size == 0:
-        return True
+        return True, None
     beta = float(weights[1])
-    lower = (1.0 - BOUND_SLACK) * bounds / distance - beta
-    return bool(np.all(lower >= objective))
+    good = (1.0 - BOUND_SLACK) * bounds / distance - beta >= objective
+    labels, ids = comp
+    return bool(np.all(good)), np.isin(labels, ids[~good])
