@@ -125,10 +125,12 @@ def _curvature_checks(out, s, P, T, K, start_dir, probe, check_rate, where):
     kgn = np.linalg.norm(kg, axis=1)
     _report_runs(out, "kappa", sk, kgn, kmax, kgn > kmax * (1 + KAPPA_RTOL), detail="chord turning" + tag)
     if m > 1:
-        # the rate on chords of exactly m samples, from every phase (as in 2-D): the
-        # selection above mixes chords of m and m + 1 samples, whose chord-midpoint
-        # errors (∝ κ′·h²) differ and leave about 1 % at κ′max in the rate
-        phases = [geometric_curvature(P[r::m], s[r::m])[2:] for r in range(m)]
+        # the rate on chords of exactly m samples: the selection above mixes chords of m
+        # and m + 1 samples, whose chord-midpoint errors (∝ κ′·h²) differ and leave about
+        # 1 % at κ′max in the rate.  Two phases: one from the first sample, one ending at
+        # the last, so that both ends are covered.
+        last = (len(s) - 1) % m
+        phases = [geometric_curvature(P[r::m], s[r::m])[2:] for r in sorted({0, last})]
         sr, rate = (np.concatenate(a) for a in zip(*phases))
         order = np.argsort(sr, kind="stable")
         sr, rate = sr[order], rate[order]
@@ -187,7 +189,8 @@ def _collision(out, s, P, volume, probe, where):
     n = len(h)
     m = np.maximum(1, np.ceil(h / CLEARANCE_STEP).astype(int))
     idx = np.repeat(np.arange(n), m)
-    frac = np.concatenate([np.arange(mi) / mi for mi in m])
+    first = np.repeat(np.cumsum(m) - m, m)              # each chord's first sub-point
+    frac = (np.arange(idx.size) - first) / np.repeat(m, m)
     sd = np.append(s[idx] + frac * h[idx], s[-1])
     pd = np.vstack([P[idx] + frac[:, None] * np.diff(P, axis=0)[idx], P[-1:]])
     entry = sd < probe.diameter
