@@ -321,17 +321,14 @@ def validate_path(path, volume, probe, start, target, waive=(), ds=None, dense=N
     """The independent 3-D validator's report (samples at most ``ds`` mm apart).
 
     ``dense``, if given, is a callable ``dense(step) -> (s, points, tangents, curvature)``
-    sampling the planner's own curve at spacing ≤ ``step``; when the path passes, that
-    curve is validated too, at :func:`~stingnlp.validate.dense_step` (as 2-D's
-    ``finish(dense=...)``), and the report is of both.
+    sampling the planner's own curve at spacing ≤ ``step``; that curve is validated too,
+    at :func:`~stingnlp.validate.dense_step` (as 2-D's ``finish(dense=...)``), in the
+    same call, and the report is of both.
     """
     from ..validate3d import dense_step, validate3d
 
-    report = validate3d(path, volume, probe, start, target, waive=tuple(waive), ds=ds)
-    if report.ok and dense is not None:
-        report = validate3d(path, volume, probe, start, target, waive=tuple(waive), ds=ds,
-                            dense=dense(dense_step(probe, path.length)))
-    return report
+    curve = None if dense is None else dense(dense_step(probe, path.length))
+    return validate3d(path, volume, probe, start, target, waive=tuple(waive), ds=ds, dense=curve)
 
 
 def plan_rgrrt3d(volume, probe, start, target, *, initial=None, rng=None, ds: float = 0.5, options=None):
