@@ -71,3 +71,36 @@ def test_whole_remainder_replan_from_moved_duals_is_valid(case2d):
     assert r.ok, r.message
     assert "window" not in r.info
     assert sn.validate(r.path, whole.cspace, whole.probe, r.start, target, ds=0.5).ok
+
+
+@pytest.fixture(scope="module")
+def around_ventricle():
+    c = next(c for c in json.loads((ROOT / "tests" / "data" / "nlp_regression.json").read_text())["cases"]
+             if c["name"] == "coronal-around-ventricle")
+    planner = NLPPlanner(sn.ConfigurationSpace.from_image(ROOT / "maps" / f"{c['map']}.png"), sn.Probe(rmin=c["rmin"]))
+    target = sn.Target(*c["target"], heading=c.get("target_heading"))
+    res = planner.plan(c["start"], target, rng=0)
+    assert res.ok, res.message
+    return planner, res, target
+
+
+def test_window_replan_is_solved_on_the_window(around_ventricle):
+    planner, res, target = around_ventricle
+    tip = _tip(res.path, offset=-1.0, dtheta=0.05)
+    r = planner.replan(res, tip)
+    assert r.ok and r.info.get("window") == planner.options.replan_window
+    assert r.info["iterations"] <= nlp_replan.WINDOW_MAX_ITER
+    assert sn.validate(r.path, planner.cspace, planner.probe, r.start, target, ds=0.5).ok
+
+
+def test_window_iterations_are_capped_then_the_remainder_is_solved(around_ventricle, monkeypatch):
+    # one iteration cannot solve the window: the replan must fall through to the whole
+    # remainder and still return a valid path
+    planner, res, target = around_ventricle
+    monkeypatch.setattr(nlp_replan, "WINDOW_MAX_ITER", 1)
+    tip = _tip(res.path, offset=-1.0, dtheta=0.05)
+    r = planner.replan(res, tip)
+    assert r.ok, r.message
+    assert "window" not in r.info
+    assert sn.validate(r.path, planner.cspace, planner.probe, r.start, target, ds=0.5).ok
+    assert 1 in planner._capped                     # the window's solver, capped, cached apart

@@ -23,7 +23,7 @@ from typing import Any, Callable
 def solve_refined(planner: Any, guess: dict, n: int, query: Callable[[dict], Any],
                   settings: Callable[[float, dict], dict], pinned: Callable[[dict], Any],
                   check: Callable[[Any, Any, Any], tuple], sw: Any, *, margin_step: float,
-                  lam: Any = None) -> tuple:
+                  lam: Any = None, transcription: Callable[[int], Any] | None = None) -> tuple:
     """Run the refinement loop (module doc) for one warm start.
 
     Parameters
@@ -47,6 +47,8 @@ def solve_refined(planner: Any, guess: dict, n: int, query: Callable[[dict], Any
         Margin added on the first collision (mm).
     lam : optional
         Multipliers to warm-start the first solve.
+    transcription : callable ``n -> Transcription``, optional
+        Where the solvers come from; default ``planner.transcription``.
 
     Returns
     -------
@@ -54,12 +56,13 @@ def solve_refined(planner: Any, guess: dict, n: int, query: Callable[[dict], Any
         ``path`` and ``report`` are None when IPOPT failed (``attempt`` says why).
     """
     opts = planner.options
+    transcription = planner.transcription if transcription is None else transcription
     margin_extra = 0.0
     backoff: dict[str, float] = {}
     last = None
     for k in range(opts.refinements + 1):
         with sw("build"):
-            tr = planner.transcription(n)
+            tr = transcription(n)
         q = query(guess)
         st = settings(opts.margin + margin_extra, dict(backoff))
         with sw("solve"):

@@ -95,6 +95,7 @@ class NLPPlanner:
         except ValueError as exc:
             raise InputError(f"options: expected extra terms with new names, got {exc}") from None
         self._solvers: dict[int, Transcription] = {}
+        self._capped: dict[int, dict[int, Transcription]] = {}
 
     # ------------------------------------------------------------------ internals
     def _n_for(self, length: float) -> int:
@@ -102,25 +103,30 @@ class NLPPlanner:
         n = int(np.clip(int(math.ceil(length / o.spacing)), o.n_min, o.n_max))
         return int(MESH_BUCKET * math.ceil(n / MESH_BUCKET))
 
-    def transcription(self, n: int) -> Transcription:
-        """The (cached) transcription and solvers for N = ``n`` intervals."""
-        if n not in self._solvers:
-            self._solvers[n] = Transcription(self.problem, self.model, self.cspace.fields_function, n,
-                                             max_iter=self.options.max_iter, tol=self.options.tol,
-                                             derivatives=self.options.derivatives, ipopt=dict(self.options.ipopt))
-        return self._solvers[n]
+    def transcription(self, n: int, max_iter: int | None = None) -> Transcription:
+        """The (cached) transcription and solvers for N = ``n`` intervals; with IPOPT's
+        iterations capped at ``max_iter`` rather than ``options.max_iter`` when given
+        (the replan window's, cached apart)."""
+        cache = self._solvers if max_iter is None else self._capped.setdefault(max_iter, {})
+        if n not in cache:
+            cache[n] = Transcription(self.problem, self.model, self.cspace.fields_function, n,
+                                     max_iter=self.options.max_iter if max_iter is None else max_iter,
+                                     tol=self.options.tol, derivatives=self.options.derivatives,
+                                     ipopt=dict(self.options.ipopt))
+        return cache[n]
 
     def _query(self, start, target, weights, length):
         return Query(start, target, tuple(weights), self.probe.diameter, float(length), self.model)
 
-    def solve_window(self, start, join, guess, n, weights, kappa0, check, sw, lam, extra_pins):
+    def solve_window(self, start, join, guess, n, weights, kappa0, check, sw, lam, extra_pins, max_iter):
         """:func:`~stingnlp.nlp.refine.solve_refined` from ``start`` to the pose ``join``
-        (a Target with a heading) with ``extra_pins`` too and the caller's ``check``."""
+        (a Target with a heading) with ``extra_pins`` too, the caller's ``check`` and
+        IPOPT's iterations capped at ``max_iter``."""
         return solve_refined(
             self, guess, n, lambda g: self._query(start, join, weights, float(np.ravel(g["L"])[0])),
             lambda margin, backoff: {"margin": margin, "backoff": backoff},
             lambda g: self.model.pinned(join, kappa0, g) + list(extra_pins), check, sw, margin_step=MARGIN_STEP_MM,
-            lam=lam)
+            lam=lam, transcription=lambda n: self.transcription(n, max_iter=max_iter))
 
     def _optimise(self, start, target, guess, n, weights, kappa0, ds, sw, lam=None):
         """Solve from ``guess`` (block values), then refine until the dense path passes

@@ -38,6 +38,12 @@ from ..result import PlanResult, Status
 from ._common import finish, result
 from .nlp_paths import _remainder
 
+#: IPOPT's iteration limit on the window.  Of the replans of ``benchmarks/nlp.py`` only
+#: coronal-around-ventricle's qualify for a window: two converge there in 12-13
+#: iterations, two do not (tip moved +1 mm: the barrier parameter climbs and the dual
+#: infeasibility reaches 1e20) and took 100 iterations, 0.13 s, before the whole
+#: remainder was re-solved in 8 (with this limit: 0.05 s in all).
+WINDOW_MAX_ITER = 30
 #: The junction must leave at least this much of the previous path (mm); else the
 #: whole remainder is re-solved.
 MIN_TAIL_MM = 5.0
@@ -133,7 +139,7 @@ def local_replan(planner, previous: PlanResult, start, target, ds: float, weight
     lam = local.duals if local is not None and local.n == n else None
     path, report, att, _ = planner.solve_window(
         start, join, guess, n, weights, kappa0, check, sw, lam,
-        extra_pins=[("kappa", -1, k_join, k_join)])
+        extra_pins=[("kappa", -1, k_join, k_join)], max_iter=WINDOW_MAX_ITER)
     attempts = [f"window {window:g} mm: {att.status}" + ("" if path is not None and report.ok else " but invalid")]
     if path is None or not report.ok:
         return None
