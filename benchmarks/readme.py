@@ -136,10 +136,10 @@ def section(doc, extra=None) -> str:
     L.append("")
     tr = time_ratio_spread(recs)
     if tr:
-        L.append(f"The time goal is close to its limit and timings vary from run to run: per-(case, seed) "
-                 f"nlp / RRT time ratios have quartiles {tr['q1']:.2f}–{tr['q3']:.2f}; the median is "
-                 f"{tr['curved']:.2f}× on the cases whose straight line is blocked (RRT needs long to find a "
-                 f"curved path) and {tr['straight']:.2f}× on the others (where IPOPT's ~30 ms is the floor).")
+        L.append(f"Timings vary from run to run: per-(case, seed) nlp / RRT time ratios have quartiles "
+                 f"{tr['q1']:.2f}–{tr['q3']:.2f}; the median is {tr['curved']:.2f}× on the cases whose straight "
+                 f"line is blocked and {tr['straight']:.2f}× on the others (where RRT's first path often comes "
+                 f"within a few ms, below the NLP's IPOPT solve; the stages are below).")
         L.append("")
     # one-time set-up
     ns = doc.get("nlp_setup") or {}
