@@ -36,7 +36,8 @@ from __future__ import annotations
 
 import math
 import numbers
-from dataclasses import replace
+from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 
@@ -62,6 +63,15 @@ MESH_BUCKET = 8
 MARGIN_STEP_MM = 0.3
 #: Marks the end of the deterministic (corridor) warm starts in the candidate stream.
 _END_GLOBAL = object()
+
+
+@dataclass
+class _QuickRoute:
+    """The quick route of one query: its warm start (the arc, or the uncut search path)
+    and, once its solution is certified or not, where other classes may still be cheaper."""
+
+    guess: Any = None
+    open_pixels: Any = None
 
 
 class NLPPlanner:
@@ -256,7 +266,7 @@ class NLPPlanner:
 
         global_ok = False
         corridors = []          # the corridor warm starts, kept for replanning
-        quick: list = []        # the quick route's arc, if it was tried, then its certificate's open pixels
+        quick = _QuickRoute()   # filled by _candidates (the guess) and _certified (the open pixels)
         for g in self._candidates(guesses, provided, rng, start, target, weights, ds, sw, attempts, corridors,
                                   quick):
             if g is _END_GLOBAL:
@@ -278,7 +288,7 @@ class NLPPlanner:
             n = n_fixed or self._n_for(gpath.length)
             guess = self.model.guess(gpath, n)
             lam0 = lam
-            if quick and g is quick[0] and g.method == "arcs" and opts.quick_warm and lam is None:
+            if g is quick.guess and g.method == "arcs" and opts.quick_warm and lam is None:
                 # the arc is close to the optimum: start the barrier small, on the warm solver
                 with sw("build"):
                     tr = self.transcription(n)
@@ -288,7 +298,7 @@ class NLPPlanner:
             if not record_attempt(path, report, att, broken, attempts, failures):
                 continue
             solutions.append((path, report, att, g))
-            if quick and g is quick[0] and self._certified(path, att, start, target, weights, sw, attempts, quick,
+            if g is quick.guess and self._certified(path, att, start, target, weights, sw, attempts, quick,
                                                                  g.method == "arcs"):
                 break
             if len(solutions) >= opts.n_solutions and (global_ok or opts.warm_start != "corridors" or provided):
@@ -319,13 +329,13 @@ class NLPPlanner:
     def _certified(self, path, att, start, target, weights, sw, attempts, quick, path_is_arc=True) -> bool:
         """Whether the quick route's solution needs no corridor search (its J beats
         every other class's lower bound, :func:`~stingnlp.planners.nlp_quick.certify`);
-        the pixels where other classes may still be cheaper are appended to ``quick``."""
+        the pixels where other classes may still be cheaper go to ``quick.open_pixels``."""
         from .nlp_quick import certify
 
         with sw("certificate"):
             ok, open_pixels = certify(self.cspace, path, att.objective, target, weights,
                                       self._query(start, target, weights, path.length).distance)
-        quick.append(open_pixels)
+        quick.open_pixels = open_pixels
         what = "arc" if path_is_arc else "search path"
         attempts.append(f"{what}: certified, no cheaper corridor" if ok else f"{what}: not certified, corridor search")
         return ok
@@ -346,24 +356,24 @@ class NLPPlanner:
             with sw("warm_start"):
                 arc = arc_guess(self.cspace, self.probe, start, target, ds)
             if arc is not None:
-                quick.append(arc)
+                quick.guess = arc
                 yield arc
         if self.options.warm_start == "corridors":
             uncut = None
             try:
-                if quick_ok and not quick:
+                if quick_ok and quick.guess is None:
                     # no clear arc: the lattice search's cheapest path starts the quick route instead
                     with sw("warm_start"):
                         one = corridor_warm_starts(self.cspace, self.probe, start, target, k=1, weights=weights,
                                                    options=self.options.search, ds=ds, max_searches=1)
                     if one:
                         uncut = one[0]
-                        quick.append(uncut)
+                        quick.guess = uncut
                         corridors.append(uncut)
                         yield uncut
                 with sw("warm_start"):
                     # with a valid quick solution, only round the components its certificate left open
-                    open_pixels = quick[1] if len(quick) > 1 else None
+                    open_pixels = quick.open_pixels
                     found = corridor_warm_starts(self.cspace, self.probe, start, target, k=self.options.corridors,
                                                  weights=weights, options=self.options.search, ds=ds,
                                                  open_pixels=open_pixels, uncut=uncut)
