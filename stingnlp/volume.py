@@ -320,13 +320,12 @@ class Volume:
             r = np.ascontiguousarray(np.take(r, np.arange(0, r.shape[ax], self._risk_stride[ax]), axis=ax))
         return r
 
-    def _bspline(self, name: str, field: np.ndarray, origin, stride, *, at_nodes: bool = False):
-        """A cubic B-spline through ``field`` (a box of the field grid whose node (0, 0, 0)
-        is voxel ``origin``) subsampled at the field stride, as a CasADi Function of world
-        (x, y, z) mm; coefficients by ``ndimage.spline_filter`` (a recursive filter),
-        straight into ``casadi.Function.bspline`` as in the 2-D configuration space."""
-        import casadi as ca
-
+    def _bspline_coefficients(self, field: np.ndarray, origin, stride, *, at_nodes: bool = False):
+        """``(coef, M, b)`` of the cubic B-spline through ``field`` (a box of the field grid
+        whose node (0, 0, 0) is voxel ``origin``) subsampled at the field stride:
+        coefficients by ``ndimage.spline_filter`` (a recursive filter), padded by one
+        reflected node each side, in Fortran order (basis j = -1..n centred on node j,
+        knots at the integers -3..n+2); world (x, y, z) mm -> node units u = M x + b."""
         st = np.asarray(stride)
         g = field if at_nodes else field[:: st[0], :: st[1], :: st[2]]
         m = g.shape
@@ -343,12 +342,22 @@ class Volume:
             src_lo[ax], src_hi[ax] = 2, -3
             coef[tuple(lo)] = coef[tuple(src_lo)]
             coef[tuple(hi)] = coef[tuple(src_hi)]
-        # basis j (j = -1..m) is centred on node j: knots at the integers -3..m+2
-        knots = [np.arange(-3, n + 3, dtype=float).tolist() for n in m]
-        bs = ca.Function.bspline(name + "_grid", knots, coef.ravel(order="F"), [3, 3, 3], 1, {})
-        # world -> field-node units: u = (A^-1 x - origin) / stride
         M = self._inv[:3, :3] / st[:, None]
         b = (self._inv[:3, 3] - np.asarray(origin, float)) / st
+        return coef, M, b
+
+    def _bspline(self, name: str, field: np.ndarray, origin, stride, *, at_nodes: bool = False, coefficients=None):
+        """A cubic B-spline through ``field`` (:meth:`_bspline_coefficients`, or the given
+        ``coefficients`` of it) as a CasADi Function of world (x, y, z) mm, the
+        coefficients straight into ``casadi.Function.bspline`` as in the 2-D
+        configuration space."""
+        import casadi as ca
+
+        coef, M, b = coefficients or self._bspline_coefficients(field, origin, stride, at_nodes=at_nodes)
+        # basis j (j = -1..m) is centred on node j: knots at the integers -3..m+2
+        knots = [np.arange(-3, n + 1, dtype=float).tolist() for n in coef.shape]
+        bs = ca.Function.bspline(name + "_grid", knots, coef.ravel(order="F"), [3, 3, 3], 1, {})
+        # world -> field-node units: u = (A^-1 x - origin) / stride
         x = ca.MX.sym("xyz", 3)
         u = ca.mtimes(ca.DM(M), x) + ca.DM(b)
         return ca.Function(name, [x], [bs(u)], ["xyz"], [name])

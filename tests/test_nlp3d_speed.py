@@ -20,7 +20,7 @@ from stingnlp.nlp.models3d import FRAME
 from stingnlp.nlp.taylor import FieldTaylor
 from stingnlp.nlp.transcription import Transcription
 from stingnlp.nlp.warm import moved_duals, remaining_values
-from stingnlp.planners.nlp3d import planner_for3d
+from stingnlp.planners.nlp3d import nlp_field_data, planner_for3d
 from stingnlp.probe import Probe
 from stingnlp.result import Status
 from stingnlp.validate3d import validate3d
@@ -43,11 +43,13 @@ def _point(tr, rng):
     return tr.x.pack(v)
 
 
-def test_taylor_derivatives_equal_the_mx_ones(planner):
+@pytest.mark.parametrize("numpy_data", [False, True])
+def test_taylor_derivatives_equal_the_mx_ones(planner, numpy_data):
     n = 8
     mx = Transcription(planner.problem, planner.model, planner.fields, n, max_iter=10, tol=1e-6)
+    data = nlp_field_data(planner.volume) if numpy_data else None
     ty = Transcription(planner.problem, planner.model, planner.fields, n, max_iter=10, tol=1e-6,
-                       derivatives="taylor")
+                       derivatives="taylor", field_data=data)
     assert (mx.x.size, mx.g.size, mx.p.size) == (ty.x.size, ty.g.size, ty.p.size)
     rng = np.random.default_rng(4)
     for _ in range(3):
@@ -66,6 +68,23 @@ def test_taylor_derivatives_equal_the_mx_ones(planner):
         ja, ta = mx.terms(w, p)
         jb, tb = ty.terms(w, p)
         assert ja == pytest.approx(jb, rel=1e-12) and ta == pytest.approx(tb, rel=1e-12)
+
+
+def test_numpy_field_data_equal_casadi_s_splines_in_and_around_the_grid(planner):
+    """SplineTaylor3 against the CasADi B-splines' values, gradients and Hessians, also
+    beyond the grid where CasADi's derivative splines end earlier than the value's."""
+    vol = planner.volume
+    x = ca.MX.sym("x", 3)
+    F = planner.fields(x)
+    ref = ca.Function("ref", [x], [ca.vertcat(F, ca.vec(ca.jacobian(F, x)),
+                                              *(ca.vec(ca.hessian(F[k], x)[0]) for k in range(2)))])
+    lo, hi = vol.bounds
+    rng = np.random.default_rng(1)
+    pts = lo + (hi - lo) * rng.uniform(-0.4, 1.4, size=(3000, 3))
+    a = np.asarray(ref.map(len(pts))(pts.T))
+    b = nlp_field_data(vol)(pts)
+    scale = np.abs(a).max(axis=1, keepdims=True) + 1e-12
+    assert np.all(np.abs(a - b) <= 1e-10 * scale)
 
 
 def test_taylor_model_is_exact_to_second_order_at_its_point():

@@ -17,11 +17,19 @@ Hessian of the Lagrangian — all differentiated with the data held constant —
 not approximations; the SX parts get CasADi's fast scalar AD.  The functions handed to
 ``nlpsol`` (``grad_f``, ``jac_g``, ``hess_lag``) evaluate the data and then the SX
 function.
+
+With ``data=`` (a numpy evaluator of the same fields, e.g.
+:class:`~stingnlp.fields.SplineTaylor3`) the data come from one CasADi callback that
+computes every order at once and keeps the last point's: IPOPT asks for f, g, ∇f, the
+Jacobian and the Hessian at the same iterate, so one evaluation serves the five calls
+where the mapped B-splines ran five times (orders 0, 0, 1, 1, 2).  On the 3-D NLP
+(bundled volume, N = 8, 17 points) 0.3 ms per iterate against 2.9 ms.
 """
 
 from __future__ import annotations
 
 import casadi as ca
+import numpy as np
 
 
 class FieldTaylor:
@@ -34,9 +42,15 @@ class FieldTaylor:
         The data symbol, (dim + nf (1 + dim + dim²)) × m: per point q0, F0, vec(G), vec(H_k).
     """
 
-    def __init__(self, fields: ca.Function, dim: int, m: int):
+    def __init__(self, fields: ca.Function, dim: int, m: int, data=None):
         self.dim, self.m = dim, m
         self.nf = nf = fields.numel_out(0)
+        self.rows = dim + nf * (1 + dim + dim * dim)
+        self.sym = ca.SX.sym("fields_taylor", self.rows, m)
+        self._callback = None
+        if data is not None:
+            self._callback = _DataCallback(data, dim, m, self.rows)
+            return
         x = ca.MX.sym("x", dim)
         F = fields(x)
         G = ca.jacobian(F, x)
@@ -44,8 +58,6 @@ class FieldTaylor:
         self._maps = (fields.map(m),
                       ca.Function("fields_d1", [x], [ca.vertcat(F, ca.vec(G))]).map(m),
                       ca.Function("fields_d2", [x], [ca.vertcat(F, ca.vec(G), *map(ca.vec, H))]).map(m))
-        self.rows = dim + nf * (1 + dim + dim * dim)
-        self.sym = ca.SX.sym("fields_taylor", self.rows, m)
 
     def model(self, pos: ca.SX) -> ca.SX:
         """The Taylor models (nf × m, SX) at positions ``pos`` (dim × m, SX)."""
@@ -66,8 +78,61 @@ class FieldTaylor:
 
     def data(self, q0, order: int):
         """The data (MX, ``rows`` × m) at positions ``q0`` (dim × m) with derivatives up to
-        ``order`` (0, 1, 2); the missing ones are zero."""
+        ``order`` (0, 1, 2); the missing ones are zero (all of them with ``data=``)."""
+        if self._callback is not None:
+            return self._callback(q0)
         vals = self._maps[order](q0)
         pad = self.rows - self.dim - vals.size1()
         parts = [q0, vals] + ([ca.MX.zeros(pad, self.m)] if pad else [])
         return ca.vertcat(*parts)
+
+
+class _DataCallback(ca.Callback):
+    """``q0 (dim × m) -> data (rows × m)``, q0 itself in the first ``dim`` rows, by a numpy
+    evaluator ``data(points (m, dim))``, the last point's result kept (see the module
+    docstring).  Its Jacobian is zero: the data are constants of the Taylor model, and at
+    q = q0 the model's derivatives are already exact (``nlpsol``'s own gradient of the
+    Lagrangian, e.g. for the parameters' multipliers, differentiates through here)."""
+
+    def __init__(self, data, dim: int, m: int, rows: int):
+        ca.Callback.__init__(self)
+        self._data, self._shape_in, self._shape_out = data, (dim, m), (rows, m)
+        self._key: bytes | None = None
+        self._out = np.zeros((rows, m))
+        self.construct("fields_taylor_data", {"enable_fd": False, "enable_forward": False,
+                                              "enable_reverse": False})
+
+    def get_n_in(self):
+        return 1
+
+    def get_n_out(self):
+        return 1
+
+    def get_sparsity_in(self, i):
+        return ca.Sparsity.dense(*self._shape_in)
+
+    def get_sparsity_out(self, i):
+        return ca.Sparsity.dense(*self._shape_out)
+
+    def has_jacobian(self):
+        return True
+
+    def get_jacobian(self, name, inames, onames, opts):
+        x = ca.MX.sym(inames[0], *self._shape_in)
+        out = ca.MX.sym(inames[1], ca.Sparsity(*self._shape_out))
+        zero = ca.MX(self._shape_out[0] * self._shape_out[1], self._shape_in[0] * self._shape_in[1])
+        return ca.Function(name, [x, out], [zero], inames, onames, opts)
+
+    def has_eval_buffer(self):
+        return True
+
+    def eval_buffer(self, arg, res):
+        # CasADi's buffers are column-major: a (dim, m) matrix is m points of dim values
+        q = np.frombuffer(arg[0], dtype=np.float64)
+        key = q.tobytes()
+        if key != self._key:
+            pts = q.reshape(self._shape_in[1], self._shape_in[0])
+            self._out = np.vstack([pts.T, np.asarray(self._data(pts), float)])
+            self._key = key
+        np.frombuffer(res[0], dtype=np.float64)[:] = self._out.ravel(order="F")
+        return 0

@@ -178,10 +178,13 @@ class Transcription:
         One of :data:`DERIVATIVES`.
     ipopt : dict, optional
         IPOPT settings over :data:`IPOPT_OPTIONS` (both solvers).
+    field_data : callable, optional
+        With ``derivatives="taylor"``: a numpy evaluator of the same fields' values,
+        gradients and Hessians (:class:`~stingnlp.nlp.taylor.FieldTaylor`'s ``data``).
     """
 
     def __init__(self, problem: Problem, model, fields, n: int, *, max_iter: int, tol: float,
-                 derivatives: str = "mx", ipopt: dict | None = None):
+                 derivatives: str = "mx", ipopt: dict | None = None, field_data=None):
         if derivatives not in DERIVATIVES:
             raise ValueError(f"derivatives: expected one of {DERIVATIVES}, got {derivatives!r}")
         self.problem, self.model, self.n = problem, model, n
@@ -214,7 +217,8 @@ class Transcription:
         g_dyn, pos = kin(w)
         f: Any
         if taylor:
-            ft = FieldTaylor(fields, pos.size1(), m)
+            # kept: the solvers call back into its numpy evaluator
+            ft = self._taylor = FieldTaylor(fields, pos.size1(), m, field_data)
             f = ft.model(pos)
         else:
             f = fields.map(m)(pos)

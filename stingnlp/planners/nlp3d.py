@@ -21,7 +21,8 @@ checks the dense path with no waiver; on a failure the margin grows and the mesh
 refined as in 2-D.  Solvers are built once per (volume, probe, options, N), with start,
 target, arrival and weights as parameters, and cached on the volume; their derivatives
 come from the fields' exact Taylor data with the rest of the NLP in SX
-(:mod:`stingnlp.nlp.taylor`, :data:`DERIVATIVES`).  A replan starts from the previous
+(:mod:`stingnlp.nlp.taylor`, :data:`DERIVATIVES`), the data evaluated in numpy
+(:data:`FIELD_DATA_NUMPY`).  A replan starts from the previous
 solved curve and its multipliers (:mod:`stingnlp.nlp.warm`), κ(0) kept.
 """
 
@@ -37,6 +38,7 @@ import casadi as ca
 import numpy as np
 
 from ..errors import InputError
+from ..fields import SplineTaylor3
 from ..geometry3d import DIRECTION_TOL, Target3D, as_pose3d
 from ..nlp.models3d import SpatialModel
 from ..nlp.problem import Constraint, Parameter, Problem, Query, standard_problem
@@ -98,6 +100,13 @@ DERIVATIVES = "taylor"
 #: test_nlp3d's cone arrival at a J 8e-4 above the adaptive one's; the probing and
 #: LOQO oracles, a cold start from mu 1e-3 and a limited-memory Hessian were slower.
 IPOPT3D: dict = {"constr_viol_tol": 1e-6}
+#: Evaluate the fields' Taylor data (values, gradients, Hessians at the iterate's field
+#: points) in numpy (:class:`~stingnlp.fields.SplineTaylor3`, one callback per iterate)
+#: rather than by CasADi's mapped derivative B-splines five times per iterate.  Same
+#: iterates (iterations and J unchanged on the bundled-volume cases); interleaved in one
+#: process under load, IPOPT time 179 -> 117 ms on sidecar_straight_superior_left (33
+#: iterations, N = 8), 131 -> 81 ms on r80_02, 339 -> 227 ms on r35_01 (N = 16).
+FIELD_DATA_NUMPY = True
 #: Try the single planar arc from the start pose through the target (:mod:`.nlp3d_quick`)
 #: as the first warm start, before any tree is grown.
 QUICK_ARC = True
@@ -151,6 +160,9 @@ def nlp_fields(volume):
     volume 0.7 + 2.1 s at 2 mm against 8.6 + 21.9 s at 1 mm — while the 2 mm spline
     is within 0.48 mm of the validator's trilinear clearance at 99 % of the points
     near obstacles (1 mm: 0.19 mm); the margin and the refinement absorb the rest.
+    With :data:`FIELD_DATA_NUMPY` the derivative splines are not built at all (the
+    transcriptions' Taylor data come from :func:`nlp_field_data`): 0.19 s in all on the
+    bundled volume, against 4.4 s in the same session with them.
     """
     cache = volume.__dict__.setdefault("_nlp3d_fields", {})
     if "fields" not in cache:
@@ -158,15 +170,35 @@ def nlp_fields(volume):
 
         t0 = time.perf_counter()
         stride = np.maximum(volume._stride, np.rint(CLEARANCE_STEP_MM / volume.spacing).astype(int))
-        clear = volume._bspline("clearance", volume._clear_p, volume._origin, stride)
-        risk = volume._bspline("risk", volume._risk_smooth_p, volume._origin, volume._risk_stride, at_nodes=True)
+        cc = volume._bspline_coefficients(volume._clear_p, volume._origin, stride)
+        rc = volume._bspline_coefficients(volume._risk_smooth_p, volume._origin, volume._risk_stride, at_nodes=True)
+        clear = volume._bspline("clearance", None, None, None, coefficients=cc)
+        risk = volume._bspline("risk", None, None, None, coefficients=rc)
         x = ca.MX.sym("xyz", 3)
         f = ca.Function("fields3d", [x], [ca.vertcat(clear(x), risk(x))])
-        # the derivatives every transcription asks for, once (cached inside the Function)
-        f.jacobian().jacobian()
+        if not FIELD_DATA_NUMPY:
+            # the derivatives every transcription asks for, once (cached inside the Function)
+            f.jacobian().jacobian()
         cache["fields"] = f
+        cache["data"] = _field_data(cc, rc)
         volume.timings["nlp_fields"] = time.perf_counter() - t0
     return cache["fields"]
+
+
+def _field_data(cc, rc) -> SplineTaylor3:
+    """The numpy Taylor data of the NLP's two fields (one grid of two channels when the
+    clearance and risk grids coincide, as on the bundled volume)."""
+    (c1, M1, b1), (c2, M2, b2) = cc, rc
+    if c1.shape == c2.shape and np.array_equal(M1, M2) and np.array_equal(b1, b2):
+        return SplineTaylor3([(np.stack([c1, c2], axis=-1), M1, b1)])
+    return SplineTaylor3([cc, rc])
+
+
+def nlp_field_data(volume) -> SplineTaylor3 | None:
+    """The numpy evaluator of :func:`nlp_fields` (values, gradients, Hessians) for the
+    transcription's Taylor data, or None when :data:`FIELD_DATA_NUMPY` is off."""
+    nlp_fields(volume)
+    return volume.__dict__["_nlp3d_fields"]["data"] if FIELD_DATA_NUMPY else None
 
 
 class NLP3DPlanner:
@@ -196,7 +228,8 @@ class NLP3DPlanner:
         if n not in self._solvers:
             self._solvers[n] = Transcription(self.problem, self.model, self.fields, n,
                                              max_iter=self.options.max_iter, tol=self.options.tol,
-                                             derivatives=DERIVATIVES, ipopt=IPOPT3D)
+                                             derivatives=DERIVATIVES, ipopt=IPOPT3D,
+                                             field_data=nlp_field_data(self.volume) if DERIVATIVES == "taylor" else None)
         return self._solvers[n]
 
     def _query(self, start, target, weights, length):
