@@ -65,6 +65,21 @@ RATE_EPS = 1e-20
 #: Sampling step (mm) of a warm start's curvature before smoothing (as planar).
 GUESS_KAPPA_STEP = 0.25
 
+#: The κ components' box, in κmax: wider than the disc κ1² + κ2² ≤ κmax² that bounds
+#: them (a box at κmax touches the disc, and two barriers then hold the same point); the
+#: Magnus series stay exact to 1e-9 up to this (h·κ ≤ 0.52 rad).  Together with free
+#: frame entries (they were boxed in [−1, 1], redundant for an orthonormal frame, and an
+#: entry near ±1 — a tangent near an axis — pinned the barrier's steps) and κ, κ' scaled
+#: by their bounds (:meth:`SpatialModel.scale`), on 19 bundled-volume cases × seeds 0-2
+#: (57 queries, interleaved in one process): IPOPT iterations 1256 -> 771 in total, IPOPT
+#: time 6.8 -> 4.2 s (sidecar_straight_superior_left 33 -> 8, r35_01 45 -> 12, r35_00
+#: 25 -> 15; the worst increase 13 -> 14 iterations, and r50_01 seed 1, 11 -> 15, where
+#: the old one refined its mesh to 64 intervals and this does not), every path valid, J
+#: within 3.4e-4 relative (sidecar_curved_r50_right seed 2 now refines, risk 0.06 lower).  Scaling alone: 410 -> ~330 iterations on seed 0; free frames
+#: without scaling: 443; the κ' box dropped too: a mesh refinement on
+#: sidecar_curved_r50_right.
+KAPPA_BOX = 1.3
+
 FRAME = ("tx", "ty", "tz", "ax", "ay", "az", "bx", "by", "bz")
 
 
@@ -181,16 +196,26 @@ class SpatialModel:
 
     # ------------------------------------------------------------------ symbolic
     def bounds(self, name: str) -> tuple[float, float]:
-        """Boxes: the positions in the volume, frame entries in [−1, 1], κ and κ'
-        components by their bounds (the discs are :meth:`constraints`)."""
+        """Boxes: the positions in the volume, κ components within :data:`KAPPA_BOX` κmax
+        and κ' components within κ'max (the discs are :meth:`constraints`); the frame's
+        entries are free (the start constraint and the defects keep it orthonormal)."""
         if name in ("x", "y", "z"):
             j = "xyz".index(name)
             return float(self.lo[j]), float(self.hi[j])
         if name in FRAME:
-            return -1.0, 1.0
+            return -math.inf, math.inf
         if name in ("k1", "k2"):
-            return -self.kappa_max, self.kappa_max
+            return -KAPPA_BOX * self.kappa_max, KAPPA_BOX * self.kappa_max
         return -self.kappa_rate_max, self.kappa_rate_max
+
+    def scale(self, name: str) -> float:
+        """The unit IPOPT sees a state or control in (:class:`~stingnlp.nlp.transcription.
+        Transcription`): κ in κmax, κ' in κ'max, the rest as they are."""
+        if name in ("k1", "k2"):
+            return self.kappa_max
+        if name in ("u1", "u2"):
+            return self.kappa_rate_max
+        return 1.0
 
     def _split(self, d, sl=slice(None)):
         return ([d[k][sl] for k in "xyz"], [d[k][sl] for k in FRAME], d["k1"][sl], d["k2"][sl])

@@ -211,7 +211,13 @@ class Transcription:
 
         taylor = derivatives == "taylor"
         sym: Any = ca.SX if taylor else ca.MX
-        w: Any = sym.sym("w", self.x.size)
+        # IPOPT works on w / scale (:meth:`_scales`); everything else sees w in the model's units
+        self.scale = self._scales(model)
+        ws_in = ca.SX.sym("w_scaled", self.x.size)
+        kin_in = kin if self.scale is None else ca.Function("kinematics_scaled", [ws_in],
+                                                            kin(ca.DM(self.scale) * ws_in))
+        w_in: Any = sym.sym("w_scaled" if self.scale is not None else "w", self.x.size)
+        w: Any = w_in if self.scale is None else ca.DM(self.scale) * w_in
         P: Any = sym.sym("P", self.p.size)
         var, param = self.x.split(w), self.p.split(P)
         g_dyn, pos = kin(w)
@@ -258,16 +264,31 @@ class Transcription:
         opts: dict[str, Any] = {"print_time": False}
         t0 = time.perf_counter()
         if taylor:
-            nlp, derivs, self.cost = _taylor_nlp(ft, kin, w, P, J, g, ca.vertcat(*terms))
+            nlp, derivs, cost = _taylor_nlp(ft, kin_in, w_in, P, J, g, ca.vertcat(*terms))
             opts.update(derivs)
         else:
-            self.cost = ca.Function("costs", [w, P], [J, ca.vertcat(*terms)])
-            nlp = {"x": w, "p": P, "f": J, "g": g}
+            cost = ca.Function("costs", [w_in, P], [J, ca.vertcat(*terms)])
+            nlp = {"x": w_in, "p": P, "f": J, "g": g}
+        if self.scale is None:
+            self.cost = cost
+        else:                                   # the costs of w in the model's units
+            wo, po = ca.MX.sym("w", self.x.size), ca.MX.sym("P", self.p.size)
+            self.cost = ca.Function("costs", [wo, po], cost(wo / ca.DM(self.scale), po))
         cold: dict[str, Any] = {**IPOPT_OPTIONS, "max_iter": max_iter, "tol": tol, **(ipopt or {})}
         warm = {**cold, **IPOPT_WARM_OPTIONS}
         self.solver = ca.nlpsol("stingnlp_nlp", "ipopt", nlp, dict(opts, ipopt=cold))
         self.solver_warm = ca.nlpsol("stingnlp_nlp_warm", "ipopt", nlp, dict(opts, ipopt=warm))
         self.build_time = time.perf_counter() - t0
+
+    def _scales(self, model) -> np.ndarray | None:
+        """Per-entry scale of the decision vector from ``model.scale(block)`` (1 for the
+        problem's own variables and for models without it), or None when all are 1."""
+        fn = getattr(model, "scale", None)
+        if fn is None:
+            return None
+        names = set(model.states) | set(model.controls)
+        sc = np.concatenate([np.full(self.x[k].size, float(fn(k)) if k in names else 1.0) for k in self.x.names])
+        return None if np.all(sc == 1.0) else sc
 
     # ------------------------------------------------------------------ packing
     def point_s(self, length: float) -> np.ndarray:
@@ -307,19 +328,20 @@ class Transcription:
         """Solve from ``w0`` (clipped into the box); from multipliers ``lam = (lam_x,
         lam_g)`` with the warm solver when given."""
         lbx, ubx, lbg, ubg = bounds
-        args = dict(x0=np.clip(w0, lbx, ubx), p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+        sc = 1.0 if self.scale is None else self.scale      # IPOPT's variables are w / sc
+        args = dict(x0=np.clip(w0, lbx, ubx) / sc, p=p, lbx=lbx / sc, ubx=ubx / sc, lbg=lbg, ubg=ubg)
         solver = self.solver
         if lam is not None:
-            args.update(lam_x0=lam[0], lam_g0=lam[1])
+            args.update(lam_x0=np.asarray(lam[0]) * sc, lam_g0=lam[1])
             solver = self.solver_warm
         t0 = time.perf_counter()
         out = solver(**args)
         dt = time.perf_counter() - t0
         st = solver.stats()
-        w = np.asarray(out["x"]).ravel()
+        w = np.asarray(out["x"]).ravel() * sc
         return Attempt(self.n, st.get("return_status", "?"), bool(st.get("success", False)),
                        int(st.get("iter_count", -1)), dt, float(settings.get("margin", np.nan)), w,
-                       np.asarray(out["lam_x"]).ravel(), np.asarray(out["lam_g"]).ravel(), np.asarray(p),
+                       np.asarray(out["lam_x"]).ravel() / sc, np.asarray(out["lam_g"]).ravel(), np.asarray(p),
                        float(out["f"]), self.x.unpack(w))
 
     def dense_violations(self, attempt: Attempt, query: Query, states: dict, fields) -> dict[str, float]:
