@@ -346,6 +346,9 @@ class SpatialModel:
         return SpatialCurve(values, self.start_values(start) if start is not None else None)
 
 
+_DENSE_GAUSS = gauss(DENSE_GAUSS_POINTS)
+
+
 class SpatialCurve:
     """The solved curve, evaluated exactly as the NLP propagates it (finer quadrature).
 
@@ -375,15 +378,20 @@ class SpatialCurve:
         return np.clip((s // self.h).astype(int), 0, self.n - 1)
 
     def __call__(self, s):
+        """:func:`step` on arrays: the rotation of every sample and of its Gauss points
+        from one :func:`magnus_rotation` call (the same arithmetic; 7× fewer numpy calls)."""
         s = np.clip(np.atleast_1d(np.asarray(s, float)), 0.0, self.length)
         i = self._interval(s)
         sig = s - i * self.h
-        p = [self.P[i, j] for j in range(3)]
-        R = transposed([self.R[i, j] for j in range(9)])
-        pos, Rn, k1, k2 = step(p, R, self.k[i, 0], self.k[i, 1], self.u[i, 0], self.u[i, 1], sig,
-                               DENSE_GAUSS_POINTS)
-        frames = np.stack(Rn, axis=-1).reshape(-1, 3, 3)
-        return np.column_stack(pos), frames, np.column_stack([k1, k2])
+        k1, k2, u1, u2 = self.k[i, 0], self.k[i, 1], self.u[i, 0], self.u[i, 1]
+        tj, wj = _DENSE_GAUSS
+        sigs = np.vstack([sig[None, :], sig[None, :] * tj[:, None]])          # (1 + G, n)
+        E = np.stack(magnus_rotation(k1, k2, u1, u2, sigs), axis=-1).reshape(len(sigs), -1, 3, 3)
+        R = self.R[i].reshape(-1, 3, 3).transpose(0, 2, 1)                     # rows: world axes
+        frames = R @ E[0]
+        disp = (R @ np.tensordot(wj, E[1:, :, :, 0], axes=1)[:, :, None])[:, :, 0]
+        pos = self.P[i] + sig[:, None] * disp
+        return pos, frames, np.column_stack([k1 + u1 * sig, k2 + u2 * sig])
 
     def states(self, s) -> dict:
         """Name → samples of every model state at ``s`` (and ``s``)."""
