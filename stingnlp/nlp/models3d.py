@@ -153,22 +153,35 @@ def rmf(points, t0, m0):
     T = np.gradient(P, axis=0)
     T /= np.maximum(np.linalg.norm(T, axis=1, keepdims=True), 1e-300)
     T[0] = t0
-    M = np.empty_like(T)
-    M[0] = m0
-    for i in range(len(P) - 1):
-        v1 = P[i + 1] - P[i]
-        c1 = v1 @ v1
+    # the recurrence on Python floats: numpy's per-call cost on 3-vectors made this loop
+    # most of a warm start's mesh guess (2.9 of 3.8 ms on a 90-sample path)
+    Pl, Tl = P.tolist(), T.tolist()
+    m = [float(v) for v in np.asarray(m0, float).reshape(3)]
+    out = [m]
+
+    def dot(a, b):
+        return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+    for i in range(len(Pl) - 1):
+        p, q, t, tn = Pl[i], Pl[i + 1], Tl[i], Tl[i + 1]
+        v1 = [q[0] - p[0], q[1] - p[1], q[2] - p[2]]
+        c1 = dot(v1, v1)
         if c1 < 1e-30:
-            M[i + 1] = M[i]
+            out.append(m)
             continue
-        rL = M[i] - (2 / c1) * (v1 @ M[i]) * v1
-        tL = T[i] - (2 / c1) * (v1 @ T[i]) * v1
-        v2 = T[i + 1] - tL
-        c2 = v2 @ v2
-        m = rL - (2 / c2) * (v2 @ rL) * v2 if c2 > 1e-30 else rL
-        m -= (m @ T[i + 1]) * T[i + 1]
-        M[i + 1] = m / np.linalg.norm(m)
-    return T, M
+        a, b = (2 / c1) * dot(v1, m), (2 / c1) * dot(v1, t)
+        rL = [m[j] - a * v1[j] for j in range(3)]
+        v2 = [tn[j] - (t[j] - b * v1[j]) for j in range(3)]
+        c2 = dot(v2, v2)
+        if c2 > 1e-30:
+            a = (2 / c2) * dot(v2, rL)
+            rL = [rL[j] - a * v2[j] for j in range(3)]
+        a = dot(rL, tn)
+        rL = [rL[j] - a * tn[j] for j in range(3)]
+        r = math.sqrt(dot(rL, rL))
+        m = [v / r for v in rL]
+        out.append(m)
+    return T, np.array(out)
 
 
 class SpatialModel:

@@ -254,9 +254,13 @@ class NLP3DPlanner:
     def _optimise(self, start, target, guess, n, weights, ds, sw, lam=None, kappa0=None):
         """Solve from ``guess``, then refine until the dense path passes validate3d
         (:func:`~stingnlp.nlp.refine.solve_refined`, as in 2-D)."""
+        # the dense extra constraints, if any (the standard problem's are checked by validate3d)
+        dense = any(c.dense for c in self.problem.path_constraints)
+
         def check(att, tr, query):
             path, report, curve = self._path(att, start, target, ds)
-            return path, report, tr.dense_violations(att, query, curve.states(path.s), self.fields)
+            broken = tr.dense_violations(att, query, curve.states(path.s), self.fields) if dense else {}
+            return path, report, broken
 
         return solve_refined(
             self, guess, n, lambda g: self._query(start, target, weights, float(np.ravel(g["L"])[0])),
