@@ -53,14 +53,37 @@ CLEARANCE_STEP = 0.1
 WAIVABLE = ("kappa_rate",)
 
 
+def _dot(a, b):
+    """``np.sum(a * b, axis=-1)`` of 3-vectors, the same sum in the same order, without
+    numpy's slow reduction along a short last axis (about half this module's time on a
+    4500-sample dense curve)."""
+    return a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1] + a[..., 2] * b[..., 2]
+
+
+def _norm(v, keepdims=False):
+    """``np.linalg.norm(v, axis=-1)`` of 3-vectors (the same arithmetic)."""
+    n = np.sqrt(_dot(v, v))
+    return n[..., None] if keepdims else n
+
+
+def _cross(a, b):
+    """``np.cross`` of 3-vectors along the last axis (the same products and differences)."""
+    a, b = np.broadcast_arrays(a, b)
+    out = np.empty(a.shape, dtype=np.result_type(a, b))
+    np.subtract(a[..., 1] * b[..., 2], a[..., 2] * b[..., 1], out=out[..., 0])
+    np.subtract(a[..., 2] * b[..., 0], a[..., 0] * b[..., 2], out=out[..., 1])
+    np.subtract(a[..., 0] * b[..., 1], a[..., 1] * b[..., 0], out=out[..., 2])
+    return out
+
+
 def _unit(v):
-    return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-300)
+    return v / np.maximum(_norm(v, keepdims=True), 1e-300)
 
 
 def _angle(a, b):
     """Angles (rad) between rows of a and b, accurate for small angles."""
-    cross = np.linalg.norm(np.cross(a, b), axis=-1)
-    return np.arctan2(cross, np.sum(a * b, axis=-1))
+    cross = _norm(_cross(a, b))
+    return np.arctan2(cross, _dot(a, b))
 
 
 def geometric_curvature(points, s):
@@ -93,8 +116,8 @@ def geometric_curvature(points, s):
     if len(sk) > 1:
         dk = np.diff(kvec, axis=0) / np.diff(sk)[:, None]
         t = cu[1:-1]
-        dk -= np.sum(dk * t, axis=1, keepdims=True) * t
-        rate = np.linalg.norm(dk, axis=1)
+        dk -= _dot(dk, t)[:, None] * t
+        rate = _norm(dk)
     else:
         rate = np.zeros(0)
     return sk, kvec, 0.5 * (sk[1:] + sk[:-1]), rate
@@ -103,8 +126,8 @@ def geometric_curvature(points, s):
 def _stored_rate(s, T, K):
     dk = np.diff(K, axis=0) / np.diff(s)[:, None]
     t = _unit(T[1:] + T[:-1])
-    dk -= np.sum(dk * t, axis=1, keepdims=True) * t
-    return np.linalg.norm(dk, axis=1)
+    dk -= _dot(dk, t)[:, None] * t
+    return _norm(dk)
 
 
 def _curvature_checks(out, s, P, T, K, start_dir, probe, check_rate, where):
@@ -122,7 +145,7 @@ def _curvature_checks(out, s, P, T, K, start_dir, probe, check_rate, where):
     ss, Ps = s[sel], P[sel]
     hs = np.diff(ss)
     sk, kg, sr, rate = geometric_curvature(Ps, ss)
-    kgn = np.linalg.norm(kg, axis=1)
+    kgn = _norm(kg)
     _report_runs(out, "kappa", sk, kgn, kmax, kgn > kmax * (1 + KAPPA_RTOL), detail="chord turning" + tag)
     if m > 1:
         # the rate on chords of exactly m samples: the selection above mixes chords of m
@@ -157,14 +180,14 @@ def _curvature_checks(out, s, P, T, K, start_dir, probe, check_rate, where):
                 out.append(Violation("kappa_rate", s_at, jump / hj, rmax, "curvature jump within the end step" + tag))
 
     # stored frames: bounds at every sample, and consistency with the geometry
-    Kn = np.linalg.norm(K, axis=1)
+    Kn = _norm(K)
     _report_runs(out, "kappa", s, Kn, kmax, Kn > kmax * (1 + KAPPA_RTOL), detail="stored curvature" + tag)
     srate = _stored_rate(s, T, K)
     if check_rate:
         _report_runs(out, "kappa_rate", s[:-1], srate, rmax, srate > rmax * (1 + KAPPA_RATE_RTOL),
                      detail="stored curvature differences" + tag)
     h = np.diff(s)
-    dK = np.linalg.norm(np.diff(K, axis=0), axis=1)
+    dK = _norm(np.diff(K, axis=0))
     dt = _angle(_unit(np.diff(P, axis=0)), _unit(T[1:] + T[:-1]))
     _report_runs(out, "tangent_consistency", s[:-1], dt, TANGENT_TOL, dt > TANGENT_TOL + 0.25 * dK * h,
                  detail=where)
@@ -172,9 +195,9 @@ def _curvature_checks(out, s, P, T, K, start_dir, probe, check_rate, where):
         # the stored curvature may change over the strided chords around a sample
         hi = ndimage.maximum_filter1d(Kn, 2 * m + 1, mode="nearest")[sel[1:-1]]
         lo = ndimage.minimum_filter1d(Kn, 2 * m + 1, mode="nearest")[sel[1:-1]]
-        dKs = np.linalg.norm(np.diff(K[sel], axis=0), axis=1)
+        dKs = _norm(np.diff(K[sel], axis=0))
         local = np.maximum(np.maximum(dKs[:-1], dKs[1:]), hi - lo)
-        dk = np.linalg.norm(kg - K[sel[1:-1]], axis=1)
+        dk = _norm(kg - K[sel[1:-1]])
         _report_runs(out, "kappa_consistency", sk, dk, KAPPA_CONSISTENCY * kmax, dk > KAPPA_CONSISTENCY * kmax + local,
                      detail=where)
 
@@ -268,7 +291,7 @@ def validate3d(path, volume, probe, start, target, *, waive=(), ds=None, dense=N
     if n > 1:
         bad = np.append(bad, h[-1] > ds0 * (1 + SPACING_RTOL))
     _report_runs(out, "spacing", s[:-1], np.abs(h - ds0)[: len(bad)], ds0, bad, detail="non-uniform steps")
-    chord = np.linalg.norm(np.diff(P, axis=0), axis=1)
+    chord = _norm(np.diff(P, axis=0))
     err = np.abs(chord - h)
     _report_runs(out, "spacing", s[:-1], err, SPACING_RTOL, err > SPACING_RTOL * h + kmax ** 2 * h ** 3 / 24,
                  detail="chord length differs from Δs")
