@@ -99,7 +99,14 @@ DERIVATIVES = "taylor"
 #: but more on the straight case (33 -> 42) and stopped inside the cone of
 #: test_nlp3d's cone arrival at a J 8e-4 above the adaptive one's; the probing and
 #: LOQO oracles, a cold start from mu 1e-3 and a limited-memory Hessian were slower.
-IPOPT3D: dict = {"constr_viol_tol": 1e-6}
+#: The constraints are held to 3e-7 (was 1e-6): the validator's chord-turning κ' on the
+#: dense curve sees a continuity defect of 7e-7 at a node (a kink) as κ' 13 % over the
+#: bound; with κ and κ' scaled (:meth:`~stingnlp.nlp.models3d.SpatialModel.scale`) IPOPT
+#: stops nearer 1e-6 than before, and r35_02's warm replan failed so and fell back to a
+#: fresh query (0.36 s against 0.05 s), a fresh query from sidecar_straight's replanning
+#: tip refined its mesh (0.31 s against 0.06 s).  With 3e-7 neither happens; IPOPT
+#: iterations 261 -> 265 on 19 bundled-volume cases (seed 0); 1e-7: 274 (r80_02 10 -> 16).
+IPOPT3D: dict = {"constr_viol_tol": 3e-7}
 #: Evaluate the fields' Taylor data (values, gradients, Hessians at the iterate's field
 #: points) in numpy (:class:`~stingnlp.fields.SplineTaylor3`, one callback per iterate)
 #: rather than by CasADi's mapped derivative B-splines five times per iterate.  Same
