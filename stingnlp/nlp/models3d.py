@@ -109,7 +109,8 @@ def magnus_rotation(k1, k2, u1, u2, sig):
     w0 = [0.0 * k1, -k2, k1]
     wu = [0.0 * u1, -u2, u1]
     c = _cross(w0, wu)
-    om = [sig * (w0[j] + 0.5 * sig * wu[j]) + sig ** 3 / 12.0 * c[j] for j in range(3)]
+    s3 = sig ** 3 / 12.0       # once: a power is most of a dense curve's evaluation in numpy
+    om = [sig * (w0[j] + 0.5 * sig * wu[j]) + s3 * c[j] for j in range(3)]
     t2 = om[0] * om[0] + om[1] * om[1] + om[2] * om[2]
     a, b = _sinc(t2), _cosc(t2)
     x, y, z = om
