@@ -19,6 +19,10 @@ and derivatives to rounding, and on the 3-D NLP (N = 24) the Hessian of the Lagr
 in 2.6 ms instead of 6.1 ms, the constraint Jacobian in 0.64 ms instead of 1.36 ms
 (same iterates: iteration counts and objectives unchanged on six bundled-volume cases).
 
+A model with a ``scale(block)`` method (the spatial one: κ in κmax, κ' in κ'max) has
+IPOPT work on w / scale; the layouts, bounds, guesses, solutions and multipliers the
+rest of the code sees stay in the model's units (:meth:`Transcription.solve` converts).
+
 Why this transcription (``python benchmarks/nlp.py --transcription``): with h = 1, 2 or
 3 mm and 2, 3 or 4 quadrature points the position defect against a 12-point integration
 is at IPOPT's constraint tolerance (≤ 1e-6 mm), and lengths and risks agree to 0.02 mm
