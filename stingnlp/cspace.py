@@ -388,6 +388,14 @@ class ConfigurationSpace(MapCache):
         return self.field_function("fields", np.stack([self._field_clearance, self._field_risk], axis=-1))
 
     @cached
+    def fields_data(self) -> Any:
+        """The numpy evaluator of :attr:`fields_function`'s values, gradients and
+        Hessians (:class:`~stingnlp.fields.SplineTaylor`; the NLPs' Taylor data, cached)."""
+        (x0, y0), h, shape = self.field_grid
+        values = np.stack([self._field_clearance, self._field_risk], axis=-1)
+        return _fields.SplineTaylor([_fields.bspline_coefficients(np.swapaxes(values, 0, 1), (x0, y0), (h, h))])
+
+    @cached
     def risk_function(self) -> Any:
         """CasADi cubic B-spline ``f([x, y]) -> smoothed risk`` 0..1 on the field grid (cached)."""
         return self.field_function("risk", self._field_risk)

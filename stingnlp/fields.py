@@ -80,19 +80,29 @@ def bspline_function(name: str, values: np.ndarray, origin: Sequence[float], spa
     """
     import casadi as ca
 
+    d = len(origin)
+    coef, _, _ = bspline_coefficients(values, origin, spacing)
+    knots = [(o + np.arange(-3, n + 1) * h).tolist() for o, h, n in zip(origin, spacing, coef.shape[:d])]
+    # CasADi wants channels fastest, then input 0, then input 1, ...
+    order = coef.transpose(tuple(range(d - 1, -1, -1)) + (d,))
+    return ca.Function.bspline(name, knots, order.ravel().tolist(), [3] * d, coef.shape[-1], {})
+
+
+def bspline_coefficients(values: np.ndarray, origin: Sequence[float], spacing: Sequence[float]):
+    """``(coef, M, b)`` of :func:`bspline_function`'s spline: coefficients of shape
+    (n_0 + 2, ..., n_{d-1} + 2, channels) — basis j = -1..n centred on node j, one
+    reflected coefficient each side — and the map u = M x + b from world mm to node units
+    (what :class:`SplineTaylor` reads)."""
     values = np.asarray(values, float)
     d = len(origin)
     if len(spacing) != d or values.ndim not in (d, d + 1) or d < 1:
         raise ValueError(f"bspline_function: expected {d}-D values (+ channels) and {d} spacings, "
                          f"got values of shape {values.shape} and {len(spacing)} spacings")
     chans = values if values.ndim == d + 1 else values[..., None]
-    # basis j (j = -1..n) is centred on node j: one reflected coefficient each side
     coef = np.stack([np.pad(_spline_coefficients(c), 1, mode="reflect") for c in np.moveaxis(chans, -1, 0)],
                     axis=-1)
-    knots = [(o + np.arange(-3, n + 3) * h).tolist() for o, h, n in zip(origin, spacing, values.shape[:d])]
-    # CasADi wants channels fastest, then input 0, then input 1, ...
-    order = coef.transpose(tuple(range(d - 1, -1, -1)) + (d,))
-    return ca.Function.bspline(name, knots, order.ravel().tolist(), [3] * d, coef.shape[-1], {})
+    h = np.asarray(spacing, float)
+    return coef, np.diag(1.0 / h), -np.asarray(origin, float) / h
 
 
 def _spline_coefficients(values: np.ndarray) -> np.ndarray:
@@ -285,4 +295,89 @@ class SplineTaylor3:
         out[:, :nf] = val
         out[:, nf:4 * nf] = grad.reshape(m, 3 * nf)
         out[:, 4 * nf:] = hess.reshape(m, 9 * nf)
+        return out.T
+
+
+class SplineTaylor:
+    """Values, gradients and Hessians of d-D cubic B-spline fields at many points, in numpy.
+
+    The d-dimensional form of :class:`SplineTaylor3` (same conventions, same output
+    layout), used for the 2-D maps' NLP fields (:meth:`stingnlp.cspace.ConfigurationSpace.fields_data`).
+
+    Parameters
+    ----------
+    grids : sequence of ``(coefficients, M, b)``
+        ``coefficients`` of shape (n_0 + 2, ..., n_{d-1} + 2, channels); ``M`` (d, d) and
+        ``b`` (d,) map world mm to node units.  The channels of all grids, in order, are
+        the fields.
+    """
+
+    def __init__(self, grids):
+        self._grids = []
+        for coef, M, b in grids:
+            M = np.atleast_2d(np.asarray(M, float))
+            d = M.shape[0]
+            c = np.asarray(coef, float)
+            c = c[..., None] if c.ndim == d else c
+            n = np.array(c.shape[:d]) - 2
+            strides = np.array([int(np.prod(c.shape[k + 1:d])) for k in range(d)])
+            o = np.indices((4,) * d).reshape(d, -1).T            # (4^d, d) basis offsets
+            k = np.arange(3.0)[:, None, None]
+            self._grids.append(SimpleNamespace(
+                d=d, flat=np.ascontiguousarray(c).reshape(-1, c.shape[d]), strides=strides, off=o @ strides,
+                M=M, MT=np.ascontiguousarray(M.T), b=np.asarray(b, float).reshape(d), top=(n - 2).astype(float),
+                lo=-3.0 + k + 0 * n, hi=n + 2.0 - k))
+        self.dim = self._grids[0].d
+        self.nf = sum(g.flat.shape[1] for g in self._grids)
+        d = self.dim
+        # derivative multi-indices: the value, the d first derivatives, the d² second ones
+        eye = np.eye(d, dtype=int)
+        self._alpha = np.vstack([np.zeros((1, d), int), eye, (eye[:, None, :] + eye[None, :, :]).reshape(d * d, d)])
+
+    def _one(self, g, x):
+        m, d = x.shape
+        u = x @ g.MT + g.b
+        i0 = np.clip(np.floor(u), 0.0, g.top)
+        t = u - i0
+        s = 1.0 - t
+        t2 = t * t
+        t3 = t2 * t
+        B = np.empty((3, 4, m, d))           # derivative order, basis, point, axis
+        B[0, 0] = s * s * s / 6.0
+        B[0, 1] = 0.5 * t3 - t2 + 2.0 / 3.0
+        B[0, 2] = -0.5 * t3 + 0.5 * t2 + 0.5 * t + 1.0 / 6.0
+        B[0, 3] = t3 / 6.0
+        B[1, 0] = -0.5 * s * s
+        B[1, 1] = 1.5 * t2 - 2.0 * t
+        B[1, 2] = -1.5 * t2 + t + 0.5
+        B[1, 3] = 0.5 * t2
+        B[2, 0] = s
+        B[2, 1] = 3.0 * t - 2.0
+        B[2, 2] = 1.0 - 3.0 * t
+        B[2, 3] = t
+        B *= ((u >= g.lo) & (u <= g.hi))[:, None]
+        # tensor products over the axes for every multi-index: W (A, 4^d, m)
+        A = self._alpha
+        W = B[A[:, 0], :, :, 0]
+        for ax in range(1, d):
+            W = (W[:, :, None, :] * B[A[:, ax], :, :, ax][:, None, :, :]).reshape(len(A), -1, m)
+        C = g.flat[(i0.astype(np.int64) @ g.strides)[:, None] + g.off]        # (m, 4^d, channels)
+        R = W.transpose(2, 0, 1) @ C                                           # (m, A, channels)
+        grad = g.MT @ R[:, 1:1 + d, :]                                         # (m, d, channels)
+        H = R[:, 1 + d:, :].reshape(m, d, d, -1).transpose(0, 3, 1, 2)         # (m, channels, d, d)
+        return R[:, 0, :], grad, g.MT @ (H @ g.M)
+
+    def __call__(self, x) -> np.ndarray:
+        """The data at points ``x`` (m, d), world mm: an array ((1 + d + d²) nf, m) whose
+        column is the values (rows f), the Jacobian (row nf + nf·i + f is ∂F_f/∂x_i,
+        CasADi's ``vec``) and the Hessians (row (1 + d) nf + d² f + d i + j is ∂²F_f/∂x_i∂x_j)."""
+        d = self.dim
+        x = np.asarray(x, float).reshape(-1, d)
+        parts = [self._one(g, x) for g in self._grids]
+        val, grad, hess = (np.concatenate(p, axis=-1 if k < 2 else 1) for k, p in enumerate(zip(*parts)))
+        m, nf = x.shape[0], self.nf
+        out = np.empty((m, (1 + d + d * d) * nf))
+        out[:, :nf] = val
+        out[:, nf:(1 + d) * nf] = grad.reshape(m, d * nf)
+        out[:, (1 + d) * nf:] = hess.reshape(m, d * d * nf)
         return out.T

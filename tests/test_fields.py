@@ -36,6 +36,34 @@ def test_bspline_interpolates_every_node_in_any_dimension(shape):
     assert evaluate(f1, origin + idx * spacing)[:, 0] == pytest.approx(values[tuple(idx.T)][:, 0], abs=NODE_TOL)
 
 
+@pytest.mark.parametrize("shape", [(7, 11), (6, 8, 5)])
+def test_spline_taylor_equals_casadi_s_spline_derivatives_in_and_around_the_grid(shape):
+    """SplineTaylor's values, gradients and Hessians against CasADi's B-spline and its
+    AD, inside the grid and up to four nodes beyond it (where CasADi's derivative splines
+    end earlier than the value's), for d = 2 and 3 and two channels."""
+    import casadi as ca
+
+    rng = np.random.default_rng(len(shape) + 10)
+    d = len(shape)
+    values = rng.normal(size=shape + (2,))
+    origin = rng.uniform(-5, 5, d)
+    spacing = rng.uniform(0.3, 2.0, d)
+    f = fields.bspline_function("f", values, origin, spacing)
+    data = fields.SplineTaylor([fields.bspline_coefficients(values, origin, spacing)])
+    x = ca.MX.sym("x", d)
+    F = f(x)
+    ref = ca.Function("ref", [x], [ca.vertcat(F, ca.vec(ca.jacobian(F, x)),
+                                              *(ca.vec(ca.hessian(F[k], x)[0]) for k in range(2)))])
+    lo = origin - 4 * spacing
+    hi = origin + (np.array(shape) + 3) * spacing
+    pts = rng.uniform(lo, hi, size=(2000, d))
+    a = np.asarray(ref.map(len(pts))(pts.T))
+    b = data(pts)
+    assert b.shape == ((1 + d + d * d) * 2, len(pts))
+    scale = np.abs(a).max(axis=1, keepdims=True) + 1e-12
+    assert np.all(np.abs(a - b) <= 1e-10 * scale)
+
+
 def test_bspline_is_smooth_between_nodes():
     # a smooth function sampled at 0.5 spacing: the interpolant is within 1e-3 of it
     # away from the boundary (the cubic B-spline's error is O(h⁴ f''''))

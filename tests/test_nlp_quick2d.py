@@ -105,14 +105,19 @@ def test_two_corridors_still_take_the_cheaper_longer_one():
         assert res.path.y.max() > 100.0                    # the lower, longer corridor
 
 
-def test_derivatives_and_ipopt_settings_reach_the_solver(default_query):
+def test_derivatives_and_ipopt_settings_reach_the_solver(default_query, monkeypatch):
+    import stingnlp.planners.nlp as nlp_module
+
     cs, probe, start, target = default_query
     arc = arc_guess(cs, probe, start, target, 0.5)
     js = {}
-    for der in ("mx", "taylor"):
+    for der, numpy_data in (("mx", True), ("taylor", True), ("taylor", False)):
+        monkeypatch.setattr(nlp_module, "FIELD_DATA_NUMPY", numpy_data)
         pl = NLPPlanner(cs, probe, options=NLPOptions(derivatives=der))
-        js[der] = pl.plan(start, target, initial=[arc]).info["objective"]
-    assert js["mx"] == pytest.approx(js["taylor"], rel=1e-8)
+        assert (pl._field_data() is not None) == (der == "taylor" and numpy_data)
+        js[der, numpy_data] = pl.plan(start, target, initial=[arc]).info["objective"]
+    assert js["mx", True] == pytest.approx(js["taylor", True], rel=1e-8)
+    assert js["mx", True] == pytest.approx(js["taylor", False], rel=1e-8)
     capped = NLPPlanner(cs, probe, options=NLPOptions(ipopt={"max_iter": 2})).plan(start, target, initial=[arc])
     assert capped.info["last_attempt"].status == "Maximum_Iterations_Exceeded"
 

@@ -61,6 +61,13 @@ MESH_BUCKET = 8
 #: First increase (mm) of the hard margin after the validator found a collision; each
 #: further one doubles the increase and adds this again.
 MARGIN_STEP_MM = 0.3
+#: Evaluate the fields' Taylor data (values, gradients, Hessians at the iterate's field
+#: points) in numpy (:attr:`~stingnlp.cspace.ConfigurationSpace.fields_data`, one
+#: callback per iterate) rather than by CasADi's mapped derivative B-splines five times
+#: per iterate, with ``derivatives="taylor"`` (as the 3-D NLP does).  Same iterates (J
+#: to 1e-8); on coronal-straight (N = 32, 9 iterations) IPOPT's function evaluations
+#: 12.9 -> 8.6 ms of a 23.4 -> 18.2 ms solve.
+FIELD_DATA_NUMPY = True
 #: Marks the end of the deterministic (corridor) warm starts in the candidate stream.
 _END_GLOBAL = object()
 
@@ -122,8 +129,12 @@ class NLPPlanner:
             cache[n] = Transcription(self.problem, self.model, self.cspace.fields_function, n,
                                      max_iter=self.options.max_iter if max_iter is None else max_iter,
                                      tol=self.options.tol, derivatives=self.options.derivatives,
-                                     ipopt=dict(self.options.ipopt))
+                                     ipopt=dict(self.options.ipopt), field_data=self._field_data())
         return cache[n]
+
+    def _field_data(self):
+        """The fields' numpy Taylor data for the transcriptions (:data:`FIELD_DATA_NUMPY`)."""
+        return self.cspace.fields_data if FIELD_DATA_NUMPY and self.options.derivatives == "taylor" else None
 
     def _query(self, start, target, weights, length):
         return Query(start, target, tuple(weights), self.probe.diameter, float(length), self.model)
