@@ -208,101 +208,19 @@ def smoothed_on_grid(image: np.ndarray, centres: Sequence[np.ndarray], step: int
     return ndimage.gaussian_filter(grid, math.sqrt(var) / step, mode="nearest")
 
 
-class SplineTaylor3:
-    """Values, gradients and Hessians of 3-D cubic B-spline fields at many points, in numpy.
-
-    The same splines as ``casadi.Function.bspline`` with integer knots -3..n+2 (the
-    coefficients of :meth:`~stingnlp.volume.Volume._bspline_coefficients`) composed with
-    the affine map u = M x + b, including CasADi's convention beyond the grid (an order-k
-    derivative along an axis is 0 more than 3 - k knots outside it; the value there is
-    the edge polynomial's): on the bundled volume they agree with CasADi's to 3e-12 of
-    the field's range at 20 000 points in and around the box.  They are the NLP's
-    second-order Taylor data (:mod:`stingnlp.nlp.taylor`): one call at 33 points costs
-    0.3 ms where CasADi's mapped derivative splines took 3 ms.
-
-    Parameters
-    ----------
-    grids : sequence of ``(coefficients, M, b)``
-        ``coefficients`` of shape (n0 + 2, n1 + 2, n2 + 2) or with a trailing axis of
-        channels; ``M`` (3, 3) and ``b`` (3,) map world mm to node units.  The channels
-        of all grids, in order, are the fields.
-    """
-
-    #: rows of the 3 × 3 × 3 derivative products (index 9 i + 3 j + k for d^i d^j d^k)
-    #: that hold the gradient and the Hessian
-    _GRAD = [9, 3, 1]
-    _HESS = [[18, 12, 10], [12, 6, 4], [10, 4, 2]]
-
-    def __init__(self, grids):
-        self._grids = []
-        for coef, M, b in grids:
-            c = np.asarray(coef, float)
-            c = c[..., None] if c.ndim == 3 else c
-            n = np.array(c.shape[:3]) - 2
-            strides = np.array([c.shape[1] * c.shape[2], c.shape[2], 1])
-            o = np.arange(4)
-            off = (o[:, None, None] * strides[0] + o[None, :, None] * strides[1] + o[None, None, :]).ravel()
-            k = np.arange(3.0)[:, None, None]
-            M = np.asarray(M, float).reshape(3, 3)
-            self._grids.append(SimpleNamespace(
-                flat=np.ascontiguousarray(c).reshape(-1, c.shape[3]), strides=strides, off=off, M=M,
-                MT=np.ascontiguousarray(M.T), b=np.asarray(b, float).reshape(3), top=(n - 2).astype(float),
-                lo=-3.0 + k + 0 * n, hi=n + 2.0 - k))
-        self.nf = sum(g.flat.shape[1] for g in self._grids)
-
-    @staticmethod
-    def _one(g, x):
-        m = x.shape[0]
-        u = x @ g.MT + g.b
-        i0 = np.clip(np.floor(u), 0.0, g.top)
-        t = u - i0
-        s = 1.0 - t
-        t2 = t * t
-        t3 = t2 * t
-        B = np.empty((3, 4, m, 3))           # derivative order, basis, point, axis
-        B[0, 0] = s * s * s / 6.0
-        B[0, 1] = 0.5 * t3 - t2 + 2.0 / 3.0
-        B[0, 2] = -0.5 * t3 + 0.5 * t2 + 0.5 * t + 1.0 / 6.0
-        B[0, 3] = t3 / 6.0
-        B[1, 0] = -0.5 * s * s
-        B[1, 1] = 1.5 * t2 - 2.0 * t
-        B[1, 2] = -1.5 * t2 + t + 0.5
-        B[1, 3] = 0.5 * t2
-        B[2, 0] = s
-        B[2, 1] = 3.0 * t - 2.0
-        B[2, 2] = 1.0 - 3.0 * t
-        B[2, 3] = t
-        B *= ((u >= g.lo) & (u <= g.hi))[:, None]
-        P = B.transpose(2, 3, 0, 1)          # point, axis, order, basis
-        X, Y, Z = P[:, 0], P[:, 1], P[:, 2]
-        W = (X[:, :, None, None, :, None, None] * Y[:, None, :, None, None, :, None]
-             * Z[:, None, None, :, None, None, :]).reshape(m, 27, 64)
-        C = g.flat[(i0.astype(np.int64) @ g.strides)[:, None] + g.off]        # (m, 64, channels)
-        R = W @ C                                                              # (m, 27, channels)
-        grad = g.MT @ R[:, SplineTaylor3._GRAD, :]                             # (m, 3, channels)
-        hess = g.MT @ (R[:, SplineTaylor3._HESS, :].transpose(0, 3, 1, 2) @ g.M)   # (m, channels, 3, 3)
-        return R[:, 0, :], grad, hess
-
-    def __call__(self, x) -> np.ndarray:
-        """The data at points ``x`` (m, 3), world mm: an array (13 nf, m) whose column is
-        the values (rows f), the Jacobian (row nf + nf·i + f is ∂F_f/∂x_i, CasADi's
-        ``vec``) and the Hessians (row 4 nf + 9 f + 3 i + j is ∂²F_f/∂x_i∂x_j)."""
-        x = np.asarray(x, float).reshape(-1, 3)
-        parts = [self._one(g, x) for g in self._grids]
-        val, grad, hess = (np.concatenate(p, axis=-1 if k < 2 else 1) for k, p in enumerate(zip(*parts)))
-        m, nf = x.shape[0], self.nf
-        out = np.empty((m, 13 * nf))
-        out[:, :nf] = val
-        out[:, nf:4 * nf] = grad.reshape(m, 3 * nf)
-        out[:, 4 * nf:] = hess.reshape(m, 9 * nf)
-        return out.T
-
-
 class SplineTaylor:
     """Values, gradients and Hessians of d-D cubic B-spline fields at many points, in numpy.
 
-    The d-dimensional form of :class:`SplineTaylor3` (same conventions, same output
-    layout), used for the 2-D maps' NLP fields (:meth:`stingnlp.cspace.ConfigurationSpace.fields_data`).
+    The same splines as ``casadi.Function.bspline`` with integer knots -3..n+2 (the
+    coefficients of :func:`bspline_coefficients` or
+    :meth:`~stingnlp.volume.Volume._bspline_coefficients`) composed with the affine map
+    u = M x + b, including CasADi's convention beyond the grid (an order-k derivative
+    along an axis is 0 more than 3 - k knots outside it; the value there is the edge
+    polynomial's): on the bundled volume they agree with CasADi's to 3e-12 of the
+    field's range at 20 000 points in and around the box.  They are the NLPs' second-order
+    Taylor data (:mod:`stingnlp.nlp.taylor`): one call at 33 points of the bundled volume
+    costs 0.47 ms where CasADi's mapped derivative splines took 3 ms; at 65 points of
+    the coronal map 0.27 ms (2-D, :attr:`stingnlp.cspace.ConfigurationSpace.fields_data`).
 
     Parameters
     ----------

@@ -71,7 +71,7 @@ def test_taylor_derivatives_equal_the_mx_ones(planner, numpy_data):
 
 
 def test_numpy_field_data_equal_casadi_s_splines_in_and_around_the_grid(planner):
-    """SplineTaylor3 against the CasADi B-splines' values, gradients and Hessians, also
+    """SplineTaylor against the CasADi B-splines' values, gradients and Hessians, also
     beyond the grid where CasADi's derivative splines end earlier than the value's."""
     vol = planner.volume
     x = ca.MX.sym("x", 3)

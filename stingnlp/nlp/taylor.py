@@ -19,7 +19,7 @@ not approximations; the SX parts get CasADi's fast scalar AD.  The functions han
 function.
 
 With ``data=`` (a numpy evaluator of the same fields, e.g.
-:class:`~stingnlp.fields.SplineTaylor3`) the data come from one CasADi callback that
+:class:`~stingnlp.fields.SplineTaylor`) the data come from one CasADi callback that
 computes every order at once and keeps the last point's: IPOPT asks for f, g, ∇f, the
 Jacobian and the Hessian at the same iterate, so one evaluation serves the five calls
 where the mapped B-splines ran five times (orders 0, 0, 1, 1, 2).  On the 3-D NLP

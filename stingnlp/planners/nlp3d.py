@@ -38,7 +38,7 @@ import casadi as ca
 import numpy as np
 
 from ..errors import InputError
-from ..fields import SplineTaylor3
+from ..fields import SplineTaylor
 from ..geometry3d import DIRECTION_TOL, Target3D, as_pose3d
 from ..nlp.models3d import SpatialModel
 from ..nlp.problem import Constraint, Parameter, Problem, Query, standard_problem
@@ -108,7 +108,7 @@ DERIVATIVES = "taylor"
 #: iterations 261 -> 265 on 19 bundled-volume cases (seed 0); 1e-7: 274 (r80_02 10 -> 16).
 IPOPT3D: dict = {"constr_viol_tol": 3e-7}
 #: Evaluate the fields' Taylor data (values, gradients, Hessians at the iterate's field
-#: points) in numpy (:class:`~stingnlp.fields.SplineTaylor3`, one callback per iterate)
+#: points) in numpy (:class:`~stingnlp.fields.SplineTaylor`, one callback per iterate)
 #: rather than by CasADi's mapped derivative B-splines five times per iterate.  Same
 #: iterates (iterations and J unchanged on the bundled-volume cases); interleaved in one
 #: process under load, IPOPT time 179 -> 117 ms on sidecar_straight_superior_left (33
@@ -192,16 +192,16 @@ def nlp_fields(volume):
     return cache["fields"]
 
 
-def _field_data(cc, rc) -> SplineTaylor3:
+def _field_data(cc, rc) -> SplineTaylor:
     """The numpy Taylor data of the NLP's two fields (one grid of two channels when the
     clearance and risk grids coincide, as on the bundled volume)."""
     (c1, M1, b1), (c2, M2, b2) = cc, rc
     if c1.shape == c2.shape and np.array_equal(M1, M2) and np.array_equal(b1, b2):
-        return SplineTaylor3([(np.stack([c1, c2], axis=-1), M1, b1)])
-    return SplineTaylor3([cc, rc])
+        return SplineTaylor([(np.stack([c1, c2], axis=-1), M1, b1)])
+    return SplineTaylor([cc, rc])
 
 
-def nlp_field_data(volume) -> SplineTaylor3 | None:
+def nlp_field_data(volume) -> SplineTaylor | None:
     """The numpy evaluator of :func:`nlp_fields` (values, gradients, Hessians) for the
     transcription's Taylor data, or None when :data:`FIELD_DATA_NUMPY` is off."""
     nlp_fields(volume)
