@@ -385,15 +385,22 @@ class ConfigurationSpace(MapCache):
     def fields_function(self) -> Any:
         """CasADi cubic B-spline ``f([x, y]) -> [clearance, smoothed risk]`` on the field
         grid (cached); one evaluation of both fields for the NLPs."""
-        return self.field_function("fields", np.stack([self._field_clearance, self._field_risk], axis=-1))
+        (x0, y0), h, _ = self.field_grid
+        return _fields.bspline_function_of("fields", self._fields_spline[0], (x0, y0), (h, h))
 
     @cached
     def fields_data(self) -> Any:
         """The numpy evaluator of :attr:`fields_function`'s values, gradients and
         Hessians (:class:`~stingnlp.fields.SplineTaylor`; the NLPs' Taylor data, cached)."""
-        (x0, y0), h, shape = self.field_grid
+        return _fields.SplineTaylor([self._fields_spline])
+
+    @cached
+    def _fields_spline(self) -> tuple:
+        """``(coef, M, b)`` of the [clearance, smoothed risk] spline on the field grid,
+        shared by :attr:`fields_function` and :attr:`fields_data` (cached)."""
+        (x0, y0), h, _ = self.field_grid
         values = np.stack([self._field_clearance, self._field_risk], axis=-1)
-        return _fields.SplineTaylor([_fields.bspline_coefficients(np.swapaxes(values, 0, 1), (x0, y0), (h, h))])
+        return _fields.bspline_coefficients(np.swapaxes(values, 0, 1), (x0, y0), (h, h))
 
     @cached
     def risk_function(self) -> Any:

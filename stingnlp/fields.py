@@ -78,10 +78,15 @@ def bspline_function(name: str, values: np.ndarray, origin: Sequence[float], spa
     ``casadi.Function.bspline``; ``casadi.interpolant(..., "bspline")`` solves the same
     fit as a sparse linear system (about 0.5 s on a 170×190 grid).
     """
+    return bspline_function_of(name, bspline_coefficients(values, origin, spacing)[0], origin, spacing)
+
+
+def bspline_function_of(name: str, coef: np.ndarray, origin: Sequence[float], spacing: Sequence[float]):
+    """:func:`bspline_function` from the coefficients of :func:`bspline_coefficients`
+    (for callers that also hand them to :class:`SplineTaylor`)."""
     import casadi as ca
 
     d = len(origin)
-    coef, _, _ = bspline_coefficients(values, origin, spacing)
     knots = [(o + np.arange(-3, n + 1) * h).tolist() for o, h, n in zip(origin, spacing, coef.shape[:d])]
     # CasADi wants channels fastest, then input 0, then input 1, ...
     order = coef.transpose(tuple(range(d - 1, -1, -1)) + (d,))

@@ -346,14 +346,19 @@ class Volume:
         b = (self._inv[:3, 3] - np.asarray(origin, float)) / st
         return coef, M, b
 
-    def _bspline(self, name: str, field: np.ndarray, origin, stride, *, at_nodes: bool = False, coefficients=None):
-        """A cubic B-spline through ``field`` (:meth:`_bspline_coefficients`, or the given
-        ``coefficients`` of it) as a CasADi Function of world (x, y, z) mm, the
-        coefficients straight into ``casadi.Function.bspline`` as in the 2-D
-        configuration space."""
+    def _bspline(self, name: str, field: np.ndarray, origin, stride, *, at_nodes: bool = False):
+        """A cubic B-spline through ``field`` (:meth:`_bspline_coefficients`) as a CasADi
+        Function of world (x, y, z) mm."""
+        return self._bspline_of(name, self._bspline_coefficients(field, origin, stride, at_nodes=at_nodes))
+
+    @staticmethod
+    def _bspline_of(name: str, coefficients):
+        """The CasADi Function of world (x, y, z) mm of a spline's ``(coef, M, b)``
+        (:meth:`_bspline_coefficients`): the coefficients straight into
+        ``casadi.Function.bspline``, as in the 2-D configuration space."""
         import casadi as ca
 
-        coef, M, b = coefficients or self._bspline_coefficients(field, origin, stride, at_nodes=at_nodes)
+        coef, M, b = coefficients
         # basis j (j = -1..m) is centred on node j: knots at the integers -3..m+2
         knots = [np.arange(-3, n + 1, dtype=float).tolist() for n in coef.shape]
         bs = ca.Function.bspline(name + "_grid", knots, coef.ravel(order="F"), [3, 3, 3], 1, {})

@@ -217,9 +217,9 @@ class Transcription:
         sym: Any = ca.SX if taylor else ca.MX
         # IPOPT works on w / scale (:meth:`_scales`); everything else sees w in the model's units
         self.scale = self._scales(model)
-        ws_in = ca.SX.sym("w_scaled", self.x.size)
         kin_in = kin
         if self.scale is not None:
+            ws_in = ca.SX.sym("w_scaled", self.x.size)
             kin_out: Any = kin(ca.DM(self.scale) * ws_in)      # (defects, positions)
             kin_in = ca.Function("kinematics_scaled", [ws_in], list(kin_out))
         w_in: Any = sym.sym("w_scaled" if self.scale is not None else "w", self.x.size)

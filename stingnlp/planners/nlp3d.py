@@ -179,8 +179,7 @@ def nlp_fields(volume):
         stride = np.maximum(volume._stride, np.rint(CLEARANCE_STEP_MM / volume.spacing).astype(int))
         cc = volume._bspline_coefficients(volume._clear_p, volume._origin, stride)
         rc = volume._bspline_coefficients(volume._risk_smooth_p, volume._origin, volume._risk_stride, at_nodes=True)
-        clear = volume._bspline("clearance", None, None, None, coefficients=cc)
-        risk = volume._bspline("risk", None, None, None, coefficients=rc)
+        clear, risk = volume._bspline_of("clearance", cc), volume._bspline_of("risk", rc)
         x = ca.MX.sym("xyz", 3)
         f = ca.Function("fields3d", [x], [ca.vertcat(clear(x), risk(x))])
         if not FIELD_DATA_NUMPY:
