@@ -120,18 +120,46 @@ def test_cone_arrival_is_held(vol, solved):
 
 
 def test_replan_from_a_perturbed_tip_is_valid(vol, solved):
-    p = solved.path
-    i = int(np.searchsorted(p.s, 20.0))
-    t = p.tangents[i] / np.linalg.norm(p.tangents[i])
-    side = np.cross(t, [1.0, 0.0, 0.0])
-    side /= np.linalg.norm(side)
-    pos = p.points[i] + 0.3 * side                 # a tracking error of 0.3 mm and 0.5°
-    rot = math.radians(0.5)
-    direction = t * math.cos(rot) + side * math.sin(rot)
-    tip = Pose3D(*pos, *direction)
+    tip = _perturbed_tip(solved.path)
     r = replan3d(solved, vol, PROBE, tip, rng=0)
     assert r.status is Status.SOLVED, r.message
     assert r.info["attempts"][0].startswith("Solve_Succeeded")        # the warm replan itself
+    assert validate3d(r.path, vol, PROBE, tip, TARGET).ok
+    independent_check(r.path, PROBE, tip, TARGET)
+
+
+def _perturbed_tip(path, at=20.0):
+    """A tracking error of 0.3 mm and 0.5° at ``at`` mm along ``path``."""
+    i = int(np.searchsorted(path.s, at))
+    t = path.tangents[i] / np.linalg.norm(path.tangents[i])
+    side = np.cross(t, [1.0, 0.0, 0.0])
+    side /= np.linalg.norm(side)
+    rot = math.radians(0.5)
+    return Pose3D(*(path.points[i] + 0.3 * side), *(t * math.cos(rot) + side * math.sin(rot)))
+
+
+def test_failed_warm_replan_tries_the_quick_arc_before_growing_trees(vol, solved, monkeypatch):
+    # benchmarks/compare3d.py: where the warm replan failed (r80_04_behind) the fallback grew
+    # trees for 4.7 s, while a fresh query from the same tip took 0.06 s from its quick arc
+    from dataclasses import replace
+
+    from stingnlp.planners.nlp3d import NLP3DPlanner
+
+    optimise = NLP3DPlanner._optimise
+
+    def warm_fails(self, start, target, guess, n, weights, ds, sw, lam=None, kappa0=None):
+        out = optimise(self, start, target, guess, n, weights, ds, sw, lam, kappa0)
+        if kappa0 is None:                  # a fresh query's solve (the warm replan pins κ(0))
+            return out
+        return None, None, replace(out[2], status="Stubbed_Failure", success=False), {}
+
+    monkeypatch.setattr(NLP3DPlanner, "_optimise", warm_fails)
+    tip = _perturbed_tip(solved.path, at=0.7 * solved.path.length)     # past the ventricle
+    r = replan3d(solved, vol, PROBE, tip, rng=0)
+    assert r.status is Status.SOLVED, r.message
+    attempts = r.info["attempts"]
+    assert attempts[0] == "Stubbed_Failure" and "quick arc:clear" in attempts, attempts
+    assert not any(a.startswith(("smooth3d", "rgrrt3d")) for a in attempts), attempts
     assert validate3d(r.path, vol, PROBE, tip, TARGET).ok
     independent_check(r.path, PROBE, tip, TARGET)
 

@@ -115,7 +115,9 @@ IPOPT3D: dict = {"constr_viol_tol": 3e-7}
 #: iterations, N = 8), 131 -> 81 ms on r80_02, 339 -> 227 ms on r35_01 (N = 16).
 FIELD_DATA_NUMPY = True
 #: Try the single planar arc from the start pose through the target (:mod:`.nlp3d_quick`)
-#: as the first warm start, before any tree is grown.
+#: as the first warm start, before any tree is grown; also from a tip whose warm replan
+#: failed (in ``benchmarks/compare3d.py``, r80_04_behind's fallback grew trees for 4.7 s
+#: where a fresh query from that tip took 0.06 s from its arc).
 QUICK_ARC = True
 
 
@@ -294,7 +296,8 @@ class NLP3DPlanner:
         (:data:`PIN_KAPPA`), by the warm solver.
         Otherwise the dense path re-fitted as a warm start.  The tip is inside the
         tissue, so it is not checked as an entry.  When the warm replan fails and
-        ``options.replan_fresh``, new warm starts are grown."""
+        ``options.replan_fresh``, the tip is planned from as a fresh query: the quick
+        arc first (:data:`QUICK_ARC`), then new trees."""
         sw = Stopwatch()
         if not isinstance(previous, PlanResult) or previous.path is None:
             raise InputError("previous: expected a result with a path to replan from, got none")
@@ -338,16 +341,15 @@ class NLP3DPlanner:
         res = self._run(start, target, [guess_path], True, None, ds, weights, sw, n_fixed=n, lam=lam, kappa0=kappa0)
         if res.ok or not self.options.replan_fresh:
             return res
-        fresh = self._run(start, target, [], False, as_rng(rng), ds, weights, sw, entry=False)
+        fresh = self._run(start, target, [], False, as_rng(rng), ds, weights, sw)
         if fresh.status is Status.NO_PATH and res.status is not Status.NO_PATH:
             fresh = res
         info = dict(fresh.info, attempts=res.info["attempts"] + fresh.info["attempts"])
         return replace(fresh, info=info, timings=dict(sw.timings))
 
-    def _run(self, start, target, guesses, provided, rng, ds, weights, sw, n_fixed=None, lam=None, entry=True,
-             kappa0=None):
+    def _run(self, start, target, guesses, provided, rng, ds, weights, sw, n_fixed=None, lam=None, kappa0=None):
         attempts, solutions, fallbacks, failures, last = [], [], [], set(), None
-        for g in self._candidates(guesses, provided, rng, start, target, ds, sw, attempts, entry):
+        for g in self._candidates(guesses, provided, rng, start, target, ds, sw, attempts):
             gpath = g.path if isinstance(g, PlanResult) else g
             if isinstance(g, PlanResult) and g.ok:
                 fallbacks.append(g)         # validated (no waiver) only if no solve succeeds
@@ -393,11 +395,11 @@ class NLP3DPlanner:
         return result(Status.NO_PATH, None, None, METHOD, start, target, sw, base,
                       f"no valid path: {what} ({'; '.join(attempts) or 'no attempts'})")
 
-    def _candidates(self, guesses, provided, rng, start, target, ds, sw, attempts, entry=True):
+    def _candidates(self, guesses, provided, rng, start, target, ds, sw, attempts):
         yield from guesses
         if provided:
             return
-        if QUICK_ARC and entry:
+        if QUICK_ARC:
             from .nlp3d_quick import quick_arc
 
             with sw("warm_start"):
