@@ -145,11 +145,12 @@ def test_failed_warm_replan_tries_the_quick_arc_before_growing_trees(vol, solved
 
     from stingnlp.planners.nlp3d import NLP3DPlanner
 
-    optimise = NLP3DPlanner._optimise
+    optimise, calls = NLP3DPlanner._optimise, []
 
     def warm_fails(self, start, target, guess, n, weights, ds, sw, lam=None, kappa0=None):
         out = optimise(self, start, target, guess, n, weights, ds, sw, lam, kappa0)
-        if kappa0 is None:                  # a fresh query's solve (the warm replan pins κ(0))
+        calls.append(kappa0)
+        if len(calls) > 1:                  # the fallback's solves
             return out
         return None, None, replace(out[2], status="Stubbed_Failure", success=False), {}
 
@@ -162,6 +163,11 @@ def test_failed_warm_replan_tries_the_quick_arc_before_growing_trees(vol, solved
     assert not any(a.startswith(("smooth3d", "rgrrt3d")) for a in attempts), attempts
     assert validate3d(r.path, vol, PROBE, tip, TARGET).ok
     independent_check(r.path, PROBE, tip, TARGET)
+    # the probe's curvature at the tip cannot jump: |κ(0)| is the previous curve's there, as
+    # in the warm replan
+    i = int(np.argmin(np.linalg.norm(solved.path.points - tip.position, axis=1)))
+    assert np.linalg.norm(r.path.curvature[0]) == pytest.approx(np.linalg.norm(solved.path.curvature[i]), rel=1e-6)
+    assert all(k == calls[0] for k in calls)
 
 
 def test_deterministic(vol, solved):

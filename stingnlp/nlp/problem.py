@@ -136,7 +136,9 @@ class PathConstraint:
     """``lower ≤ fn(points) ≤ upper`` at every field point (see the module docstring).
 
     ``dense`` also checks it on the dense solved path (with ``tol``); a violation there
-    refines the mesh like a validator failure.
+    refines the mesh like a validator failure.  ``epigraph`` names a variable that the
+    rows bound from above (``fn = f(points) − var ≥ 0``: at an optimum the variable is
+    the smallest f, :meth:`~.transcription.Transcription.seat_epigraphs`).
     """
 
     name: str
@@ -145,6 +147,7 @@ class PathConstraint:
     upper: Bound = math.inf
     dense: bool = True
     tol: float = 1e-6
+    epigraph: str | None = None
 
 
 @dataclass(frozen=True)
@@ -238,7 +241,7 @@ def standard_problem(model, *, clearance_cap: float, clearance_from: float, regu
                            dense=False),
             # c_min is the smallest rewarded clearance
             PathConstraint("reward", lambda pt: pt.clearance + WAIVE_PENALTY_MM * pt.unrewarded - pt.var["cmin"],
-                           dense=False),
+                           dense=False, epigraph="cmin"),
         ),
         costs=(
             CostTerm("length", "alpha", lambda st: st.var["L"] / st.param["D"]),

@@ -19,6 +19,17 @@ from __future__ import annotations
 
 from typing import Any, Callable
 
+import numpy as np
+
+#: A solve warm-started from a previous solution's multipliers (a replan) first puts the
+#: epigraph variables (c_min) at the smallest of their rows, with the multipliers
+#: stationarity asks for (:meth:`~stingnlp.nlp.transcription.Transcription.seat_epigraphs`):
+#: the previous c_min may be the clearance of a point already passed.  On the replans of
+#: ``benchmarks/compare3d.py`` (its tip on each of the 20 cases that replan validly, run
+#: twice): IPOPT iterations 386 -> 288, fewer on 14 cases (r35_01 11 -> 3, r80_01
+#: 10 -> 3), 1-2 more on 4.
+SEAT_EPIGRAPHS = True
+
 
 def solve_refined(planner: Any, guess: dict, n: int, query: Callable[[dict], Any],
                   settings: Callable[[float, dict], dict], pinned: Callable[[dict], Any],
@@ -65,6 +76,8 @@ def solve_refined(planner: Any, guess: dict, n: int, query: Callable[[dict], Any
             tr = transcription(n)
         q = query(guess)
         st = settings(opts.margin + margin_extra, dict(backoff))
+        if k == 0 and SEAT_EPIGRAPHS and lam is not None and np.any(lam[1]):
+            guess, lam = tr.seat_epigraphs(guess, tr.params(q), lam)
         with sw("solve"):
             att = tr.solve(tr.pack(guess), tr.params(q), tr.bounds(st, pinned(guess)), st, lam)
         if not att.success:

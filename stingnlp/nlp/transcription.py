@@ -60,6 +60,10 @@ IPOPT_OPTIONS: dict[str, Any] = {"print_level": 0, "acceptable_tol": 1e-4, "acce
 IPOPT_WARM_OPTIONS: dict[str, Any] = {"warm_start_init_point": "yes", "warm_start_bound_push": 1e-6,
                       "warm_start_mult_bound_push": 1e-6, "mu_init": 1e-4}
 
+#: The multipliers of an epigraph's rows are kept unless seating moves its variable by
+#: more than this (the rows' units: mm of clearance) (:meth:`Transcription.seat_epigraphs`).
+EPIGRAPH_MOVED = 0.05
+
 
 @dataclass(frozen=True, eq=False)
 class Attempt:
@@ -285,6 +289,7 @@ class Transcription:
         self.solver = ca.nlpsol("stingnlp_nlp", "ipopt", nlp, dict(opts, ipopt=cold))
         self.solver_warm = ca.nlpsol("stingnlp_nlp_warm", "ipopt", nlp, dict(opts, ipopt=warm))
         self.build_time = time.perf_counter() - t0
+        self._oracles: Any = None
 
     def _scales(self, model) -> np.ndarray | None:
         """Per-entry scale of the decision vector from ``model.scale(block)`` (1 for the
@@ -323,6 +328,46 @@ class Transcription:
             lbg[sl] += b
             ubg[sl] -= b
         return lbx, ubx, lbg, ubg
+
+    def seat_epigraphs(self, values: dict, p, lam=None) -> tuple:
+        """``(values, lam)``: the block values with every epigraph variable of the
+        problem (a path constraint's ``epigraph``) at the smallest of its rows' f,
+        within the variable's bounds, and the multipliers ``lam = (lam_x, lam_g)`` (or
+        None).  Where seating moves the variable by more than :data:`EPIGRAPH_MOVED`,
+        the multipliers were on another row: then that smallest row, or the bound,
+        carries what stationarity in the variable asks for (∂J/∂v − Σ λ_rows + λ_v = 0)
+        and the block's other rows none.
+
+        A replan's guess that keeps the previous c_min and its multipliers is off by the
+        clearance gained since the point where it was smallest, when that point is
+        already passed (3-D: 1–4 mm, which IPOPT spends its first, line-searched steps on)."""
+        blocks = [c for c in self.problem.path_constraints if c.epigraph]
+        if not blocks:
+            return values, lam
+        if self._oracles is None:
+            self._oracles = (self.solver.get_function("nlp_g"), self.solver.get_function("nlp_grad_f"))
+        w = self.pack(values)
+        sc = np.ones(w.size) if self.scale is None else self.scale
+        g = np.asarray(self._oracles[0](w / sc, p)).ravel()
+        grad = np.asarray(self._oracles[1](w / sc, p)[1]).ravel() / sc
+        out = dict(values)
+        lam_x, lam_g = (None, None) if lam is None else (np.array(lam[0], float), np.array(lam[1], float))
+        for c in blocks:
+            j, rows = self.x.slices[c.epigraph].start, self.g.slices[c.name]
+            b = self.x[c.epigraph]
+            lo = b.lower if isinstance(b.lower, (int, float)) else -np.inf
+            hi = b.upper if isinstance(b.upper, (int, float)) else np.inf
+            f = g[rows] + w[j]
+            k = int(np.argmin(f))
+            v = out[c.epigraph] = float(np.clip(f[k], lo, hi))
+            if lam_g is not None and lam_x is not None and abs(v - w[j]) > EPIGRAPH_MOVED:
+                # the smallest row is another than the one the multipliers were on
+                lam_g[rows] = 0.0
+                if v == f[k]:
+                    lam_g[rows.start + k], lam_x[j] = grad[j], 0.0
+                else:
+                    lam_x[j] = -grad[j]
+        return out, (None if lam is None else (lam_x, lam_g))
 
     def terms(self, w, p) -> tuple[float, dict]:
         """The objective and its named weighted terms at ``w`` for parameters ``p``."""

@@ -296,8 +296,8 @@ class NLP3DPlanner:
         (:data:`PIN_KAPPA`), by the warm solver.
         Otherwise the dense path re-fitted as a warm start.  The tip is inside the
         tissue, so it is not checked as an entry.  When the warm replan fails and
-        ``options.replan_fresh``, the tip is planned from as a fresh query: the quick
-        arc first (:data:`QUICK_ARC`), then new trees."""
+        ``options.replan_fresh``, the tip is planned from as a fresh query (κ(0) pinned
+        all the same): the quick arc first (:data:`QUICK_ARC`), then new trees."""
         sw = Stopwatch()
         if not isinstance(previous, PlanResult) or previous.path is None:
             raise InputError("previous: expected a result with a path to replan from, got none")
@@ -341,7 +341,8 @@ class NLP3DPlanner:
         res = self._run(start, target, [guess_path], True, None, ds, weights, sw, n_fixed=n, lam=lam, kappa0=kappa0)
         if res.ok or not self.options.replan_fresh:
             return res
-        fresh = self._run(start, target, [], False, as_rng(rng), ds, weights, sw)
+        # from the tip as a fresh query, κ(0) still the probe's (pinned as in the warm replan)
+        fresh = self._run(start, target, [], False, as_rng(rng), ds, weights, sw, kappa0=kappa0)
         if fresh.status is Status.NO_PATH and res.status is not Status.NO_PATH:
             fresh = res
         info = dict(fresh.info, attempts=res.info["attempts"] + fresh.info["attempts"])
