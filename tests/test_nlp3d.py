@@ -69,6 +69,24 @@ def test_symbolic_propagation_matches_numeric_and_stays_orthonormal():
     assert np.allclose(Fn.T @ Fn, np.eye(3), atol=1e-12)
 
 
+def test_chained_dense_positions_equal_each_samples_own_quadrature(solved):
+    # SpatialCurve chains short Gauss integrals between the samples of a dense grid; a
+    # coarse or unsorted grid integrates each sample from its node: the same curve
+    import stingnlp.nlp.models3d as models3d
+
+    curve = solved.info["curve"]
+    coarse = np.linspace(0.0, curve.length, 7)
+    dense = np.union1d(np.linspace(0.0, curve.length, int(curve.length / 0.01) + 1), coarse)
+    assert np.diff(dense).max() <= models3d.CHAIN_STEP            # chained
+    p_dense, F_dense, _ = curve(dense)
+    at = np.searchsorted(dense, coarse)
+    p, F, _ = curve(coarse)
+    assert np.allclose(p, p_dense[at], atol=1e-10) and np.allclose(F, F_dense[at], atol=1e-12)
+    order = np.random.default_rng(0).permutation(dense.size)
+    p, F, _ = curve(dense[order])
+    assert np.allclose(p, p_dense[order], atol=1e-10) and np.allclose(F, F_dense[order], atol=1e-12)
+
+
 # ------------------------------------------------------------------ solving
 def test_solved_path_is_valid_and_checked_independently(vol, solved):
     r = solved

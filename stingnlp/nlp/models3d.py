@@ -361,6 +361,11 @@ class SpatialModel:
 
 
 _DENSE_GAUSS = gauss(DENSE_GAUSS_POINTS)
+#: Chained positions (:meth:`SpatialCurve.__call__`) on grids this fine (mm), with this
+#: many Gauss points between consecutive samples: the error of one sub-integral is of
+#: order step⁵·κ⁴, far below rounding for any bounded curvature.
+CHAIN_STEP, CHAIN_GAUSS_POINTS = 0.05, 2
+_CHAIN_GAUSS = gauss(CHAIN_GAUSS_POINTS)
 
 
 class SpatialCurve:
@@ -392,19 +397,40 @@ class SpatialCurve:
         return np.clip((s // self.h).astype(int), 0, self.n - 1)
 
     def __call__(self, s):
-        """:func:`step` on arrays: the rotation of every sample and of its Gauss points
-        from one :func:`magnus_rotation` call (the same arithmetic; 7× fewer numpy calls)."""
+        """:func:`step` on arrays: every sample's rotation from its interval's node by
+        :func:`magnus_rotation` (the NLP's arithmetic).  Positions: on a dense grid
+        (samples at most :data:`CHAIN_STEP` mm apart, sorted), the node's plus the
+        chained :data:`CHAIN_GAUSS`-point Gauss integrals of T between consecutive
+        samples (3 rotations a sample); otherwise :data:`DENSE_GAUSS_POINTS`-point Gauss
+        over [0, σ] for each sample (7 rotations a sample)."""
         s = np.clip(np.atleast_1d(np.asarray(s, float)), 0.0, self.length)
         i = self._interval(s)
         sig = s - i * self.h
         k1, k2, u1, u2 = self.k[i, 0], self.k[i, 1], self.u[i, 0], self.u[i, 1]
-        tj, wj = _DENSE_GAUSS
-        sigs = np.vstack([sig[None, :], sig[None, :] * tj[:, None]])          # (1 + G, n)
+        ds = np.diff(s)
+        chained = s.size > 1 and bool(np.all(ds >= 0.0)) and float(ds.max()) <= CHAIN_STEP
+        if chained:
+            # each sample's integral from the previous sample of its interval (or the node)
+            first = np.ones(s.size, bool)
+            first[1:] = i[1:] != i[:-1]
+            lo = np.where(first, 0.0, np.concatenate([[0.0], sig[:-1]]))
+            tj, wj = _CHAIN_GAUSS
+            width = sig - lo
+        else:
+            lo, width = np.zeros_like(sig), sig
+            tj, wj = _DENSE_GAUSS
+        sigs = np.vstack([sig[None, :], lo[None, :] + width[None, :] * tj[:, None]])          # (1 + G, n)
         E = np.stack(magnus_rotation(k1, k2, u1, u2, sigs), axis=-1).reshape(len(sigs), -1, 3, 3)
         R = self.R[i].reshape(-1, 3, 3).transpose(0, 2, 1)                     # rows: world axes
         frames = R @ E[0]
-        disp = (R @ np.tensordot(wj, E[1:, :, :, 0], axes=1)[:, :, None])[:, :, 0]
-        pos = self.P[i] + sig[:, None] * disp
+        disp = width[:, None] * (R @ np.tensordot(wj, E[1:, :, :, 0], axes=1)[:, :, None])[:, :, 0]
+        if chained:
+            # summed within each interval: subtract the running sum at the interval's start
+            run = np.cumsum(disp, axis=0)
+            starts = np.flatnonzero(first)
+            base = (run[starts] - disp[starts])[np.cumsum(first) - 1]
+            disp = run - base
+        pos = self.P[i] + disp
         return pos, frames, np.column_stack([k1 + u1 * sig, k2 + u2 * sig])
 
     def states(self, s) -> dict:
