@@ -400,7 +400,7 @@ class SpatialCurve:
         """:func:`step` on arrays: every sample's rotation from its interval's node by
         :func:`magnus_rotation` (the NLP's arithmetic).  Positions: on a dense grid
         (samples at most :data:`CHAIN_STEP` mm apart, sorted), the node's plus the
-        chained :data:`CHAIN_GAUSS`-point Gauss integrals of T between consecutive
+        chained :data:`CHAIN_GAUSS_POINTS`-point Gauss integrals of T between consecutive
         samples (3 rotations a sample); otherwise :data:`DENSE_GAUSS_POINTS`-point Gauss
         over [0, σ] for each sample (7 rotations a sample)."""
         s = np.clip(np.atleast_1d(np.asarray(s, float)), 0.0, self.length)
