@@ -116,8 +116,8 @@ IPOPT3D: dict = {"constr_viol_tol": 3e-7}
 FIELD_DATA_NUMPY = True
 #: Try the single planar arc from the start pose through the target (:mod:`.nlp3d_quick`)
 #: as the first warm start, before any tree is grown; also from a tip whose warm replan
-#: failed (in ``benchmarks/compare3d.py``, r80_04_behind's fallback grew trees for 4.7 s
-#: where a fresh query from that tip took 0.06 s from its arc).
+#: failed (that fallback used to grow trees at once: 4.7 s on ``compare3d.py``'s
+#: r80_04_behind, where a fresh query with κ(0) free took 0.06 s from its arc).
 QUICK_ARC = True
 
 
