@@ -76,10 +76,11 @@ def solve_refined(planner: Any, guess: dict, n: int, query: Callable[[dict], Any
             tr = transcription(n)
         q = query(guess)
         st = settings(opts.margin + margin_extra, dict(backoff))
+        p = tr.params(q)
         if k == 0 and SEAT_EPIGRAPHS and lam is not None and np.any(lam[1]):
-            guess, lam = tr.seat_epigraphs(guess, tr.params(q), lam)
+            guess, lam = tr.seat_epigraphs(guess, p, lam)
         with sw("solve"):
-            att = tr.solve(tr.pack(guess), tr.params(q), tr.bounds(st, pinned(guess)), st, lam)
+            att = tr.solve(tr.pack(guess), p, tr.bounds(st, pinned(guess)), st, lam)
         if not att.success:
             return None, None, att, {}
         with sw("validate"):

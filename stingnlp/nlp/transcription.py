@@ -349,7 +349,7 @@ class Transcription:
         w = self.pack(values)
         sc = np.ones(w.size) if self.scale is None else self.scale
         g = np.asarray(self._oracles[0](w / sc, p)).ravel()
-        grad = np.asarray(self._oracles[1](w / sc, p)[1]).ravel() / sc
+        grad: np.ndarray | None = None        # ∂J/∂w, only where a multiplier is re-placed
         out = dict(values)
         lam_x, lam_g = (None, None) if lam is None else (np.array(lam[0], float), np.array(lam[1], float))
         for c in blocks:
@@ -362,6 +362,8 @@ class Transcription:
             v = out[c.epigraph] = float(np.clip(f[k], lo, hi))
             if lam_g is not None and lam_x is not None and abs(v - w[j]) > EPIGRAPH_MOVED:
                 # the smallest row is another than the one the multipliers were on
+                if grad is None:
+                    grad = np.asarray(self._oracles[1](w / sc, p)[1]).ravel() / sc
                 lam_g[rows] = 0.0
                 if v == f[k]:
                     lam_g[rows.start + k], lam_x[j] = grad[j], 0.0
