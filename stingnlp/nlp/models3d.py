@@ -361,11 +361,10 @@ class SpatialModel:
 
 
 _DENSE_GAUSS = gauss(DENSE_GAUSS_POINTS)
-#: Chained positions (:meth:`SpatialCurve.__call__`) on grids this fine (mm), with this
-#: many Gauss points between consecutive samples: the error of one sub-integral is of
-#: order step⁵·κ⁴, far below rounding for any bounded curvature.
-CHAIN_STEP, CHAIN_GAUSS_POINTS = 0.05, 2
-_CHAIN_GAUSS = gauss(CHAIN_GAUSS_POINTS)
+#: Chained positions (:meth:`SpatialCurve.__call__`) on grids this fine (mm): Simpson's
+#: rule for T between consecutive samples, whose error on one step is of order
+#: step⁵·κ⁴/2880, far below rounding for any bounded curvature.
+CHAIN_STEP = 0.05
 
 
 class SpatialCurve:
@@ -400,36 +399,40 @@ class SpatialCurve:
         """:func:`step` on arrays: every sample's rotation from its interval's node by
         :func:`magnus_rotation` (the NLP's arithmetic).  Positions: on a dense grid
         (samples at most :data:`CHAIN_STEP` mm apart, sorted), the node's plus the
-        chained :data:`CHAIN_GAUSS_POINTS`-point Gauss integrals of T between consecutive
-        samples (3 rotations a sample); otherwise :data:`DENSE_GAUSS_POINTS`-point Gauss
-        over [0, σ] for each sample (7 rotations a sample)."""
+        chained Simpson integrals of T between consecutive samples (2 rotations a
+        sample: at the sample and at the midpoint before it); otherwise
+        :data:`DENSE_GAUSS_POINTS`-point Gauss over [0, σ] for each sample (7 rotations a
+        sample)."""
         s = np.clip(np.atleast_1d(np.asarray(s, float)), 0.0, self.length)
         i = self._interval(s)
         sig = s - i * self.h
         k1, k2, u1, u2 = self.k[i, 0], self.k[i, 1], self.u[i, 0], self.u[i, 1]
         ds = np.diff(s)
         chained = s.size > 1 and bool(np.all(ds >= 0.0)) and float(ds.max()) <= CHAIN_STEP
+        R = self.R[i].reshape(-1, 3, 3).transpose(0, 2, 1)                     # rows: world axes
         if chained:
-            # each sample's integral from the previous sample of its interval (or the node)
+            # Simpson's rule for T between each sample and the previous one of its
+            # interval (or the node): the rotations at the samples and at the midpoints
             first = np.ones(s.size, bool)
             first[1:] = i[1:] != i[:-1]
             lo = np.where(first, 0.0, np.concatenate([[0.0], sig[:-1]]))
-            tj, wj = _CHAIN_GAUSS
-            width = sig - lo
-        else:
-            lo, width = np.zeros_like(sig), sig
-            tj, wj = _DENSE_GAUSS
-        sigs = np.vstack([sig[None, :], lo[None, :] + width[None, :] * tj[:, None]])          # (1 + G, n)
-        E = np.stack(magnus_rotation(k1, k2, u1, u2, sigs), axis=-1).reshape(len(sigs), -1, 3, 3)
-        R = self.R[i].reshape(-1, 3, 3).transpose(0, 2, 1)                     # rows: world axes
-        frames = R @ E[0]
-        disp = width[:, None] * (R @ np.tensordot(wj, E[1:, :, :, 0], axes=1)[:, :, None])[:, :, 0]
-        if chained:
+            E = np.stack(magnus_rotation(k1, k2, u1, u2, np.vstack([sig, 0.5 * (lo + sig)])),
+                         axis=-1).reshape(2, -1, 3, 3)
+            t_lo = np.concatenate([[[1.0, 0.0, 0.0]], E[0, :-1, :, 0]])
+            t_lo[first] = (1.0, 0.0, 0.0)                                     # the node's T
+            t_body = (t_lo + 4.0 * E[1, :, :, 0] + E[0, :, :, 0]) / 6.0
+            disp = (sig - lo)[:, None] * (R @ t_body[:, :, None])[:, :, 0]
             # summed within each interval: subtract the running sum at the interval's start
             run = np.cumsum(disp, axis=0)
             starts = np.flatnonzero(first)
             base = (run[starts] - disp[starts])[np.cumsum(first) - 1]
             disp = run - base
+        else:
+            tj, wj = _DENSE_GAUSS
+            E = np.stack(magnus_rotation(k1, k2, u1, u2, np.vstack([sig[None, :], sig[None, :] * tj[:, None]])),
+                         axis=-1).reshape(1 + len(tj), -1, 3, 3)
+            disp = sig[:, None] * (R @ np.tensordot(wj, E[1:, :, :, 0], axes=1)[:, :, None])[:, :, 0]
+        frames = R @ E[0]
         pos = self.P[i] + disp
         return pos, frames, np.column_stack([k1 + u1 * sig, k2 + u2 * sig])
 
