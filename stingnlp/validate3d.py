@@ -20,8 +20,9 @@ cannot pass for curvature rate; the stored frames are still checked at every sam
 
 Planners with an analytic curve hand it in as ``dense`` samples, as in 2-D (at
 :func:`stingnlp.validate.dense_step`, non-uniform spacing allowed): the same curvature,
-end and stored-frame checks and the collision check then run on that curve too, so a
-bound broken between two output samples is seen.
+end and stored-frame checks and the collision check then run on that curve too (collision
+on its own points, < :data:`CLEARANCE_STEP` apart), so a bound broken between two output
+samples is seen.
 """
 
 from __future__ import annotations
@@ -224,6 +225,20 @@ def _collision(out, s, P, volume, probe, where):
     return clear, entry
 
 
+def _at_clearance_step(s, P):
+    """The samples of a uniformly dense curve (steps ≤ CLEARANCE_STEP / 2) that the
+    collision test needs: one at or before each multiple of CLEARANCE_STEP / 2, and the
+    last, so that consecutive ones are < CLEARANCE_STEP apart and are points of the curve
+    (its chords between them are not tested, its points are).  Other curves: all."""
+    h = np.diff(s)
+    half = 0.5 * CLEARANCE_STEP
+    if len(h) == 0 or float(h.max()) > half:
+        return s, P
+    grid = np.arange(0.0, float(s[-1]), half)
+    keep = np.unique(np.append(np.searchsorted(s, grid, side="right") - 1, len(s) - 1))
+    return s[keep], P[keep]
+
+
 def _as_dense(dense):
     """``dense`` → float arrays (s (m,), points, tangents, curvature (m, 3)), s from 0,
     repeated samples (junctions) dropped."""
@@ -328,7 +343,7 @@ def validate3d(path, volume, probe, start, target, *, waive=(), ds=None, dense=N
             out.append(Violation("start", 0.0, e, START_TOL, "dense curve does not begin at the start position"))
         g = _curvature_checks(out, ds_, dP, dT, dK, start.direction, probe, check_rate, "dense curve")
         kg_max, rate_max, ks_max = max(kg_max, g[0]), max(rate_max, g[1]), max(ks_max, g[2])
-        _collision(out, ds_, dP, volume, probe, "dense curve")
+        _collision(out, *_at_clearance_step(ds_, dP), volume, probe, "dense curve")
 
     held = ~entry if (~entry).any() else np.ones_like(entry)
     measured = {

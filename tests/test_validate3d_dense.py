@@ -126,6 +126,35 @@ def test_dense_collision_between_samples(free_volume):
     assert "collision" in rep.kinds()
 
 
+@pytest.mark.parametrize("h", [0.01, 0.05])
+def test_dense_collision_of_a_short_stretch_on_a_fine_curve(free_volume, h):
+    """On a fine dense curve the collision test runs on its points < CLEARANCE_STEP
+    apart, not on every point: a stretch of CLEARANCE_STEP outside the volume between two
+    path samples is still seen, wherever it starts."""
+    from stingnlp.validate3d import CLEARANCE_STEP
+
+    s, P, T, K = planar(np.zeros(int(round(30.0 / h))), h)
+    path = coarse((s, P, T, K))
+    probe = Probe(rmin=RMIN, kappa_rate_max=1.0)
+    w = int(round(CLEARANCE_STEP / h))
+    for j in range(len(s) // 2, len(s) // 2 + w + 1):       # every phase against the picks
+        P2 = P.copy()
+        P2[j:j + w] += [0.0, 0.0, 200.0]
+        assert "collision" in check(path, free_volume, probe, dense=(s, P2, T, K)).kinds()
+
+
+def test_collision_points_of_a_dense_curve():
+    from stingnlp.validate3d import CLEARANCE_STEP, _at_clearance_step
+
+    s = np.linspace(0.0, 7.3, 731)
+    P = np.c_[s, np.zeros_like(s), np.zeros_like(s)]
+    ss, PP = _at_clearance_step(s, P)
+    assert ss[0] == 0.0 and ss[-1] == s[-1] and np.diff(ss).max() < CLEARANCE_STEP
+    assert len(ss) < len(s) / 4 and np.array_equal(PP[:, 0], ss)         # points of the curve
+    s2 = np.append(s, s[-1] + 0.2)                # a step over CLEARANCE_STEP / 2: every point
+    assert len(_at_clearance_step(s2, np.c_[s2, s2, s2])[0]) == len(s2)
+
+
 def circle(r, L, h):
     return planar(np.full(int(round(L / h)), 1.0 / r), h)
 
