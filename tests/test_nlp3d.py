@@ -146,6 +146,32 @@ def test_replan_from_a_perturbed_tip_is_valid(vol, solved):
     independent_check(r.path, PROBE, tip, TARGET)
 
 
+def test_replan_pins_the_measured_tip_curvature(vol, solved):
+    # the controller's measured curvature at the tip, not the previous curve's, is κ(0)
+    tip = _perturbed_tip(solved.path)
+    i = int(np.argmin(np.linalg.norm(solved.path.points - tip.position, axis=1)))
+    side = np.cross(tip.direction, solved.path.curvature[i])
+    k_meas = (0.8 * solved.path.curvature[i] + 0.1 * PROBE.kappa_max * side / np.linalg.norm(side)
+              + 0.01 * np.asarray(tip.direction))
+    r = replan3d(solved, vol, PROBE, tip, rng=0, tip_curvature=k_meas)
+    assert r.status is Status.SOLVED, r.message
+    normal = k_meas - np.dot(k_meas, tip.direction) * np.asarray(tip.direction)    # along T: dropped
+    assert np.allclose(r.path.curvature[0], normal, atol=1e-7)
+    assert not np.allclose(r.path.curvature[0], solved.path.curvature[i], atol=1e-3)
+    assert validate3d(r.path, vol, PROBE, tip, TARGET).ok
+    independent_check(r.path, PROBE, tip, TARGET)
+
+
+@pytest.mark.parametrize("bad", [(0.1, 0.0, 0.0, 0.0), (np.nan, 0.0, 0.0), "curved", "big"])
+def test_replan_refuses_an_impossible_tip_curvature(vol, solved, bad):
+    tip = _perturbed_tip(solved.path)
+    if bad == "big":                # normal to the tip direction and over κmax
+        side = np.cross(tip.direction, [0.0, 0.0, 1.0])
+        bad = 1.5 * PROBE.kappa_max * side / np.linalg.norm(side)
+    with pytest.raises(InputError, match="tip_curvature"):
+        replan3d(solved, vol, PROBE, tip, rng=0, tip_curvature=bad)
+
+
 def _perturbed_tip(path, at=20.0):
     """A tracking error of 0.3 mm and 0.5° at ``at`` mm along ``path``."""
     i = int(np.searchsorted(path.s, at))

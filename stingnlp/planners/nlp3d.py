@@ -286,7 +286,26 @@ class NLP3DPlanner:
         guesses = _as_paths(initial)
         return self._run(start, target, guesses, bool(guesses), as_rng(rng), ds, weights, sw)
 
-    def replan(self, previous: PlanResult, tip_pose, *, rng=None, ds: float | None = None) -> PlanResult:
+    def _tip_kappa(self, tip_curvature, direction):
+        """The tip's measured curvature vector (world, 1/mm) as (κ1, κ2) in the start
+        frame of ``direction``; its part along the direction is dropped."""
+        try:
+            k = np.asarray(tip_curvature, float)
+        except (TypeError, ValueError):
+            k = np.full(1, np.nan)
+        kmax = self.probe.kappa_max
+        if k.shape != (3,) or not np.all(np.isfinite(k)):
+            raise InputError(f"tip_curvature: expected a finite curvature vector (kx, ky, kz) in 1/mm, "
+                             f"got {tip_curvature!r}")
+        F = self.model.start_frame(direction)
+        k1, k2 = float(k @ F[:, 1]), float(k @ F[:, 2])
+        if math.hypot(k1, k2) > kmax * (1 + 1e-9):
+            raise InputError(f"tip_curvature: expected |κ| <= κmax = {kmax:g} 1/mm normal to the tip direction, "
+                             f"got {math.hypot(k1, k2):g}")
+        return k1, k2
+
+    def replan(self, previous: PlanResult, tip_pose, *, rng=None, ds: float | None = None,
+               tip_curvature=None) -> PlanResult:
         """Replan from a new tip pose during insertion, warm-started from ``previous``.
 
         With :data:`REPLAN_EXACT`: the previous solved curve past the point nearest the
@@ -294,7 +313,10 @@ class NLP3DPlanner:
         start frame), on the mesh of the remaining length, with the previous multipliers
         moved along s (:mod:`stingnlp.nlp.warm`), κ(0) pinned to the curve's
         (:data:`PIN_KAPPA`), by the warm solver.
-        Otherwise the dense path re-fitted as a warm start.  The tip is inside the
+        Otherwise the dense path re-fitted as a warm start.  ``tip_curvature``, the
+        probe's measured curvature vector at the tip (world frame, 1/mm, as
+        :attr:`~stingnlp.path3d.Path3D.curvature`; its part along the tip direction is
+        dropped), pins κ(0) instead of the previous curve's.  The tip is inside the
         tissue, so it is not checked as an entry.  When the warm replan fails and
         ``options.replan_fresh``, the tip is planned from as a fresh query (κ(0) pinned
         all the same): the quick arc first (:data:`QUICK_ARC`), then new trees."""
@@ -303,6 +325,7 @@ class NLP3DPlanner:
             raise InputError("previous: expected a result with a path to replan from, got none")
         tip = as_pose3d(tip_pose)
         start, target = self.volume.check_query(tip, previous.target, self.probe, entry=False)
+        measured = None if tip_curvature is None else self._tip_kappa(tip_curvature, start.direction)
         ds = previous.path.ds if ds is None else check_ds(ds)
         p: Any = previous.path          # a Path3D
         i = int(np.argmin(np.linalg.norm(p.points - start.position, axis=1)))
@@ -337,6 +360,8 @@ class NLP3DPlanner:
                 tr = self.transcription(n)
                 if (att.lam_x.size, att.lam_g.size) == (tr.x.size, tr.g.size):
                     lam = att.duals
+        if measured is not None:
+            kappa0 = measured
         weights = previous.info.get("weights", self.weights)
         res = self._run(start, target, [guess_path], True, None, ds, weights, sw, n_fixed=n, lam=lam, kappa0=kappa0)
         if res.ok or not self.options.replan_fresh:
@@ -496,6 +521,7 @@ def plan_nlp3d(volume, probe, start, target, *, initial=None, rng=None, ds: floa
 
 
 def replan3d(previous: PlanResult, volume, probe, tip_pose, *, rng=None, ds=None,
-             options: NLPOptions | None = None) -> PlanResult:
+             options: NLPOptions | None = None, tip_curvature=None) -> PlanResult:
     """:meth:`NLP3DPlanner.replan` with the cached planner of ``volume`` and ``probe``."""
-    return planner_for3d(volume, probe, options).replan(previous, tip_pose, rng=rng, ds=ds)
+    return planner_for3d(volume, probe, options).replan(previous, tip_pose, rng=rng, ds=ds,
+                                                        tip_curvature=tip_curvature)
