@@ -343,7 +343,8 @@ def validate3d(path, volume, probe, start, target, *, waive=(), ds=None, dense=N
             out.append(Violation("start", 0.0, e, START_TOL, "dense curve does not begin at the start position"))
         g = _curvature_checks(out, ds_, dP, dT, dK, start.direction, probe, check_rate, "dense curve")
         kg_max, rate_max, ks_max = max(kg_max, g[0]), max(rate_max, g[1]), max(ks_max, g[2])
-        _collision(out, *_at_clearance_step(ds_, dP), volume, probe, "dense curve")
+        sc, Pc = _at_clearance_step(ds_, dP)
+        _collision(out, sc, Pc, volume, probe, "dense curve")
 
     held = ~entry if (~entry).any() else np.ones_like(entry)
     measured = {
