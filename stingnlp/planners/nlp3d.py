@@ -24,6 +24,15 @@ come from the fields' exact Taylor data with the rest of the NLP in SX
 (:mod:`stingnlp.nlp.taylor`, :data:`DERIVATIVES`), the data evaluated in numpy
 (:data:`FIELD_DATA_NUMPY`).  A replan starts from the previous
 solved curve and its multipliers (:mod:`stingnlp.nlp.warm`), κ(0) kept.
+
+Tried for replanning and not kept (Dec 2026): steering back onto the previous curve
+at a junction 30 mm on by the least change of κ' over 8 intervals, no field (the
+2-D window's idea with a 17-variable problem).  The previous optima hold κ near κmax
+over most of such a window (r35_02, r50_03: 0.9-1.0 κmax over 10-20 mm), so the
+least-norm Gauss-Newton projection broke the κ disc on 5 of 5 replans; with the discs
+as IPOPT constraints 3 of 5 converged in 10-15 iterations (17-31 ms: the Hessian of
+8 chained Magnus steps costs 1.7 ms an iteration, no faster than the full warm
+replan) and 2 reached 50 iterations; scipy's SLSQP converged on 1 of 4.
 """
 
 from __future__ import annotations
@@ -106,6 +115,12 @@ DERIVATIVES = "taylor"
 #: fresh query (0.36 s against 0.05 s), a fresh query from sidecar_straight's replanning
 #: tip refined its mesh (0.31 s against 0.06 s).  With 3e-7 neither happens; IPOPT
 #: iterations 261 -> 265 on 19 bundled-volume cases (seed 0); 1e-7: 274 (r80_02 10 -> 16).
+#: Tried for the replans (Dec 2026, the 19 valid replans of ``compare3d.py``, seed 0):
+#: the monotone barrier from 1e-5 on the warm solver, 7 -> 4 iterations (median) but it
+#: stops at IPOPT's floor mu = tol/11 (the cone case above again); with compl_inf_tol
+#: 1e-8, 13; on a replan-only solver (monotone from 1e-9 with 1e-9 pushes, or adaptive
+#: from 1e-9) 126 and 141 iterations in all against 130.  SPRAL (bundled) took 2x
+#: MUMPS's time; MUMPS's AMD, AMF and QAMD orderings and no scaling were within noise.
 IPOPT3D: dict = {"constr_viol_tol": 3e-7}
 #: Evaluate the fields' Taylor data (values, gradients, Hessians at the iterate's field
 #: points) in numpy (:class:`~stingnlp.fields.SplineTaylor`, one callback per iterate)
