@@ -233,6 +233,22 @@ def test_bad_nlp_query_options(maps, kw, fragment):
         plan_nlp(maps["coronal"], sn.Probe(rmin=35.0), (12.0, 52.0, 0.412486), (48.0, 94.0), **kw)
 
 
+def test_a_fallback_starts_with_the_pinned_entry_curvature(maps):
+    # a query with κ(0) pinned (a replan's tip) falls back only to a path that starts so
+    cs = maps["coronal"]
+    probe = sn.Probe(rmin=35.0)
+    start, target = (12.0, 52.0, 0.412486), (48.0, 94.0)
+    guess = plan_globally_smooth(cs, probe, start, target, rng=0)
+    assert guess.ok
+    starved = NLPPlanner(cs, probe, options=NLPOptions(max_iter=1, refinements=0))
+    k0 = float(guess.path.kappa[0])
+    far = k0 - math.copysign(5 * probe.kappa_rate_max * guess.path.ds, k0)
+    res = starved.plan(start, target, initial=guess, entry_curvature=far)
+    assert not res.ok and res.path is None and not res.fallback
+    res = starved.plan(start, target, initial=guess, entry_curvature=k0)
+    assert res.fallback and res.path is guess.path
+
+
 def test_a_warm_start_for_another_query_is_never_a_fallback(maps):
     cs = maps["coronal"]
     probe = sn.Probe(rmin=35.0)

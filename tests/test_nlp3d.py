@@ -214,6 +214,39 @@ def test_failed_warm_replan_tries_the_quick_arc_before_growing_trees(vol, solved
     assert all(k == calls[0] for k in calls)
 
 
+def test_a_replan_never_falls_back_to_a_path_with_another_curvature_at_the_tip(vol, solved, monkeypatch):
+    # every solve fails, and the fresh fallback's one warm start is a valid path from the
+    # tip (a fresh query's, κ(0) free) that starts bent otherwise than the probe there
+    # (the previous curve's κ): κ cannot jump, so it is no fallback answer
+    from dataclasses import replace
+
+    from stingnlp.planners.nlp3d import NLP3DPlanner
+
+    tip = _perturbed_tip(solved.path, at=0.7 * solved.path.length)
+    i = int(np.argmin(np.linalg.norm(solved.path.points - tip.position, axis=1)))
+    k_tip = solved.path.curvature[i]
+    other = plan_nlp3d(vol, PROBE, tip, TARGET, rng=0)
+    assert other.ok and np.linalg.norm(other.path.curvature[0] - k_tip) > 5 * PROBE.kappa_rate_max * other.path.ds
+    optimise = NLP3DPlanner._optimise
+
+    def fails(self, *a, **k):
+        out = optimise(self, *a, **k)
+        return None, None, replace(out[2], status="Stubbed_Failure", success=False), {}
+
+    def candidates(self, guesses, provided, *a):
+        yield from guesses
+        if not provided:
+            yield other
+
+    monkeypatch.setattr(NLP3DPlanner, "_optimise", fails)
+    monkeypatch.setattr(NLP3DPlanner, "_candidates", candidates)
+    r = replan3d(solved, vol, PROBE, tip, rng=0)
+    assert r.path is None and not r.ok, r.message
+    # with the probe's curvature measured as that path's, it is the fallback
+    r = replan3d(solved, vol, PROBE, tip, rng=0, tip_curvature=other.path.curvature[0])
+    assert r.fallback and r.path is other.path
+
+
 def test_deterministic(vol, solved):
     again = plan_nlp3d(vol, PROBE, START, TARGET, rng=0)
     assert np.array_equal(again.path.points, solved.path.points)

@@ -203,6 +203,20 @@ def finish(samples, cspace, probe, start, target, *, ds, method, check_kappa_rat
     return path, report
 
 
+def starts_with(kappa_first, kappa0, probe, ds: float) -> bool:
+    """Whether a path whose first curvature sample is ``kappa_first`` (a number in 2-D,
+    a vector in 3-D) can be followed by a probe whose curvature is ``kappa0`` (None:
+    any): the two differ by no more than the κ' bound allows over one step ``ds``, with
+    the validator's slack on κ and κ'.  A fallback path of a query with κ(0) pinned
+    must pass it (else the probe's curvature would jump at the tip)."""
+    from ..validate import KAPPA_RATE_RTOL, KAPPA_RTOL
+
+    if kappa0 is None:
+        return True
+    jump = float(np.linalg.norm(np.subtract(kappa_first, kappa0)))
+    return jump <= probe.kappa_rate_max * ds * (1 + KAPPA_RATE_RTOL) + KAPPA_RTOL * probe.kappa_max
+
+
 def _over_bounds(path, report) -> str:
     """Why a path's own costs (``max_kappa``, ``max_kappa_rate``, as the CLI prints
     them) break the bounds its report was checked against, or ``""``."""

@@ -51,7 +51,7 @@ from ..path import Path
 from ..result import PlanResult, Status
 from ..validate import validate
 from ..weights import NLP_WEIGHTS, check_weights
-from ._common import Stopwatch, as_rng, check_ds, check_inputs, finish, result
+from ._common import Stopwatch, as_rng, check_ds, check_inputs, finish, result, starts_with
 from .nlp_options import WARM_STARTS, NLPOptions  # noqa: F401  (re-exported: the public options)
 from .nlp_paths import _as_paths, _remainder, _with_corridors, same_homotopy
 
@@ -286,8 +286,10 @@ class NLPPlanner:
                 global_ok = True  # later guesses are random: stop at n_solutions again
                 continue
             gpath = g.path if isinstance(g, PlanResult) else g
-            if isinstance(g, PlanResult) and g.ok and not g.report.waived:
-                # a warm start is a fallback only if it is valid for *this* query
+            if (isinstance(g, PlanResult) and g.ok and not g.report.waived
+                    and starts_with(g.path.kappa[0], kappa0, self.probe, g.path.ds)):
+                # a warm start is a fallback only if it is valid for *this* query (and
+                # starts with the pinned κ(0), if any)
                 rep = validate(g.path, self.cspace, self.probe, start, target, ds=ds)
                 if rep.ok:
                     fallbacks.append(replace(g, report=rep))

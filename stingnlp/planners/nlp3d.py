@@ -56,7 +56,7 @@ from ..nlp.transcription import Attempt, Transcription
 from ..nlp.warm import moved_duals, remaining_values
 from ..result import PlanResult, Status
 from ..weights import check_weights
-from ._common import Stopwatch, as_rng, check_ds, result
+from ._common import Stopwatch, as_rng, check_ds, result, starts_with
 from .arcs3d import perpendicular
 from .nlp import _as_paths as _as_paths2d
 from .nlp import MARGIN_STEP_MM, MESH_BUCKET, NLP_WEIGHTS, NLPOptions
@@ -390,9 +390,12 @@ class NLP3DPlanner:
 
     def _run(self, start, target, guesses, provided, rng, ds, weights, sw, n_fixed=None, lam=None, kappa0=None):
         attempts, solutions, fallbacks, failures, last = [], [], [], set(), None
+        # κ(0) pinned (a replan): a fallback warm start must start with it too
+        F0 = self.model.start_frame(start.direction)
+        k0_world = None if kappa0 is None else kappa0[0] * F0[:, 1] + kappa0[1] * F0[:, 2]
         for g in self._candidates(guesses, provided, rng, start, target, ds, sw, attempts):
             gpath = g.path if isinstance(g, PlanResult) else g
-            if isinstance(g, PlanResult) and g.ok:
+            if isinstance(g, PlanResult) and g.ok and starts_with(g.path.curvature[0], k0_world, self.probe, g.path.ds):
                 fallbacks.append(g)         # validated (no waiver) only if no solve succeeds
             n = n_fixed or self._n_for(gpath.length)
             exact = getattr(gpath, "values", None)
