@@ -138,13 +138,20 @@ def test_replan_from_a_perturbed_tip(solved):
     assert again.timings.get("warm_start", 0.0) == 0.0  # no tree: the previous solution is the guess
 
 
-def test_solver_failure_returns_the_valid_warm_start_as_fallback(maps):
+@pytest.fixture(scope="module")
+def starved(maps):
+    """A query, a valid globally smooth warm start for it, and a planner whose IPOPT
+    stops after one iteration (so every solve fails)."""
     cs = maps["coronal"]
     probe = sn.Probe(rmin=35.0)
     start, target = (12.0, 52.0, 0.412486), (48.0, 94.0)
     guess = plan_globally_smooth(cs, probe, start, target, rng=0)
     assert guess.ok
-    starved = NLPPlanner(cs, probe, options=NLPOptions(max_iter=1, refinements=0))
+    return cs, probe, start, target, guess, NLPPlanner(cs, probe, options=NLPOptions(max_iter=1, refinements=0))
+
+
+def test_solver_failure_returns_the_valid_warm_start_as_fallback(starved):
+    cs, probe, start, target, guess, starved = starved
     res = starved.plan(start, target, initial=guess)
     assert res.status is sn.Status.SOLVER_FAILURE
     assert res.fallback and res.path is guess.path
@@ -233,14 +240,9 @@ def test_bad_nlp_query_options(maps, kw, fragment):
         plan_nlp(maps["coronal"], sn.Probe(rmin=35.0), (12.0, 52.0, 0.412486), (48.0, 94.0), **kw)
 
 
-def test_a_fallback_starts_with_the_pinned_entry_curvature(maps):
+def test_a_fallback_starts_with_the_pinned_entry_curvature(starved):
     # a query with κ(0) pinned (a replan's tip) falls back only to a path that starts so
-    cs = maps["coronal"]
-    probe = sn.Probe(rmin=35.0)
-    start, target = (12.0, 52.0, 0.412486), (48.0, 94.0)
-    guess = plan_globally_smooth(cs, probe, start, target, rng=0)
-    assert guess.ok
-    starved = NLPPlanner(cs, probe, options=NLPOptions(max_iter=1, refinements=0))
+    cs, probe, start, target, guess, starved = starved
     k0 = float(guess.path.kappa[0])
     far = k0 - math.copysign(5 * probe.kappa_rate_max * guess.path.ds, k0)
     res = starved.plan(start, target, initial=guess, entry_curvature=far)
