@@ -391,8 +391,10 @@ class NLP3DPlanner:
     def _run(self, start, target, guesses, provided, rng, ds, weights, sw, n_fixed=None, lam=None, kappa0=None):
         attempts, solutions, fallbacks, failures, last = [], [], [], set(), None
         # κ(0) pinned (a replan): a fallback warm start must start with it too
-        F0 = self.model.start_frame(start.direction)
-        k0_world = None if kappa0 is None else kappa0[0] * F0[:, 1] + kappa0[1] * F0[:, 2]
+        k0_world = None
+        if kappa0 is not None:
+            F0 = self.model.start_frame(start.direction)
+            k0_world = kappa0[0] * F0[:, 1] + kappa0[1] * F0[:, 2]
         for g in self._candidates(guesses, provided, rng, start, target, ds, sw, attempts):
             gpath = g.path if isinstance(g, PlanResult) else g
             if isinstance(g, PlanResult) and g.ok and starts_with(g.path.curvature[0], k0_world, self.probe, g.path.ds):
