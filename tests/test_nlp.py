@@ -138,6 +138,19 @@ def test_replan_from_a_perturbed_tip(solved):
     assert again.timings.get("warm_start", 0.0) == 0.0  # no tree: the previous solution is the guess
 
 
+def test_a_margin_that_does_not_fit_the_passage_is_refined_instead(maps):
+    # at N = 24 (a 3 mm mesh) the first solve collides between field points and the
+    # margin + 0.3 mm does not fit the passage round the sulcus (IPOPT: infeasible); the
+    # collided solution is refined on 2N at its own margin (before: NO_PATH, from every
+    # warm start, on a case that N = 16 and 40 solve)
+    cs, probe = maps["axial"], sn.Probe(rmin=35.0)
+    start, target = sn.Pose(32.0, 23.0, 0.660226), sn.Target(62.0, 70.0)
+    res = NLPPlanner(cs, probe, options=NLPOptions(spacing=3.0, n_min=16)).plan(start, target, rng=0)
+    assert res.status is sn.Status.SOLVED, res.message
+    assert res.info["n_intervals"] == 48 and res.info["margin"] == pytest.approx(0.3)
+    assert sn.validate(res.path, cs, probe, start, target).ok
+
+
 @pytest.fixture(scope="module")
 def starved(maps):
     """A query, a valid globally smooth warm start for it, and a planner whose IPOPT

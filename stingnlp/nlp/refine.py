@@ -5,7 +5,8 @@ and the NLP only holds its constraints at mesh and field points.  So after each 
 
 - a path that collides between field points gets a larger margin
   (``margin + m``, ``m`` → ``2m + margin_step``), warm-started from the primal and dual
-  solution;
+  solution; where that re-solve fails (the larger margin does not fit a narrow passage),
+  the collided solution is refined instead, at the margin it was solved with;
 - any other violation (or a collision that persists) gets a finer mesh (N → 2N up to
   ``options.n_max``; the solution is resampled, the multipliers dropped);
 - a dense extra constraint broken between points is tightened by twice the excess
@@ -29,6 +30,12 @@ import numpy as np
 #: twice): IPOPT iterations 386 -> 288, fewer on 14 cases (r35_01 11 -> 3, r80_01
 #: 10 -> 3), 1-2 more on 4.
 SEAT_EPIGRAPHS = True
+#: When the re-solve with a grown margin fails, refine the collided solution on 2N at its
+#: own margin rather than give up on the warm start.  On ``axial/default`` at N = 24
+#: (a 3 mm mesh) the first solve collided between field points, the margin + 0.3 mm did
+#: not fit the passage (IPOPT: infeasible), and so did every other warm start's: NO_PATH
+#: on a case solved at N = 16 and 40.
+RETRY_FINER = True
 
 
 def solve_refined(planner: Any, guess: dict, n: int, query: Callable[[dict], Any],
@@ -71,6 +78,7 @@ def solve_refined(planner: Any, guess: dict, n: int, query: Callable[[dict], Any
     margin_extra = 0.0
     backoff: dict[str, float] = {}
     last = None
+    grown = None            # (the solution, its margin) before the margin grew
     for k in range(opts.refinements + 1):
         with sw("build"):
             tr = transcription(n)
@@ -82,7 +90,14 @@ def solve_refined(planner: Any, guess: dict, n: int, query: Callable[[dict], Any
         with sw("solve"):
             att = tr.solve(tr.pack(guess), p, tr.bounds(st, pinned(guess)), st, lam)
         if not att.success:
-            return None, None, att, {}
+            if grown is None or not RETRY_FINER or k == opts.refinements or n >= opts.n_max:
+                return None, None, att, {}
+            # the grown margin does not fit: refine the collided solution at its own margin
+            values, margin_extra = grown
+            grown = None
+            n = max(n, min(2 * n, opts.n_max))
+            guess, lam = dict(values, **planner.model.resize(values, n)), None
+            continue
         with sw("validate"):
             path, report, broken = check(att, tr, q)
         last = (path, report, att, broken)
@@ -91,7 +106,9 @@ def solve_refined(planner: Any, guess: dict, n: int, query: Callable[[dict], Any
         for name, v in broken.items():          # broken between the field points: tighten twice as much
             backoff[name] = backoff.get(name, 0.0) + 2.0 * v
         kinds = report.kinds()
+        grown = None
         if "collision" in kinds:
+            grown = (att.values, margin_extra)
             margin_extra = 2 * margin_extra + margin_step
         values = att.values
         if kinds - {"collision"} or (k >= 1 and not report.ok):
