@@ -51,7 +51,7 @@ from ..path import Path
 from ..result import PlanResult, Status
 from ..validate import validate
 from ..weights import NLP_WEIGHTS, check_weights
-from ._common import Stopwatch, as_rng, check_ds, check_inputs, finish, result, starts_with
+from ._common import Curve, Stopwatch, as_rng, check_ds, check_inputs, finish, result, starts_with
 from .nlp_options import WARM_STARTS, NLPOptions  # noqa: F401  (re-exported: the public options)
 from .nlp_paths import _as_paths, _remainder, _with_corridors, same_homotopy
 
@@ -157,7 +157,7 @@ class NLPPlanner:
         ``broken`` maps the dense extra constraints the path still breaks to how much.
         """
         def check(att, tr, query):
-            path, report = finish(self.model.curve(att.values).samples(), self.cspace, self.probe, start,
+            path, report = finish(exact_curve(self.model.curve(att.values)), self.cspace, self.probe, start,
                                   target, ds=ds, method="nlp")
             dense = {k: getattr(path, k) for k in (*self.model.states, "s")}
             return path, report, tr.dense_violations(att, query, dense, self.cspace.fields_function)
@@ -456,3 +456,17 @@ def plan_nlp(cspace, probe, start, target, *, initial=None, rng=None, ds: float 
     check_inputs(cspace, probe, start, target)
     return planner_for(cspace, probe, options).plan(start, target, initial=initial, rng=rng, ds=ds,
                                                     weights=weights, entry_curvature=entry_curvature)
+
+
+def exact_curve(curve) -> Curve:
+    """A solved :class:`~stingnlp.nlp.models.PlanarCurve` as the exact :class:`Curve` that
+    :func:`finish` samples at s_k = k·ds and validates at the validator's dense step (not
+    re-interpolated from a few samples per interval: on a 4 mm mesh, eight samples per
+    interval left θ off by up to h²κ'/8 = 6e-5 rad between them and the path's positions
+    off the curve by 2e-8 mm, which the validator's chord-turning κ' on a resampling at
+    0.1 mm saw as 1.2 % over the bound)."""
+    def rows(s):
+        s = np.clip(s, 0.0, curve.length)
+        return np.column_stack([s, *curve(s)])
+
+    return Curve(curve.length, rows)
