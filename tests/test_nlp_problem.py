@@ -257,7 +257,8 @@ def test_solutions_are_ranked_by_the_nlps_own_objective(coronal_map, base):
     regulariser included) is returned."""
     probe = sn.Probe(rmin=35.0)
     region = _beside(base.path, 30.0, -1.0)
-    opts = NLPOptions(n_solutions=2, extra_costs=[near_point_cost(region, sigma=3.0, weight=0.5)])
+    # on the 2 mm mesh the two warm starts keep two local optima apart (on 4 mm both reach one)
+    opts = NLPOptions(n_solutions=2, extra_costs=[near_point_cost(region, sigma=3.0, weight=0.5)], spacing=2.0, n_min=24)
     planner = NLPPlanner(coronal_map, probe, options=opts)
     detour = NLPPlanner(coronal_map, probe, options=NLPOptions(extra_constraints=[keep_away(region, 3.0)])).plan(
         START, TARGET, initial=base.info["initial"])

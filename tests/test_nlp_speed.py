@@ -110,7 +110,10 @@ def test_a_valid_arc_in_the_dearer_corridor_does_not_skip_the_search(seed):
 
 def test_windowed_replan_is_valid_keeps_the_tail_and_is_deterministic():
     cs, probe, start, target = _case("coronal-around-ventricle")
-    planner = NLPPlanner(cs, probe)
+    # the 2 mm mesh's optimum leaves a junction that qualifies for the window (the
+    # default 4 mm one's does not: its replan re-solves the remainder)
+    mesh = {"spacing": 2.0, "n_min": 24}
+    planner = NLPPlanner(cs, probe, options=NLPOptions(**mesh))
     res = planner.plan(start, target, rng=0)
     assert res.ok
     sys.path.insert(0, str(ROOT / "benchmarks"))
@@ -128,7 +131,7 @@ def test_windowed_replan_is_valid_keeps_the_tail_and_is_deterministic():
     twice = planner.replan(res, tip)
     np.testing.assert_array_equal(twice.path.points, again.path.points)
     # without the window: the whole remainder is re-solved (and valid too)
-    whole = NLPPlanner(cs, probe, options=NLPOptions(replan_window=0.0)).replan(res, tip)
+    whole = NLPPlanner(cs, probe, options=NLPOptions(replan_window=0.0, **mesh)).replan(res, tip)
     assert whole.ok and "window" not in whole.info
 
 

@@ -77,7 +77,10 @@ def test_whole_remainder_replan_from_moved_duals_is_valid(case2d):
 def around_ventricle():
     c = next(c for c in json.loads((ROOT / "tests" / "data" / "nlp_regression.json").read_text())["cases"]
              if c["name"] == "coronal-around-ventricle")
-    planner = NLPPlanner(sn.ConfigurationSpace.from_image(ROOT / "maps" / f"{c['map']}.png"), sn.Probe(rmin=c["rmin"]))
+    # on the 2 mm mesh (N = 40) the optimum leaves a junction that qualifies for the
+    # window (κ ≤ 0.5 κmax for 5 mm either side); the default 4 mm one's does not
+    planner = NLPPlanner(sn.ConfigurationSpace.from_image(ROOT / "maps" / f"{c['map']}.png"), sn.Probe(rmin=c["rmin"]),
+                         options=NLPOptions(spacing=2.0, n_min=24))
     target = sn.Target(*c["target"], heading=c.get("target_heading"))
     res = planner.plan(c["start"], target, rng=0)
     assert res.ok, res.message

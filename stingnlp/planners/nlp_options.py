@@ -19,10 +19,19 @@ WARM_STARTS = ("corridors", "rgrrt", "globally-smooth", "both")
 class NLPOptions:
     """Settings of the NLP planner."""
 
-    #: target mesh spacing (mm); N = clip(ceil(L_guess / spacing), n_min, n_max), rounded up to MESH_BUCKET
-    spacing: float = 2.0
+    #: target mesh spacing (mm); N = clip(ceil(L_guess / spacing), n_min, n_max), rounded up to MESH_BUCKET.
+    #: 4 mm and at least 16 intervals (were 2 mm and 24, the first cut's): on the 36
+    #: feasible benchmark cases without a long detour, interleaved in one process, all
+    #: valid, IPOPT time 0.69x and the query 0.85x (medians per case), J within 4e-4
+    #: (median 0.9998x: the coarser mesh's own optimum), risk median 1.000x, at most
+    #: 1.032x; 3 mm (N = 24 on axial/default) met a margin that did not fit, which the
+    #: refinement loop now survives (:data:`stingnlp.nlp.refine.RETRY_FINER`); 6 mm and
+    #: 8: 0.63x and 0.84x, risk up to 1.063x.  The propagation over an interval is exact,
+    #: so the mesh only limits the shape of κ(s) and where clearance is held (nodes and
+    #: midpoints; the validator and the refinement loop see between them)
+    spacing: float = 4.0
     #: smallest and largest N
-    n_min: int = 24
+    n_min: int = 16
     n_max: int = 192
     #: hard clearance margin (mm) from the smooth signed distance at mesh points
     margin: float = 0.3
