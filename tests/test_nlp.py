@@ -118,7 +118,8 @@ def test_second_query_reuses_the_solver(maps):
     assert planner_for(cs, probe) is planner
     plan_nlp(cs, probe, (12.0, 52.0, 0.412486), (48.0, 94.0), rng=1)
     built = dict(planner._solvers)
-    res = plan_nlp(cs, probe, (12.0, 52.0, 0.412486), (47.0, 95.0), rng=2)
+    # a target nearby whose solves need no refinement (one that refines builds 2N once)
+    res = plan_nlp(cs, probe, (12.0, 52.0, 0.412486), (48.0, 95.0), rng=2)
     assert res.ok
     assert planner._solvers.keys() == built.keys()
     assert all(planner._solvers[k] is built[k] for k in built)
@@ -148,6 +149,18 @@ def test_a_margin_that_does_not_fit_the_passage_is_refined_instead(maps):
     res = NLPPlanner(cs, probe, options=NLPOptions(spacing=3.0, n_min=16)).plan(start, target, rng=0)
     assert res.status is sn.Status.SOLVED, res.message
     assert res.info["n_intervals"] == 48 and res.info["margin"] == pytest.approx(0.3)
+    assert sn.validate(res.path, cs, probe, start, target).ok
+
+
+def test_a_warm_start_ipopt_fails_on_is_solved_again_on_twice_the_mesh(maps):
+    # from the default warm start with these weights IPOPT reports N = 16 infeasible;
+    # N = 32 solves (the nlp_planner notebook's weights table had a NO_PATH before)
+    cs, probe = maps["coronal"], sn.Probe(rmin=35.0)
+    start, target = sn.Pose(12.0, 52.0, 0.412486), sn.Target(48.0, 94.0)
+    initial = plan_nlp(cs, probe, start, target, rng=0).info["initial"]
+    res = NLPPlanner(cs, probe).plan(start, target, initial=initial, weights=(0.9, 0.05, 0.05))
+    assert res.status is sn.Status.SOLVED, res.message
+    assert res.info["attempts"][0].endswith("again on 32") and res.info["n_intervals"] == 32
     assert sn.validate(res.path, cs, probe, start, target).ok
 
 

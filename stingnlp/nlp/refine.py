@@ -5,14 +5,16 @@ and the NLP only holds its constraints at mesh and field points.  So after each 
 
 - a path that collides between field points gets a larger margin
   (``margin + m``, ``m`` → ``2m + margin_step``), warm-started from the primal and dual
-  solution; where that re-solve fails (the larger margin does not fit a narrow passage),
-  the collided solution is refined instead, at the margin it was solved with;
+  solution;
 - any other violation (or a collision that persists) gets a finer mesh (N → 2N up to
   ``options.n_max``; the solution is resampled, the multipliers dropped);
 - a dense extra constraint broken between points is tightened by twice the excess
   (its ``backoff``),
 
-until the path is valid or ``options.refinements`` re-solves are spent.  The front end
+until the path is valid or ``options.refinements`` re-solves are spent.  With
+``retry_finer`` (the 2-D front end), a re-solve with a grown margin that IPOPT fails
+(the margin does not fit a narrow passage) is replaced by the collided solution refined
+on 2N at the margin it was solved with.  The front end
 supplies what differs between models: how to turn a solution into a validated path.
 """
 
@@ -30,18 +32,18 @@ import numpy as np
 #: twice): IPOPT iterations 386 -> 288, fewer on 14 cases (r35_01 11 -> 3, r80_01
 #: 10 -> 3), 1-2 more on 4.
 SEAT_EPIGRAPHS = True
-#: When the re-solve with a grown margin fails, refine the collided solution on 2N at its
-#: own margin rather than give up on the warm start.  On ``axial/default`` at N = 24
-#: (a 3 mm mesh) the first solve collided between field points, the margin + 0.3 mm did
-#: not fit the passage (IPOPT: infeasible), and so did every other warm start's: NO_PATH
-#: on a case solved at N = 16 and 40.
+#: Default of ``retry_finer`` (module doc; the 3-D front end passes False: not measured
+#: there).  On ``axial/default`` at N = 24 (a 3 mm mesh) the first solve collided between
+#: field points, the margin + 0.3 mm did not fit the passage (IPOPT: infeasible), and so
+#: did every other warm start's: NO_PATH on a case solved at N = 16 and 40.
 RETRY_FINER = True
 
 
 def solve_refined(planner: Any, guess: dict, n: int, query: Callable[[dict], Any],
                   settings: Callable[[float, dict], dict], pinned: Callable[[dict], Any],
                   check: Callable[[Any, Any, Any], tuple], sw: Any, *, margin_step: float,
-                  lam: Any = None, transcription: Callable[[int], Any] | None = None) -> tuple:
+                  lam: Any = None, transcription: Callable[[int], Any] | None = None,
+                  retry_finer: bool = RETRY_FINER) -> tuple:
     """Run the refinement loop (module doc) for one warm start.
 
     Parameters
@@ -65,6 +67,8 @@ def solve_refined(planner: Any, guess: dict, n: int, query: Callable[[dict], Any
         Margin added on the first collision (mm).
     lam : optional
         Multipliers to warm-start the first solve.
+    retry_finer : bool
+        Retry a failed solve on 2N (module doc).
     transcription : callable ``n -> Transcription``, optional
         Where the solvers come from; default ``planner.transcription``.
 
@@ -90,12 +94,12 @@ def solve_refined(planner: Any, guess: dict, n: int, query: Callable[[dict], Any
         with sw("solve"):
             att = tr.solve(tr.pack(guess), p, tr.bounds(st, pinned(guess)), st, lam)
         if not att.success:
-            if grown is None or not RETRY_FINER or k == opts.refinements or n >= opts.n_max:
+            if grown is None or not retry_finer or k == opts.refinements or n >= opts.n_max:
                 return None, None, att, {}
             # the grown margin does not fit: refine the collided solution at its own margin
             values, margin_extra = grown
             grown = None
-            n = max(n, min(2 * n, opts.n_max))
+            n = min(2 * n, opts.n_max)
             guess, lam = dict(values, **planner.model.resize(values, n)), None
             continue
         with sw("validate"):

@@ -58,6 +58,11 @@ from .nlp_paths import _as_paths, _remainder, _with_corridors, same_homotopy
 #: Mesh sizes are rounded up to a multiple of this many intervals, so that nearby
 #: queries share a solver.
 MESH_BUCKET = 8
+#: A warm start on which IPOPT fails (e.g. reports local infeasibility) is solved once
+#: more on twice the mesh before the next warm start: on the coronal default case with
+#: weights (0.9, 0.05, 0.05), from the default warm start, IPOPT reported N = 16
+#: infeasible where N = 32 solves (it was the notebook's only NO_PATH).
+RETRY_FINER = True
 #: First increase (mm) of the hard margin after the validator found a collision; each
 #: further one doubles the increase and adds this again.
 MARGIN_STEP_MM = 0.3
@@ -147,7 +152,8 @@ class NLPPlanner:
             self, guess, n, lambda g: self._query(start, join, weights, float(np.ravel(g["L"])[0])),
             lambda margin, backoff: {"margin": margin, "backoff": backoff},
             lambda g: self.model.pinned(join, kappa0, g) + list(extra_pins), check, sw, margin_step=MARGIN_STEP_MM,
-            lam=lam, transcription=lambda n: self.transcription(n, max_iter=max_iter))
+            lam=lam, transcription=lambda n: self.transcription(n, max_iter=max_iter),
+            retry_finer=False)      # a window that fails falls back to the whole remainder at once
 
     def _optimise(self, start, target, guess, n, weights, kappa0, ds, sw, lam=None):
         """Solve from ``guess`` (block values), then refine until the dense path passes
@@ -307,6 +313,12 @@ class NLPPlanner:
                     tr = self.transcription(n)
                 lam0 = (np.zeros(tr.x.size), np.zeros(tr.g.size))
             path, report, att, broken = self._optimise(start, target, guess, n, weights, kappa0, ds, sw, lam0)
+            if path is None and RETRY_FINER and n_fixed is None and 2 * n <= opts.n_max:
+                # IPOPT's local infeasibility is no proof: the same warm start on 2N
+                attempts.append(f"{att.status} on N = {n}, again on {2 * n}")
+                n *= 2
+                path, report, att, broken = self._optimise(start, target, self.model.guess(gpath, n), n, weights,
+                                                           kappa0, ds, sw)
             last = att
             if not record_attempt(path, report, att, broken, attempts, failures):
                 continue

@@ -288,7 +288,8 @@ class NLP3DPlanner:
         return solve_refined(
             self, guess, n, lambda g: self._query(start, target, weights, float(np.ravel(g["L"])[0])),
             lambda margin, backoff: self._settings(target, margin, backoff),
-            lambda g: self.model.pinned(target, kappa0, g), check, sw, margin_step=MARGIN_STEP_MM, lam=lam)
+            lambda g: self.model.pinned(target, kappa0, g), check, sw, margin_step=MARGIN_STEP_MM, lam=lam,
+            retry_finer=False)
 
     # ------------------------------------------------------------------ public
     def plan(self, start, target, *, initial=None, rng=None, ds: float = 0.5, weights=None) -> PlanResult:
