@@ -35,6 +35,11 @@ The arc is solved on the warm solver with zero multipliers (barrier from 1e-4; t
 close to the optimum: 0.79x the IPOPT iterations on 33 benchmark cases, J within 1e-5).
 
 Everything is deterministic for a fixed map and query.
+
+Tried and not kept (Dec 2026): the two fast marchings on a worker thread while IPOPT
+solves from the arc.  The certificate stage fell from about 30 to 10 ms a query (36
+benchmark cases, the target's field recomputed each time) but the solve slowed by as
+much: the query 0.98x (median), the GIL held by one or the other throughout.
 """
 
 from __future__ import annotations
