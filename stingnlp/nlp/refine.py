@@ -68,7 +68,8 @@ def solve_refined(planner: Any, guess: dict, n: int, query: Callable[[dict], Any
     lam : optional
         Multipliers to warm-start the first solve.
     retry_finer : bool
-        Retry a failed solve on 2N (module doc).
+        Where a re-solve with a grown margin fails, refine the collided solution on 2N
+        at its own margin instead (module doc).
     transcription : callable ``n -> Transcription``, optional
         Where the solvers come from; default ``planner.transcription``.
 

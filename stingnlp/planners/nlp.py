@@ -62,7 +62,7 @@ MESH_BUCKET = 8
 #: more on twice the mesh before the next warm start: on the coronal default case with
 #: weights (0.9, 0.05, 0.05), from the default warm start, IPOPT reported N = 16
 #: infeasible where N = 32 solves (it was the notebook's only NO_PATH).
-RETRY_FINER = True
+RETRY_FAILED_ON_2N = True
 #: First increase (mm) of the hard margin after the validator found a collision; each
 #: further one doubles the increase and adds this again.
 MARGIN_STEP_MM = 0.3
@@ -313,7 +313,7 @@ class NLPPlanner:
                     tr = self.transcription(n)
                 lam0 = (np.zeros(tr.x.size), np.zeros(tr.g.size))
             path, report, att, broken = self._optimise(start, target, guess, n, weights, kappa0, ds, sw, lam0)
-            if path is None and RETRY_FINER and n_fixed is None and 2 * n <= opts.n_max:
+            if path is None and RETRY_FAILED_ON_2N and n_fixed is None and 2 * n <= opts.n_max:
                 # IPOPT's local infeasibility is no proof: the same warm start on 2N
                 attempts.append(f"{att.status} on N = {n}, again on {2 * n}")
                 n *= 2
