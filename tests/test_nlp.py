@@ -86,6 +86,22 @@ def test_warm_starts_break_the_rate_bound_that_the_nlp_keeps(solved):
     assert broken >= len(CASES) - 2
 
 
+def test_chained_dense_positions_equal_each_samples_own_quadrature(solved):
+    # PlanarCurve chains Simpson steps between the samples of a dense grid (the
+    # validator's); a coarse or unsorted grid integrates each sample from its node
+    from stingnlp.nlp.models import CHAIN_STEP
+
+    curve = solved["coronal-around-ventricle"][-1].info["curve"]
+    coarse = np.linspace(0.0, curve.length, 7)
+    dense = np.union1d(np.linspace(0.0, curve.length, int(curve.length / 0.014) + 1), coarse)
+    assert np.diff(dense).max() <= CHAIN_STEP                      # chained
+    got = np.column_stack(curve(dense))
+    at = np.searchsorted(dense, coarse)
+    assert np.allclose(np.column_stack(curve(coarse)), got[at], rtol=0.0, atol=1e-10)
+    order = np.random.default_rng(0).permutation(dense.size)
+    assert np.allclose(np.column_stack(curve(dense[order])), got[order], rtol=0.0, atol=1e-10)
+
+
 def test_target_heading_impossible_within_rmin_is_no_path(maps):
     cs = maps["coronal"]
     t0 = time.perf_counter()

@@ -43,6 +43,7 @@ exact quadratic θ (3 points: position defect ≤ 1e-6 mm against a 12-point int
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -64,6 +65,41 @@ def gauss(n: int) -> tuple[np.ndarray, np.ndarray]:
     """Gauss–Legendre nodes and weights on [0, 1]."""
     x, w = np.polynomial.legendre.leggauss(n)
     return 0.5 * (x + 1.0), 0.5 * w
+
+
+#: A solved curve's positions are chained (:func:`chain_points`, :meth:`PlanarCurve.__call__`,
+#: :meth:`~stingnlp.nlp.models3d.SpatialCurve.__call__`) on grids this fine (mm):
+#: Simpson's rule for the tangent between consecutive samples, whose error on one step
+#: is of order step⁵·κ⁴/2880, far below rounding for any bounded curvature.
+CHAIN_STEP = 0.05
+
+
+def chain_points(s, i, sig) -> tuple[bool, Any, Any]:
+    """Whether the arc lengths ``s`` (in intervals ``i``, at offsets ``sig`` in them) are
+    sorted and fine enough to chain (steps ≤ :data:`CHAIN_STEP`); then each sample's
+    ``lo``, the offset of the sample before it in its interval (0 for an interval's
+    first sample: its node), and the mask of those first samples."""
+    ds = np.diff(s)
+    if not (s.size > 1 and bool(np.all(ds >= 0.0)) and float(ds.max()) <= CHAIN_STEP):
+        return False, None, None
+    first = np.ones(s.size, bool)
+    first[1:] = i[1:] != i[:-1]
+    lo = np.where(first, 0.0, np.concatenate([[0.0], sig[:-1]]))
+    return True, lo, first
+
+
+def chained_displacement(sig, lo, first, t_at, t_mid, t_node):
+    """Displacement of each sample from its interval's node: Simpson's rule for the unit
+    tangent over [lo, σ] from each sample to the next, summed within each interval.
+    ``t_at``, ``t_mid``: tangent components (m,) or tangents (m, d) at the samples and
+    at the midpoints (lo + σ)/2; ``t_node``: at the samples' nodes (read where ``first``)."""
+    t_lo = np.concatenate([t_node[:1], t_at[:-1]])
+    t_lo[first] = t_node[first]
+    w = (sig - lo).reshape((-1,) + (1,) * (np.ndim(t_at) - 1)) / 6.0
+    step = w * (t_lo + 4.0 * t_mid + t_at)
+    run = np.cumsum(step, axis=0)
+    starts = np.flatnonzero(first)
+    return run - (run[starts] - step[starts])[np.cumsum(first) - 1]
 
 
 class PlanarModel:
@@ -225,10 +261,24 @@ class PlanarCurve:
         return np.clip((s // self.h).astype(int), 0, self.n - 1)
 
     def __call__(self, s):
-        """``(x, y, θ, κ)`` at arc lengths ``s`` (mm, clipped to [0, L])."""
+        """``(x, y, θ, κ)`` at arc lengths ``s`` (mm, clipped to [0, L]).  On a dense
+        grid (sorted, steps ≤ :data:`CHAIN_STEP`) the positions are the node's plus the
+        chained Simpson integrals of the tangent (:func:`chained_displacement`: two
+        angles a sample); otherwise the interval's Gauss quadrature over [0, σ] for
+        each sample (:data:`DENSE_GAUSS_POINTS` angles a sample)."""
         s = np.clip(np.atleast_1d(np.asarray(s, float)), 0.0, self.length)
         i = self._interval(s)
-        return self._eval(i, s - i * self.h)
+        sig = s - i * self.h
+        chained, lo, first = chain_points(s, i, sig)
+        if not chained:
+            return self._eval(i, sig)
+        k0, u = self.kappa[i], self.u[i]
+        th = self.theta[i] + k0 * sig + 0.5 * u * sig ** 2
+        mid = 0.5 * (lo + sig)
+        thm = self.theta[i] + k0 * mid + 0.5 * u * mid ** 2
+        dx = chained_displacement(sig, lo, first, np.cos(th), np.cos(thm), np.cos(self.theta)[i])
+        dy = chained_displacement(sig, lo, first, np.sin(th), np.sin(thm), np.sin(self.theta)[i])
+        return self.x[i] + dx, self.y[i] + dy, th, k0 + u * sig
 
     def _eval(self, i, sig):
         q = sig[:, None] * self._tau[None, :]

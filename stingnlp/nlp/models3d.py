@@ -52,7 +52,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from .models import GAUSS_POINTS, gauss
+from .models import CHAIN_STEP, GAUSS_POINTS, chain_points, chained_displacement, gauss  # noqa: F401
 
 #: Taylor terms (in θ²) of sin θ/θ and (1 − cos θ)/θ²: error < 3e-10 for θ ≤ 0.5 rad.
 TAYLOR_TERMS = 5
@@ -361,10 +361,6 @@ class SpatialModel:
 
 
 _DENSE_GAUSS = gauss(DENSE_GAUSS_POINTS)
-#: Chained positions (:meth:`SpatialCurve.__call__`) on grids this fine (mm): Simpson's
-#: rule for T between consecutive samples, whose error on one step is of order
-#: step⁵·κ⁴/2880, far below rounding for any bounded curvature.
-CHAIN_STEP = 0.05
 
 
 class SpatialCurve:
@@ -407,26 +403,15 @@ class SpatialCurve:
         i = self._interval(s)
         sig = s - i * self.h
         k1, k2, u1, u2 = self.k[i, 0], self.k[i, 1], self.u[i, 0], self.u[i, 1]
-        ds = np.diff(s)
-        chained = s.size > 1 and bool(np.all(ds >= 0.0)) and float(ds.max()) <= CHAIN_STEP
+        chained, lo, first = chain_points(s, i, sig)
         R = self.R[i].reshape(-1, 3, 3).transpose(0, 2, 1)                     # rows: world axes
         if chained:
-            # Simpson's rule for T between each sample and the previous one of its
-            # interval (or the node): the rotations at the samples and at the midpoints
-            first = np.ones(s.size, bool)
-            first[1:] = i[1:] != i[:-1]
-            lo = np.where(first, 0.0, np.concatenate([[0.0], sig[:-1]]))
+            # the rotations at the samples and at the midpoints; T in the node's frame
             E = np.stack(magnus_rotation(k1, k2, u1, u2, np.vstack([sig, 0.5 * (lo + sig)])),
                          axis=-1).reshape(2, -1, 3, 3)
-            t_lo = np.concatenate([[[1.0, 0.0, 0.0]], E[0, :-1, :, 0]])
-            t_lo[first] = (1.0, 0.0, 0.0)                                     # the node's T
-            t_body = (t_lo + 4.0 * E[1, :, :, 0] + E[0, :, :, 0]) / 6.0
-            disp = (sig - lo)[:, None] * (R @ t_body[:, :, None])[:, :, 0]
-            # summed within each interval: subtract the running sum at the interval's start
-            run = np.cumsum(disp, axis=0)
-            starts = np.flatnonzero(first)
-            base = (run[starts] - disp[starts])[np.cumsum(first) - 1]
-            disp = run - base
+            local = chained_displacement(sig, lo, first, E[0, :, :, 0], E[1, :, :, 0],
+                                         np.broadcast_to([1.0, 0.0, 0.0], (s.size, 3)))
+            disp = (R @ local[:, :, None])[:, :, 0]
         else:
             tj, wj = _DENSE_GAUSS
             E = np.stack(magnus_rotation(k1, k2, u1, u2, np.vstack([sig[None, :], sig[None, :] * tj[:, None]])),
