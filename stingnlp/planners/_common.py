@@ -192,12 +192,18 @@ def finish(samples, cspace, probe, start, target, *, ds, method, check_kappa_rat
         use = output_ds(ds, length)
         path = Path.from_samples(*samples, ds=use, method=method)
     path = path.with_costs(path_costs(path, cspace, probe))
-    report = validate(path, cspace, probe, start, target, ds=ds, check_kappa_rate=check_kappa_rate)
-    if report.ok:
-        # the coarse checks passed: now the planner's own curve, finely
-        curve = dense(dense_step(probe, path.length)) if dense is not None else samples
+    if isinstance(samples, Curve):
+        # an exact curve, valid as a rule (but for a refinement's collision): the path
+        # and the curve in one pass, each check run once
         report = validate(path, cspace, probe, start, target, ds=ds, check_kappa_rate=check_kappa_rate,
-                          dense=curve)
+                          dense=dense(dense_step(probe, path.length)))
+    else:
+        report = validate(path, cspace, probe, start, target, ds=ds, check_kappa_rate=check_kappa_rate)
+        if report.ok:
+            # the coarse checks passed: now the planner's own curve, finely
+            curve = dense(dense_step(probe, path.length)) if dense is not None else samples
+            report = validate(path, cspace, probe, start, target, ds=ds, check_kappa_rate=check_kappa_rate,
+                              dense=curve)
     if use < ds:
         report = replace(report, measured=dict(report.measured, ds_capped=use))
     return path, report
