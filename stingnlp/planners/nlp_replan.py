@@ -23,7 +23,15 @@ iteration (1.7-2.5 ms), and 0.2-1.3 s in 3-D, where full steps also diverge on t
 ball-volume test case: replan / fresh built query 0.49 (2-D) and 4.1 (3-D) against
 IPOPT's warm replan's 0.42 and 0.73.  Convexification ("regularize") stalls on the
 linear c_min direction; qrqp, ipqp, OSQP, DAQP, HiGHS and proxqp fail on these
-indefinite QPs or are slower.
+indefinite QPs or are slower.  IPOPT's monotone barrier from μ = 1e-5 for every solve
+started from a solution's multipliers (the replans, a refinement's re-solves), on a
+third solver: on the five coronal regression cases' 20 replans the median replan fell
+from 23.3 to 18.5 ms (adaptive μ's quality function is 8 of a replan's 18 ms in IPOPT),
+but on the 36 feasible benchmark cases without a long detour (133 valid replans, best
+of 3, twice interleaved) it rose from 20.4 to 21.7 ms (iterations 7 -> 8, one replan
+10x slower), fresh queries 1.02x: not kept.  Nor was CasADi's JIT (gcc -O1) of the
+four SX oracles: 138 s of compilation for the 44 functions of the regression cases,
+and the replan median 21.0 ms against 17.8 ms without it.
 """
 
 from __future__ import annotations
