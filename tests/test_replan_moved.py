@@ -94,6 +94,19 @@ def test_window_replan_is_solved_on_the_window(around_ventricle):
     assert r.ok and r.info.get("window") == planner.options.replan_window
     assert r.info["iterations"] <= nlp_replan.WINDOW_MAX_ITER
     assert sn.validate(r.path, planner.cspace, planner.probe, r.start, target, ds=0.5).ok
+    # validated on its exact curve: the window's, then the previous one from the junction
+    cur = r.info["curve"]
+    assert isinstance(cur, nlp_replan.SplicedCurve) and cur.length == pytest.approx(r.path.length, abs=1e-9)
+    s = np.linspace(0.0, cur.length, int(cur.length / 0.01) + 1)
+    x, y, th, k = cur(s)
+    # no gap or kink at the junction (at the mesh nodes, the NLP's defects: ~1e-7 mm)
+    assert np.allclose(np.hypot(np.diff(x), np.diff(y)), np.diff(s), rtol=0.0, atol=1e-6)
+    after = s > cur.head.length
+    assert np.allclose(k[after], res.info["curve"](s[after] - cur.head.length + cur.s_join)[3], rtol=0.0, atol=1e-12)
+    assert np.allclose(np.column_stack(cur(r.path.s)), np.column_stack([r.path.x, r.path.y, r.path.theta, r.path.kappa]),
+                       rtol=0.0, atol=1e-12)
+    rep = sn.validate(r.path, planner.cspace, planner.probe, r.start, target, ds=0.5, dense=(s, x, y, th, k))
+    assert rep.ok, rep
 
 
 def test_window_iterations_are_capped_then_the_remainder_is_solved(around_ventricle, monkeypatch):

@@ -53,7 +53,7 @@ from ..validate import validate
 from ..weights import NLP_WEIGHTS, check_weights
 from ._common import Curve, Stopwatch, as_rng, check_ds, check_inputs, finish, result, starts_with
 from .nlp_options import WARM_STARTS, NLPOptions  # noqa: F401  (re-exported: the public options)
-from .nlp_paths import _as_paths, _remainder, _with_corridors, same_homotopy
+from .nlp_paths import _as_paths, _remainder, _with_corridors, exact_curve, same_homotopy  # noqa: F401
 
 #: Mesh sizes are rounded up to a multiple of this many intervals, so that nearby
 #: queries share a solver.
@@ -468,17 +468,3 @@ def plan_nlp(cspace, probe, start, target, *, initial=None, rng=None, ds: float 
     check_inputs(cspace, probe, start, target)
     return planner_for(cspace, probe, options).plan(start, target, initial=initial, rng=rng, ds=ds,
                                                     weights=weights, entry_curvature=entry_curvature)
-
-
-def exact_curve(curve) -> Curve:
-    """A solved :class:`~stingnlp.nlp.models.PlanarCurve` as the exact :class:`Curve` that
-    :func:`finish` samples at s_k = k·ds and validates at the validator's dense step (not
-    re-interpolated from a few samples per interval: on a 4 mm mesh, eight samples per
-    interval left θ off by up to h²κ'/8 = 6e-5 rad between them and the path's positions
-    off the curve by 2e-8 mm, which the validator's chord-turning κ' on a resampling at
-    0.1 mm saw as 1.2 % over the bound)."""
-    def rows(s):
-        s = np.clip(s, 0.0, curve.length)
-        return np.column_stack([s, *curve(s)])
-
-    return Curve(curve.length, rows)

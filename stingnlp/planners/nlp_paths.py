@@ -10,6 +10,7 @@ import numpy as np
 from ..errors import InputError
 from ..path import Path
 from ..result import PlanResult
+from ._common import Curve
 
 
 def same_homotopy(cspace, a: Path, b: Path) -> bool:
@@ -57,3 +58,19 @@ def _as_paths(initial, path_type=Path):
             raise InputError(f"initial: expected a PlanResult or {path_type.__name__} (or a list of them), "
                              f"got {type(g).__name__}")
     return out
+
+
+def exact_curve(curve) -> Curve:
+    """A solved :class:`~stingnlp.nlp.models.PlanarCurve` (or a window replan's
+    :class:`~stingnlp.planners.nlp_replan.SplicedCurve`) as the exact
+    :class:`~stingnlp.planners._common.Curve` that :func:`~stingnlp.planners._common.finish`
+    samples at s_k = k·ds and validates at the validator's dense step (not
+    re-interpolated from a few samples per interval: on a 4 mm mesh, eight samples per
+    interval left θ off by up to h²κ'/8 = 6e-5 rad between them and the path's positions
+    off the curve by 2e-8 mm, which the validator's chord-turning κ' on a resampling at
+    0.1 mm saw as 1.2 % over the bound)."""
+    def rows(s):
+        s = np.clip(s, 0.0, curve.length)
+        return np.column_stack([s, *curve(s)])
+
+    return Curve(curve.length, rows)

@@ -6,8 +6,11 @@ clearance there have not changed).  :func:`local_replan` re-solves the NLP on th
 window from the tip to the point :attr:`~stingnlp.planners.nlp.NLPOptions.replan_window`
 mm further along the previous path, with that point's position, heading and curvature
 pinned (so the curvature stays continuous and the κ' bound holds at the junction),
-splices the rest of the previous path on, and validates the whole path from the tip to
-the target with the usual refinement loop (:func:`~stingnlp.nlp.refine.solve_refined`).
+splices the rest of the previous solution on (its exact curve, :class:`SplicedCurve`,
+where the previous result has one: the path is sampled on it and validated on it at the
+validator's dense step, as a whole solve is; else the previous path's samples), and
+validates the whole path from the tip to the target with the usual refinement loop
+(:func:`~stingnlp.nlp.refine.solve_refined`).
 The window's mesh has a fixed size (a multiple of the planner's mesh bucket), so its
 solver is built once per planner.  Where the window reaches the target, or the local
 solve gives no valid path, the caller replans the whole remainder as before, from the
@@ -44,7 +47,7 @@ from ..geometry import Target
 from ..path import Path
 from ..result import PlanResult, Status
 from ._common import finish, result
-from .nlp_paths import _remainder
+from .nlp_paths import _remainder, exact_curve
 
 #: IPOPT's iteration limit on the window.  Of the replans of ``benchmarks/nlp.py`` only
 #: coronal-around-ventricle's qualify for a window: two converge there in 12-13
@@ -62,6 +65,38 @@ JOIN_CLEARANCE_MM = 1.0
 JOIN_KAPPA = 0.5
 #: ... for this far either side of the junction (mm).
 JOIN_FREE_MM = 5.0
+
+
+class SplicedCurve:
+    """A window replan's exact curve: the window's solved curve ``head`` over
+    [0, head.length], then the previous path's exact curve ``tail`` from its arc length
+    ``s_join`` on, moved rigidly onto the head's end pose (which IPOPT met to its
+    tolerance: a gap of 1e-8 mm at the junction would read as κ' far over the bound on
+    the validator's dense step).  ``curve(s) -> (x, y, θ, κ)``, as
+    :class:`~stingnlp.nlp.models.PlanarCurve`; ``length`` in mm."""
+
+    def __init__(self, head, tail, s_join: float):
+        self.head, self.tail, self.s_join = head, tail, float(s_join)
+        self.length = head.length + max(tail.length - self.s_join, 0.0)
+        xe, ye, te, _ = (float(v[0]) for v in head(np.array([head.length])))
+        xt, yt, tt, _ = (float(v[0]) for v in tail(np.array([self.s_join])))
+        self._move = (xe, ye, xt, yt, te - tt)
+
+    def __call__(self, s):
+        s = np.clip(np.atleast_1d(np.asarray(s, float)), 0.0, self.length)
+        out = [np.empty_like(s) for _ in range(4)]
+        a = s <= self.head.length
+        for sel, rows in ((a, lambda q: self.head(q)), (~a, self._tail)):
+            if sel.any():
+                for o, v in zip(out, rows(s[sel])):
+                    o[sel] = v
+        return tuple(out)
+
+    def _tail(self, s):
+        x, y, th, k = self.tail(s - self.head.length + self.s_join)
+        xe, ye, xt, yt, d = self._move
+        c, si = math.cos(d), math.sin(d)
+        return xe + c * (x - xt) - si * (y - yt), ye + si * (x - xt) + c * (y - yt), th + d, k
 
 
 def moved_duals_2d(planner, att, tr, path, start, target):
@@ -136,8 +171,18 @@ def local_replan(planner, previous: PlanResult, start, target, ds: float, weight
     guess = model.guess(guess_path, n)
     tail = tuple(np.asarray(v)[j + 1:] for v in (p.s, p.x, p.y, p.theta, p.kappa))
 
+    before = previous.info.get("curve")     # the previous path's exact curve, if known
+    spliced: list = []
+
     def check(att, tr, query):
-        s, x, y, th, k = model.curve(att.values).samples()
+        head = model.curve(att.values)
+        if before is not None:
+            # exact: the window's curve, then the previous one from the junction on
+            spliced[:] = [SplicedCurve(head, before, float(p.s[j]))]
+            path, report = finish(exact_curve(spliced[0]), planner.cspace, planner.probe, start, target, ds=ds,
+                                  method="nlp")
+            return path, report, {}
+        s, x, y, th, k = head.samples()
         rows = (np.concatenate([s, tail[0] - p.s[j] + s[-1]]),
                 *(np.concatenate([a, b]) for a, b in zip((x, y, th, k), tail[1:])))
         path, report = finish(rows, planner.cspace, planner.probe, start, target, ds=ds, method="nlp")
@@ -154,5 +199,7 @@ def local_replan(planner, previous: PlanResult, start, target, ds: float, weight
     info = {k: v for k, v in previous.info.items() if k in ("weights", "corridors", "attempt", "initial")}
     info.update(attempts=attempts, local_attempt=att, ipopt_status=att.status, iterations=att.iterations,
                 n_intervals=att.n, margin=att.margin, solve_time=att.solve_time, window=window)
+    if spliced:
+        info["curve"] = spliced[0]
     return result(Status.SOLVED, path, report, "nlp", start, target, sw, info,
                   f"IPOPT {att.status} in {att.iterations} iterations on the {window:g} mm window")
