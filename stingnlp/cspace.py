@@ -61,6 +61,14 @@ LEVEL_VALUES = (0, 51, 102, 153, 204, 255)
 AVOID = 5
 
 #: Standard deviation (mm) of the Gaussian that smooths the risk field for the NLPs.
+#: Tried smaller (Dec 2026; the 34 feasible benchmark cases without a long detour, seed 0,
+#: raw ∫risk ds against the better of BIT*-risk's two seeds): σ = 1.5 / 0.75 / 0.5 mm gave
+#: cases above 1.05× 10 / 5 / 5, the largest ratio 1.40 / 1.32 / 1.17 (axial gen10, a
+#: path along a staircase of 1 mm pixels between levels 0 and 1), the median 1.017 /
+#: 1.002 / 1.000, the query median 0.048 / 0.052 / 0.061 s (more IPOPT iterations: up to
+#: 43), all valid.  Not kept: the field points are about 2 mm apart on the 4 mm mesh, so
+#: a sub-millimetre blur is sampled, not integrated (the gain is partly aliasing), and the
+#: clearance reward keeps coronal/default at 1.085× whatever σ.
 RISK_SIGMA_MM = 1.5
 
 class ConfigurationSpace(MapCache):
