@@ -70,9 +70,9 @@ JOIN_FREE_MM = 5.0
 class SplicedCurve:
     """A window replan's exact curve: the window's solved curve ``head`` over
     [0, head.length], then the previous path's exact curve ``tail`` from its arc length
-    ``s_join`` on, moved rigidly onto the head's end pose (which IPOPT met to its
-    tolerance: a gap of 1e-8 mm at the junction would read as κ' far over the bound on
-    the validator's dense step).  ``curve(s) -> (x, y, θ, κ)``, as
+    ``s_join`` on, moved rigidly onto the head's end pose (which IPOPT met only to its
+    tolerance; 2e-11 mm and 1e-14 rad on the test case): the junction is exact.
+    ``curve(s) -> (x, y, θ, κ)``, as
     :class:`~stingnlp.nlp.models.PlanarCurve`; ``length`` in mm."""
 
     def __init__(self, head, tail, s_join: float):
