@@ -86,7 +86,7 @@ class SplicedCurve:
         s = np.clip(np.atleast_1d(np.asarray(s, float)), 0.0, self.length)
         out = [np.empty_like(s) for _ in range(4)]
         a = s <= self.head.length
-        for sel, rows in ((a, lambda q: self.head(q)), (~a, self._tail)):
+        for sel, rows in ((a, self.head), (~a, self._tail)):
             if sel.any():
                 for o, v in zip(out, rows(s[sel])):
                     o[sel] = v
