@@ -52,6 +52,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+# CHAIN_STEP is re-exported: the 3-D curve's chaining step is the 2-D one's
 from .models import CHAIN_STEP, GAUSS_POINTS, chain_points, chained_displacement, gauss  # noqa: F401
 
 #: Taylor terms (in θ²) of sin θ/θ and (1 − cos θ)/θ²: error < 3e-10 for θ ≤ 0.5 rad.

@@ -51,9 +51,9 @@ from ..path import Path
 from ..result import PlanResult, Status
 from ..validate import validate
 from ..weights import NLP_WEIGHTS, check_weights
-from ._common import Curve, Stopwatch, as_rng, check_ds, check_inputs, finish, result, starts_with
+from ._common import Stopwatch, as_rng, check_ds, check_inputs, finish, result, starts_with
 from .nlp_options import WARM_STARTS, NLPOptions  # noqa: F401  (re-exported: the public options)
-from .nlp_paths import _as_paths, _remainder, _with_corridors, exact_curve, same_homotopy  # noqa: F401
+from .nlp_paths import _as_paths, _remainder, _with_corridors, exact_curve, same_homotopy
 
 #: Mesh sizes are rounded up to a multiple of this many intervals, so that nearby
 #: queries share a solver.
