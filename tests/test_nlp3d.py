@@ -194,7 +194,7 @@ def test_failed_warm_replan_tries_the_quick_arc_before_growing_trees(vol, solved
     def warm_fails(self, start, target, guess, n, weights, ds, sw, lam=None, kappa0=None):
         out = optimise(self, start, target, guess, n, weights, ds, sw, lam, kappa0)
         calls.append(kappa0)
-        if len(calls) > 1:                  # the fallback's solves
+        if len(calls) > 2:                  # the fallback's solves
             return out
         return None, None, replace(out[2], status="Stubbed_Failure", success=False), {}
 
@@ -203,7 +203,9 @@ def test_failed_warm_replan_tries_the_quick_arc_before_growing_trees(vol, solved
     r = replan3d(solved, vol, PROBE, tip, rng=0)
     assert r.status is Status.SOLVED, r.message
     attempts = r.info["attempts"]
-    assert attempts[0] == "Stubbed_Failure" and "quick arc:clear" in attempts, attempts
+    # the warm replan failed on its mesh and on twice it, then the quick arc solved
+    assert attempts[0].startswith("Stubbed_Failure on N = ") and attempts[1] == "Stubbed_Failure", attempts
+    assert "quick arc:clear" in attempts, attempts
     assert not any(a.startswith(("smooth3d", "rgrrt3d")) for a in attempts), attempts
     assert validate3d(r.path, vol, PROBE, tip, TARGET).ok
     independent_check(r.path, PROBE, tip, TARGET)
@@ -212,6 +214,43 @@ def test_failed_warm_replan_tries_the_quick_arc_before_growing_trees(vol, solved
     i = int(np.argmin(np.linalg.norm(solved.path.points - tip.position, axis=1)))
     assert np.linalg.norm(r.path.curvature[0]) == pytest.approx(np.linalg.norm(solved.path.curvature[i]), rel=1e-6)
     assert all(k == calls[0] for k in calls)
+
+
+def test_a_warm_replan_ipopt_fails_on_is_solved_again_on_twice_the_mesh(vol, solved, monkeypatch):
+    # compare3d.py's r80_04_behind: from its replanning tip (κ(0) pinned at 0.99 κmax) IPOPT
+    # reported N = 8 infeasible, from the previous curve and every fresh warm start, where
+    # N = 16 solves from the previous curve
+    from dataclasses import replace
+
+    from stingnlp.planners.nlp3d import NLP3DPlanner
+
+    optimise, meshes = NLP3DPlanner._optimise, []
+
+    def first_fails(self, start, target, guess, n, weights, ds, sw, lam=None, kappa0=None):
+        out = optimise(self, start, target, guess, n, weights, ds, sw, lam, kappa0)
+        meshes.append((n, guess, lam))
+        if len(meshes) > 1:
+            return out
+        return None, None, replace(out[2], status="Stubbed_Failure", success=False), {}
+
+    monkeypatch.setattr(NLP3DPlanner, "_optimise", first_fails)
+    tip = _perturbed_tip(solved.path, at=0.7 * solved.path.length)
+    r = replan3d(solved, vol, PROBE, tip, rng=0)
+    assert r.status is Status.SOLVED, r.message
+    (n, _, lam), (n2, guess2, lam2) = meshes
+    assert r.info["attempts"] == [f"Stubbed_Failure on N = {n}, again on {2 * n}", "Solve_Succeeded"]
+    assert n2 == 2 * n and r.info["n_intervals"] >= 2 * n      # (then refined, if the dense check asks)
+    # from the previous curve on the finer mesh (not a tree), without the moved multipliers
+    assert np.any(lam[1]) and not np.any(lam2[1])
+    i = int(np.argmin(np.linalg.norm(solved.path.points - tip.position, axis=1)))
+    end = solved.info["curve"].states(np.array([solved.info["curve"].length]))
+    assert (guess2["x"][-1], guess2["y"][-1], guess2["z"][-1]) == pytest.approx(
+        (end["x"][0], end["y"][0], end["z"][0]), abs=1e-9)
+    assert not any(a.startswith(("quick arc", "smooth3d", "rgrrt3d")) for a in r.info["attempts"])
+    assert validate3d(r.path, vol, PROBE, tip, TARGET).ok
+    independent_check(r.path, PROBE, tip, TARGET)
+    # κ(0) is still the probe's at the tip
+    assert np.linalg.norm(r.path.curvature[0]) == pytest.approx(np.linalg.norm(solved.path.curvature[i]), rel=1e-6)
 
 
 def test_a_replan_never_falls_back_to_a_path_with_another_curvature_at_the_tip(vol, solved, monkeypatch):

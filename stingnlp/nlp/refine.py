@@ -14,8 +14,9 @@ and the NLP only holds its constraints at mesh and field points.  So after each 
 until the path is valid or ``options.refinements`` re-solves are spent.  With
 ``retry_finer`` (the 2-D front end), a re-solve with a grown margin that IPOPT fails
 (the margin does not fit a narrow passage) is replaced by the collided solution refined
-on 2N at the margin it was solved with.  The front end
-supplies what differs between models: how to turn a solution into a validated path.
+on 2N at the margin it was solved with.  :func:`solve_or_retry_on_2n` wraps a front
+end's whole loop: a warm start on which IPOPT fails is solved once more on 2N.  The front
+end supplies what differs between models: how to turn a solution into a validated path.
 """
 
 from __future__ import annotations
@@ -37,6 +38,15 @@ SEAT_EPIGRAPHS = True
 #: field points, the margin + 0.3 mm did not fit the passage (IPOPT: infeasible), and so
 #: did every other warm start's: NO_PATH on a case solved at N = 16 and 40.
 RETRY_FINER = True
+#: A warm start on which IPOPT fails (e.g. reports local infeasibility) is solved once
+#: more on twice the mesh before the next warm start (:func:`solve_or_retry_on_2n`).
+#: 2-D: on the coronal default case with weights (0.9, 0.05, 0.05), from the default
+#: warm start, IPOPT reported N = 16 infeasible where N = 32 solves (it was the
+#: notebook's only NO_PATH).  3-D: ``compare3d.py``'s replan of r80_04_behind (κ(0)
+#: pinned at 0.99 κmax, 47 mm left): IPOPT reported N = 8 infeasible from the previous
+#: curve, from the quick arc and from RG-RRT's tree (6.0 s, no path), where N = 16
+#: solves from the previous curve in 0.07 s.
+RETRY_FAILED_ON_2N = True
 
 
 def solve_refined(planner: Any, guess: dict, n: int, query: Callable[[dict], Any],
@@ -124,6 +134,20 @@ def solve_refined(planner: Any, guess: dict, n: int, query: Callable[[dict], Any
             lam = att.duals
         guess = values
     return last
+
+
+def solve_or_retry_on_2n(optimise: Callable[[dict, int, Any], tuple], guess_at: Callable[[int], dict], n: int,
+                         n_max: int, attempts: list, lam: Any = None, guess: dict | None = None) -> tuple:
+    """``optimise(guess, n, lam) -> (path, report, attempt, broken)`` from one warm
+    start; where IPOPT failed (``path`` None: its local infeasibility is no proof), once
+    more on 2N from ``guess_at(2n)`` with ``lam`` dropped (:data:`RETRY_FAILED_ON_2N`,
+    up to ``n_max``), noted in ``attempts``.  ``guess`` is the first solve's warm start
+    (default ``guess_at(n)``)."""
+    out = optimise(guess_at(n) if guess is None else guess, n, lam)
+    if out[0] is None and RETRY_FAILED_ON_2N and 2 * n <= n_max:
+        attempts.append(f"{out[2].status} on N = {n}, again on {2 * n}")
+        out = optimise(guess_at(2 * n), 2 * n, None)
+    return out
 
 
 def record_attempt(path: Any, report: Any, att: Any, broken: dict, attempts: list, failures: set) -> bool:

@@ -45,7 +45,7 @@ from ..errors import InputError
 from ..geometry import Target
 from ..nlp.models import PlanarModel
 from ..nlp.problem import Query, standard_problem
-from ..nlp.refine import record_attempt, solve_refined
+from ..nlp.refine import record_attempt, solve_or_retry_on_2n, solve_refined
 from ..nlp.transcription import Attempt, Transcription
 from ..path import Path
 from ..result import PlanResult, Status
@@ -58,11 +58,6 @@ from .nlp_paths import _as_paths, _remainder, _with_corridors, exact_curve, same
 #: Mesh sizes are rounded up to a multiple of this many intervals, so that nearby
 #: queries share a solver.
 MESH_BUCKET = 8
-#: A warm start on which IPOPT fails (e.g. reports local infeasibility) is solved once
-#: more on twice the mesh before the next warm start: on the coronal default case with
-#: weights (0.9, 0.05, 0.05), from the default warm start, IPOPT reported N = 16
-#: infeasible where N = 32 solves (it was the notebook's only NO_PATH).
-RETRY_FAILED_ON_2N = True
 #: First increase (mm) of the hard margin after the validator found a collision; each
 #: further one doubles the increase and adds this again.
 MARGIN_STEP_MM = 0.3
@@ -312,13 +307,11 @@ class NLPPlanner:
                 with sw("build"):
                     tr = self.transcription(n)
                 lam0 = (np.zeros(tr.x.size), np.zeros(tr.g.size))
-            path, report, att, broken = self._optimise(start, target, guess, n, weights, kappa0, ds, sw, lam0)
-            if path is None and RETRY_FAILED_ON_2N and n_fixed is None and 2 * n <= opts.n_max:
-                # IPOPT's local infeasibility is no proof: the same warm start on 2N
-                attempts.append(f"{att.status} on N = {n}, again on {2 * n}")
-                n *= 2
-                path, report, att, broken = self._optimise(start, target, self.model.guess(gpath, n), n, weights,
-                                                           kappa0, ds, sw)
+            # a replan's fixed mesh (its multipliers) is not refined: its fallback is a fresh query
+            n_max = opts.n_max if n_fixed is None else n
+            path, report, att, broken = solve_or_retry_on_2n(
+                lambda guess, m, lam: self._optimise(start, target, guess, m, weights, kappa0, ds, sw, lam),
+                lambda m, gpath=gpath: self.model.guess(gpath, m), n, n_max, attempts, lam0, guess)
             last = att
             if not record_attempt(path, report, att, broken, attempts, failures):
                 continue

@@ -51,7 +51,7 @@ from ..fields import SplineTaylor
 from ..geometry3d import DIRECTION_TOL, Target3D, as_pose3d
 from ..nlp.models3d import SpatialModel
 from ..nlp.problem import Constraint, Parameter, Problem, Query, standard_problem
-from ..nlp.refine import record_attempt, solve_refined
+from ..nlp.refine import record_attempt, solve_or_retry_on_2n, solve_refined
 from ..nlp.transcription import Attempt, Transcription
 from ..nlp.warm import moved_duals, remaining_values
 from ..result import PlanResult, Status
@@ -359,10 +359,17 @@ class NLP3DPlanner:
             # the previous solved curve itself on the remaining part, its multipliers moved along s
             s0 = float(p.s[i])
             n = self._n_for(curve.length - s0)
-            guess_path.values, twist = remaining_values(self.model, curve, s0, n, start)
-            guess_path.values["cmin"] = float(np.ravel(att.values["cmin"])[0])
+            cmin = float(np.ravel(att.values["cmin"])[0])
+
+            values, twist = remaining_values(self.model, curve, s0, n, start)
+
+            def values_at(m, first=dict(values, cmin=cmin)):
+                # the previous curve on m intervals (m = 2n: the retry of a failed solve)
+                return dict(first) if m == n else dict(remaining_values(self.model, curve, s0, m, start)[0], cmin=cmin)
+
+            guess_path.values_at = values_at
             if PIN_KAPPA:       # the probe's curvature at the tip cannot jump (κ' is bounded)
-                kappa0 = (float(guess_path.values["k1"][0]), float(guess_path.values["k2"][0]))
+                kappa0 = (float(values["k1"][0]), float(values["k2"][0]))
             if self.options.replan_duals:
                 with sw("build"):
                     tr_old, tr = self.transcription(att.n), self.transcription(n)
@@ -401,17 +408,10 @@ class NLP3DPlanner:
             if isinstance(g, PlanResult) and g.ok and starts_with(g.path.curvature[0], k0_world, self.probe, g.path.ds):
                 fallbacks.append(g)         # validated (no waiver) only if no solve succeeds
             n = n_fixed or self._n_for(gpath.length)
-            exact = getattr(gpath, "values", None)
-            guess = dict(exact) if exact is not None else self.model.guess(gpath, n)
-            lam0 = lam
-            if lam0 is None and WARM_PRIMAL:
-                with sw("build"):
-                    tr = self.transcription(n)
-                lam0 = (np.zeros(tr.x.size), np.zeros(tr.g.size))
-            cap = self.options.clearance_cap
-            if "cmin" not in guess:
-                guess["cmin"] = float(np.clip(np.min(self.volume.clearance(gpath.points)), -cap, cap))
-            path, report, att, broken = self._optimise(start, target, guess, n, weights, ds, sw, lam0, kappa0)
+            path, report, att, broken = solve_or_retry_on_2n(
+                lambda guess, m, lam0: self._optimise(start, target, guess, m, weights, ds, sw, self._warm(m, lam0, sw),
+                                                      kappa0),
+                lambda m, gpath=gpath: self._guess(gpath, m), n, self.options.n_max, attempts, lam)
             last = att
             if not record_attempt(path, report, att, broken, attempts, failures):
                 continue
@@ -441,6 +441,24 @@ class NLP3DPlanner:
         what = "no warm start was found" if not failures else "IPOPT found the problem locally infeasible"
         return result(Status.NO_PATH, None, None, METHOD, start, target, sw, base,
                       f"no valid path: {what} ({'; '.join(attempts) or 'no attempts'})")
+
+    def _guess(self, gpath, n: int) -> dict:
+        """Block values of a warm start on ``n`` intervals: a replan's previous curve
+        (``gpath.values_at``, exact) or a path's mesh guess, c_min its smallest clearance."""
+        at = getattr(gpath, "values_at", None)
+        guess = at(n) if at is not None else self.model.guess(gpath, n)
+        if "cmin" not in guess:
+            cap = self.options.clearance_cap
+            guess["cmin"] = float(np.clip(np.min(self.volume.clearance(gpath.points)), -cap, cap))
+        return guess
+
+    def _warm(self, n: int, lam, sw):
+        """``lam``, or with :data:`WARM_PRIMAL` zero multipliers (the warm solver)."""
+        if lam is None and WARM_PRIMAL:
+            with sw("build"):
+                tr = self.transcription(n)
+            return np.zeros(tr.x.size), np.zeros(tr.g.size)
+        return lam
 
     def _candidates(self, guesses, provided, rng, start, target, ds, sw, attempts):
         yield from guesses
