@@ -178,3 +178,46 @@ def test_bad_input(bad, match):
 def test_bad_options(kw):
     with pytest.raises(sn.InputError, match="expected"):
         SearchOptions(**kw)
+
+
+def test_the_turning_bound_is_a_lower_bound_and_exact_for_a_turn_then_a_line():
+    from stingnlp.planners.rgrrt import arc_edge
+    from stingnlp.planners.search import turning_bound
+
+    rmin, km = 35.0, 1.0 / 35.0
+    rng = np.random.default_rng(4)
+    for _ in range(300):
+        pose0 = (rng.uniform(-50, 50), rng.uniform(-50, 50), rng.uniform(-math.pi, math.pi))
+        pose, length = pose0, 0.0
+        for _ in range(int(rng.integers(1, 5))):         # a chain of arcs with |κ| ≤ κmax
+            e = arc_edge(pose, float(rng.uniform(-km, km)), float(rng.uniform(1.0, 80.0)))
+            pose, length = e.end, length + e.length
+        b = turning_bound(pose[0] - pose0[0], pose[1] - pose0[1], pose0[2], rmin)
+        assert b <= length * (1 + 1e-9) + 1e-9
+        # a full turn (either side) for t mm, then a straight line: the bound is its length
+        t, line = float(rng.uniform(0.0, 150.0)), float(rng.uniform(0.0, 60.0))
+        k = km if rng.uniform() < 0.5 else -km
+        turn = arc_edge(pose0, k, t)
+        x, y, th = turn.end
+        end = (x + line * math.cos(th), y + line * math.sin(th))
+        assert turning_bound(end[0] - pose0[0], end[1] - pose0[1], pose0[2], rmin) == pytest.approx(
+            t + line, rel=1e-9, abs=1e-7)
+    # inside the turning circle (a point just beside the pose): the straight distance
+    assert turning_bound(0.0, 1.0, 0.0, rmin) == pytest.approx(1.0)
+
+
+def test_the_turning_bound_cuts_the_expansions_of_a_target_behind_the_entry(monkeypatch):
+    # the target lies behind the start pose: the cost-to-go field (curvature ignored) does
+    # not see the U-turn, the turning bound does; the cheapest chain in the graph is no dearer
+    from stingnlp.planners import search
+
+    img = np.zeros((120, 160), np.uint8)
+    cs = sn.ConfigurationSpace.from_array(img)
+    probe, start, target = sn.Probe(rmin=20.0), sn.Pose(80.0, 60.0, 0.0), sn.Target(50.0, 60.0)
+    with_bound = plan_search(cs, probe, start, target)
+    monkeypatch.setattr(search, "DUBINS_HEURISTIC", False)
+    without = plan_search(cs, probe, start, target)
+    check_valid(with_bound, cs, probe)
+    check_valid(without, cs, probe)
+    assert with_bound.info["expansions"] < 0.7 * without.info["expansions"]
+    assert with_bound.info["cost"] <= without.info["cost"] * (1 + 1e-9)
