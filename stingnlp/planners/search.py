@@ -8,12 +8,7 @@ its samples — the NLP's objective without the clearance term, in weighted mm (
 :mod:`stingnlp.planners.cost_to_go`) — and must be free on a quarter-pixel sampling,
 with CONVENTIONS' entry rule for the first ``diameter`` mm.  The heuristic is the
 risk-weighted cost-to-go field of the target (fast marching), which ignores curvature
-and so bounds the remaining cost from below, and, for a target without a heading, at
-least α × :func:`turning_bound` (the shortest turn-then-line to the target, obstacles
-ignored: the U-turn a pose heading away needs, which the field does not see).  On the
-39 feasible benchmark cases the cheapest chain's cost is the same with it on 37; the two
-longest detours (held01/held02_detour_r35, ~190 mm round a ventricle) take 27 000 and
-33 000 expansions instead of 43 000 and 54 000, at a cost 0.1 % and 2.6 % lower.  From every expanded pose within
+and so bounds the remaining cost from below.  From every expanded pose within
 ``options.shot_radius`` of the target, the one arc through the target tangent to the
 pose (RG-RRT's SOLVE PARAMETERS) is tried as a goal edge if its |κ| ≤ κmax and it is
 free; goal edges enter the queue like any other node, so the first goal popped is the
@@ -80,27 +75,6 @@ CHECK_MARGIN_PX = 0.15
 KEY_SPAN = 1 << 24
 #: Largest field (pixels) copied to nested Python lists for the heuristic look-ups (8 MB).
 LIST_FIELD_MAX = 1_000_000
-#: The heuristic of a child is also at least α × :func:`turning_bound` to the target (the
-#: turn its heading needs, which the cost-to-go field ignores), for targets without a
-#: heading.
-DUBINS_HEURISTIC = True
-
-
-def turning_bound(dx: float, dy: float, theta: float, rmin: float) -> float:
-    """Length (mm) of the shortest path of curvature ≤ 1/rmin from a pose of heading
-    ``theta`` to the point ``(dx, dy)`` (mm) away, its end heading free, obstacles
-    ignored, where the point lies outside the turning circle on its side: a turn towards
-    it, then the tangent line (Dubins's CS path); inside that circle, the straight
-    distance (a lower bound).  A lower bound of every κ-feasible path to the point."""
-    c, s = math.cos(theta), math.sin(theta)
-    x, y = c * dx + s * dy, abs(-s * dx + c * dy)   # the point in the pose's frame, on its left
-    yc = y - rmin                                   # ... and from the left circle's centre
-    d2 = x * x + yc * yc
-    if d2 <= rmin * rmin:
-        return math.hypot(x, y)
-    d = math.sqrt(d2)
-    turn = (math.atan2(yc, x) - math.acos(rmin / d) + 0.5 * math.pi) % (2 * math.pi)
-    return rmin * turn + math.sqrt(d2 - rmin * rmin)
 
 
 def _odd_at_least_3(name, v):
@@ -303,16 +277,11 @@ class LatticeSearch:
         # Python floats are faster to index one by one (on maps of up to LIST_FIELD_MAX pixels)
         field_rows = field.tolist() if field.size <= LIST_FIELD_MAX else field
 
-        rmin = self.probe.rmin
-        turns = DUBINS_HEURISTIC and not target.has_heading
-
-        def heur(x, y, entry=False, th=None):
+        def heur(x, y, entry=False):
             i, j = round(y / res), round(x / res)
             v = field_rows[i][j] if 0 <= i < h and 0 <= j < w else math.inf
             if math.isinf(v) and entry:
-                v = alpha * math.hypot(tx - x, ty - y)   # in the entry margin: a weaker bound
-            if th is not None and turns and v < math.inf:
-                v = max(v, alpha * turning_bound(tx - x, ty - y, th, rmin))
+                return alpha * math.hypot(tx - x, ty - y)   # in the entry margin: a weaker bound
             return v
 
         def key(x, y, th):
@@ -367,7 +336,7 @@ class LatticeSearch:
                 if not good[q]:
                     continue
                 xe, ye, the = xs[q], ys[q], th + dth[q]
-                hv = heur(xe, ye, entry, the)
+                hv = heur(xe, ye, entry)
                 if hv == math.inf:
                     continue                # not connected to the target even ignoring curvature
                 gc = gn + ecost[q]
