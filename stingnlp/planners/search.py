@@ -45,6 +45,14 @@ condition), which rejects most of them cheaply.  Primitives are precomputed once
 (probe, options) in the local frame and rotated per expansion, and the children of an
 expansion (cost, heuristic, class key) are computed all at once in numpy.
 
+Tried and not kept (Dec 2026): a heuristic of at least α × the shortest turn-then-line
+length to the target (obstacles ignored: the U-turn a pose heading away needs, which the
+field does not see).  The two longest detours took 27 000 and 33 000 expansions instead
+of 43 000 and 54 000, at the same or a lower cost, and 37 of the 39 feasible benchmark
+cases kept theirs; but on ``test_search``'s maze the chain it found instead (as cheap)
+left the NLP at N = 192 with κ' 2-3 % over its bound on the dense check (chord turning),
+and no valid path.
+
 Not done: a continuous-κ version (clothoid transitions between the arcs).  The NLP takes
 the arc chains as warm starts as it does RG-RRT's.
 """
