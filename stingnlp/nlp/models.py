@@ -67,6 +67,9 @@ def gauss(n: int) -> tuple[np.ndarray, np.ndarray]:
     return 0.5 * (x + 1.0), 0.5 * w
 
 
+#: The dense evaluator's nodes and weights (computed once: numpy's leggauss takes 0.4 ms).
+_DENSE_GAUSS = gauss(DENSE_GAUSS_POINTS)
+
 #: A solved curve's positions are chained (:func:`chain_points`, :meth:`PlanarCurve.__call__`,
 #: :meth:`~stingnlp.nlp.models3d.SpatialCurve.__call__`) on grids this fine (mm):
 #: Simpson's rule for the tangent between consecutive samples, whose error on one step
@@ -251,7 +254,7 @@ class PlanarCurve:
                                                          for k in ("x", "y", "theta", "kappa", "u"))
         self.n = len(self.u)
         self.h = self.length / self.n
-        self._tau, self._w = gauss(DENSE_GAUSS_POINTS)
+        self._tau, self._w = _DENSE_GAUSS
 
     def kappa_rate(self, s) -> np.ndarray:
         """κ'(s) (1/mm²), piecewise constant."""
