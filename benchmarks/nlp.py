@@ -3,8 +3,10 @@ query and replans from a perturbed tip (5 mm along the path, 1 mm to either side
 ±0.05 rad: four per run) on the same map, as ratios to the second (fresh, everything
 built) query and to the cold plan, each replan checked by the validator, and the NLP's risk
 against the best of five globally smooth runs.  "Everything built" includes the replan
-window's solver (one untimed replan first).  A replan that fails counts against the
-planner unless its tip is shown infeasible (:func:`tip_evidence`).  The second query's
+window's solver (one untimed replan by IPOPT first).  A replan that fails counts against
+the planner unless its tip is shown infeasible (:func:`tip_evidence`).  A replan that was
+projected (:mod:`stingnlp.planners.nlp_project`: not re-optimised) is compared with
+IPOPT's replan from the same tip (J ratio; not timed).  The second query's
 time is broken down by stage (warm start, certificate, IPOPT, validation), and so is a
 replan's.
 
@@ -22,6 +24,7 @@ import json
 import math
 import statistics
 import time
+from dataclasses import replace
 from pathlib import Path as FsPath
 
 import numpy as np
@@ -81,14 +84,19 @@ def measure(case, repeat):
     probe = sn.Probe(rmin=case["rmin"])
     target = sn.Target(*case["target"], heading=case["target_heading"])
     planner = NLPPlanner(cs, probe)
+    # IPOPT's replan from the same tips (not timed), for J of the projected ones
+    reoptimised = NLPPlanner(cs, probe, options=NLPOptions(replan_project=False))
     t0 = time.perf_counter()
     cold = planner.plan(case["start"], target, rng=repeat)
     t_cold = time.perf_counter() - t0 + t_cspace
     t0 = time.perf_counter()
     second = planner.plan(case["start"], target, rng=repeat + 100)
     t_second = time.perf_counter() - t0
-    # everything built: one replan (not timed) builds the replan window's solver
+    # everything built: one replan by IPOPT (not timed) builds the replan window's solver
+    projecting = planner.options
+    planner.options = replace(projecting, replan_project=False)
     planner.replan(cold, tip_pose(cold.path, offset=0.5, dtheta=0.0))
+    planner.options = projecting
     replans = []
     evidence = []
     for offset in (1.0, -1.0):          # 1 mm to either side, turned by ±0.05 rad
@@ -100,8 +108,13 @@ def measure(case, repeat):
             # valid: the independent validator, κ' bound on, from the tip (not an entry)
             ok = again.ok and sn.validate(again.path, cs, probe, again.start, target, ds=0.5).ok
             why = None if ok else tip_evidence(cs, probe, again.start, target)
+            j_ratio = math.nan
+            if ok and again.info.get("projected"):
+                other = reoptimised.replan(cold, tip)
+                if other.ok:
+                    j_ratio = again.info["objective"] / other.info["objective"]
             replans.append((ok, dt, why is not None, "window" in again.info,
-                            {k: float(v) for k, v in again.timings.items()}))
+                            {k: float(v) for k, v in again.timings.items()}, bool(again.info.get("projected")), j_ratio))
             if why:
                 evidence.append(f"{case['name']} tip {offset:+g} mm {dtheta:+g} rad: {why}")
     t_replan = statistics.median(t for ok, t, *_ in replans if ok) if any(r[0] for r in replans) else math.nan
@@ -111,6 +124,8 @@ def measure(case, repeat):
     return {
         "ok": cold.ok and second.ok, "replans_ok": sum(r[0] for r in replans),
         "replans_infeasible": sum(r[2] for r in replans), "replans_window": sum(r[0] and r[3] for r in replans),
+        "replans_projected": sum(r[0] and r[5] for r in replans),
+        "j_ratios": [r[6] for r in replans if math.isfinite(r[6])],
         "replan_times": [r[1] for r in replans if r[0]], "evidence": evidence,
         "replan_stages": [r[4] for r in replans if r[0]],
         "second_stages": {k: float(v) for k, v in second.timings.items()},
@@ -119,6 +134,10 @@ def measure(case, repeat):
         "second": t_second, "replan": t_replan,
         "risk": cold.costs.get("risk", math.nan), "risk_gs": best_gs,
     }
+
+
+def _median_or_nan(values):
+    return statistics.median(values) if values else math.nan
 
 
 def defect(planner, res):
@@ -201,6 +220,7 @@ def main(argv=None):
     n_inf = sum(r["replans_infeasible"] for rr in all_runs for r in rr)
     n_ok = sum(r["replans_ok"] for rr in all_runs for r in rr)
     every = [t for rr in all_runs for r in rr for t in r["replan_times"]]
+    jr = [j for rr in all_runs for r in rr for j in r["j_ratios"]]
     print("\n| case | 2nd query s | " + " | ".join(f"{k} s" for k in SECOND_STAGES) + " | iterations | route |")
     print("|" + "---|" * (4 + len(SECOND_STAGES)))
     for case, runs in zip([c for c in CASES if not args.cases or c["name"] in args.cases.split(",")], all_runs):
@@ -223,7 +243,10 @@ def main(argv=None):
           f"replan {1e3 * statistics.median(replan_s):.1f} ms (aim <= 10 ms; over every valid replan "
           f"{1e3 * statistics.median(every):.1f} ms), "
           f"replans of feasible tips valid {n_ok}/{n_all - n_inf} ({n_inf} of {n_all} tips infeasible with evidence; "
-          f"{sum(r['replans_window'] for rr in all_runs for r in rr)} solved on the window), "
+          f"{sum(r['replans_window'] for rr in all_runs for r in rr)} solved on the window, "
+          f"{sum(r['replans_projected'] for rr in all_runs for r in rr)} projected), "
+          f"J of a projected replan / IPOPT's from the same tip: median {_median_or_nan(jr):.4f}, "
+          f"max {max(jr, default=math.nan):.4f} ({len(jr)} tips), "
           f"median 2nd query {statistics.median(r[2]['second'] for r in rows):.3f} s, "
           f"replan/cold {statistics.median(cold_ratios):.2f} (cold includes the build), "
           f"second/cold {statistics.median(second):.2f}, "

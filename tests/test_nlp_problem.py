@@ -216,7 +216,7 @@ def test_a_failed_plan_keeps_its_last_attempt_for_inspection(coronal_map, base):
 def test_replan_reads_the_attempt(coronal_map, base, monkeypatch):
     from dataclasses import replace
 
-    planner = NLPPlanner(coronal_map, sn.Probe(rmin=35.0))
+    planner = NLPPlanner(coronal_map, sn.Probe(rmin=35.0), options=NLPOptions(replan_project=False))
     calls = []
     solve = Transcription.solve
 
@@ -236,7 +236,7 @@ def test_replan_reads_the_attempt(coronal_map, base, monkeypatch):
 
 
 def test_fresh_replan_is_determined_by_the_callers_rng(coronal_map, base, monkeypatch):
-    planner = NLPPlanner(coronal_map, sn.Probe(rmin=35.0), options=NLPOptions(warm_start="rgrrt"))
+    planner = NLPPlanner(coronal_map, sn.Probe(rmin=35.0), options=NLPOptions(warm_start="rgrrt", replan_project=False))
     run = planner._run
 
     def warm_fails(start, target, guesses, provided, rng, *a, **kw):

@@ -112,7 +112,7 @@ def test_windowed_replan_is_valid_keeps_the_tail_and_is_deterministic():
     cs, probe, start, target = _case("coronal-around-ventricle")
     # the 2 mm mesh's optimum leaves a junction that qualifies for the window (the
     # default 4 mm one's does not: its replan re-solves the remainder)
-    mesh = {"spacing": 2.0, "n_min": 24}
+    mesh = {"spacing": 2.0, "n_min": 24, "replan_project": False}     # (IPOPT's replans)
     planner = NLPPlanner(cs, probe, options=NLPOptions(**mesh))
     res = planner.plan(start, target, rng=0)
     assert res.ok

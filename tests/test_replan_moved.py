@@ -64,7 +64,7 @@ def test_moved_duals_further_along_are_not_the_previous_ones(case2d):
 def test_whole_remainder_replan_from_moved_duals_is_valid(case2d):
     # no window: the whole remainder is re-solved from the moved multipliers
     planner, res, target = case2d
-    whole = NLPPlanner(planner.cspace, planner.probe, options=NLPOptions(replan_window=0.0))
+    whole = NLPPlanner(planner.cspace, planner.probe, options=NLPOptions(replan_window=0.0, replan_project=False))
     prev = whole.plan(res.start, target, rng=0)
     tip = _tip(prev.path, offset=-1.0, dtheta=-0.05)
     r = whole.replan(prev, tip)
@@ -80,7 +80,7 @@ def around_ventricle():
     # on the 2 mm mesh (N = 40) the optimum leaves a junction that qualifies for the
     # window (κ ≤ 0.5 κmax for 5 mm either side); the default 4 mm one's does not
     planner = NLPPlanner(sn.ConfigurationSpace.from_image(ROOT / "maps" / f"{c['map']}.png"), sn.Probe(rmin=c["rmin"]),
-                         options=NLPOptions(spacing=2.0, n_min=24))
+                         options=NLPOptions(spacing=2.0, n_min=24, replan_project=False))
     target = sn.Target(*c["target"], heading=c.get("target_heading"))
     res = planner.plan(c["start"], target, rng=0)
     assert res.ok, res.message

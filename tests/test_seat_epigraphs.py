@@ -26,7 +26,7 @@ CASE = next(c for c in json.loads((ROOT / "tests" / "data" / "nlp_regression.jso
 
 def _planner(**options):
     cspace = sn.ConfigurationSpace.from_image(ROOT / "maps" / f"{CASE['map']}.png")
-    return NLPPlanner(cspace, sn.Probe(rmin=CASE["rmin"]), options=NLPOptions(replan_window=0.0, **options))
+    return NLPPlanner(cspace, sn.Probe(rmin=CASE["rmin"]), options=NLPOptions(replan_window=0.0, replan_project=False, **options))
 
 
 @pytest.fixture(scope="module")

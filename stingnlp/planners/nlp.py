@@ -224,7 +224,14 @@ class NLPPlanner:
         self._check_kappa0(entry_curvature)
         rng = as_rng(rng)
         weights = previous.info.get("weights", self.weights)
-        if self.options.replan_window > 0 and not (self.options.extra_costs or self.options.extra_constraints):
+        plain = not (self.options.extra_costs or self.options.extra_constraints)
+        if self.options.replan_project and plain:
+            from .nlp_project import projected_replan
+
+            projected = projected_replan(self, previous, start, target, ds, entry_curvature, sw)
+            if projected is not None:
+                return projected
+        if self.options.replan_window > 0 and plain:
             from .nlp_replan import local_replan
 
             local = local_replan(self, previous, start, target, ds, weights, entry_curvature, sw)
@@ -239,7 +246,7 @@ class NLPPlanner:
             if (att.lam_x.size, att.lam_g.size) == (tr.x.size, tr.g.size):   # the same problem
                 from .nlp_replan import moved_duals_2d      # moved along s onto the remainder's mesh
 
-                lam = moved_duals_2d(self, att, tr, previous.path, start, target)
+                lam = moved_duals_2d(self, att, tr, previous.info.get("dual_path", previous.path), start, target)
         res = self._run(start, target, [guess_path], True, None, ds, weights, entry_curvature, sw=sw,
                         n_fixed=n, lam=lam)
         if res.ok:

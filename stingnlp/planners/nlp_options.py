@@ -91,6 +91,10 @@ class NLPOptions:
     replan_window: float = 30.0
     #: when the warm replan fails, plan again from new warm-start trees
     replan_fresh: bool = True
+    #: :meth:`NLPPlanner.replan` first bends the previous optimum to start at the tip
+    #: (:mod:`~stingnlp.planners.nlp_project`: feasibility restored, not re-optimised) and
+    #: returns it when it is valid; False: IPOPT re-optimises every replan
+    replan_project: bool = True
     #: Gauss–Legendre points per interval for the position quadrature
     quadrature: int = GAUSS_POINTS
     #: extra named cost terms (:class:`stingnlp.nlp.CostTerm`, e.g. from
