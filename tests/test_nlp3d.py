@@ -9,6 +9,7 @@ path must pass validate3d with no waiver *and* the analytic check of ``test_rrt3
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import casadi as ca
@@ -20,13 +21,15 @@ from stingnlp.geometry3d import Pose3D, Target3D
 from stingnlp.nlp.models3d import FRAME, SpatialModel, defects, step, transposed
 from stingnlp.planners import registry
 from stingnlp.planners.nlp import NLPOptions
-from stingnlp.planners.nlp3d import plan_nlp3d, planner_for3d, replan3d
+from stingnlp.planners.nlp3d import DEFAULT_OPTIONS, plan_nlp3d, planner_for3d, replan3d
 from stingnlp.probe import Probe
 from stingnlp.result import Status
 from stingnlp.validate3d import validate3d
 from test_rrt3d import DIAMETER, START, TARGET, VENT_C, ball_volume, independent_check
 
 PROBE = Probe(rmin=35.0, diameter=DIAMETER)
+#: The 3-D planner re-optimising every replan (its IPOPT paths, not the projection)
+IPOPT_ONLY = replace(DEFAULT_OPTIONS, replan_project=False)
 MAPS = Path(__file__).resolve().parents[1] / "maps"
 
 
@@ -137,11 +140,15 @@ def test_cone_arrival_is_held(vol, solved):
     independent_check(r.path, PROBE, START, tgt)
 
 
-def test_replan_from_a_perturbed_tip_is_valid(vol, solved):
+@pytest.mark.parametrize("project", [True, False])
+def test_replan_from_a_perturbed_tip_is_valid(vol, solved, project):
     tip = _perturbed_tip(solved.path)
-    r = replan3d(solved, vol, PROBE, tip, rng=0)
+    r = replan3d(solved, vol, PROBE, tip, rng=0, options=None if project else IPOPT_ONLY)
     assert r.status is Status.SOLVED, r.message
-    assert r.info["attempts"][0].startswith("Solve_Succeeded")        # the warm replan itself
+    if project:     # the previous optimum projected onto the tip (nlp_project), not re-optimised
+        assert r.info["attempts"] == ["projected from the previous optimum"] and r.info["projected"] == 1
+    else:
+        assert r.info["attempts"][0].startswith("Solve_Succeeded")        # the warm replan itself
     assert validate3d(r.path, vol, PROBE, tip, TARGET).ok
     independent_check(r.path, PROBE, tip, TARGET)
 
@@ -200,7 +207,7 @@ def test_failed_warm_replan_tries_the_quick_arc_before_growing_trees(vol, solved
 
     monkeypatch.setattr(NLP3DPlanner, "_optimise", warm_fails)
     tip = _perturbed_tip(solved.path, at=0.7 * solved.path.length)     # past the ventricle
-    r = replan3d(solved, vol, PROBE, tip, rng=0)
+    r = replan3d(solved, vol, PROBE, tip, rng=0, options=IPOPT_ONLY)
     assert r.status is Status.SOLVED, r.message
     attempts = r.info["attempts"]
     # the warm replan failed on its mesh and on twice it, then the quick arc solved
@@ -235,7 +242,7 @@ def test_a_warm_replan_ipopt_fails_on_is_solved_again_on_twice_the_mesh(vol, sol
 
     monkeypatch.setattr(NLP3DPlanner, "_optimise", first_fails)
     tip = _perturbed_tip(solved.path, at=0.7 * solved.path.length)
-    r = replan3d(solved, vol, PROBE, tip, rng=0)
+    r = replan3d(solved, vol, PROBE, tip, rng=0, options=IPOPT_ONLY)
     assert r.status is Status.SOLVED, r.message
     (n, _, lam), (n2, guess2, lam2) = meshes
     assert r.info["attempts"] == [f"Stubbed_Failure on N = {n}, again on {2 * n}", "Solve_Succeeded"]
@@ -279,10 +286,10 @@ def test_a_replan_never_falls_back_to_a_path_with_another_curvature_at_the_tip(v
 
     monkeypatch.setattr(NLP3DPlanner, "_optimise", fails)
     monkeypatch.setattr(NLP3DPlanner, "_candidates", candidates)
-    r = replan3d(solved, vol, PROBE, tip, rng=0)
+    r = replan3d(solved, vol, PROBE, tip, rng=0, options=IPOPT_ONLY)
     assert r.path is None and not r.ok, r.message
     # with the probe's curvature measured as that path's, it is the fallback
-    r = replan3d(solved, vol, PROBE, tip, rng=0, tip_curvature=other.path.curvature[0])
+    r = replan3d(solved, vol, PROBE, tip, rng=0, options=IPOPT_ONLY, tip_curvature=other.path.curvature[0])
     assert r.fallback and r.path is other.path
 
 

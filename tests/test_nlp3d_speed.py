@@ -14,13 +14,14 @@ import numpy as np
 import pytest
 
 import math
+from dataclasses import replace
 
 from stingnlp.geometry3d import Pose3D
 from stingnlp.nlp.models3d import FRAME
 from stingnlp.nlp.taylor import FieldTaylor
 from stingnlp.nlp.transcription import Transcription
 from stingnlp.nlp.warm import moved_duals, remaining_values
-from stingnlp.planners.nlp3d import nlp_field_data, planner_for3d
+from stingnlp.planners.nlp3d import DEFAULT_OPTIONS, nlp_field_data, planner_for3d
 from stingnlp.probe import Probe
 from stingnlp.result import Status
 from stingnlp.validate3d import validate3d
@@ -150,11 +151,15 @@ def test_remaining_part_starts_in_the_tips_frame_with_the_same_curvature(planner
     assert values["L"] == pytest.approx(curve.length - s0)
 
 
-def test_replan_is_valid_and_keeps_the_tip_curvature(planner, solved):
+@pytest.mark.parametrize("project", [True, False])
+def test_replan_is_valid_and_keeps_the_tip_curvature(planner, solved, project):
     tip = _tip(solved.path)
+    if not project:
+        planner = planner_for3d(planner.volume, PROBE, replace(DEFAULT_OPTIONS, replan_project=False))
     r = planner.replan(solved, tip, rng=0)
     assert r.status is Status.SOLVED, r.message
-    assert r.info["attempts"] == ["Solve_Succeeded"]          # the warm replan itself, no new trees
+    # the projection, or the warm replan itself: no new trees
+    assert r.info["attempts"] == (["projected from the previous optimum"] if project else ["Solve_Succeeded"])
     assert validate3d(r.path, planner.volume, PROBE, tip, TARGET).ok
     independent_check(r.path, PROBE, tip, TARGET)
     # κ does not jump at the tip: the new path starts with the old path's curvature there

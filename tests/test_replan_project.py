@@ -115,3 +115,65 @@ def test_after_a_chain_of_projections_the_replan_reoptimises(fixed_heading, monk
         depths.append(r.info.get("projected"))
     assert depths == [1, 2, None]
     assert r.info["iterations"] > 0          # IPOPT's
+
+
+# ---------------------------------------------------------------------- 3-D
+@pytest.fixture(scope="module")
+def ball():
+    from dataclasses import replace as _replace
+
+    from stingnlp.planners.nlp3d import DEFAULT_OPTIONS, planner_for3d
+    from test_rrt3d import DIAMETER, START, TARGET, ball_volume
+
+    vol = ball_volume()
+    probe = sn.Probe(rmin=35.0, diameter=DIAMETER)
+    planner = planner_for3d(vol, probe)
+    res = planner.plan(START, TARGET, rng=0)
+    assert res.ok, res.message
+    return planner, planner_for3d(vol, probe, _replace(DEFAULT_OPTIONS, replan_project=False)), res, TARGET
+
+
+def _tip3d(path, at=20.0, offset=0.3, deg=0.5):
+    from stingnlp.geometry3d import Pose3D
+
+    i = int(np.searchsorted(path.s, at))
+    t = path.tangents[i] / np.linalg.norm(path.tangents[i])
+    side = np.cross(t, [1.0, 0.0, 0.0])
+    side /= np.linalg.norm(side)
+    rot = math.radians(deg)
+    return Pose3D(*(path.points[i] + offset * side), *(t * math.cos(rot) + side * math.sin(rot)))
+
+
+def test_a_projected_3d_replan_is_valid_holds_the_discs_and_keeps_the_tip_curvature(ball):
+    from stingnlp.validate3d import validate3d
+    from test_rrt3d import independent_check
+
+    planner, ipopt, res, target = ball
+    tip = _tip3d(res.path)
+    r = planner.replan(res, tip, rng=0)
+    assert r.ok and r.info.get("projected") == 1, r.message
+    probe = planner.probe
+    assert validate3d(r.path, planner.volume, probe, tip, target).ok
+    independent_check(r.path, probe, tip, target)
+    curve = r.info["curve"]
+    assert np.max(np.hypot(curve.k[:, 0], curve.k[:, 1])) <= probe.kappa_max * (1 + 1e-8)
+    assert np.max(np.hypot(curve.u[:, 0], curve.u[:, 1])) <= probe.kappa_rate_max * (1 + 1e-8)
+    # κ(0) is the previous curve's at the tip (the probe's curvature cannot jump)
+    p = res.path
+    i = min(int(np.argmin(np.linalg.norm(p.points - tip.position, axis=1))), len(p.s) - 3)
+    _, F, k = res.info["curve"](np.array([p.s[i]]))
+    _, G, q = curve(np.array([0.0]))
+    before = F[0, :, 1] * k[0, 0] + F[0, :, 2] * k[0, 1]
+    after = G[0, :, 1] * q[0, 0] + G[0, :, 2] * q[0, 1]
+    assert np.linalg.norm(after) == pytest.approx(np.linalg.norm(before), rel=1e-6)
+    # J near the re-optimised replan's (here below it: the 3-D IPOPT stops at tol 1e-4)
+    other = ipopt.replan(res, tip, rng=0)
+    assert other.ok and not other.info.get("projected")
+    assert r.info["objective"] <= other.info["objective"] * (1 + J_RTOL)
+
+
+def test_a_3d_projection_that_fails_falls_back_to_ipopt(ball, monkeypatch):
+    planner, _, res, target = ball
+    monkeypatch.setattr(nlp_project, "project3d", lambda *a, **kw: None)
+    r = planner.replan(res, _tip3d(res.path), rng=0)
+    assert r.ok and not r.info.get("projected") and r.info["attempts"][0].startswith("Solve_Succeeded")

@@ -239,6 +239,7 @@ class NLP3DPlanner:
             raise InputError(f"options: expected extra terms with new names, got {exc}") from None
         self.fields = nlp_fields(volume)
         self._solvers: dict[int, Transcription] = {}
+        self._projectors: dict[int, Any] = {}        # the replan's projection, per N (nlp_project)
 
     def _n_for(self, length: float) -> int:
         o = self.options
@@ -268,7 +269,10 @@ class NLP3DPlanner:
         """The solved curve as a Path3D at spacing ≤ ``ds``, and its validation, with the
         curve itself handed to the validator at ``dense_step`` (what happens between the
         path's samples is checked too)."""
-        curve = self.model.curve(att.values, start)
+        return self._validated(self.model.curve(att.values, start), start, target, ds)
+
+    def _validated(self, curve, start, target, ds):
+        """``curve`` sampled at spacing ≤ ``ds`` and validated, itself at ``dense_step``."""
         path = make_path(*_samples(curve, ds), METHOD, start, target, self.probe, volume=self.volume)
         report = validate_path(path, self.volume, self.probe, start, target, ds=ds,
                                dense=lambda step: _samples(curve, step))
@@ -355,6 +359,16 @@ class NLP3DPlanner:
                                      curvature=p.curvature[i:])
         att, curve = previous.info.get("attempt"), previous.info.get("curve")
         lam, kappa0 = None, None
+        plain = not (self.options.extra_costs or self.options.extra_constraints)
+        if self.options.replan_project and plain and isinstance(att, Attempt) and curve is not None:
+            from .nlp_project import projected_replan
+
+            at_tip = remaining_values(self.model, curve, float(p.s[i]), 1, start)[0]
+            k0 = measured if measured is not None else \
+                ((float(at_tip["k1"][0]), float(at_tip["k2"][0])) if PIN_KAPPA else None)
+            projected = projected_replan(self, previous, start, target, ds, k0, sw)
+            if projected is not None:
+                return projected
         if REPLAN_EXACT and isinstance(att, Attempt) and curve is not None:
             # the previous solved curve itself on the remaining part, its multipliers moved along s
             s0 = float(p.s[i])
@@ -370,7 +384,8 @@ class NLP3DPlanner:
             guess_path.values_at = values_at
             if PIN_KAPPA:       # the probe's curvature at the tip cannot jump (κ' is bounded)
                 kappa0 = (float(values["k1"][0]), float(values["k2"][0]))
-            if self.options.replan_duals:
+            if self.options.replan_duals and not previous.info.get("projected"):
+                # (a projected result's attempt is the last solve's, on another curve: no duals)
                 with sw("build"):
                     tr_old, tr = self.transcription(att.n), self.transcription(n)
                 d_old = float(tr_old.p.unpack(att.p)["D"][0])

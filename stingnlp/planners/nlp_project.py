@@ -6,26 +6,32 @@ at the tip.  :func:`projected_replan` restores feasibility and nothing else, as 
 real-time iteration of NMPC does with one Newton-type step per control cycle:
 
 * the unknowns are the previous solved curve's κ at the N + 1 nodes of a uniform mesh on
-  its remaining part (from the point nearest the tip) and its length L; the start pose is
-  the tip's, so θ(s) and κ(s) follow exactly (κ linear per interval) and the positions by
-  Gauss–Legendre quadrature (:data:`~stingnlp.nlp.models.DENSE_GAUSS_POINTS` points an
-  interval, as the solved curve's own evaluator);
+  its remaining part (from the point nearest the tip) and its length L (in 3-D the two
+  components (κ1, κ2) in the tip's rotation-minimising frame); the start pose is the
+  tip's, so the curve follows exactly from them: θ(s) and κ(s) in closed form and the
+  positions by Gauss–Legendre quadrature in 2-D, the model's Magnus step in 3-D, each with
+  the solved curve's own evaluator's quadrature;
 * they move the least, Σ (Δκ/κmax)² + (ΔL/L)², such that the curve reaches the target
-  (and its heading, where fixed or bounded) with |κ| ≤ κmax at the nodes and
-  |κ'| ≤ κ'max on every interval (both linear in (κ, L): they hold everywhere);
-* by Gauss–Newton steps on the exact end-point Jacobian, each a QP of N + 2 variables
-  (qpOASES), until the target is met to :data:`TOL_MM`.
+  with its arrival (a heading fixed or in a range in 2-D; free, fixed or a cone in 3-D, as
+  the NLP bounds it), |κ| ≤ κmax at the nodes and |κ'| ≤ κ'max on every interval (in 2-D
+  both linear in (κ, L); in 3-D the two discs, linearised at each step with their
+  curvature in the step's Hessian, an SQP step);
+* by Gauss–Newton steps on the exact end-point Jacobian (:func:`gauss_newton`), each a
+  small dense QP (DAQP) of N + 2 (2-D) or 2N + 3 (3-D) unknowns, until the target is met
+  to :data:`TOL_MM`; κ(0) stays pinned where the caller pins it (3-D: the probe's).
 
 The curve is then validated exactly as a solve's (the dense check, no waiver).  Nothing
 keeps it clear of the obstacles but the validator: where it fails, or the steps do not
-converge, :meth:`~stingnlp.planners.nlp.NLPPlanner.replan` runs the IPOPT replan as
-before.  It is not re-optimised: its J is the previous optimum's bent to the tip, which the
-next full solve (or replan by IPOPT) improves on; the measured cost of that is in
-:data:`PROJECT_REPLANS`.
+settle on N nor on 2N, the replan runs IPOPT as before.  It is not re-optimised: its J is
+the previous optimum's bent to the tip (reported in ``info["objective"]``), which the next
+replan by IPOPT improves on: ``info["projected"]`` counts the projections since the last
+solve, and after :data:`PROJECT_CHAIN` of them the replan re-optimises.
+``NLPOptions(replan_project=False)`` always re-optimises.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 
 import casadi as ca
@@ -69,19 +75,42 @@ class _Mesh:
         k = np.arange(n)
         self.quad[k, :, k] += tau - 0.5 * tau ** 2
         self.quad[k, :, k + 1] += 0.5 * tau ** 2
-        self.qp = None
 
 
-def _qp(mesh: _Mesh):
-    """The QP of one step (built once per N): min ½‖δ‖² − δ·d over the scaled unknowns
-    δ = (Δκ/κmax, ΔL/L0), rows: the end position (2), the end heading (1), κ'
-    (2 per interval)."""
-    if mesh.qp is None:
-        n = mesh.n
-        mesh.qp = ca.conic("project_replan", QP_SOLVER, {"h": ca.Sparsity.diag(n + 2),
-                                                          "a": ca.Sparsity.dense(3 + 2 * n, n + 2)},
-                           QP_OPTIONS)
-    return mesh.qp
+@functools.lru_cache(maxsize=64)
+def _qp(nz: int, rows: int, dense: bool):
+    """The QP of one step for ``nz`` unknowns and ``rows`` linearised constraints (built
+    once per shape): min ½ δ·H δ + g·δ over the scaled step δ, H the identity or (with
+    ``dense``) plus the constraints' curvature."""
+    h = ca.Sparsity.dense(nz, nz) if dense else ca.Sparsity.diag(nz)
+    return ca.conic("project_replan", QP_SOLVER, {"h": h, "a": ca.Sparsity.dense(rows, nz)}, QP_OPTIONS)
+
+
+def gauss_newton(rows, z, zref, scale, lbx, ubx, curvature=None):
+    """The point nearest ``zref`` (in units of ``scale``) where the constraints hold, by
+    Gauss–Newton steps from ``z``: ``rows(z) -> (A, lba, uba, done)`` linearises them at
+    z (lba ≤ A δ ≤ uba for the step δ) and says whether they hold at z already; the box
+    lbx ≤ z ≤ ubx is kept.  ``curvature(z, lam)`` (scaled units), given the last step's
+    row multipliers, adds the curved inequalities' second derivatives to the step's
+    Hessian (an SQP step: without it a step along an active disc leaves it by its square,
+    and the steps do not settle).  None when a QP fails or :data:`MAX_STEPS` do not
+    settle it (shared by the 2-D and 3-D projections)."""
+    lam = None
+    for _ in range(MAX_STEPS + 1):
+        A, lba, uba, done = rows(z)
+        if done:
+            return z
+        zs = z / scale
+        qp = _qp(z.size, A.shape[0], curvature is not None)
+        H = np.eye(z.size)
+        if curvature is not None and lam is not None:
+            H = H + curvature(z, lam)
+        sol = qp(h=H, g=zs - zref / scale, a=A * scale, lba=lba, uba=uba, lbx=lbx / scale - zs, ubx=ubx / scale - zs)
+        if not qp.stats().get("success", False):
+            return None
+        lam = np.asarray(sol["lam_a"]).ravel()
+        z = np.clip(z + np.asarray(sol["x"]).ravel() * scale, lbx, ubx)
+    return None
 
 
 def _end(mesh: _Mesh, pose, kappa, L):
@@ -113,42 +142,33 @@ def project(planner, curve, s0: float, pose, target, n: int, kappa0=None):
     if not L0 > 0:
         return None
     kref = np.clip(np.asarray(curve(s0 + np.linspace(0.0, L0, n + 1))[3], float), -kmax, kmax)
-    kappa, L = kref.copy(), L0
+    zref = np.append(kref, L0)
+    lbx = np.append(np.full(n + 1, -kmax), (1.0 - LENGTH_CHANGE) * L0)
+    ubx = np.append(np.full(n + 1, kmax), (1.0 + LENGTH_CHANGE) * L0)
     if kappa0 is not None:
-        kappa[0] = kappa0
-    scale = np.append(np.full(n + 1, kmax), L0)
-    lbx = np.append(np.full(n + 1, -1.0), 1.0 - LENGTH_CHANGE)
-    ubx = np.append(np.full(n + 1, 1.0), 1.0 + LENGTH_CHANGE)
-    if kappa0 is not None:
-        lbx[0] = ubx[0] = kappa0 / kmax
+        lbx[0] = ubx[0] = zref[0] = kappa0
     # κ' rows: κ_{k+1} − κ_k ∓ (κ'max/N)·L within 0 (linear in (κ, L))
     D = np.zeros((2 * n, n + 2))
     k = np.arange(n)
-    for sign, rows in ((-1.0, k), (1.0, n + k)):
-        D[rows, k], D[rows, k + 1], D[rows, -1] = -1.0, 1.0, sign * rmax / n
+    for sign, r in ((-1.0, k), (1.0, n + k)):
+        D[r, k], D[r, k + 1], D[r, -1] = -1.0, 1.0, sign * rmax / n
+    upper = np.arange(2 * n) < n
     heading = _heading_rows(target)
-    qp = _qp(mesh)
-    for _ in range(MAX_STEPS):
-        th, end, J = _end(mesh, pose, kappa, L)
+
+    def rows(z):
+        _, end, J = _end(mesh, pose, z[:-1], z[-1])
         miss = np.array([target.x - end[0], target.y - end[1]])
-        z = np.append(kappa, L)
         lo_h, hi_h = heading(end[2])
-        if math.hypot(*miss) <= TOL_MM and lo_h <= 1e-12 and hi_h >= -1e-12:
-            return _values(mesh, pose, kappa, L, th)
-        zs = z / scale
-        A = np.vstack([J * scale, D * scale])
         rate = D @ z
-        lba = np.concatenate([miss, [lo_h], np.where(np.arange(2 * n) < n, -np.inf, -rate)])
-        uba = np.concatenate([miss, [hi_h], np.where(np.arange(2 * n) < n, -rate, np.inf)])
-        sol = qp(h=ca.DM.eye(n + 2), g=zs - np.append(kref, L0) / scale, a=A, lba=lba, uba=uba,
-                 lbx=lbx - zs, ubx=ubx - zs)
-        if not qp.stats().get("success", False):
-            return None
-        step = np.asarray(sol["x"]).ravel() * scale
-        kappa, L = kappa + step[:-1], L + step[-1]
-        if kappa0 is not None:
-            kappa[0] = kappa0                   # exactly (the QP holds it to rounding)
-    return None
+        done = math.hypot(*miss) <= TOL_MM and lo_h <= 1e-12 and hi_h >= -1e-12
+        return (np.vstack([J, D]), np.concatenate([miss, [lo_h], np.where(upper, -np.inf, -rate)]),
+                np.concatenate([miss, [hi_h], np.where(upper, -rate, np.inf)]), done)
+
+    z = gauss_newton(rows, zref.copy(), zref, np.append(np.full(n + 1, kmax), L0), lbx, ubx)
+    if z is None:
+        return None
+    th, _, _ = _end(mesh, pose, z[:-1], z[-1])
+    return _values(mesh, pose, z[:-1], z[-1], th)
 
 
 def _heading_rows(target):
@@ -178,36 +198,186 @@ def _values(mesh: _Mesh, pose, kappa, L, th) -> dict:
             "theta": th0 + h * (mesh.nodes @ kappa), "kappa": kappa, "u": np.diff(kappa) / h}
 
 
+def _meshes(planner, length: float) -> list[int]:
+    """The planner's N for ``length`` mm and, where the projection fails on it, 2N (as a
+    solve is retried, :data:`~stingnlp.nlp.refine.RETRY_FAILED_ON_2N`)."""
+    from ..nlp.refine import RETRY_FAILED_ON_2N
+
+    n = planner._n_for(length)
+    return [n, 2 * n] if RETRY_FAILED_ON_2N and 2 * n <= planner.options.n_max else [n]
+
+
+# ---------------------------------------------------------------------- 3-D
+def _shooting3d(model, n: int) -> ca.Function:
+    """``(z, p0, R0) -> (end position, end tangent, their Jacobian in z, node positions,
+    node frames)`` of the spatial model's κ profile z = (κ1 at the N + 1 nodes, κ2 at
+    them, L) from the start position p0 and frame R0 (row-major), by the model's own
+    Magnus step with the dense evaluator's quadrature (so that the nodes are where
+    :class:`~stingnlp.nlp.models3d.SpatialCurve` puts them)."""
+    from ..nlp.models3d import DENSE_GAUSS_POINTS as DENSE3D
+    from ..nlp.models3d import step
+
+    z = ca.SX.sym("z", 2 * n + 3)
+    p0, R0 = ca.SX.sym("p0", 3), ca.SX.sym("R0", 9)
+    k1, k2, L = z[:n + 1], z[n + 1:2 * n + 2], z[-1]
+    h = L / n
+    p, R = [p0[i] for i in range(3)], [R0[i] for i in range(9)]
+    P, F = [ca.vertcat(*p)], [ca.vertcat(*R)]
+    for k in range(n):
+        p, R, _, _ = step(p, R, k1[k], k2[k], (k1[k + 1] - k1[k]) / h, (k2[k + 1] - k2[k]) / h, h, DENSE3D)
+        P.append(ca.vertcat(*p))
+        F.append(ca.vertcat(*R))
+    end = ca.vertcat(P[-1], R[0], R[3], R[6])           # position and tangent (first column)
+    return ca.Function("project_shoot3d", [z, p0, R0], [end, ca.jacobian(end, z), ca.horzcat(*P), ca.horzcat(*F)])
+
+
+def _shooting(planner, n: int) -> ca.Function:
+    """The 3-D planner's :func:`_shooting3d` for N = ``n``, built once."""
+    if n not in planner._projectors:
+        planner._projectors[n] = _shooting3d(planner.model, n)
+    return planner._projectors[n]
+
+
+def project3d(planner, curve, s0: float, start, target, n: int, kappa0=None):
+    """The 3-D counterpart of :func:`project`: the previous spatial ``curve`` from ``s0``
+    bent the least to start at the tip pose ``start`` (Pose3D, its start frame) and reach
+    ``target`` (its arrival as the NLP bounds it: free, fixed or a cone), with the κ disc
+    at the nodes and the κ' disc on every interval (linearised at each step: they hold
+    at the end to second order in the last step), as solution values, or None."""
+    from ..nlp.models3d import FRAME, transposed
+    from ..nlp.warm import remaining_values
+    from .nlp3d import _arrival, arrival_settings
+
+    model, probe = planner.model, planner.probe
+    kmax, rmax = probe.kappa_max, probe.kappa_rate_max
+    L0 = float(curve.length) - s0
+    if not L0 > 0:
+        return None
+    shoot = _shooting(planner, n)
+    ref, _ = remaining_values(model, curve, s0, n, start)
+    zref = np.concatenate([ref["k1"], ref["k2"], [L0]])
+    box = 1.3 * kmax            # the disc rows hold |κ|; the box only keeps the steps sane
+    lbx = np.concatenate([np.full(2 * n + 2, -box), [(1.0 - LENGTH_CHANGE) * L0]])
+    ubx = np.concatenate([np.full(2 * n + 2, box), [(1.0 + LENGTH_CHANGE) * L0]])
+    if kappa0 is not None:
+        lbx[[0, n + 1]] = ubx[[0, n + 1]] = zref[[0, n + 1]] = kappa0
+    sv = model.start_values(start)
+    p0, R0 = sv[:3], np.asarray(transposed(list(sv[3:12])), float)
+    arrival = _arrival(target).reshape(3, 3)            # rows d, e_a, e_b
+    st = arrival_settings(target)
+    a_lo = np.array([st["arrival_cos"], -st["arrival_perp"], -st["arrival_perp"]])
+    a_hi = np.array([math.inf, st["arrival_perp"], st["arrival_perp"]])
+    c = rmax / n
+    nz = 2 * n + 3
+
+    def rows(z):
+        end, J, _, _ = shoot(z, p0, R0)
+        end, J = np.asarray(end).ravel(), np.asarray(J)
+        miss = target.position - end[:3]
+        a = arrival @ end[3:]
+        K = np.column_stack([z[:n + 1], z[n + 1:2 * n + 2]])
+        disc = np.sum(K ** 2, axis=1) / kmax ** 2                  # ≤ 1 at the nodes
+        dK = np.diff(K, axis=0)
+        rate = np.sum(dK ** 2, axis=1) / (z[-1] * c) ** 2           # ≤ 1 on the intervals
+        Ad = np.zeros((n + 1, nz))
+        Ad[:, :n + 1] = np.diag(2 * K[:, 0] / kmax ** 2)
+        Ad[:, n + 1:2 * n + 2] = np.diag(2 * K[:, 1] / kmax ** 2)
+        Ar = np.zeros((n, nz))
+        w = 2 * dK / (z[-1] * c) ** 2
+        i = np.arange(n)
+        for col, comp in ((0, 0), (n + 1, 1)):
+            Ar[i, col + i] -= w[:, comp]
+            Ar[i, col + i + 1] += w[:, comp]
+        Ar[:, -1] = -2 * rate / z[-1]
+        done = (float(np.linalg.norm(miss)) <= TOL_MM and np.all(a >= a_lo - 1e-12) and np.all(a <= a_hi + 1e-12)
+                and disc.max() <= 1 + 1e-10 and rate.max() <= 1 + 1e-10)
+        A = np.vstack([J[:3], arrival @ J[3:], Ad, Ar])
+        lba = np.concatenate([miss, a_lo - a, np.full(2 * n + 1, -math.inf)])
+        uba = np.concatenate([miss, a_hi - a, 1.0 - disc, 1.0 - rate])
+        return A, lba, uba, done
+
+    scale = np.concatenate([np.full(2 * n + 2, kmax), [L0]])
+
+    def curvature(z, lam):
+        # Σ λ ∇² of the disc rows (κ scaled by κmax; the length's second derivatives left out)
+        mu = np.maximum(lam[6:], 0.0)
+        H = np.zeros((nz, nz))
+        for off in (0, n + 1):
+            i = np.arange(n + 1)
+            H[off + i, off + i] += 2.0 * mu[:n + 1]
+            w = 2.0 * mu[n + 1:] * kmax ** 2 / (z[-1] * c) ** 2
+            j = np.arange(n)
+            H[off + j, off + j] += w
+            H[off + j + 1, off + j + 1] += w
+            H[off + j, off + j + 1] -= w
+            H[off + j + 1, off + j] -= w
+        return H
+
+    z = gauss_newton(rows, zref.copy(), zref, scale, lbx, ubx, curvature)
+    if z is None:
+        return None
+    _, _, P, F = shoot(z, p0, R0)
+    P, F = np.asarray(P), np.asarray(F)
+    L = float(z[-1])
+    k1, k2 = z[:n + 1], z[n + 1:2 * n + 2]
+    values = {"L": L, "k1": k1, "k2": k2, "u1": np.diff(k1) / (L / n), "u2": np.diff(k2) / (L / n)}
+    values.update(zip("xyz", P))
+    cols = np.array([transposed(list(F[:, j])) for j in range(n + 1)])     # column-major per node
+    values.update(zip(FRAME, cols.T))
+    return values
+
+
+
 def projected_replan(planner, previous: PlanResult, start, target, ds: float, kappa0, sw) -> PlanResult | None:
-    """The previous solved curve projected onto the tip (module doc), validated; None when
-    there is no solved curve, the projection fails or its path is not valid."""
+    """The previous solved curve projected onto the tip (module doc) by the 2-D
+    :class:`~stingnlp.planners.nlp.NLPPlanner` or the 3-D
+    :class:`~stingnlp.planners.nlp3d.NLP3DPlanner`, validated; None when there is no
+    solved curve, the chain is :data:`PROJECT_CHAIN` long, the projection fails or its
+    path is not valid.  ``kappa0``: κ(0) pinned (a number in 2-D, (κ1, κ2) in the tip's
+    start frame in 3-D) or None."""
     curve, att = previous.info.get("curve"), previous.info.get("attempt")
     depth = int(previous.info.get("projected", 0)) + 1
     if curve is None or previous.path is None or depth > PROJECT_CHAIN:
         return None
     p = previous.path
-    i = int(np.argmin(np.hypot(p.x - start.x, p.y - start.y)))
+    spatial = hasattr(planner, "volume")
+    if spatial:
+        i = min(int(np.argmin(np.linalg.norm(p.points - start.position, axis=1))), len(p.s) - 3)
+    else:
+        i = int(np.argmin(np.hypot(p.x - start.x, p.y - start.y)))
     s0 = float(p.s[i])
-    n = planner._n_for(float(curve.length) - s0)
-    with sw("solve"):
-        values = project(planner, curve, s0, (start.x, start.y, start.theta), target, n, kappa0)
+    values = None
+    for n in _meshes(planner, float(curve.length) - s0):
+        if spatial:
+            with sw("build"):
+                _shooting(planner, n)
+        with sw("solve"):
+            values = (project3d(planner, curve, s0, start, target, n, kappa0) if spatial else
+                      project(planner, curve, s0, (start.x, start.y, start.theta), target, n, kappa0))
+        if values is not None:
+            break
     if values is None:
         return None
-    solved = PlanarCurve(values)
     with sw("validate"):
-        path, report = finish(exact_curve(solved), planner.cspace, planner.probe, start, target, ds=ds,
-                              method="nlp")
+        if spatial:
+            path, report, solved = planner._validated(planner.model.curve(values, start), start, target, ds)
+        else:
+            solved = PlanarCurve(values)
+            path, report = finish(exact_curve(solved), planner.cspace, planner.probe, start, target, ds=ds,
+                                  method="nlp")
     if not report.ok:
         return None
-    info = {k: v for k, v in previous.info.items() if k in ("weights", "corridors", "initial")}
     # J and its terms, as a solve reports them (c_min seated at its smallest row)
-    tr = planner.transcription(n)
+    with sw("build"):
+        tr = planner.transcription(n)
     weights = previous.info.get("weights", planner.weights)
     par = tr.params(planner._query(start, target, weights, values["L"]))
     seated, _ = tr.seat_epigraphs(dict(values, cmin=0.0), par)
     objective, terms = tr.terms(tr.pack(seated), par)
-    # a later IPOPT replan moves the multipliers of the last solve along the path it solved
-    info.update(attempt=att, dual_path=previous.info.get("dual_path", p), curve=solved, projected=depth,
-                n_intervals=n, objective=objective, terms=terms, attempts=["projected from the previous optimum"])
+    info = {k: v for k, v in previous.info.items() if k in ("weights", "corridors", "initial")}
+    info.update(attempt=att, curve=solved, projected=depth, n_intervals=n, objective=objective, terms=terms,
+                attempts=["projected from the previous optimum"])
+    if not spatial:     # a later IPOPT replan moves the multipliers of the last solve along the path it solved
+        info["dual_path"] = previous.info.get("dual_path", p)
     return result(Status.SOLVED, path, report, "nlp", start, target, sw, info,
                   "the previous optimum projected onto the tip (not re-optimised)")
