@@ -5,7 +5,8 @@ planner.  Per case and seed: status, validity (validate3d, no waiver, re-checked
 time, the time with everything built (minus solver construction), risk, the warm start's
 risk, length.  Replanning: from the seed-0 solution, a tip 0.3 mm and 0.5° off the path at
 30 % of its length; the warm replan against a fresh query from that tip (solvers built),
-with the replan's stages and iterations.
+with the replan's stages and iterations, and a projected replan's J against IPOPT's replan from
+the same tip (not timed).
 Scaling: the bundled volume and its ×2 refinement, each in its own process (peak RSS).
 """
 
@@ -17,6 +18,7 @@ import resource
 import subprocess
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path as FsPath
 
 import numpy as np
@@ -66,7 +68,12 @@ def replan_case(vol, probe, res, target, ds):
     ok = r.path is not None and r.ok and validate3d(r.path, vol, probe, tip, target).ok
     rec = {"replan_time": t_replan, "replan_built": t_replan - r.timings.get("build", 0.0), "replan_ok": bool(ok),
            "replan_attempts": r.info.get("attempts"), "replan_stages": {k: float(v) for k, v in r.timings.items()},
-           "replan_iterations": r.info.get("iterations")}
+           "replan_iterations": r.info.get("iterations"), "replan_projected": bool(r.info.get("projected"))}
+    if ok and r.info.get("projected"):
+        # the replan re-optimised by IPOPT from the same tip (not timed): J of the projection against it
+        other = planner_for3d(vol, probe, replace(pl.options, replan_project=False)).replan(res, tip, rng=0, ds=ds)
+        if other.ok:
+            rec["replan_j_over_ipopt"] = float(r.info["objective"] / other.info["objective"])
     # a fresh query from the same tip with everything built (the warm start included)
     try:
         t0 = time.perf_counter()
@@ -112,6 +119,9 @@ def summarise_nlp(rows, ompl_name="ompl-rrt"):
         "median_replan_s": float(np.median([r["replan_built"] for r in rp if r["replan_ok"]])) if rp else math.nan,
         "median_fresh_s": float(np.median([r["fresh_built"] for r in rp if r.get("fresh_ok")])) if rp else math.nan,
         "median_replan_over_fresh": float(np.median(rr)) if rr else math.nan,
+        "replans_projected": sum(bool(r.get("replan_projected")) for r in rp if r["replan_ok"]),
+        "projected_j_over_ipopt": [float(np.median(jr)), float(np.max(jr))] if (jr := [
+            r["replan_j_over_ipopt"] for r in rp if "replan_j_over_ipopt" in r]) else None,
     }
 
 
@@ -126,7 +136,9 @@ def table_nlp(s) -> str:
         f"  risk / OMPL RRT's: {s['median_risk_over_ompl_rrt']:.3f}; risk / warm start's: "
         f"{s['median_risk_over_warm_start']:.3f}; length / planar LB: {s['median_length_over_lb']:.3f}",
         f"  replans: {s['replan_success']}/{s['replans']} valid; median {s['median_replan_s']:.3f} s vs fresh "
-        f"{s['median_fresh_s']:.3f} s; ratio median {s['median_replan_over_fresh']:.2f}",
+        f"{s['median_fresh_s']:.3f} s; ratio median {s['median_replan_over_fresh']:.2f}; "
+        f"{s.get('replans_projected', 0)} projected, J / IPOPT's replan from the same tip (median, max) "
+        f"{s.get('projected_j_over_ipopt')}",
     ])
 
 
