@@ -6,7 +6,7 @@ against the best of five globally smooth runs.  "Everything built" includes the 
 window's solver (one untimed replan by IPOPT first).  A replan that fails counts against
 the planner unless its tip is shown infeasible (:func:`tip_evidence`).  A replan that was
 projected (:mod:`stingnlp.planners.nlp_project`: not re-optimised) is compared with
-IPOPT's replan from the same tip (J ratio; not timed).  The second query's
+IPOPT's replan of the whole remainder from the same tip (J ratio; not timed).  The second query's
 time is broken down by stage (warm start, certificate, IPOPT, validation), and so is a
 replan's.
 
@@ -84,8 +84,8 @@ def measure(case, repeat):
     probe = sn.Probe(rmin=case["rmin"])
     target = sn.Target(*case["target"], heading=case["target_heading"])
     planner = NLPPlanner(cs, probe)
-    # IPOPT's replan from the same tips (not timed), for J of the projected ones
-    reoptimised = NLPPlanner(cs, probe, options=NLPOptions(replan_project=False))
+    # IPOPT's replan of the whole remainder from the same tips (not timed), for J of the projected ones
+    reoptimised = NLPPlanner(cs, probe, options=NLPOptions(replan_project=False, replan_window=0.0))
     t0 = time.perf_counter()
     cold = planner.plan(case["start"], target, rng=repeat)
     t_cold = time.perf_counter() - t0 + t_cspace
