@@ -73,7 +73,7 @@ def test_the_projection_holds_the_bounds_and_its_values_are_a_consistent_solutio
     probe = planner.probe
     assert np.max(np.abs(v["kappa"])) <= probe.kappa_max * (1 + 1e-12)
     assert np.max(np.abs(v["u"])) <= probe.kappa_rate_max * (1 + 1e-9)
-    assert (v["x"][-1], v["y"][-1]) == pytest.approx((target.x, target.y), abs=1e-9)
+    assert (v["x"][-1], v["y"][-1]) == pytest.approx((target.x, target.y), abs=1e-7)
     # each node is where the exact curve of the interval before it ends (no defect)
     c = PlanarCurve(v)
     s = np.arange(1, n + 1) * c.h

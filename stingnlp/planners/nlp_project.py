@@ -42,16 +42,24 @@ from ..result import PlanResult, Status
 from ._common import finish, result
 from .nlp_paths import exact_curve
 
-#: Gauss–Newton steps at most, and the end-point error (mm) that ends them.
+#: Gauss–Newton steps at most, and the end-point error (mm) and the arrival's (rad) that
+#: end them: on coronal-default's replans the error falls 2.4 mm, 0.2, 8e-4, 2e-8, 5e-13
+#: (the last step, to 1e-9, cost 0.4 ms of 8); the nodes are integrated exactly whatever
+#: the end's error, and the validator's target tolerance is far above it.
 MAX_STEPS = 8
-TOL_MM = 1e-9
+TOL_MM = 1e-7
+TOL_RAD = 1e-9
 #: The length may change by at most this fraction of the remaining length.
 LENGTH_CHANGE = 0.5
 #: Consecutive projections at most: the next replan re-optimises (IPOPT).  Chains of 12
 #: replans, each from a tip 2 mm on, ±0.3 mm and ±0.01 rad off the last path, on four
 #: regression cases: J of each projection 1.0000-1.0078x IPOPT's replan from the same
-#: result (the 10th: at most 1.0053x), drifting up by about 0.05 % a replan.
-PROJECT_CHAIN = 10
+#: result (the 5th: at most 1.0029x), drifting up by about 0.05 % a replan.  A single
+#: projection from a solve costs more where the tip moves off a path that hugs an
+#: obstacle: ``benchmarks/nlp.py``'s tips (1 mm, 0.05 rad), J 1.004x IPOPT's replan of the
+#: whole remainder (median of 72), at most 1.063x (axial-csf, which passes 0.4 mm from
+#: the margin).
+PROJECT_CHAIN = 5
 #: The QP solver of a step (CasADi's ``conic`` plugin) and its options.
 QP_SOLVER = "daqp"
 QP_OPTIONS: dict = {"error_on_fail": False}
@@ -160,7 +168,7 @@ def project(planner, curve, s0: float, pose, target, n: int, kappa0=None):
         miss = np.array([target.x - end[0], target.y - end[1]])
         lo_h, hi_h = heading(end[2])
         rate = D @ z
-        done = math.hypot(*miss) <= TOL_MM and lo_h <= 1e-12 and hi_h >= -1e-12
+        done = math.hypot(*miss) <= TOL_MM and lo_h <= TOL_RAD and hi_h >= -TOL_RAD
         return (np.vstack([J, D]), np.concatenate([miss, [lo_h], np.where(upper, -np.inf, -rate)]),
                 np.concatenate([miss, [hi_h], np.where(upper, -rate, np.inf)]), done)
 
@@ -289,7 +297,7 @@ def project3d(planner, curve, s0: float, start, target, n: int, kappa0=None):
             Ar[i, col + i] -= w[:, comp]
             Ar[i, col + i + 1] += w[:, comp]
         Ar[:, -1] = -2 * rate / z[-1]
-        done = (float(np.linalg.norm(miss)) <= TOL_MM and np.all(a >= a_lo - 1e-12) and np.all(a <= a_hi + 1e-12)
+        done = (float(np.linalg.norm(miss)) <= TOL_MM and np.all(a >= a_lo - TOL_RAD) and np.all(a <= a_hi + TOL_RAD)
                 and disc.max() <= 1 + 1e-10 and rate.max() <= 1 + 1e-10)
         A = np.vstack([J[:3], arrival @ J[3:], Ad, Ar])
         lba = np.concatenate([miss, a_lo - a, np.full(2 * n + 1, -math.inf)])
