@@ -207,7 +207,10 @@ class NLPPlanner:
                entry_curvature: float | None = None) -> PlanResult:
         """Replan from a new tip pose during insertion, warm-started from ``previous``.
 
-        The previous solution's remaining part (from the point nearest the new tip)
+        First the previous optimum is projected onto the tip (``options.replan_project``,
+        :mod:`~stingnlp.planners.nlp_project`: bent the least to start there, not
+        re-optimised, ``info["projected"]``) and returned if valid.  Else IPOPT:
+        the previous solution's remaining part (from the point nearest the new tip)
         is the initial guess, with the multipliers of its :class:`Attempt`
         (``previous.info["attempt"]``); the solver is reused.  The tip is already inside
         the tissue, so its heading is not checked as an entry; the first ``diameter`` mm

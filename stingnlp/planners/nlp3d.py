@@ -328,7 +328,10 @@ class NLP3DPlanner:
                tip_curvature=None) -> PlanResult:
         """Replan from a new tip pose during insertion, warm-started from ``previous``.
 
-        With :data:`REPLAN_EXACT`: the previous solved curve past the point nearest the
+        First the previous optimum is projected onto the tip (``options.replan_project``,
+        :mod:`~stingnlp.planners.nlp_project`: (κ1, κ2) and L bent the least to start
+        there with κ(0) pinned, not re-optimised, ``info["projected"]``) and returned if
+        valid.  Else IPOPT, with :data:`REPLAN_EXACT`: the previous solved curve past the point nearest the
         tip (the tip's offset blended out along s, the frame turned about T to the tip's
         start frame), on the mesh of the remaining length, with the previous multipliers
         moved along s (:mod:`stingnlp.nlp.warm`), κ(0) pinned to the curve's
