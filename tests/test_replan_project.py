@@ -133,15 +133,10 @@ def ball():
     return planner, planner_for3d(vol, probe, _replace(DEFAULT_OPTIONS, replan_project=False)), res, TARGET
 
 
-def _tip3d(path, at=20.0, offset=0.3, deg=0.5):
-    from stingnlp.geometry3d import Pose3D
+def _tip3d(path):
+    from test_nlp3d_speed import _tip      # 20 mm in, 0.3 mm and 0.5° off
 
-    i = int(np.searchsorted(path.s, at))
-    t = path.tangents[i] / np.linalg.norm(path.tangents[i])
-    side = np.cross(t, [1.0, 0.0, 0.0])
-    side /= np.linalg.norm(side)
-    rot = math.radians(deg)
-    return Pose3D(*(path.points[i] + offset * side), *(t * math.cos(rot) + side * math.sin(rot)))
+    return _tip(path)
 
 
 def test_a_projected_3d_replan_is_valid_holds_the_discs_and_keeps_the_tip_curvature(ball):
