@@ -176,10 +176,13 @@ ax.set_title("an extra cost term and an extra constraint (zoomed)")
 # %% [markdown]
 # ## Replanning during insertion
 # `planner_for(cspace, probe)` is the cached planner behind `plan_nlp`; its `replan`
-# starts from a new tip pose, warm-started from the previous solution (primal and dual),
-# with the same solver. Here the tip is 5 mm along the path but displaced 0.6 mm
-# sideways and turned by 0.05 rad, as a tracked needle tip might be. The tip's curvature is
-# the one the probe had there (`entry_curvature`), so κ stays continuous across the replan.
+# starts from a new tip pose. First it projects the previous optimum onto the tip (κ and
+# the length moved the least to start there and reach the target, every bound held: a few
+# milliseconds, not re-optimised, `info["projected"]`); where that path is not valid it
+# re-solves with IPOPT from the previous solution (primal and dual) on the same solver.
+# Here the tip is 5 mm along the path but displaced 0.6 mm sideways and turned by
+# 0.05 rad, as a tracked needle tip might be. The tip's curvature is the one the probe had
+# there (`entry_curvature`), so κ stays continuous across the replan.
 
 # %%
 planner = sn.planner_for(cspace, probe)

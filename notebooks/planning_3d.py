@@ -133,9 +133,12 @@ fig.tight_layout()
 # %% [markdown]
 # ## Replanning during insertion
 # The tip is tracked 0.3 mm and 0.5° off the plan at a third of the way in: `replan3d`
-# warm-starts from the previous solution and its multipliers (`info["attempt"]`), on the
-# same solver.  κ(0) stays the plan's curvature there; a controller that measures the
-# probe's curvature vector at the tip passes it as `tip_curvature=` instead.
+# first projects the previous optimum onto the tip ((κ1, κ2) and the length moved the
+# least, the κ and κ' discs held; not re-optimised, `info["projected"]`), and where that is
+# not valid warm-starts IPOPT from the previous solution and its multipliers
+# (`info["attempt"]`), on the same solver.  κ(0) stays the plan's curvature there; a
+# controller that measures the probe's curvature vector at the tip passes it as
+# `tip_curvature=` instead.
 
 # %%
 p = nlp.path
