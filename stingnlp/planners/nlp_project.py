@@ -168,7 +168,8 @@ def project(planner, curve, s0: float, pose, target, n: int, kappa0=None):
         miss = np.array([target.x - end[0], target.y - end[1]])
         lo_h, hi_h = heading(end[2])
         rate = D @ z
-        done = math.hypot(*miss) <= TOL_MM and lo_h <= TOL_RAD and hi_h >= -TOL_RAD
+        done = (math.hypot(*miss) <= TOL_MM and lo_h <= TOL_RAD and hi_h >= -TOL_RAD
+                and bool(np.all(np.where(upper, rate, -rate) <= 1e-9 * rmax * z[-1] / n)))
         return (np.vstack([J, D]), np.concatenate([miss, [lo_h], np.where(upper, -np.inf, -rate)]),
                 np.concatenate([miss, [hi_h], np.where(upper, -rate, np.inf)]), done)
 
