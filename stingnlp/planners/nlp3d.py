@@ -362,17 +362,20 @@ class NLP3DPlanner:
                                      curvature=p.curvature[i:])
         att, curve = previous.info.get("attempt"), previous.info.get("curve")
         lam, kappa0 = None, None
+        exact = isinstance(att, Attempt) and curve is not None
+        k_tip = None            # the previous curve's κ at the tip, in the tip's start frame
+        if exact:
+            at_tip = remaining_values(self.model, curve, float(p.s[i]), 1, start)[0]
+            k_tip = (float(at_tip["k1"][0]), float(at_tip["k2"][0]))
         plain = not (self.options.extra_costs or self.options.extra_constraints)
-        if self.options.replan_project and plain and isinstance(att, Attempt) and curve is not None:
+        if self.options.replan_project and plain and exact:
             from .nlp_project import projected_replan
 
-            at_tip = remaining_values(self.model, curve, float(p.s[i]), 1, start)[0]
-            k0 = measured if measured is not None else \
-                ((float(at_tip["k1"][0]), float(at_tip["k2"][0])) if PIN_KAPPA else None)
+            k0 = measured if measured is not None else (k_tip if PIN_KAPPA else None)
             projected = projected_replan(self, previous, start, target, ds, k0, sw)
             if projected is not None:
                 return projected
-        if REPLAN_EXACT and isinstance(att, Attempt) and curve is not None:
+        if REPLAN_EXACT and exact:
             # the previous solved curve itself on the remaining part, its multipliers moved along s
             s0 = float(p.s[i])
             n = self._n_for(curve.length - s0)
@@ -386,7 +389,7 @@ class NLP3DPlanner:
 
             guess_path.values_at = values_at
             if PIN_KAPPA:       # the probe's curvature at the tip cannot jump (κ' is bounded)
-                kappa0 = (float(values["k1"][0]), float(values["k2"][0]))
+                kappa0 = k_tip
             if self.options.replan_duals and not previous.info.get("projected"):
                 # (a projected result's attempt is the last solve's, on another curve: no duals)
                 with sw("build"):

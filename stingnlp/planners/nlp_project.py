@@ -163,8 +163,10 @@ def project(planner, curve, s0: float, pose, target, n: int, kappa0=None):
     upper = np.arange(2 * n) < n
     heading = _heading_rows(target)
 
+    last = {}       # the last point's θ at the Gauss points: the converged one's, returned
+
     def rows(z):
-        _, end, J = _end(mesh, pose, z[:-1], z[-1])
+        last["th"], end, J = _end(mesh, pose, z[:-1], z[-1])
         miss = np.array([target.x - end[0], target.y - end[1]])
         lo_h, hi_h = heading(end[2])
         rate = D @ z
@@ -176,8 +178,7 @@ def project(planner, curve, s0: float, pose, target, n: int, kappa0=None):
     z = gauss_newton(rows, zref.copy(), zref, np.append(np.full(n + 1, kmax), L0), lbx, ubx)
     if z is None:
         return None
-    th, _, _ = _end(mesh, pose, z[:-1], z[-1])
-    return _values(mesh, pose, z[:-1], z[-1], th)
+    return _values(mesh, pose, z[:-1], z[-1], last["th"])
 
 
 def _heading_rows(target):
@@ -279,8 +280,10 @@ def project3d(planner, curve, s0: float, start, target, n: int, kappa0=None):
     c = rmax / n
     nz = 2 * n + 3
 
+    last = {}       # the last point's node positions and frames: the converged one's, returned
+
     def rows(z):
-        end, J, _, _ = shoot(z, p0, R0)
+        end, J, last["P"], last["F"] = shoot(z, p0, R0)
         end, J = np.asarray(end).ravel(), np.asarray(J)
         miss = target.position - end[:3]
         a = arrival @ end[3:]
@@ -325,8 +328,7 @@ def project3d(planner, curve, s0: float, start, target, n: int, kappa0=None):
     z = gauss_newton(rows, zref.copy(), zref, scale, lbx, ubx, curvature)
     if z is None:
         return None
-    _, _, P, F = shoot(z, p0, R0)
-    P, F = np.asarray(P), np.asarray(F)
+    P, F = np.asarray(last["P"]), np.asarray(last["F"])
     L = float(z[-1])
     k1, k2 = z[:n + 1], z[n + 1:2 * n + 2]
     values = {"L": L, "k1": k1, "k2": k2, "u1": np.diff(k1) / (L / n), "u2": np.diff(k2) / (L / n)}
