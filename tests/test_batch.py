@@ -112,7 +112,9 @@ def test_serial_and_two_workers_are_identical(tmp_path):
     pool = plan_many(qs, workers=2, chunk_size=1, out_dir=tmp_path / "out")
     assert all(r["status"] == "solved" for r in serial)
     assert same(pool) == same(serial)
-    assert len({r["worker"] for r in pool}) == 2 and all(r["worker"] != os.getpid() for r in pool)
+    # run in the pool's processes (at most two of them); which worker takes which chunk is
+    # the scheduler's business: under load one of them may take every chunk
+    assert 1 <= len({r["worker"] for r in pool}) <= 2 and all(r["worker"] != os.getpid() for r in pool)
     on_disk = json.loads((tmp_path / "out" / pool[5]["path_file"]).read_text())
     assert on_disk["points"] == serial[5]["path"]["points"]
 
