@@ -53,14 +53,20 @@ def nlp_case(vol, probe, start, target, seed, ds):
     return rec, res
 
 
+def tip_pose3d(path, at=REPLAN_AT, offset=REPLAN_OFFSET_MM, deg=REPLAN_ROT_DEG, phi=0.0):
+    """A tracking error at ``at`` of the path's length: ``offset`` mm sideways and turned
+    ``deg``° the same way, the side ``phi``° about the tangent from t × x (t × y near x)."""
+    i = int(np.searchsorted(path.s, at * path.length))
+    t = path.tangents[i] / np.linalg.norm(path.tangents[i])
+    a = np.cross(t, [1.0, 0.0, 0.0] if abs(t[0]) < 0.9 else [0.0, 1.0, 0.0])
+    a /= np.linalg.norm(a)
+    side = math.cos(math.radians(phi)) * a + math.sin(math.radians(phi)) * np.cross(t, a)
+    rot = math.radians(deg)
+    return Pose3D(*(path.points[i] + offset * side), *(t * math.cos(rot) + side * math.sin(rot)))
+
+
 def replan_case(vol, probe, res, target, ds):
-    p = res.path
-    i = int(np.searchsorted(p.s, REPLAN_AT * p.length))
-    t = p.tangents[i] / np.linalg.norm(p.tangents[i])
-    side = np.cross(t, [1.0, 0.0, 0.0] if abs(t[0]) < 0.9 else [0.0, 1.0, 0.0])
-    side /= np.linalg.norm(side)
-    rot = math.radians(REPLAN_ROT_DEG)
-    tip = Pose3D(*(p.points[i] + REPLAN_OFFSET_MM * side), *(t * math.cos(rot) + side * math.sin(rot)))
+    tip = tip_pose3d(res.path)
     pl = planner_for3d(vol, probe)
     t0 = time.perf_counter()
     r = pl.replan(res, tip, rng=0, ds=ds)

@@ -245,6 +245,15 @@ def test_bad_nlp_input(maps, kw, fragment):
         plan_nlp(maps["coronal"], sn.Probe(rmin=35.0), (12.0, 52.0, 0.412486), (48.0, 94.0), **kw)
 
 
+def test_the_2d_planner_refuses_a_curvature_reserve(maps):
+    # its replans leave κ(0) free: a reserve would only cost risk (nlp_options.kappa_reserve)
+    probe = sn.Probe(rmin=35.0)
+    with pytest.raises(sn.InputError, match="kappa_reserve"):
+        NLPPlanner(maps["coronal"], probe, options=NLPOptions(kappa_reserve=0.1))
+    for ok in (None, 0.0):
+        NLPPlanner(maps["coronal"], probe, options=NLPOptions(kappa_reserve=ok))
+
+
 def test_bad_warm_start_option():
     with pytest.raises(sn.InputError, match="warm_start"):
         NLPOptions(warm_start="dubins")
@@ -255,6 +264,9 @@ def test_bad_warm_start_option():
     (dict(margin=float("nan")), "margin"),
     (dict(n_min=50, n_max=20), "n_min"),
     (dict(quadrature=0), "quadrature"),
+    (dict(kappa_reserve=1.0), "kappa_reserve"),
+    (dict(kappa_reserve=-0.1), "kappa_reserve"),
+    (dict(kappa_reserve=float("nan")), "kappa_reserve"),
 ])
 def test_bad_nlp_options(kw, fragment):
     with pytest.raises(sn.InputError, match=fragment):

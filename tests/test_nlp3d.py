@@ -21,7 +21,7 @@ from stingnlp.geometry3d import Pose3D, Target3D
 from stingnlp.nlp.models3d import FRAME, SpatialModel, defects, step, transposed
 from stingnlp.planners import registry
 from stingnlp.planners.nlp import NLPOptions
-from stingnlp.planners.nlp3d import DEFAULT_OPTIONS, plan_nlp3d, planner_for3d, replan3d
+from stingnlp.planners.nlp3d import DEFAULT_OPTIONS, KAPPA_RESERVE, plan_nlp3d, planner_for3d, replan3d
 from stingnlp.probe import Probe
 from stingnlp.result import Status
 from stingnlp.validate3d import validate3d
@@ -132,17 +132,47 @@ def test_cone_arrival_is_held(vol, solved):
     ang = 0.5
     d = t_free * math.cos(ang) + np.cross(axis, t_free) * math.sin(ang)
     tgt = Target3D(*TARGET.position, direction=tuple(d), cone=0.25)
-    r = plan_nlp3d(vol, PROBE, START, tgt, rng=0)
-    assert r.status is Status.SOLVED, r.message
-    a = tgt.arrival_angle(r.path.tangents[-1])
-    assert a <= 0.25 + 1e-3 and a >= 0.25 - 0.02                 # active
-    assert validate3d(r.path, vol, PROBE, START, tgt).ok
-    independent_check(r.path, PROBE, START, tgt)
+    for reserve in (0.0, None):
+        r = plan_nlp3d(vol, PROBE, START, tgt, rng=0, options=replace(DEFAULT_OPTIONS, kappa_reserve=reserve))
+        assert r.status is Status.SOLVED, r.message
+        a = tgt.arrival_angle(r.path.tangents[-1])
+        assert a <= 0.25 + 1e-3
+        if reserve == 0.0:
+            assert a >= 0.25 - 0.02                 # active
+        else:                                       # the default: κ kept to 0.9 κmax binds first
+            assert r.info["kappa_reserve"] == KAPPA_RESERVE
+            assert validate3d(r.path, vol, PROBE, START, tgt).measured["max_kappa"] <= 0.9 * PROBE.kappa_max * 1.001
+        assert validate3d(r.path, vol, PROBE, START, tgt).ok
+        independent_check(r.path, PROBE, START, tgt)
+
+
+def test_a_plan_keeps_the_curvature_reserve_and_a_replan_corrects_with_the_full_bound(vol, solved):
+    assert solved.info["kappa_reserve"] == KAPPA_RESERVE == 0.1
+    curve = solved.info["curve"]
+    assert np.max(np.hypot(curve.k[:, 0], curve.k[:, 1])) <= 0.9 * PROBE.kappa_max * (1 + 1e-6)
+    rep = validate3d(solved.path, vol, PROBE, START, TARGET)
+    assert rep.ok and 0.85 * PROBE.kappa_max < rep.measured["max_kappa"] <= 0.9 * PROBE.kappa_max * 1.001  # it binds
+    for options in (None, IPOPT_ONLY):
+        tip = _perturbed_tip(solved.path, at=PAST_VENTRICLE * solved.path.length)
+        r = replan3d(solved, vol, PROBE, tip, rng=0, options=options)
+        assert r.ok and r.info["kappa_reserve"] == 0.0, r.message
+
+
+def test_a_plan_that_cannot_keep_the_reserve_is_made_at_the_full_bound(vol):
+    # round the ventricle within 0.2 κmax (rmin 175 mm) is out of reach: each warm start is
+    # solved once within it (N only), then at the full κmax
+    r = plan_nlp3d(vol, PROBE, START, TARGET, rng=0, options=replace(DEFAULT_OPTIONS, kappa_reserve=0.8))
+    assert r.status is Status.SOLVED and r.info["kappa_reserve"] == 0.0, r.message
+    i = r.info["attempts"].index("at the full κmax (no valid path within 0.2 κmax)")
+    assert " on N = " not in r.info["attempts"][i - 1]        # not retried on 2N within the reserve
+    rep = validate3d(r.path, vol, PROBE, START, TARGET)
+    assert rep.ok and rep.measured["max_kappa"] > 0.2 * PROBE.kappa_max
+    independent_check(r.path, PROBE, START, TARGET)
 
 
 @pytest.mark.parametrize("project", [True, False])
 def test_replan_from_a_perturbed_tip_is_valid(vol, solved, project):
-    tip = _perturbed_tip(solved.path)
+    tip = _perturbed_tip(solved.path, at=PAST_VENTRICLE * solved.path.length)
     r = replan3d(solved, vol, PROBE, tip, rng=0, options=None if project else IPOPT_ONLY)
     assert r.status is Status.SOLVED, r.message
     if project:     # the previous optimum projected onto the tip (nlp_project), not re-optimised
@@ -155,7 +185,7 @@ def test_replan_from_a_perturbed_tip_is_valid(vol, solved, project):
 
 def test_replan_pins_the_measured_tip_curvature(vol, solved):
     # the controller's measured curvature at the tip, not the previous curve's, is κ(0)
-    tip = _perturbed_tip(solved.path)
+    tip = _perturbed_tip(solved.path, at=PAST_VENTRICLE * solved.path.length)
     i = int(np.argmin(np.linalg.norm(solved.path.points - tip.position, axis=1)))
     side = np.cross(tip.direction, solved.path.curvature[i])
     k_meas = (0.8 * solved.path.curvature[i] + 0.1 * PROBE.kappa_max * side / np.linalg.norm(side)
@@ -179,6 +209,14 @@ def test_replan_refuses_an_impossible_tip_curvature(vol, solved, bad):
         replan3d(solved, vol, PROBE, tip, rng=0, tip_curvature=bad)
 
 
+#: Where the replan tests' tips are, in path lengths: past the ventricle.  The default
+#: plan (κ within 0.9 κmax) passes it 0.24 mm from the margin at 27 mm; a tip at 20 mm
+#: off by 0.3 mm towards it has no path that keeps the NLP's 0.3 mm margin (IPOPT:
+#: infeasible from the previous curve; the projection, held only to the validator's
+#: collision check, still finds one).
+PAST_VENTRICLE = 0.7
+
+
 def _perturbed_tip(path, at=20.0):
     """A tracking error of 0.3 mm and 0.5° at ``at`` mm along ``path``."""
     i = int(np.searchsorted(path.s, at))
@@ -198,8 +236,8 @@ def test_failed_warm_replan_tries_the_quick_arc_before_growing_trees(vol, solved
 
     optimise, calls = NLP3DPlanner._optimise, []
 
-    def warm_fails(self, start, target, guess, n, weights, ds, sw, lam=None, kappa0=None):
-        out = optimise(self, start, target, guess, n, weights, ds, sw, lam, kappa0)
+    def warm_fails(self, start, target, guess, n, weights, ds, sw, lam=None, kappa0=None, reserve=0.0):
+        out = optimise(self, start, target, guess, n, weights, ds, sw, lam, kappa0, reserve)
         calls.append(kappa0)
         if len(calls) > 2:                  # the fallback's solves
             return out
@@ -233,8 +271,8 @@ def test_a_warm_replan_ipopt_fails_on_is_solved_again_on_twice_the_mesh(vol, sol
 
     optimise, meshes = NLP3DPlanner._optimise, []
 
-    def first_fails(self, start, target, guess, n, weights, ds, sw, lam=None, kappa0=None):
-        out = optimise(self, start, target, guess, n, weights, ds, sw, lam, kappa0)
+    def first_fails(self, start, target, guess, n, weights, ds, sw, lam=None, kappa0=None, reserve=0.0):
+        out = optimise(self, start, target, guess, n, weights, ds, sw, lam, kappa0, reserve)
         meshes.append((n, guess, lam))
         if len(meshes) > 1:
             return out

@@ -113,8 +113,12 @@ def solved(planner):
     return planner.plan(START, TARGET, rng=0)
 
 
-def _tip(path, at=20.0, offset=0.3, deg=0.5):
-    i = int(np.searchsorted(path.s, at))
+def _tip(path, at=None, offset=0.3, deg=0.5):
+    """A tracking error of ``offset`` mm and ``deg``° at ``at`` mm (default: past the
+    ventricle, test_nlp3d.PAST_VENTRICLE)."""
+    from test_nlp3d import PAST_VENTRICLE
+
+    i = int(np.searchsorted(path.s, PAST_VENTRICLE * path.length if at is None else at))
     t = path.tangents[i] / np.linalg.norm(path.tangents[i])
     side = np.cross(t, [1.0, 0.0, 0.0])
     side /= np.linalg.norm(side)

@@ -134,7 +134,7 @@ def ball():
 
 
 def _tip3d(path):
-    from test_nlp3d_speed import _tip      # 20 mm in, 0.3 mm and 0.5° off
+    from test_nlp3d_speed import _tip      # past the ventricle, 0.3 mm and 0.5° off
 
     return _tip(path)
 

@@ -437,6 +437,9 @@ def _check_options(options) -> NLPOptions:
         return NLPOptions()
     if not isinstance(options, NLPOptions):
         raise InputError(f"options: expected a NLPOptions or None, got {type(options).__name__}")
+    if options.kappa_reserve not in (None, 0, 0.0):
+        raise InputError(f"kappa_reserve: the 2-D planner keeps no curvature reserve (its replans leave κ(0) "
+                         f"free), expected None or 0, got {options.kappa_reserve!r}")
     return options
 
 

@@ -100,6 +100,16 @@ REPLAN_EXACT = True
 #: cannot jump (κ' is bounded), and the tail of the previous optimum is then optimal
 #: for the same costs.
 PIN_KAPPA = True
+#: The curvature a plan keeps in reserve for the path follower, a fraction of κmax
+#: (:attr:`NLPOptions.kappa_reserve`): its κ disc is (1 - r)·κmax, replans use the full
+#: κmax.  A replan pins κ(0) to the probe's, so from a tip off a plan that rides κmax
+#: on the side away from its turn the target may be out of reach: replans from six tips
+#: per case (0.15-0.6 of the path, 0.3-1 mm off, 0-0.5° turned, four directions) on the
+#: 19 bundled-volume cases with a seed-0 plan were valid 101 of 114 times from plans at the
+#: full κmax (each failure took 5-20 s; a fresh query from 10 of those tips, κ(0) free,
+#: solved in 35-95 ms) and 113 of 114 from plans kept to 0.9 κmax.  Two more cases had
+#: no seed-0 plan within 0.9 κmax: a plan falls back to the full κmax (per warm start).
+KAPPA_RESERVE = 0.1
 #: How the transcription differentiates (:data:`stingnlp.nlp.transcription.DERIVATIVES`).
 DERIVATIVES = "taylor"
 #: IPOPT settings of the 3-D solves on top of the shared ones (both solvers).  The
@@ -238,6 +248,7 @@ class NLP3DPlanner:
         except ValueError as exc:
             raise InputError(f"options: expected extra terms with new names, got {exc}") from None
         self.fields = nlp_fields(volume)
+        self.kappa_reserve = KAPPA_RESERVE if o.kappa_reserve is None else float(o.kappa_reserve)
         self._solvers: dict[int, Transcription] = {}
         self._projectors: dict[int, Any] = {}        # the replan's projection, per N (nlp_project)
 
@@ -259,8 +270,11 @@ class NLP3DPlanner:
     def _query(self, start, target, weights, length):
         return Query(start, target, tuple(weights), self.probe.diameter, float(length), self.model)
 
-    def _settings(self, target, margin, backoff):
+    def _settings(self, target, margin, backoff, reserve=0.0):
+        """The solve's bound settings; ``reserve``: the κ disc at (1 - reserve)·κmax."""
         st = {"margin": margin, "backoff": dict(backoff)}
+        if reserve > 0:
+            st["backoff"]["kappa_disc"] = st["backoff"].get("kappa_disc", 0.0) + 1.0 - (1.0 - reserve) ** 2
         st.update(arrival_settings(target))
         st["arrival_lo"] = -st["arrival_perp"]
         return st
@@ -278,9 +292,10 @@ class NLP3DPlanner:
                                dense=lambda step: _samples(curve, step))
         return path, report, curve
 
-    def _optimise(self, start, target, guess, n, weights, ds, sw, lam=None, kappa0=None):
+    def _optimise(self, start, target, guess, n, weights, ds, sw, lam=None, kappa0=None, reserve=0.0):
         """Solve from ``guess``, then refine until the dense path passes validate3d
-        (:func:`~stingnlp.nlp.refine.solve_refined`, as in 2-D)."""
+        (:func:`~stingnlp.nlp.refine.solve_refined`, as in 2-D); ``reserve``: the
+        curvature kept in reserve (:data:`KAPPA_RESERVE`)."""
         # the dense extra constraints, if any (the standard problem's are checked by validate3d)
         dense = any(c.dense for c in self.problem.path_constraints)
 
@@ -291,7 +306,7 @@ class NLP3DPlanner:
 
         return solve_refined(
             self, guess, n, lambda g: self._query(start, target, weights, float(np.ravel(g["L"])[0])),
-            lambda margin, backoff: self._settings(target, margin, backoff),
+            lambda margin, backoff: self._settings(target, margin, backoff, reserve),
             lambda g: self.model.pinned(target, kappa0, g), check, sw, margin_step=MARGIN_STEP_MM, lam=lam,
             retry_finer=False)
 
@@ -304,7 +319,8 @@ class NLP3DPlanner:
         start, target = check_inputs3d(self.volume, self.probe, start, target)
         weights = self.weights if weights is None else check_weights(weights)
         guesses = _as_paths(initial)
-        return self._run(start, target, guesses, bool(guesses), as_rng(rng), ds, weights, sw)
+        return self._run(start, target, guesses, bool(guesses), as_rng(rng), ds, weights, sw,
+                         reserve=self.kappa_reserve)
 
     def _tip_kappa(self, tip_curvature, direction):
         """The tip's measured curvature vector (world, 1/mm) as (κ1, κ2) in the start
@@ -417,7 +433,12 @@ class NLP3DPlanner:
         info = dict(fresh.info, attempts=res.info["attempts"] + fresh.info["attempts"])
         return replace(fresh, info=info, timings=dict(sw.timings))
 
-    def _run(self, start, target, guesses, provided, rng, ds, weights, sw, n_fixed=None, lam=None, kappa0=None):
+    def _run(self, start, target, guesses, provided, rng, ds, weights, sw, n_fixed=None, lam=None, kappa0=None,
+             reserve=0.0):
+        """Solve from each warm start in turn (``guesses``, then the planner's own
+        unless ``provided``) until ``options.n_solutions`` are valid; with a curvature
+        ``reserve``, a warm start that gives no valid path within it is solved again at
+        the full κmax."""
         attempts, solutions, fallbacks, failures, last = [], [], [], set(), None
         # κ(0) pinned (a replan): a fallback warm start must start with it too
         k0_world = None
@@ -429,20 +450,26 @@ class NLP3DPlanner:
             if isinstance(g, PlanResult) and g.ok and starts_with(g.path.curvature[0], k0_world, self.probe, g.path.ds):
                 fallbacks.append(g)         # validated (no waiver) only if no solve succeeds
             n = n_fixed or self._n_for(gpath.length)
-            path, report, att, broken = solve_or_retry_on_2n(
-                lambda guess, m, lam0: self._optimise(start, target, guess, m, weights, ds, sw, self._warm(m, lam0, sw),
-                                                      kappa0),
-                lambda m, gpath=gpath: self._guess(gpath, m), n, self.options.n_max, attempts, lam)
-            last = att
-            if not record_attempt(path, report, att, broken, attempts, failures):
-                continue
-            solutions.append((path, report, att, g))
+            for r in dict.fromkeys((reserve, 0.0)):
+                if r != reserve:
+                    attempts.append(f"at the full κmax (no valid path within {1 - reserve:g} κmax)")
+                path, report, att, broken = solve_or_retry_on_2n(
+                    lambda guess, m, lam0, r=r: self._optimise(start, target, guess, m, weights, ds, sw,
+                                                               self._warm(m, lam0, sw), kappa0, r),
+                    # within the reserve on N only: a failure there is followed by the full κmax
+                    lambda m, gpath=gpath: self._guess(gpath, m), n, n if r > 0 else self.options.n_max,
+                    attempts, lam)
+                last = att
+                if record_attempt(path, report, att, broken, attempts, failures):
+                    solutions.append((path, report, att, g, r))
+                    break
             if len(solutions) >= self.options.n_solutions:
                 break
         base = {"attempts": attempts, "weights": tuple(weights)}
         if solutions:
-            path, report, att, g = min(solutions, key=lambda s: s[2].objective)
-            info = dict(base, ipopt_status=att.status, iterations=att.iterations, n_intervals=att.n,
+            # a plan that keeps the reserve first, then the lowest J
+            path, report, att, g, used = min(solutions, key=lambda s: (s[4] != reserve, s[2].objective))
+            info = dict(base, kappa_reserve=used, ipopt_status=att.status, iterations=att.iterations, n_intervals=att.n,
                         margin=att.margin, solve_time=att.solve_time, objective=att.objective,
                         terms=self.transcription(att.n).terms(att.w, att.p)[1], initial=g,
                         solutions=len(solutions), attempt=att, curve=self.model.curve(att.values, start))

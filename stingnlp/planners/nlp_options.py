@@ -95,6 +95,14 @@ class NLPOptions:
     #: (:mod:`~stingnlp.planners.nlp_project`: feasibility restored, not re-optimised) and
     #: returns it when it is valid; False: IPOPT re-optimises every replan
     replan_project: bool = True
+    #: curvature kept in reserve for the path follower, a fraction r of κmax: a plan's
+    #: curvature is held to (1 - r)·κmax so that a replan from a tip off the path, whose
+    #: κ(0) is the probe's (it cannot jump), has r·κmax to correct with; replans use the
+    #: full κmax, and where no plan keeps the reserve the plan is made at the full κmax
+    #: (``info["kappa_reserve"]`` says which).  None: the planner's default, 3-D
+    #: :data:`stingnlp.planners.nlp3d.KAPPA_RESERVE`; the 2-D planner, whose replans leave
+    #: κ(0) free, takes None or 0 only
+    kappa_reserve: float | None = None
     #: Gauss–Legendre points per interval for the position quadrature
     quadrature: int = GAUSS_POINTS
     #: extra named cost terms (:class:`stingnlp.nlp.CostTerm`, e.g. from
@@ -117,6 +125,10 @@ class NLPOptions:
             v = getattr(self, name)
             if not isinstance(v, numbers.Integral) or isinstance(v, bool) or v < lo:
                 raise InputError(f"{name}: expected an integer >= {lo}, got {v!r}")
+        if self.kappa_reserve is not None:
+            _real("kappa_reserve", self.kappa_reserve, 0.0)
+            if not self.kappa_reserve < 1.0:
+                raise InputError(f"kappa_reserve: expected a fraction of κmax in [0, 1), got {self.kappa_reserve!r}")
         if self.n_min > self.n_max:
             raise InputError(f"n_min, n_max: expected n_min <= n_max, got {self.n_min}, {self.n_max}")
         from ..nlp.transcription import DERIVATIVES

@@ -388,7 +388,9 @@ def projected_replan(planner, previous: PlanResult, start, target, ds: float, ka
     info = {k: v for k, v in previous.info.items() if k in ("weights", "corridors", "initial")}
     info.update(attempt=att, curve=solved, projected=depth, n_intervals=n, objective=objective, terms=terms,
                 attempts=["projected from the previous optimum"])
-    if not spatial:     # a later IPOPT replan moves the multipliers of the last solve along the path it solved
+    if spatial:         # a replan corrects with the full κmax (nlp3d.KAPPA_RESERVE)
+        info["kappa_reserve"] = 0.0
+    else:               # a later IPOPT replan moves the multipliers of the last solve along the path it solved
         info["dual_path"] = previous.info.get("dual_path", p)
     return result(Status.SOLVED, path, report, "nlp", start, target, sw, info,
                   "the previous optimum projected onto the tip (not re-optimised)")
