@@ -93,7 +93,11 @@ print(report.ok, {k: round(v, 5) for k, v in report.measured.items()})
 # bounds — with the non-twisting spatial model: position, the rotation-minimising frame
 # and the curvature (κ1, κ2) in it, the controls (κ1', κ2') constant per interval.  Its
 # warm start is a `smooth3d` path; the solvers are built once per volume, probe and mesh
-# size (the first call below includes that set-up, the second does not).
+# size (the first call below includes that set-up, the second does not).  A 3-D plan keeps
+# 10 % of κmax in reserve for the path follower (`NLPOptions(kappa_reserve=...)`,
+# `info["kappa_reserve"]`): its curvature stays within 0.9 κmax, so that a replan from a
+# tip off the plan, whose curvature cannot jump, still has room to correct; replans use
+# the full κmax.
 
 # %%
 nlp = plan_nlp3d(volume, probe, start, target, rng=0)
@@ -101,6 +105,8 @@ again = plan_nlp3d(volume, probe, start, target, rng=1)
 warm = nlp.info["initial"]
 print(nlp.status.value, nlp.message, f"first call {nlp.time:.2f} s (set-up included), second {again.time:.2f} s")
 print("terms of J:", {k: round(v, 4) for k, v in nlp.info["terms"].items()})
+print(f"curvature reserve {nlp.info['kappa_reserve']:g} of κmax: max κ / κmax "
+      f"{max(nlp.path.kappa) / probe.kappa_max:.3f}")
 for name, r in (("warm start", warm), ("NLP", nlp)):
     c = r.path.costs
     print(f"{name:10s} length {c['length']:6.1f} mm, risk {c['risk']:6.2f}, min clearance {c['min_clearance']:.2f} mm, "
@@ -122,6 +128,7 @@ for name, r in (("warm start (smooth3d)", warm), ("NLP", nlp)):
     ax[1].plot(0.5 * (p.s[1:] + p.s[:-1]), p.kappa_rate, label=name)
     ax[2].plot(p.s, volume.risk(p.points), label=name)
 ax[0].axhline(probe.kappa_max, color="k", ls="--", lw=0.8)
+ax[0].axhline((1 - nlp.info["kappa_reserve"]) * probe.kappa_max, color="k", ls=":", lw=0.8)
 ax[1].axhline(probe.kappa_rate_max, color="k", ls="--", lw=0.8)
 ax[0].set_ylabel("κ (1/mm)")
 ax[1].set_ylabel("κ' (1/mm²)")

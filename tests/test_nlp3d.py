@@ -164,7 +164,7 @@ def test_a_plan_that_cannot_keep_the_reserve_is_made_at_the_full_bound(vol):
     r = plan_nlp3d(vol, PROBE, START, TARGET, rng=0, options=replace(DEFAULT_OPTIONS, kappa_reserve=0.8))
     assert r.status is Status.SOLVED and r.info["kappa_reserve"] == 0.0, r.message
     i = r.info["attempts"].index("at the full κmax (no valid path within 0.2 κmax)")
-    assert " on N = " not in r.info["attempts"][i - 1]        # not retried on 2N within the reserve
+    assert not any("again on" in a for a in r.info["attempts"][:i])     # not retried on 2N within the reserve
     rep = validate3d(r.path, vol, PROBE, START, TARGET)
     assert rep.ok and rep.measured["max_kappa"] > 0.2 * PROBE.kappa_max
     independent_check(r.path, PROBE, START, TARGET)

@@ -22,8 +22,11 @@ refined as in 2-D.  Solvers are built once per (volume, probe, options, N), with
 target, arrival and weights as parameters, and cached on the volume; their derivatives
 come from the fields' exact Taylor data with the rest of the NLP in SX
 (:mod:`stingnlp.nlp.taylor`, :data:`DERIVATIVES`), the data evaluated in numpy
-(:data:`FIELD_DATA_NUMPY`).  A replan starts from the previous
-solved curve and its multipliers (:mod:`stingnlp.nlp.warm`), κ(0) kept.
+(:data:`FIELD_DATA_NUMPY`).  A plan keeps :data:`KAPPA_RESERVE` of κmax in reserve (its
+κ disc at 0.9 κmax; a warm start with no valid path within it is solved again at the full
+κmax).  A replan first projects the previous optimum onto the tip
+(:mod:`~stingnlp.planners.nlp_project`), else starts IPOPT from the previous solved curve
+and its multipliers (:mod:`stingnlp.nlp.warm`), κ(0) kept, with the full κmax.
 
 Tried for replanning and not kept (Dec 2026): steering back onto the previous curve
 at a junction 30 mm on by the least change of κ' over 8 intervals, no field (the
