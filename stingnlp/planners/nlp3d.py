@@ -106,12 +106,14 @@ PIN_KAPPA = True
 #: The curvature a plan keeps in reserve for the path follower, a fraction of κmax
 #: (:attr:`NLPOptions.kappa_reserve`): its κ disc is (1 - r)·κmax, replans use the full
 #: κmax.  A replan pins κ(0) to the probe's, so from a tip off a plan that rides κmax
-#: on the side away from its turn the target may be out of reach: replans from six tips
-#: per case (0.15-0.6 of the path, 0.3-1 mm off, 0-0.5° turned, four directions) on the
-#: 19 bundled-volume cases with a seed-0 plan were valid 101 of 114 times from plans at the
-#: full κmax (each failure took 5-20 s; a fresh query from 10 of those tips, κ(0) free,
-#: solved in 35-95 ms) and 113 of 114 from plans kept to 0.9 κmax.  Two more cases had
-#: no seed-0 plan within 0.9 κmax: a plan falls back to the full κmax (per warm start).
+#: on the side away from its turn the target may be out of reach.
+#: ``benchmarks/replan3d_tips.py`` (six tips per case: 0.15-0.6 of the path, 0.3-1 mm
+#: off, 0-0.5° turned, four directions; the 21 bundled-volume cases with a seed-0 plan):
+#: replans valid 124 of 126 from plans with this reserve, 110 of 126 from plans at the
+#: full κmax (a failure took 5-23 s; from 10 of those 16 tips a fresh query, κ(0) free,
+#: solves).  One of the 21 plans (hard_r50_00) needs the full κmax: a warm start with no
+#: valid path within the reserve is solved again without it.  Cost (compare3d.py): risk
+#: 0.73x OMPL RRT's median, was 0.69x.
 KAPPA_RESERVE = 0.1
 #: How the transcription differentiates (:data:`stingnlp.nlp.transcription.DERIVATIVES`).
 DERIVATIVES = "taylor"
