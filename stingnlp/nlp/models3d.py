@@ -258,13 +258,15 @@ class SpatialModel:
     def constraints(self):
         """The disc bounds, as problem constraints: κ1² + κ2² ≤ κmax² at the nodes — κ
         is linear on an interval and the disc is convex, so it holds between them —
-        and κ1'² + κ2'² ≤ κ'max² per interval (κ' is constant there)."""
+        and κ1'² + κ2'² ≤ κ'max² per interval (κ' is constant there).  The κ disc's
+        bound is the setting ``"kappa_disc_max"``, (κ/κmax)² (1: the probe's κmax; a plan
+        that keeps a curvature reserve r sets (1 - r)²)."""
         from .problem import Constraint
 
         # scaled to O(1), so that IPOPT's absolute constraint tolerance is relative here
         km, rm = self.kappa_max, self.kappa_rate_max
         return (Constraint("kappa_disc", lambda st: (st.nodes["k1"] / km) ** 2 + (st.nodes["k2"] / km) ** 2,
-                           -math.inf, 1.0),
+                           -math.inf, "kappa_disc_max"),
                 Constraint("kappa_rate_disc",
                            lambda st: (st.controls["u1"] / rm) ** 2 + (st.controls["u2"] / rm) ** 2, -math.inf, 1.0))
 

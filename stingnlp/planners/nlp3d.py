@@ -277,9 +277,7 @@ class NLP3DPlanner:
 
     def _settings(self, target, margin, backoff, reserve=0.0):
         """The solve's bound settings; ``reserve``: the κ disc at (1 - reserve)·κmax."""
-        st = {"margin": margin, "backoff": dict(backoff)}
-        if reserve > 0:
-            st["backoff"]["kappa_disc"] = st["backoff"].get("kappa_disc", 0.0) + 1.0 - (1.0 - reserve) ** 2
+        st = {"margin": margin, "backoff": dict(backoff), "kappa_disc_max": (1.0 - reserve) ** 2}
         st.update(arrival_settings(target))
         st["arrival_lo"] = -st["arrival_perp"]
         return st
