@@ -110,7 +110,8 @@ def magnus_rotation(k1, k2, u1, u2, sig):
     w0 = [0.0 * k1, -k2, k1]
     wu = [0.0 * u1, -u2, u1]
     c = _cross(w0, wu)
-    s3 = sig ** 3 / 12.0       # once: a power is most of a dense curve's evaluation in numpy
+    # once, and on arrays as products: numpy's power is a fifth of a dense curve's rotations
+    s3 = (sig * sig * sig if isinstance(sig, np.ndarray) else sig ** 3) / 12.0
     om = [sig * (w0[j] + 0.5 * sig * wu[j]) + s3 * c[j] for j in range(3)]
     t2 = om[0] * om[0] + om[1] * om[1] + om[2] * om[2]
     a, b = _sinc(t2), _cosc(t2)
@@ -366,6 +367,12 @@ class SpatialModel:
 _DENSE_GAUSS = gauss(DENSE_GAUSS_POINTS)
 
 
+def _world(Rt, v0, v1, v2):
+    """(n, 3) world vectors R v of body-frame vectors with components (v0, v1, v2),
+    ``Rt`` the frames' nine entries (column-major) per sample."""
+    return np.stack([Rt[r] * v0 + Rt[3 + r] * v1 + Rt[6 + r] * v2 for r in range(3)], axis=-1)
+
+
 class SpatialCurve:
     """The solved curve, evaluated exactly as the NLP propagates it (finer quadrature).
 
@@ -402,27 +409,42 @@ class SpatialCurve:
         sample: at the sample and at the midpoint before it); otherwise
         :data:`DENSE_GAUSS_POINTS`-point Gauss over [0, σ] for each sample (7 rotations a
         sample)."""
+        Rt, E, pos, k = self._evaluate(s)
+        frames = np.stack([_world(Rt, E[c], E[3 + c], E[6 + c]) for c in range(3)], axis=-1)
+        return pos, frames, k
+
+    def samples(self, s):
+        """``(points, tangents, curvature vectors κ1 M1 + κ2 M2)`` at ``s``: what a path
+        stores, without the frames' third column."""
+        Rt, E, pos, k = self._evaluate(s)
+        k1, k2 = k[:, 0], k[:, 1]
+        curv = _world(Rt, E[1] * k1 + E[2] * k2, E[4] * k1 + E[5] * k2, E[7] * k1 + E[8] * k2)
+        return pos, _world(Rt, E[0], E[3], E[6]), curv
+
+    def _evaluate(self, s):
+        """The nodes' frames at the samples (nine rows, column-major), the samples'
+        rotations from them (nine arrays, row-major), positions and (κ1, κ2) (the
+        arithmetic of :meth:`__call__`, on one array per matrix entry: numpy's
+        products of stacked 3×3 matrices cost more than the rotations)."""
         s = np.clip(np.atleast_1d(np.asarray(s, float)), 0.0, self.length)
         i = self._interval(s)
         sig = s - i * self.h
         k1, k2, u1, u2 = self.k[i, 0], self.k[i, 1], self.u[i, 0], self.u[i, 1]
         chained, lo, first = chain_points(s, i, sig)
-        R = self.R[i].reshape(-1, 3, 3).transpose(0, 2, 1)                     # rows: world axes
+        Rt = self.R.T[:, i]                     # entry 3c + r: column c (T, M1, M2), world axis r
         if chained:
             # the rotations at the samples and at the midpoints; T in the node's frame
-            E = np.stack(magnus_rotation(k1, k2, u1, u2, np.vstack([sig, 0.5 * (lo + sig)])),
-                         axis=-1).reshape(2, -1, 3, 3)
-            local = chained_displacement(sig, lo, first, E[0, :, :, 0], E[1, :, :, 0],
-                                         np.broadcast_to([1.0, 0.0, 0.0], (s.size, 3)))
-            disp = (R @ local[:, :, None])[:, :, 0]
+            E = magnus_rotation(k1, k2, u1, u2, np.vstack([sig, 0.5 * (lo + sig)]))
+            local = chained_displacement(sig, lo, first, np.column_stack([E[0][0], E[3][0], E[6][0]]),
+                                         np.column_stack([E[0][1], E[3][1], E[6][1]]),
+                                         np.broadcast_to([1.0, 0.0, 0.0], (s.size, 3))).T
         else:
             tj, wj = _DENSE_GAUSS
-            E = np.stack(magnus_rotation(k1, k2, u1, u2, np.vstack([sig[None, :], sig[None, :] * tj[:, None]])),
-                         axis=-1).reshape(1 + len(tj), -1, 3, 3)
-            disp = sig[:, None] * (R @ np.tensordot(wj, E[1:, :, :, 0], axes=1)[:, :, None])[:, :, 0]
-        frames = R @ E[0]
-        pos = self.P[i] + disp
-        return pos, frames, np.column_stack([k1 + u1 * sig, k2 + u2 * sig])
+            E = magnus_rotation(k1, k2, u1, u2, np.vstack([sig[None, :], sig[None, :] * tj[:, None]]))
+            local = [sig * (wj @ E[c][1:]) for c in (0, 3, 6)]
+        E = [e[0] for e in E]
+        pos = self.P[i] + _world(Rt, *local)
+        return Rt, E, pos, np.column_stack([k1 + u1 * sig, k2 + u2 * sig])
 
     def states(self, s) -> dict:
         """Name → samples of every model state at ``s`` (and ``s``)."""

@@ -383,24 +383,24 @@ class NLP3DPlanner:
         lam, kappa0 = None, None
         exact = isinstance(att, Attempt) and curve is not None
         k_tip = None            # the previous curve's κ at the tip, in the tip's start frame
+        s0 = float(p.s[i])
         if exact:
-            at_tip = remaining_values(self.model, curve, float(p.s[i]), 1, start)[0]
-            k_tip = (float(at_tip["k1"][0]), float(at_tip["k2"][0]))
+            # the previous curve past the tip on this planner's N: κ at the tip, the
+            # projection's reference and IPOPT's guess
+            n = self._n_for(curve.length - s0)
+            values, twist = remaining_values(self.model, curve, s0, n, start)
+            k_tip = (float(values["k1"][0]), float(values["k2"][0]))
         plain = not (self.options.extra_costs or self.options.extra_constraints)
         if self.options.replan_project and plain and exact:
             from .nlp_project import projected_replan
 
             k0 = measured if measured is not None else (k_tip if PIN_KAPPA else None)
-            projected = projected_replan(self, previous, start, target, ds, k0, sw)
+            projected = projected_replan(self, previous, start, target, ds, k0, sw, remaining={n: values})
             if projected is not None:
                 return projected
         if REPLAN_EXACT and exact:
             # the previous solved curve itself on the remaining part, its multipliers moved along s
-            s0 = float(p.s[i])
-            n = self._n_for(curve.length - s0)
             cmin = float(np.ravel(att.values["cmin"])[0])
-
-            values, twist = remaining_values(self.model, curve, s0, n, start)
 
             def values_at(m, first=dict(values, cmin=cmin)):
                 # the previous curve on m intervals (m = 2n: the retry of a failed solve)
@@ -572,8 +572,7 @@ def _samples(curve, step):
     spacing ≤ ``step`` (mm)."""
     m = max(1, int(math.ceil(curve.length / step - 1e-9)))
     s = np.linspace(0.0, curve.length, m + 1)
-    pts, F, k = curve(s)
-    return s, pts, F[:, :, 0], F[:, :, 1] * k[:, :1] + F[:, :, 2] * k[:, 1:]
+    return (s, *curve.samples(s))
 
 
 def _as_paths(initial):
