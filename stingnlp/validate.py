@@ -129,8 +129,11 @@ def _runs(mask: np.ndarray) -> Any:
 
 
 def _report_runs(out, kind, s, value, limit, bad, worst=np.argmax, detail=""):
+    runs = _runs(bad)
+    if not runs:        # (most calls: the broadcast below costs more than the test)
+        return
     limit = np.broadcast_to(np.asarray(limit, float), np.shape(value))
-    for a, b in _runs(bad):
+    for a, b in runs:
         i = a + int(worst(value[a:b]))
         out.append(Violation(kind, float(s[i]), float(value[i]), float(limit[i]), detail))
 

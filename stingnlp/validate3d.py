@@ -77,6 +77,11 @@ def _cross(a, b):
     return out
 
 
+def _sorted_unique(a):
+    """``np.unique`` of a non-decreasing integer array, without its sort."""
+    return a[np.concatenate([[True], a[1:] != a[:-1]])] if a.size else a
+
+
 def _unit(v):
     return v / np.maximum(_norm(v, keepdims=True), 1e-300)
 
@@ -142,7 +147,7 @@ def _curvature_checks(out, s, P, T, K, start_dir, probe, check_rate, where):
     # from the chords of every m-th sample (chords ≥ GEOMETRY_MIN_STEP, as in 2-D, so
     # that rounding of the positions cannot pass for curvature rate on a fine curve)
     m = stride_for(np.diff(s))
-    sel = np.unique(np.round(np.linspace(0, len(s) - 1, max(1, (len(s) - 1) // m) + 1)).astype(int))
+    sel = _sorted_unique(np.round(np.linspace(0, len(s) - 1, max(1, (len(s) - 1) // m) + 1)).astype(int))
     ss, Ps = s[sel], P[sel]
     hs = np.diff(ss)
     sk, kg, sr, rate = geometric_curvature(Ps, ss)
@@ -219,7 +224,9 @@ def _collision(out, s, P, volume, probe, where):
     pd = np.vstack([P[idx] + frac[:, None] * np.diff(P, axis=0)[idx], P[-1:]])
     entry = sd < probe.diameter
     clear = volume.clearance(pd)
-    hit = np.where(entry, volume.in_avoid(pd), clear < 0)
+    hit = clear < 0
+    if entry.any():         # raw 'avoid' decides within the entry length (only there: it costs)
+        hit[entry] = volume.in_avoid(pd[entry])
     _report_runs(out, "collision", sd, -clear, 0.0, hit,
                  detail="inside the dilated obstacle (raw 'avoid' within the entry length)" + tag)
     return clear, entry
@@ -235,7 +242,7 @@ def _at_clearance_step(s, P):
     if len(h) == 0 or float(h.max()) > half:
         return s, P
     grid = np.arange(0.0, float(s[-1]), half)
-    keep = np.unique(np.append(np.searchsorted(s, grid, side="right") - 1, len(s) - 1))
+    keep = _sorted_unique(np.append(np.searchsorted(s, grid, side="right") - 1, len(s) - 1))
     return s[keep], P[keep]
 
 
@@ -253,6 +260,8 @@ def _as_dense(dense):
                          f"{[a.shape for a in arrs]}")
     s = s - s[0]
     keep = np.concatenate([[True], np.diff(s) > 0])
+    if keep.all():          # (no junctions: no copies)
+        return s, arrs[0], _unit(arrs[1]), arrs[2]
     return s[keep], arrs[0][keep], _unit(arrs[1][keep]), arrs[2][keep]
 
 
