@@ -52,7 +52,7 @@ def test_a_projected_replan_is_valid_and_close_to_ipopts(fixed_heading, offset, 
     assert sn.validate(r.path, planner.cspace, planner.probe, tip, target, ds=0.5).ok
     # it starts at the tip and arrives on the fixed heading
     assert (r.path.x[0], r.path.y[0], r.path.theta[0]) == pytest.approx((tip.x, tip.y, tip.theta), abs=1e-9)
-    assert math.remainder(r.path.theta[-1] - target.heading, 2 * math.pi) == pytest.approx(0.0, abs=1e-9)
+    assert math.remainder(r.path.theta[-1] - target.heading, 2 * math.pi) == pytest.approx(0.0, abs=nlp_project.TOL_RAD)
     ipopt = NLPPlanner(planner.cspace, planner.probe, options=NLPOptions(replan_project=False)).replan(res, tip)
     assert ipopt.ok and not ipopt.info.get("projected")
     assert ipopt.info["objective"] <= r.info["objective"] <= ipopt.info["objective"] * (1 + J_RTOL)
@@ -73,7 +73,7 @@ def test_the_projection_holds_the_bounds_and_its_values_are_a_consistent_solutio
     probe = planner.probe
     assert np.max(np.abs(v["kappa"])) <= probe.kappa_max * (1 + 1e-12)
     assert np.max(np.abs(v["u"])) <= probe.kappa_rate_max * (1 + 1e-9)
-    assert (v["x"][-1], v["y"][-1]) == pytest.approx((target.x, target.y), abs=1e-7)
+    assert (v["x"][-1], v["y"][-1]) == pytest.approx((target.x, target.y), abs=nlp_project.TOL_MM)
     # each node is where the exact curve of the interval before it ends (no defect)
     c = PlanarCurve(v)
     s = np.arange(1, n + 1) * c.h
@@ -151,8 +151,9 @@ def test_a_projected_3d_replan_is_valid_holds_the_discs_and_keeps_the_tip_curvat
     assert validate3d(r.path, planner.volume, probe, tip, target).ok
     independent_check(r.path, probe, tip, target)
     curve = r.info["curve"]
-    assert np.max(np.hypot(curve.k[:, 0], curve.k[:, 1])) <= probe.kappa_max * (1 + 1e-8)
-    assert np.max(np.hypot(curve.u[:, 0], curve.u[:, 1])) <= probe.kappa_rate_max * (1 + 1e-8)
+    # the discs to the projection's tolerance (on the squares)
+    assert np.max(np.hypot(curve.k[:, 0], curve.k[:, 1])) <= probe.kappa_max * math.sqrt(1 + nlp_project.TOL_DISC)
+    assert np.max(np.hypot(curve.u[:, 0], curve.u[:, 1])) <= probe.kappa_rate_max * math.sqrt(1 + nlp_project.TOL_DISC)
     # κ(0) is the previous curve's at the tip (the probe's curvature cannot jump)
     p = res.path
     i = min(int(np.argmin(np.linalg.norm(p.points - tip.position, axis=1))), len(p.s) - 3)

@@ -42,13 +42,19 @@ from ..result import PlanResult, Status
 from ._common import finish, result
 from .nlp_paths import exact_curve
 
-#: Gauss–Newton steps at most, and the end-point error (mm) and the arrival's (rad) that
-#: end them: on coronal-default's replans the error falls 2.4 mm, 0.2, 8e-4, 2e-8, 5e-13
-#: (the last step, to 1e-9, cost 0.4 ms of 8); the nodes are integrated exactly whatever
-#: the end's error, and the validator's target tolerance is far above it.
+#: Gauss–Newton steps at most, and the end-point error (mm), the arrival's (rad) and the
+#: 3-D discs' excess (κ²/κmax² and |κ'|²/κ'max² above 1) that end them.  On
+#: coronal-default's replans the error falls 2.4 mm, 0.2, 8e-4, 2e-8, 5e-13; on 3-D
+#: replans (five bundled-volume cases, four tips each) 0.5-1 mm, 5e-3-2e-2, 4e-7-3e-5,
+#: then 1e-13, the discs' excess 1e-2, 1e-4, 1e-7, 1e-13 where they are active.  These
+#: stop a step earlier than 1e-7 mm / 1e-10 did (one step, a dense QP, is a quarter of a
+#: projection); they are far below IPOPT's own constraint tolerance (1e-4) and the
+#: validator's (target 0.5 mm, κ 1e-3 κmax), and the nodes are integrated exactly
+#: whatever the end's error.
 MAX_STEPS = 8
-TOL_MM = 1e-7
-TOL_RAD = 1e-9
+TOL_MM = 1e-5
+TOL_RAD = 1e-7
+TOL_DISC = 1e-6
 #: The length may change by at most this fraction of the remaining length.
 LENGTH_CHANGE = 0.5
 #: Consecutive projections at most: the next replan re-optimises (IPOPT).  Chains of 12
@@ -248,12 +254,14 @@ def _shooting(planner, n: int) -> ca.Function:
     return planner._projectors[n]
 
 
-def project3d(planner, curve, s0: float, start, target, n: int, kappa0=None):
+def project3d(planner, curve, s0: float, start, target, n: int, kappa0=None, ref=None):
     """The 3-D counterpart of :func:`project`: the previous spatial ``curve`` from ``s0``
     bent the least to start at the tip pose ``start`` (Pose3D, its start frame) and reach
     ``target`` (its arrival as the NLP bounds it: free, fixed or a cone), with the κ disc
     at the nodes and the κ' disc on every interval (linearised at each step: they hold
-    at the end to second order in the last step), as solution values, or None."""
+    at the end to second order in the last step), as solution values, or None.  ``ref``:
+    :func:`~stingnlp.nlp.warm.remaining_values` of the curve from ``s0`` on ``n``
+    intervals, if the caller has them."""
     from ..nlp.models3d import FRAME, transposed
     from ..nlp.warm import remaining_values
     from .nlp3d import _arrival, arrival_settings
@@ -264,7 +272,8 @@ def project3d(planner, curve, s0: float, start, target, n: int, kappa0=None):
     if not L0 > 0:
         return None
     shoot = _shooting(planner, n)
-    ref, _ = remaining_values(model, curve, s0, n, start)
+    if ref is None:
+        ref, _ = remaining_values(model, curve, s0, n, start)
     zref = np.concatenate([ref["k1"], ref["k2"], [L0]])
     box = 1.3 * kmax            # the disc rows hold |κ|; the box only keeps the steps sane
     lbx = np.concatenate([np.full(2 * n + 2, -box), [(1.0 - LENGTH_CHANGE) * L0]])
@@ -302,7 +311,7 @@ def project3d(planner, curve, s0: float, start, target, n: int, kappa0=None):
             Ar[i, col + i + 1] += w[:, comp]
         Ar[:, -1] = -2 * rate / z[-1]
         done = (float(np.linalg.norm(miss)) <= TOL_MM and np.all(a >= a_lo - TOL_RAD) and np.all(a <= a_hi + TOL_RAD)
-                and disc.max() <= 1 + 1e-10 and rate.max() <= 1 + 1e-10)
+                and disc.max() <= 1 + TOL_DISC and rate.max() <= 1 + TOL_DISC)
         A = np.vstack([J[:3], arrival @ J[3:], Ad, Ar])
         lba = np.concatenate([miss, a_lo - a, np.full(2 * n + 1, -math.inf)])
         uba = np.concatenate([miss, a_hi - a, 1.0 - disc, 1.0 - rate])
@@ -339,13 +348,15 @@ def project3d(planner, curve, s0: float, start, target, n: int, kappa0=None):
 
 
 
-def projected_replan(planner, previous: PlanResult, start, target, ds: float, kappa0, sw) -> PlanResult | None:
+def projected_replan(planner, previous: PlanResult, start, target, ds: float, kappa0, sw,
+                     remaining=None) -> PlanResult | None:
     """The previous solved curve projected onto the tip (module doc) by the 2-D
     :class:`~stingnlp.planners.nlp.NLPPlanner` or the 3-D
     :class:`~stingnlp.planners.nlp3d.NLP3DPlanner`, validated; None when there is no
     solved curve, the chain is :data:`PROJECT_CHAIN` long, the projection fails or its
     path is not valid.  ``kappa0``: κ(0) pinned (a number in 2-D, (κ1, κ2) in the tip's
-    start frame in 3-D) or None."""
+    start frame in 3-D) or None; ``remaining`` (3-D): N → the curve's values past the
+    tip on N intervals, where the caller has them."""
     curve, att = previous.info.get("curve"), previous.info.get("attempt")
     depth = int(previous.info.get("projected", 0)) + 1
     if curve is None or previous.path is None or depth > PROJECT_CHAIN:
@@ -363,8 +374,10 @@ def projected_replan(planner, previous: PlanResult, start, target, ds: float, ka
             with sw("build"):
                 _shooting(planner, n)
         with sw("solve"):
-            values = (project3d(planner, curve, s0, start, target, n, kappa0) if spatial else
-                      project(planner, curve, s0, (start.x, start.y, start.theta), target, n, kappa0))
+            if spatial:
+                values = project3d(planner, curve, s0, start, target, n, kappa0, (remaining or {}).get(n))
+            else:
+                values = project(planner, curve, s0, (start.x, start.y, start.theta), target, n, kappa0)
         if values is not None:
             break
     if values is None:
