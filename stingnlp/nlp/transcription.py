@@ -41,6 +41,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from .fastcall import NumpyCall
 from .layout import Block, Layout
 from .problem import Points, Problem, Query
 from .taylor import FieldTaylor
@@ -345,10 +346,10 @@ class Transcription:
         if not blocks:
             return values, lam
         if self._oracles is None:
-            self._oracles = (self.solver.get_function("nlp_g"), self.solver.get_function("nlp_grad_f"))
+            self._oracles = tuple(NumpyCall(self.solver.get_function(f)) for f in ("nlp_g", "nlp_grad_f"))
         w = self.pack(values)
         sc = np.ones(w.size) if self.scale is None else self.scale
-        g = np.asarray(self._oracles[0](w / sc, p)).ravel()
+        g = next(iter(self._oracles[0](w / sc, p).values()))
         grad: np.ndarray | None = None        # ∂J/∂w, only where a multiplier is re-placed
         out = dict(values)
         lam_x, lam_g = (None, None) if lam is None else (np.array(lam[0], float), np.array(lam[1], float))
@@ -363,7 +364,7 @@ class Transcription:
             if lam_g is not None and lam_x is not None and abs(v - w[j]) > EPIGRAPH_MOVED:
                 # the smallest row is another than the one the multipliers were on
                 if grad is None:
-                    grad = np.asarray(self._oracles[1](w / sc, p)[1]).ravel() / sc
+                    grad = list(self._oracles[1](w / sc, p).values())[1] / sc       # (f, ∇f)
                 lam_g[rows] = 0.0
                 if v == f[k]:
                     lam_g[rows.start + k], lam_x[j] = grad[j], 0.0
@@ -373,8 +374,8 @@ class Transcription:
 
     def terms(self, w, p) -> tuple[float, dict]:
         """The objective and its named weighted terms at ``w`` for parameters ``p``."""
-        J, t = self.cost(w, p)
-        return float(J), dict(zip(self.term_names, np.asarray(t).ravel().tolist()))
+        J, t = self._call("cost")(w, p).values()
+        return float(J[0]), dict(zip(self.term_names, np.ravel(t).tolist()))
 
     # ------------------------------------------------------------------ solving
     def solve(self, w0, p, bounds, settings: dict, lam=None) -> Attempt:
@@ -383,19 +384,26 @@ class Transcription:
         lbx, ubx, lbg, ubg = bounds
         sc = 1.0 if self.scale is None else self.scale      # IPOPT's variables are w / sc
         args = dict(x0=np.clip(w0, lbx, ubx) / sc, p=p, lbx=lbx / sc, ubx=ubx / sc, lbg=lbg, ubg=ubg)
-        solver = self.solver
-        if lam is not None:
+        warm = lam is not None
+        if warm:
             args.update(lam_x0=np.asarray(lam[0]) * sc, lam_g0=lam[1])
-            solver = self.solver_warm
+        solver = self._call("solver_warm" if warm else "solver")
         t0 = time.perf_counter()
         out = solver(**args)
         dt = time.perf_counter() - t0
         st = solver.stats()
-        w = np.asarray(out["x"]).ravel() * sc
+        w = out["x"] * sc
         return Attempt(self.n, st.get("return_status", "?"), bool(st.get("success", False)),
                        int(st.get("iter_count", -1)), dt, float(settings.get("margin", np.nan)), w,
-                       np.asarray(out["lam_x"]).ravel() / sc, np.asarray(out["lam_g"]).ravel(), np.asarray(p),
-                       float(out["f"]), self.x.unpack(w))
+                       out["lam_x"] / sc, out["lam_g"], np.asarray(p), float(out["f"][0]), self.x.unpack(w))
+
+    def _call(self, name: str) -> NumpyCall:
+        """The function ``name`` (an attribute: ``solver``, ``cost``, ...) called
+        through its buffers (:mod:`~stingnlp.nlp.fastcall`), built once."""
+        calls = self.__dict__.setdefault("_calls", {})
+        if name not in calls:
+            calls[name] = NumpyCall(getattr(self, name))
+        return calls[name]
 
     def dense_violations(self, attempt: Attempt, query: Query, states: dict, fields) -> dict[str, float]:
         """The ``dense`` path constraints that a solution breaks between the field points:

@@ -37,6 +37,7 @@ import math
 import casadi as ca
 import numpy as np
 
+from ..nlp.fastcall import NumpyCall
 from ..nlp.models import DENSE_GAUSS_POINTS, PlanarCurve, gauss
 from ..result import PlanResult, Status
 from ._common import finish, result
@@ -97,7 +98,7 @@ def _qp(nz: int, rows: int, dense: bool):
     once per shape): min ½ δ·H δ + g·δ over the scaled step δ, H the identity or (with
     ``dense``) plus the constraints' curvature."""
     h = ca.Sparsity.dense(nz, nz) if dense else ca.Sparsity.diag(nz)
-    return ca.conic("project_replan", QP_SOLVER, {"h": h, "a": ca.Sparsity.dense(rows, nz)}, QP_OPTIONS)
+    return NumpyCall(ca.conic("project_replan", QP_SOLVER, {"h": h, "a": ca.Sparsity.dense(rows, nz)}, QP_OPTIONS))
 
 
 def gauss_newton(rows, z, zref, scale, lbx, ubx, curvature=None):
@@ -122,8 +123,8 @@ def gauss_newton(rows, z, zref, scale, lbx, ubx, curvature=None):
         sol = qp(h=H, g=zs - zref / scale, a=A * scale, lba=lba, uba=uba, lbx=lbx / scale - zs, ubx=ubx / scale - zs)
         if not qp.stats().get("success", False):
             return None
-        lam = np.asarray(sol["lam_a"]).ravel()
-        z = np.clip(z + np.asarray(sol["x"]).ravel() * scale, lbx, ubx)
+        lam = sol["lam_a"]
+        z = np.clip(z + sol["x"] * scale, lbx, ubx)
     return None
 
 
@@ -244,13 +245,14 @@ def _shooting3d(model, n: int) -> ca.Function:
         P.append(ca.vertcat(*p))
         F.append(ca.vertcat(*R))
     end = ca.vertcat(P[-1], R[0], R[3], R[6])           # position and tangent (first column)
-    return ca.Function("project_shoot3d", [z, p0, R0], [end, ca.jacobian(end, z), ca.horzcat(*P), ca.horzcat(*F)])
+    return ca.Function("project_shoot3d", [z, p0, R0], [end, ca.jacobian(end, z), ca.horzcat(*P), ca.horzcat(*F)],
+                       ["z", "p0", "R0"], ["end", "J", "P", "F"])
 
 
-def _shooting(planner, n: int) -> ca.Function:
+def _shooting(planner, n: int) -> NumpyCall:
     """The 3-D planner's :func:`_shooting3d` for N = ``n``, built once."""
     if n not in planner._projectors:
-        planner._projectors[n] = _shooting3d(planner.model, n)
+        planner._projectors[n] = NumpyCall(_shooting3d(planner.model, n))
     return planner._projectors[n]
 
 
@@ -292,8 +294,8 @@ def project3d(planner, curve, s0: float, start, target, n: int, kappa0=None, ref
     last = {}       # the last point's node positions and frames: the converged one's, returned
 
     def rows(z):
-        end, J, last["P"], last["F"] = shoot(z, p0, R0)
-        end, J = np.asarray(end).ravel(), np.asarray(J)
+        out = shoot(z=z, p0=p0, R0=R0)
+        end, J, last["P"], last["F"] = out["end"], out["J"], out["P"], out["F"]
         miss = target.position - end[:3]
         a = arrival @ end[3:]
         K = np.column_stack([z[:n + 1], z[n + 1:2 * n + 2]])
