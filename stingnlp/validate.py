@@ -149,9 +149,21 @@ def kappa_rate_tolerance(kappa_rate_max: float, h: Any) -> Any:
     return kappa_rate_max * (1 + KAPPA_RATE_RTOL) + 8.0 * POSITION_NOISE / np.asarray(h, float) ** 3
 
 
+def _median(h: np.ndarray) -> float:
+    """``np.median`` of a 1-D array by one partition (a third of its time on a dense
+    curve's steps)."""
+    n, k = h.size, h.size // 2
+    if np.isnan(h).any():
+        return math.nan
+    if n % 2:
+        return float(np.partition(h, k)[k])
+    p = np.partition(h, [k - 1, k])
+    return float((p[k - 1] + p[k]) / 2)
+
+
 def stride_for(h: Any) -> int:
     """Samples per chord so that chords of steps ``h`` are ≥ GEOMETRY_MIN_STEP long."""
-    step = float(np.median(h)) if np.size(h) else GEOMETRY_MIN_STEP
+    step = _median(np.ravel(np.asarray(h, float))) if np.size(h) else GEOMETRY_MIN_STEP
     return max(1, int(math.ceil(GEOMETRY_MIN_STEP / max(step, 1e-12) - 1e-9)))
 
 

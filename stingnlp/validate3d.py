@@ -129,11 +129,24 @@ def geometric_curvature(points, s):
     return sk, kvec, 0.5 * (sk[1:] + sk[:-1]), rate
 
 
-def _stored_rate(s, T, K):
+def _stored_rate(s, T, K, t=None):
+    """|(I − t tᵀ) ΔK/Δs| per step, t the steps' mean tangents (given, or from ``T``)."""
     dk = np.diff(K, axis=0) / np.diff(s)[:, None]
-    t = _unit(T[1:] + T[:-1])
+    t = _unit(T[1:] + T[:-1]) if t is None else t
     dk -= _dot(dk, t)[:, None] * t
     return _norm(dk)
+
+
+def _angles_above(a, b, limit):
+    """``(angle, above)``: the angles between rows of ``a`` and ``b`` and whether each
+    exceeds ``limit`` (an array of values in (0, π/2)), with the arctangent (most of a
+    dense curve's check) only where a·b ≤ 0 or ``|a × b| > limit · a·b`` (elsewhere the
+    angle is at most its tangent, |a × b| / a·b ≤ limit, and that bound is returned)."""
+    cross, dot = _norm(_cross(a, b)), _dot(a, b)
+    near = (dot <= 0) | (cross > limit * dot)
+    angle = cross / np.where(near, 1.0, dot)
+    angle[near] = np.arctan2(cross[near], dot[near])
+    return angle, near & (angle > limit)
 
 
 def _curvature_checks(out, s, P, T, K, start_dir, probe, check_rate, where):
@@ -188,15 +201,15 @@ def _curvature_checks(out, s, P, T, K, start_dir, probe, check_rate, where):
     # stored frames: bounds at every sample, and consistency with the geometry
     Kn = _norm(K)
     _report_runs(out, "kappa", s, Kn, kmax, Kn > kmax * (1 + KAPPA_RTOL), detail="stored curvature" + tag)
-    srate = _stored_rate(s, T, K)
+    t_mid = _unit(T[1:] + T[:-1])
+    srate = _stored_rate(s, T, K, t_mid)
     if check_rate:
         _report_runs(out, "kappa_rate", s[:-1], srate, rmax, srate > rmax * (1 + KAPPA_RATE_RTOL),
                      detail="stored curvature differences" + tag)
     h = np.diff(s)
     dK = _norm(np.diff(K, axis=0))
-    dt = _angle(_unit(np.diff(P, axis=0)), _unit(T[1:] + T[:-1]))
-    _report_runs(out, "tangent_consistency", s[:-1], dt, TANGENT_TOL, dt > TANGENT_TOL + 0.25 * dK * h,
-                 detail=where)
+    dt, bad_t = _angles_above(_unit(np.diff(P, axis=0)), t_mid, TANGENT_TOL + 0.25 * dK * h)
+    _report_runs(out, "tangent_consistency", s[:-1], dt, TANGENT_TOL, bad_t, detail=where)
     if len(kg):
         # the stored curvature may change over the strided chords around a sample
         hi = ndimage.maximum_filter1d(Kn, 2 * m + 1, mode="nearest")[sel[1:-1]]

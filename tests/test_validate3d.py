@@ -230,3 +230,49 @@ def test_path_leaving_the_volume_is_a_collision(free_volume):
     p = Path3D.from_frames(s, P, T, K)
     rep = validate3d(p, free_volume, Probe(rmin=30.0), Pose3D(*P[0], 1, 0, 0), Target3D(*P[-1]))
     assert "collision" in rep.kinds()
+
+
+def test_the_tangent_angle_shortcut_decides_as_the_exact_angle():
+    """The tangent-consistency check computes the arctangent only where the angle may
+    exceed its limit; it flags exactly the pairs the exact angle flags (random pairs
+    around the limit, opposite and zero vectors included)."""
+    from stingnlp.validate3d import _angle, _angles_above
+
+    rng = np.random.default_rng(3)
+    m = 20000
+    a = rng.normal(size=(m, 3))
+    a /= np.linalg.norm(a, axis=1, keepdims=True)
+    perp = np.cross(a, rng.normal(size=(m, 3)))
+    perp /= np.linalg.norm(perp, axis=1, keepdims=True)
+    limit = rng.uniform(1e-4, 0.5, m)
+    ang = limit * rng.uniform(0.5, 1.5, m)                  # about half above the limit
+    ang[:200] = rng.uniform(1.6, 3.1, 200)                   # obtuse pairs
+    b = np.cos(ang)[:, None] * a + np.sin(ang)[:, None] * perp
+    b[200:210] = 0.0                                         # zero vectors (angle 0)
+    exact = _angle(a, b)
+    got, above = _angles_above(a, b, limit)
+    assert np.array_equal(above, exact > limit)
+    assert 0.3 * m < above.sum() < 0.7 * m
+    assert np.array_equal(got[above], exact[above])
+
+
+def test_stored_tangents_off_the_chords_fail(free_volume):
+    """Stored tangents turned away from the positions' chords by more than TANGENT_TOL
+    (between the first and last samples, about the binormal) fail the consistency check
+    and are reported with the angle; within it they pass."""
+    from stingnlp.validate3d import TANGENT_TOL
+
+    p = helix(20.0, 5.0, 40.0)
+    st, tg = _query(p)
+    probe = Probe(rmin=10.0, kappa_rate_max=1.0)
+    for turn, ok in ((0.5 * TANGENT_TOL, True), (3 * TANGENT_TOL, False)):
+        T = p.tangents.copy()
+        B = np.cross(T, p.curvature)
+        B /= np.linalg.norm(B, axis=1, keepdims=True)
+        T[20:40] = math.cos(turn) * T[20:40] + math.sin(turn) * B[20:40]
+        q = Path3D.from_frames(p.s, p.points, T, p.curvature)
+        rep = validate3d(q, free_volume, probe, st, tg)
+        assert ("tangent_consistency" not in rep.kinds()) == ok, str(rep)
+        if not ok:
+            worst = max(v.value for v in rep.violations if v.kind == "tangent_consistency")
+            assert worst == pytest.approx(turn, rel=0.1)
