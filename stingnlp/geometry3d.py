@@ -21,6 +21,17 @@ MIN_DIRECTION_NORM = 1e-12
 DIRECTION_TOL = 1e-3
 
 
+def cross(a, b) -> np.ndarray:
+    """``np.cross`` of 3-vectors along the last axis (the same products and
+    differences), without its generic machinery: 5 µs against 50 µs for two vectors."""
+    a, b = np.broadcast_arrays(np.asarray(a, float), np.asarray(b, float))
+    out = np.empty(a.shape)
+    np.subtract(a[..., 1] * b[..., 2], a[..., 2] * b[..., 1], out=out[..., 0])
+    np.subtract(a[..., 2] * b[..., 0], a[..., 0] * b[..., 2], out=out[..., 1])
+    np.subtract(a[..., 0] * b[..., 1], a[..., 1] * b[..., 0], out=out[..., 2])
+    return out
+
+
 def unit_vector(name: str, v) -> np.ndarray:
     """``v`` as a finite unit 3-vector, or :class:`InputError`.
 

@@ -33,7 +33,7 @@ import numpy as np
 from scipy import ndimage
 
 from .errors import InputError
-from .geometry3d import as_pose3d, as_target3d
+from .geometry3d import as_pose3d, as_target3d, cross
 from .validate import KAPPA_CONSISTENCY, KAPPA_RATE_RTOL, KAPPA_RTOL, SPACING_RTOL, START_TOL, THETA_TOL
 from .validate import dense_step  # noqa: F401  (re-exported: the 3-D planners' dense spacing)
 from .validate import ValidationReport, Violation, _report_runs, stride_for
@@ -67,16 +67,6 @@ def _norm(v, keepdims=False):
     return n[..., None] if keepdims else n
 
 
-def _cross(a, b):
-    """``np.cross`` of 3-vectors along the last axis (the same products and differences)."""
-    a, b = np.broadcast_arrays(a, b)
-    out = np.empty(a.shape, dtype=np.result_type(a, b))
-    np.subtract(a[..., 1] * b[..., 2], a[..., 2] * b[..., 1], out=out[..., 0])
-    np.subtract(a[..., 2] * b[..., 0], a[..., 0] * b[..., 2], out=out[..., 1])
-    np.subtract(a[..., 0] * b[..., 1], a[..., 1] * b[..., 0], out=out[..., 2])
-    return out
-
-
 def _sorted_unique(a):
     """``np.unique`` of a non-decreasing integer array, without its sort."""
     return a[np.concatenate([[True], a[1:] != a[:-1]])] if a.size else a
@@ -88,8 +78,7 @@ def _unit(v):
 
 def _angle(a, b):
     """Angles (rad) between rows of a and b, accurate for small angles."""
-    cross = _norm(_cross(a, b))
-    return np.arctan2(cross, _dot(a, b))
+    return np.arctan2(_norm(cross(a, b)), _dot(a, b))
 
 
 def geometric_curvature(points, s):
@@ -142,10 +131,10 @@ def _angles_above(a, b, limit):
     exceeds ``limit`` (an array of values in (0, π/2)), with the arctangent (most of a
     dense curve's check) only where a·b ≤ 0 or ``|a × b| > limit · a·b`` (elsewhere the
     angle is at most its tangent, |a × b| / a·b ≤ limit, and that bound is returned)."""
-    cross, dot = _norm(_cross(a, b)), _dot(a, b)
-    near = (dot <= 0) | (cross > limit * dot)
-    angle = cross / np.where(near, 1.0, dot)
-    angle[near] = np.arctan2(cross[near], dot[near])
+    sin, dot = _norm(cross(a, b)), _dot(a, b)
+    near = (dot <= 0) | (sin > limit * dot)
+    angle = sin / np.where(near, 1.0, dot)
+    angle[near] = np.arctan2(sin[near], dot[near])
     return angle, near & (angle > limit)
 
 

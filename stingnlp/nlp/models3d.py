@@ -53,6 +53,7 @@ import casadi as ca
 import numpy as np
 
 # CHAIN_STEP is re-exported: the 3-D curve's chaining step is the 2-D one's
+from ..geometry3d import cross
 from .models import CHAIN_STEP, GAUSS_POINTS, chain_points, chained_displacement, gauss  # noqa: F401
 
 #: Taylor terms (in θ²) of sin θ/θ and (1 − cos θ)/θ²: error < 3e-10 for θ ≤ 0.5 rad.
@@ -288,7 +289,7 @@ class SpatialModel:
 
         t = np.asarray(direction, float)
         a = perpendicular(t)
-        return np.column_stack([t, a, np.cross(t, a)])
+        return np.column_stack([t, a, cross(t, a)])
 
     def start_values(self, pose) -> np.ndarray:
         F = self.start_frame(pose.direction)
@@ -328,7 +329,7 @@ class SpatialModel:
         s = np.linspace(0.0, L, n + 1)
         F0 = self.start_frame(path.tangents[0] / np.linalg.norm(path.tangents[0]))
         T, M = rmf(path.points, F0[:, 0], F0[:, 1])
-        B = np.cross(T, M)
+        B = cross(T, M)
         kv = path.curvature
         sd = np.linspace(0.0, L, max(2, int(L / GUESS_KAPPA_STEP)) + 1)
         ramp = 2 * self.kappa_max / self.kappa_rate_max

@@ -51,7 +51,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..fields import SplineTaylor
-from ..geometry3d import DIRECTION_TOL, Target3D, as_pose3d
+from ..geometry3d import DIRECTION_TOL, Target3D, as_pose3d, cross
 from ..nlp.models3d import SpatialModel
 from ..nlp.problem import Constraint, Parameter, Problem, Query, standard_problem
 from ..nlp.refine import record_attempt, solve_or_retry_on_2n, solve_refined
@@ -155,7 +155,7 @@ def _arrival(target) -> np.ndarray:
     """The arrival parameters (d, e_a, e_b): 9 values (any frame for a free target)."""
     d = np.asarray(target.direction if target.direction is not None else (1.0, 0.0, 0.0), float)
     a = perpendicular(d)
-    return np.concatenate([d, a, np.cross(d, a)])
+    return np.concatenate([d, a, cross(d, a)])
 
 
 def arrival_settings(target) -> dict:

@@ -30,6 +30,7 @@ import math
 import numpy as np
 from scipy.optimize import least_squares
 
+from ..geometry3d import cross
 from ..result import Status
 from ._common import result
 from .arcs3d import perpendicular
@@ -63,7 +64,7 @@ FIT_REGULARISATION = (0.05, 1e-5)
 def arcs_to_profile(arcs, t0):
     """Body-frame profile of an arc chain: arrays ``kappa`` (1/mm), ``psi`` (rad) and
     ``length`` (mm) per arc, and the start frame (3, 3) with columns T, M1, M2."""
-    f0 = np.column_stack([t0, perpendicular(t0), np.cross(t0, perpendicular(t0))])
+    f0 = np.column_stack([t0, perpendicular(t0), cross(t0, perpendicular(t0))])
     f = f0.copy()
     kap, psi, lens = [], [], []
     for a in arcs:
@@ -73,7 +74,7 @@ def arcs_to_profile(arcs, t0):
         psi.append(ang)
         lens.append(a.length)
         if a.kappa > 0:
-            b = np.cross(f[:, 0], n)
+            b = cross(f[:, 0], n)
             f = _rotate(f, b / np.linalg.norm(b), a.kappa * a.length)
     return np.array(kap), np.array(psi), np.array(lens), f0
 
