@@ -289,8 +289,11 @@ class Transcription:
         warm = {**cold, **IPOPT_WARM_OPTIONS}
         self.solver = ca.nlpsol("stingnlp_nlp", "ipopt", nlp, dict(opts, ipopt=cold))
         self.solver_warm = ca.nlpsol("stingnlp_nlp_warm", "ipopt", nlp, dict(opts, ipopt=warm))
+        # the numpy calls of the solvers, the costs and the oracles that seat the epigraphs
+        # (:mod:`~stingnlp.nlp.fastcall`; their buffers are part of the build)
+        self._calls = {name: NumpyCall(getattr(self, name)) for name in ("solver", "solver_warm", "cost")}
+        self._oracles = tuple(NumpyCall(self.solver.get_function(f)) for f in ("nlp_g", "nlp_grad_f"))
         self.build_time = time.perf_counter() - t0
-        self._oracles: Any = None
 
     def _scales(self, model) -> np.ndarray | None:
         """Per-entry scale of the decision vector from ``model.scale(block)`` (1 for the
@@ -345,8 +348,6 @@ class Transcription:
         blocks = [c for c in self.problem.path_constraints if c.epigraph]
         if not blocks:
             return values, lam
-        if self._oracles is None:
-            self._oracles = tuple(NumpyCall(self.solver.get_function(f)) for f in ("nlp_g", "nlp_grad_f"))
         w = self.pack(values)
         sc = np.ones(w.size) if self.scale is None else self.scale
         g = next(iter(self._oracles[0](w / sc, p).values()))
@@ -374,7 +375,7 @@ class Transcription:
 
     def terms(self, w, p) -> tuple[float, dict]:
         """The objective and its named weighted terms at ``w`` for parameters ``p``."""
-        J, t = self._call("cost")(w, p).values()
+        J, t = self._calls["cost"](w, p).values()
         return float(J[0]), dict(zip(self.term_names, np.ravel(t).tolist()))
 
     # ------------------------------------------------------------------ solving
@@ -387,7 +388,7 @@ class Transcription:
         warm = lam is not None
         if warm:
             args.update(lam_x0=np.asarray(lam[0]) * sc, lam_g0=lam[1])
-        solver = self._call("solver_warm" if warm else "solver")
+        solver = self._calls["solver_warm" if warm else "solver"]
         t0 = time.perf_counter()
         out = solver(**args)
         dt = time.perf_counter() - t0
@@ -396,14 +397,6 @@ class Transcription:
         return Attempt(self.n, st.get("return_status", "?"), bool(st.get("success", False)),
                        int(st.get("iter_count", -1)), dt, float(settings.get("margin", np.nan)), w,
                        out["lam_x"] / sc, out["lam_g"], np.asarray(p), float(out["f"][0]), self.x.unpack(w))
-
-    def _call(self, name: str) -> NumpyCall:
-        """The function ``name`` (an attribute: ``solver``, ``cost``, ...) called
-        through its buffers (:mod:`~stingnlp.nlp.fastcall`), built once."""
-        calls = self.__dict__.setdefault("_calls", {})
-        if name not in calls:
-            calls[name] = NumpyCall(getattr(self, name))
-        return calls[name]
 
     def dense_violations(self, attempt: Attempt, query: Query, states: dict, fields) -> dict[str, float]:
         """The ``dense`` path constraints that a solution breaks between the field points:

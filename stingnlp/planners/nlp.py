@@ -54,6 +54,7 @@ from ..weights import NLP_WEIGHTS, check_weights
 from ._common import Stopwatch, as_rng, check_ds, check_inputs, finish, result, starts_with
 from .nlp_options import WARM_STARTS, NLPOptions  # noqa: F401  (re-exported: the public options)
 from .nlp_paths import _as_paths, _remainder, _with_corridors, exact_curve, same_homotopy
+from .nlp_project import projected_replan
 
 #: Mesh sizes are rounded up to a multiple of this many intervals, so that nearby
 #: queries share a solver.
@@ -229,8 +230,6 @@ class NLPPlanner:
         weights = previous.info.get("weights", self.weights)
         plain = not (self.options.extra_costs or self.options.extra_constraints)
         if self.options.replan_project and plain:
-            from .nlp_project import projected_replan
-
             projected = projected_replan(self, previous, start, target, ds, entry_curvature, sw)
             if projected is not None:
                 return projected

@@ -63,6 +63,7 @@ from ._common import Stopwatch, as_rng, check_ds, result, starts_with
 from .arcs3d import perpendicular
 from .nlp import _as_paths as _as_paths2d
 from .nlp import MARGIN_STEP_MM, MESH_BUCKET, NLP_WEIGHTS, NLPOptions
+from .nlp_project import projected_replan
 from .rrt3d import check_inputs3d, make_path, validate_path
 
 METHOD = "nlp"
@@ -392,8 +393,6 @@ class NLP3DPlanner:
             k_tip = (float(values["k1"][0]), float(values["k2"][0]))
         plain = not (self.options.extra_costs or self.options.extra_constraints)
         if self.options.replan_project and plain and exact:
-            from .nlp_project import projected_replan
-
             k0 = measured if measured is not None else (k_tip if PIN_KAPPA else None)
             projected = projected_replan(self, previous, start, target, ds, k0, sw, remaining={n: values})
             if projected is not None:
