@@ -58,6 +58,7 @@ from ..nlp.refine import record_attempt, solve_or_retry_on_2n, solve_refined
 from ..nlp.transcription import Attempt, Transcription
 from ..nlp.warm import moved_duals, remaining_values
 from ..result import PlanResult, Status
+from ..validate import dense_step
 from ..weights import check_weights
 from ._common import Stopwatch, as_rng, check_ds, result, starts_with
 from .arcs3d import perpendicular
@@ -290,10 +291,14 @@ class NLP3DPlanner:
         return self._validated(self.model.curve(att.values, start), start, target, ds)
 
     def _validated(self, curve, start, target, ds):
-        """``curve`` sampled at spacing ≤ ``ds`` and validated, itself at ``dense_step``."""
-        path = make_path(*_samples(curve, ds), METHOD, start, target, self.probe, volume=self.volume)
-        report = validate_path(path, self.volume, self.probe, start, target, ds=ds,
-                               dense=lambda step: _samples(curve, step))
+        """``curve`` sampled at spacing ≤ ``ds`` and validated, itself at ``dense_step``
+        or finer: on a grid that holds the path's samples (every k-th), so that one
+        evaluation serves both."""
+        m = max(1, int(math.ceil(curve.length / ds - 1e-9)))
+        k = max(1, int(math.ceil(curve.length / m / dense_step(self.probe, curve.length) - 1e-9)))
+        dense = _samples(curve, curve.length / (m * k))
+        path = make_path(*(a[::k] for a in dense), METHOD, start, target, self.probe, volume=self.volume)
+        report = validate_path(path, self.volume, self.probe, start, target, ds=ds, dense=lambda step: dense)
         return path, report, curve
 
     def _optimise(self, start, target, guess, n, weights, ds, sw, lam=None, kappa0=None, reserve=0.0):
