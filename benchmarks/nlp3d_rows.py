@@ -5,8 +5,9 @@ planner.  Per case and seed: status, validity (validate3d, no waiver, re-checked
 time, the time with everything built (minus solver construction), risk, the warm start's
 risk, length.  Replanning: from the seed-0 solution, a tip 0.3 mm and 0.5° off the path at
 30 % of its length; the warm replan against a fresh query from that tip (solvers built),
-with the replan's stages and iterations, and a projected replan's J against IPOPT's replan from
-the same tip (not timed).
+each the median of :data:`REPLAN_REPEATS` calls (a controller replans at its rate; the
+first calls' times and ratio are kept too), with the replan's stages and iterations, and a
+projected replan's J against IPOPT's replan from the same tip (not timed).
 Scaling: the bundled volume and its ×2 refinement, each in its own process (peak RSS).
 """
 
@@ -32,6 +33,8 @@ from stingnlp.validate3d import validate3d  # noqa: E402
 
 #: Tip perturbation of the replanning test: lateral offset (mm) and rotation (deg).
 REPLAN_OFFSET_MM, REPLAN_ROT_DEG, REPLAN_AT = 0.3, 0.5, 0.3
+#: Calls of the replan and of the fresh query from its tip (each timed; medians compared).
+REPLAN_REPEATS = 3
 
 
 def nlp_case(vol, probe, start, target, seed, ds):
@@ -68,12 +71,17 @@ def tip_pose3d(path, at=REPLAN_AT, offset=REPLAN_OFFSET_MM, deg=REPLAN_ROT_DEG, 
 def replan_case(vol, probe, res, target, ds):
     tip = tip_pose3d(res.path)
     pl = planner_for3d(vol, probe)
-    t0 = time.perf_counter()
-    r = pl.replan(res, tip, rng=0, ds=ds)
-    t_replan = time.perf_counter() - t0
+    built, first = [], None
+    for _ in range(REPLAN_REPEATS):        # the same replan (deterministic), timed each time
+        t0 = time.perf_counter()
+        r = pl.replan(res, tip, rng=0, ds=ds)
+        t_replan = time.perf_counter() - t0
+        built.append(t_replan - r.timings.get("build", 0.0))
+        first = first or (t_replan, r)
     ok = r.path is not None and r.ok and validate3d(r.path, vol, probe, tip, target).ok
-    rec = {"replan_time": t_replan, "replan_built": t_replan - r.timings.get("build", 0.0), "replan_ok": bool(ok),
-           "replan_attempts": r.info.get("attempts"), "replan_stages": {k: float(v) for k, v in r.timings.items()},
+    rec = {"replan_time": first[0], "replan_built": float(np.median(built)), "replan_first_built": built[0],
+           "replan_built_calls": built, "replan_ok": bool(ok), "replan_attempts": r.info.get("attempts"),
+           "replan_stages": {k: float(v) for k, v in first[1].timings.items()},
            "replan_iterations": r.info.get("iterations"), "replan_projected": bool(r.info.get("projected"))}
     if ok and r.info.get("projected"):
         # the replan re-optimised by IPOPT from the same tip (not timed): J of the projection against it
@@ -82,9 +90,14 @@ def replan_case(vol, probe, res, target, ds):
             rec["replan_j_over_ipopt"] = float(r.info["objective"] / other.info["objective"])
     # a fresh query from the same tip with everything built (the warm start included)
     try:
-        t0 = time.perf_counter()
-        f = pl.plan(tip, target, rng=0, ds=ds)
-        rec.update(fresh_time=time.perf_counter() - t0, fresh_built=time.perf_counter() - t0 - f.timings.get("build", 0.0),
+        fresh = []
+        for _ in range(REPLAN_REPEATS):
+            t0 = time.perf_counter()
+            f = pl.plan(tip, target, rng=0, ds=ds)
+            t_fresh = time.perf_counter() - t0
+            fresh.append(t_fresh - f.timings.get("build", 0.0))
+            rec.setdefault("fresh_time", t_fresh)
+        rec.update(fresh_built=float(np.median(fresh)), fresh_first_built=fresh[0], fresh_built_calls=fresh,
                    fresh_ok=bool(f.ok))
     except Exception as exc:       # e.g. the tip is refused as an entry
         rec.update(fresh_error=str(exc))
@@ -108,6 +121,8 @@ def summarise_nlp(rows, ompl_name="ompl-rrt"):
     lb = [r["length"] / row["lower_bound"] for row in rows for r in row.get("nlp_seeds", []) if r["valid"]]
     rp = [row["replan"] for row in rows if "replan" in row]
     rr = [r["replan_built"] / r["fresh_built"] for r in rp if r["replan_ok"] and r.get("fresh_ok")]
+    rr1 = [r["replan_first_built"] / r["fresh_first_built"] for r in rp
+           if r["replan_ok"] and r.get("fresh_ok") and "replan_first_built" in r]
     return {
         "queries": len(recs), "valid": len(solved), "found": sum(r["found"] for r in recs),
         "rate_ok_of_found": f"{sum(r['rate_ok'] for r in recs if r['found'])}/{sum(r['found'] for r in recs)}",
@@ -125,6 +140,8 @@ def summarise_nlp(rows, ompl_name="ompl-rrt"):
         "median_replan_s": float(np.median([r["replan_built"] for r in rp if r["replan_ok"]])) if rp else math.nan,
         "median_fresh_s": float(np.median([r["fresh_built"] for r in rp if r.get("fresh_ok")])) if rp else math.nan,
         "median_replan_over_fresh": float(np.median(rr)) if rr else math.nan,
+        "median_first_replan_over_first_fresh": float(np.median(rr1)) if rr1 else math.nan,
+        "replan_repeats": REPLAN_REPEATS,
         "replans_projected": sum(bool(r.get("replan_projected")) for r in rp if r["replan_ok"]),
         "projected_j_over_ipopt": [float(np.median(jr)), float(np.max(jr))] if (jr := [
             r["replan_j_over_ipopt"] for r in rp if "replan_j_over_ipopt" in r]) else None,
@@ -142,7 +159,8 @@ def table_nlp(s) -> str:
         f"  risk / OMPL RRT's: {s['median_risk_over_ompl_rrt']:.3f}; risk / warm start's: "
         f"{s['median_risk_over_warm_start']:.3f}; length / planar LB: {s['median_length_over_lb']:.3f}",
         f"  replans: {s['replan_success']}/{s['replans']} valid; median {s['median_replan_s']:.3f} s vs fresh "
-        f"{s['median_fresh_s']:.3f} s; ratio median {s['median_replan_over_fresh']:.2f}; "
+        f"{s['median_fresh_s']:.3f} s (each the median of {s.get('replan_repeats', 1)} calls); ratio median "
+        f"{s['median_replan_over_fresh']:.2f} (first calls: {s.get('median_first_replan_over_first_fresh', math.nan):.2f}); "
         f"{s.get('replans_projected', 0)} projected, J / IPOPT's replan from the same tip (median, max) "
         f"{s.get('projected_j_over_ipopt')}",
     ])
