@@ -48,10 +48,10 @@ from .nlp_paths import exact_curve
 #: coronal-default's replans the error falls 2.4 mm, 0.2, 8e-4, 2e-8, 5e-13; on 3-D
 #: replans (five bundled-volume cases, four tips each) 0.5-1 mm, 5e-3-2e-2, 4e-7-3e-5,
 #: then 1e-13, the discs' excess 1e-2, 1e-4, 1e-7, 1e-13 where they are active.  These
-#: stop a step earlier than 1e-7 mm / 1e-10 did (one step, a dense QP, is a quarter of a
-#: projection); they are far below IPOPT's own constraint tolerance (1e-4) and the
-#: validator's (target 0.5 mm, κ 1e-3 κmax), and the nodes are integrated exactly
-#: whatever the end's error.
+#: stop one step earlier than 1e-7 mm / 1e-10 did on each of those 20 tips (16 of them
+#: after 2 steps instead of 3; a step is one shooting evaluation and one QP); they are far
+#: below IPOPT's own constraint tolerance (1e-4) and the validator's (target 0.5 mm, κ
+#: 1e-3 κmax), and the nodes are integrated exactly whatever the end's error.
 MAX_STEPS = 8
 TOL_MM = 1e-5
 TOL_RAD = 1e-7
