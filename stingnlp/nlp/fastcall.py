@@ -20,16 +20,18 @@ class NumpyCall:
     """``f`` called on numpy arrays: ``call(*args, name=array, ...)`` (arguments in
     ``f``'s order, or by name) returns name → dense numpy array of every result (a copy,
     shaped as the result; column vectors flattened).  Arguments are dense arrays of the
-    argument's shape (or any shape with as many entries, read column-major); ones not
-    given take the function's defaults."""
+    argument's shape (a matrix of another shape is refused: it would be read column-major
+    as another matrix), flat arrays of as many entries (read column-major) or scalars
+    (every entry); ones not given take the function's defaults."""
 
     def __init__(self, f):
         self.f = f
         self._buf, self._eval = f.buffer()
         self._names_in = list(f.name_in())
-        self._in, self._in_idx, self._defaults = [], [], []
+        self._in, self._in_idx, self._defaults, self._in_shape = [], [], [], []
         for j in range(f.n_in()):
             sp = f.sparsity_in(j)
+            self._in_shape.append((sp.size1(), sp.size2()))
             a = np.zeros(sp.nnz())
             self._in.append(a)
             self._in_idx.append(None if sp.is_dense() else np.asarray(sp.find(), dtype=np.intp))
@@ -52,7 +54,10 @@ class NumpyCall:
             if a is None:
                 self._in[j][:] = self._defaults[j]
                 continue
-            v = np.ravel(np.asarray(a, dtype=float), order="F")
+            a = np.asarray(a, dtype=float)
+            if a.ndim == 2 and a.shape != self._in_shape[j]:
+                raise ValueError(f"{self.f.name()}: argument {name} expected shape {self._in_shape[j]}, got {a.shape}")
+            v = np.ravel(a, order="F")
             idx = self._in_idx[j]
             self._in[j][:] = v if idx is None else v[idx]
         self._eval()
