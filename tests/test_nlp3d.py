@@ -72,6 +72,35 @@ def test_symbolic_propagation_matches_numeric_and_stays_orthonormal():
     assert np.allclose(Fn.T @ Fn, np.eye(3), atol=1e-12)
 
 
+def test_the_path_and_its_dense_curve_come_from_one_grid_at_the_validators_step(solved, vol, monkeypatch):
+    # _validated evaluates the solved curve once, on a grid at dense_step or finer that
+    # holds the path's samples; the validator gets that grid as the dense curve
+    from stingnlp.planners import nlp3d
+    from stingnlp.validate import dense_step
+
+    seen = {}
+
+    def spy(path, volume, probe, start, target, ds=None, dense=None, **kw):
+        seen["dense"] = dense(dense_step(probe, path.length))
+        return validate3d(path, volume, probe, start, target, ds=ds, dense=seen["dense"])
+
+    monkeypatch.setattr(nlp3d, "validate_path", spy)
+    planner = planner_for3d(vol, PROBE)
+    curve = solved.info["curve"]
+    start, target = vol.check_query(START, TARGET, PROBE)
+    path, report, _ = planner._validated(curve, start, target, 0.5)
+    s, pts, tan, cur = seen["dense"]
+    k = (len(s) - 1) // (len(path.s) - 1)
+    assert k * (len(path.s) - 1) == len(s) - 1 and k > 10
+    assert np.diff(s).max() <= dense_step(PROBE, curve.length) * (1 + 1e-12)
+    assert np.array_equal(path.s, s[::k]) and np.array_equal(path.points, pts[::k])
+    assert np.diff(path.s).max() <= 0.5
+    # the points are the curve's own, each evaluated on its own too
+    p_own, _, _ = curve(path.s)
+    assert np.allclose(path.points, p_own, atol=1e-10)
+    assert report.ok and report == validate3d(path, vol, PROBE, start, target, ds=0.5, dense=seen["dense"])
+
+
 def test_chained_dense_positions_equal_each_samples_own_quadrature(solved):
     # SpatialCurve chains short Gauss integrals between the samples of a dense grid; a
     # coarse or unsorted grid integrates each sample from its node: the same curve
