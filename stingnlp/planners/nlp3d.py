@@ -112,7 +112,7 @@ PIN_KAPPA = True
 #: ``benchmarks/replan3d_tips.py`` (six tips per case: 0.15-0.6 of the path, 0.3-1 mm
 #: off, 0-0.5° turned, four directions; the 21 bundled-volume cases with a seed-0 plan):
 #: replans valid 124 of 126 from plans with this reserve, 110 of 126 from plans at the
-#: full κmax (a failure took 5-23 s; from 10 of those 16 tips a fresh query, κ(0) free,
+#: full κmax (a failure took 4-23 s over the last two runs; from 10 of those 16 tips a fresh query, κ(0) free,
 #: solves).  One of the 21 plans (hard_r50_00) needs the full κmax: a warm start with no
 #: valid path within the reserve is solved again without it.  Cost (compare3d.py): risk
 #: 0.73x OMPL RRT's median, was 0.69x.
