@@ -54,6 +54,12 @@ CLEARANCE_STEP = 0.1
 WAIVABLE = ("kappa_rate",)
 
 
+def _diff(a):
+    """``np.diff(a, axis=0)`` (the same subtraction, without its generic set-up)."""
+    a = np.asarray(a)
+    return a[1:] - a[:-1]
+
+
 def _dot(a, b):
     """``np.sum(a * b, axis=-1)`` of 3-vectors, the same sum in the same order, without
     numpy's slow reduction along a short last axis (about half this module's time on a
@@ -101,15 +107,15 @@ def geometric_curvature(points, s):
     rate : ndarray (N-3,)
         |(I − T Tᵀ) Δk/Δs| with T the chord between the two samples.
     """
-    c = np.diff(points, axis=0)
+    c = _diff(points)
     cu = _unit(c)
-    h = np.diff(s)
+    h = _diff(s)
     turn = _angle(cu[:-1], cu[1:])
     span = 0.5 * (h[1:] + h[:-1])
     kvec = (turn / span)[:, None] * _unit(cu[1:] - cu[:-1])
     sk = s[1:-1] + 0.25 * (h[1:] - h[:-1])
     if len(sk) > 1:
-        dk = np.diff(kvec, axis=0) / np.diff(sk)[:, None]
+        dk = _diff(kvec) / _diff(sk)[:, None]
         t = cu[1:-1]
         dk -= _dot(dk, t)[:, None] * t
         rate = _norm(dk)
@@ -120,7 +126,7 @@ def geometric_curvature(points, s):
 
 def _stored_rate(s, T, K, t=None):
     """|(I − t tᵀ) ΔK/Δs| per step, t the steps' mean tangents (given, or from ``T``)."""
-    dk = np.diff(K, axis=0) / np.diff(s)[:, None]
+    dk = _diff(K) / _diff(s)[:, None]
     t = _unit(T[1:] + T[:-1]) if t is None else t
     dk -= _dot(dk, t)[:, None] * t
     return _norm(dk)
@@ -148,19 +154,21 @@ def _curvature_checks(out, s, P, T, K, start_dir, probe, check_rate, where):
     kmax, rmax = probe.kappa_max, probe.kappa_rate_max
     # from the chords of every m-th sample (chords ≥ GEOMETRY_MIN_STEP, as in 2-D, so
     # that rounding of the positions cannot pass for curvature rate on a fine curve)
-    m = stride_for(np.diff(s))
+    h = _diff(s)
+    m = stride_for(h)
     sel = _sorted_unique(np.round(np.linspace(0, len(s) - 1, max(1, (len(s) - 1) // m) + 1)).astype(int))
     ss, Ps = s[sel], P[sel]
-    hs = np.diff(ss)
+    hs = _diff(ss)
     sk, kg, sr, rate = geometric_curvature(Ps, ss)
     kgn = _norm(kg)
     _report_runs(out, "kappa", sk, kgn, kmax, kgn > kmax * (1 + KAPPA_RTOL), detail="chord turning" + tag)
-    if m > 1:
+    last = (len(s) - 1) % m
+    if last:
         # the rate on chords of exactly m samples: the selection above mixes chords of m
         # and m + 1 samples, whose chord-midpoint errors (∝ κ′·h²) differ and leave about
         # 1 % at κ′max in the rate.  Two phases: one from the first sample, one ending at
-        # the last, so that both ends are covered.
-        last = (len(s) - 1) % m
+        # the last, so that both ends are covered.  (With m dividing the steps, the
+        # selection is the one phase: every m-th sample.)
         phases = [geometric_curvature(P[r::m], s[r::m])[2:] for r in sorted({0, last})]
         sr, rate = (np.concatenate(a) for a in zip(*phases))
         order = np.argsort(sr, kind="stable")
@@ -170,7 +178,7 @@ def _curvature_checks(out, s, P, T, K, start_dir, probe, check_rate, where):
                      detail="chord turning" + tag)
 
     # the ends: first chord against the start direction, last chord against the arrival
-    cs = _unit(np.diff(Ps, axis=0))
+    cs = _unit(_diff(Ps))
     for tan, c, hj, side in ((start_dir, cs[0], hs[0], 0), (T[-1], cs[-1], hs[-1], -1)):
         ang = float(_angle(tan, c))
         k_end = 2.0 * ang / hj
@@ -195,15 +203,14 @@ def _curvature_checks(out, s, P, T, K, start_dir, probe, check_rate, where):
     if check_rate:
         _report_runs(out, "kappa_rate", s[:-1], srate, rmax, srate > rmax * (1 + KAPPA_RATE_RTOL),
                      detail="stored curvature differences" + tag)
-    h = np.diff(s)
-    dK = _norm(np.diff(K, axis=0))
-    dt, bad_t = _angles_above(_unit(np.diff(P, axis=0)), t_mid, TANGENT_TOL + 0.25 * dK * h)
+    dK = _norm(_diff(K))
+    dt, bad_t = _angles_above(_unit(_diff(P)), t_mid, TANGENT_TOL + 0.25 * dK * h)
     _report_runs(out, "tangent_consistency", s[:-1], dt, TANGENT_TOL, bad_t, detail=where)
     if len(kg):
         # the stored curvature may change over the strided chords around a sample
         hi = ndimage.maximum_filter1d(Kn, 2 * m + 1, mode="nearest")[sel[1:-1]]
         lo = ndimage.minimum_filter1d(Kn, 2 * m + 1, mode="nearest")[sel[1:-1]]
-        dKs = _norm(np.diff(K[sel], axis=0))
+        dKs = _norm(_diff(K[sel]))
         local = np.maximum(np.maximum(dKs[:-1], dKs[1:]), hi - lo)
         dk = _norm(kg - K[sel[1:-1]])
         _report_runs(out, "kappa_consistency", sk, dk, KAPPA_CONSISTENCY * kmax, dk > KAPPA_CONSISTENCY * kmax + local,
@@ -216,14 +223,14 @@ def _collision(out, s, P, volume, probe, where):
     """Collision on the trilinear clearance along the chords (≤ CLEARANCE_STEP); returns
     the clearance and the entry mask of the densified points."""
     tag = f"; {where}" if where else ""
-    h = np.diff(s)
+    h = _diff(s)
     n = len(h)
     m = np.maximum(1, np.ceil(h / CLEARANCE_STEP).astype(int))
     idx = np.repeat(np.arange(n), m)
     first = np.repeat(np.cumsum(m) - m, m)              # each chord's first sub-point
     frac = (np.arange(idx.size) - first) / np.repeat(m, m)
     sd = np.append(s[idx] + frac * h[idx], s[-1])
-    pd = np.vstack([P[idx] + frac[:, None] * np.diff(P, axis=0)[idx], P[-1:]])
+    pd = np.vstack([P[idx] + frac[:, None] * _diff(P)[idx], P[-1:]])
     entry = sd < probe.diameter
     clear = volume.clearance(pd)
     hit = clear < 0
@@ -239,7 +246,7 @@ def _at_clearance_step(s, P):
     collision test needs: one at or before each multiple of CLEARANCE_STEP / 2, and the
     last, so that consecutive ones are < CLEARANCE_STEP apart and are points of the curve
     (its chords between them are not tested, its points are).  Other curves: all."""
-    h = np.diff(s)
+    h = _diff(s)
     half = 0.5 * CLEARANCE_STEP
     if len(h) == 0 or float(h.max()) > half:
         return s, P
@@ -261,7 +268,7 @@ def _as_dense(dense):
         raise InputError(f"dense: expected at least 2 samples and (m, 3) arrays of m = {len(s)} rows, got "
                          f"{[a.shape for a in arrs]}")
     s = s - s[0]
-    keep = np.concatenate([[True], np.diff(s) > 0])
+    keep = np.concatenate([[True], _diff(s) > 0])
     if keep.all():          # (no junctions: no copies)
         return s, arrs[0], _unit(arrs[1]), arrs[2]
     return s[keep], arrs[0][keep], _unit(arrs[1][keep]), arrs[2][keep]
@@ -303,7 +310,7 @@ def validate3d(path, volume, probe, start, target, *, waive=(), ds=None, dense=N
     out: list[Violation] = []
     s, P = path.s, path.points
     T, K = _unit(path.tangents), path.curvature
-    h = np.diff(s)
+    h = _diff(s)
     n = len(h)
     kmax = probe.kappa_max
     check_rate = "kappa_rate" not in waived
@@ -317,7 +324,7 @@ def validate3d(path, volume, probe, start, target, *, waive=(), ds=None, dense=N
     if n > 1:
         bad = np.append(bad, h[-1] > ds0 * (1 + SPACING_RTOL))
     _report_runs(out, "spacing", s[:-1], np.abs(h - ds0)[: len(bad)], ds0, bad, detail="non-uniform steps")
-    chord = _norm(np.diff(P, axis=0))
+    chord = _norm(_diff(P))
     err = np.abs(chord - h)
     _report_runs(out, "spacing", s[:-1], err, SPACING_RTOL, err > SPACING_RTOL * h + kmax ** 2 * h ** 3 / 24,
                  detail="chord length differs from Δs")

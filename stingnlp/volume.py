@@ -244,10 +244,17 @@ class Volume:
 
     def inside(self, xyz) -> np.ndarray:
         """Whether points lie in the volume's box (voxel cubes' union), (…,) bool."""
-        v = self.world_to_voxel(xyz)
-        n = np.asarray(self.shape, float)
-        ok = np.all((v >= -0.5) & (v < n - 0.5), axis=-1)
-        return ok & np.all(np.isfinite(v), axis=-1)
+        return self._inside_voxel(self.world_to_voxel(xyz))
+
+    def _inside_voxel(self, v):
+        """:meth:`inside` of continuous voxel indices ``v`` (NaN: outside)."""
+        n = self._shape_f
+        return ((v[..., 0] >= -0.5) & (v[..., 0] < n[0] - 0.5) & (v[..., 1] >= -0.5) & (v[..., 1] < n[1] - 0.5)
+                & (v[..., 2] >= -0.5) & (v[..., 2] < n[2] - 0.5))
+
+    @cached_property
+    def _shape_f(self) -> tuple:
+        return tuple(float(k) for k in self.shape)
 
     @property
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
@@ -261,8 +268,8 @@ class Volume:
     # ------------------------------------------------------------------ queries
     def _nearest(self, xyz):
         v = self.world_to_voxel(xyz)
-        ok = self.inside(xyz)
-        idx = np.where(ok[..., None], np.rint(np.nan_to_num(v)), 0).astype(int)
+        ok = self._inside_voxel(v)
+        idx = np.where(ok[..., None], np.rint(v), 0).astype(int)    # (NaN: not ok)
         return ok, idx
 
     def level_at(self, xyz) -> np.ndarray:
@@ -282,7 +289,8 @@ class Volume:
     def _trilinear(self, grid, xyz, pad):
         xyz = np.asarray(xyz, float)
         v = self.world_to_voxel(xyz).reshape(-1, 3) + pad
-        v = np.nan_to_num(v, nan=-1e9)
+        if not np.isfinite(v).all():
+            v = np.nan_to_num(v, nan=-1e9)
         val = ndimage.map_coordinates(grid, v.T, order=1, mode="nearest", output=np.float64)
         return val.reshape(xyz.shape[:-1]), v
 
@@ -482,16 +490,19 @@ class Volume:
         start, target = as_pose3d(start), as_target3d(target)
         if probe is not None:
             self.check_probe(probe)
-        lo, hi = self.bounds
-        for what, p in (("start", start.position), ("target", target.position)):
-            if not bool(self.inside(p)):
+        for what, p, ok in zip(("start", "target"), (start.position, target.position),
+                               self.inside(np.array([start.position, target.position]))):
+            if not ok:
+                lo, hi = self.bounds
                 raise InputError(f"{what}: expected a point inside the volume (box {np.round(lo, 1).tolist()} .. "
                                  f"{np.round(hi, 1).tolist()} mm), got {p.tolist()}")
-        if bool(self.in_avoid(start.position)):
-            raise InputError(f"start: expected a point outside 'avoid', got {start.position.tolist()} inside it")
+        # the start and, for an entry, the straight first step from it
         step = max(self.probe_diameter, float(self.spacing.max()))
-        line = start.position + np.linspace(0.0, step, 9)[:, None] * start.direction
-        if entry and np.any(self.in_avoid(line)):
+        line = start.position + np.linspace(0.0, step, 9 if entry else 1)[:, None] * start.direction
+        hit = self.in_avoid(line)
+        if hit[0]:
+            raise InputError(f"start: expected a point outside 'avoid', got {start.position.tolist()} inside it")
+        if hit.any():
             raise InputError(f"start: expected a direction into the brain, got {start.direction.tolist()}, "
                              f"which leaves through 'avoid' within {step:g} mm")
         if not bool(self.clearance(target.position) > 0):
