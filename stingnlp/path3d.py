@@ -9,6 +9,7 @@ one from a dense polyline (:meth:`Path3D.from_positions`) or from exact frames
 
 from __future__ import annotations
 
+import copy
 import json
 import math
 import os
@@ -164,7 +165,9 @@ class Path3D(ArcLengthSamples):
         return normal_rate(self.s, self.tangents, self.curvature)
 
     def with_costs(self, costs: dict) -> "Path3D":
-        return replace(self, cost_values=dict(costs))
+        out = copy.copy(self)           # (the arrays are checked and read-only already)
+        object.__setattr__(out, "cost_values", dict(costs))
+        return out
 
     def with_meta(self, **meta) -> "Path3D":
         """A copy with ``method``, ``start``, ``target``, ``probe`` or ``waived`` replaced."""

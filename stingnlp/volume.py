@@ -312,8 +312,8 @@ class Volume:
 
     def risk(self, xyz) -> np.ndarray:
         """Raw risk 0..1 (trilinear on level/5); 1 outside the volume."""
-        val, _ = self._trilinear(self._levels_p, xyz, 1)
-        return np.where(self.inside(xyz), val / AVOID, 1.0)
+        val, v = self._trilinear(self._levels_p, xyz, 1)
+        return np.where(self._inside_voxel(v - 1).reshape(val.shape), val / AVOID, 1.0)
 
     # ------------------------------------------------------------------ CasADi fields
     @cached_property

@@ -292,48 +292,49 @@ def project3d(planner, curve, s0: float, start, target, n: int, kappa0=None, ref
     nz = 2 * n + 3
 
     last = {}       # the last point's node positions and frames: the converged one's, returned
+    node, i = np.arange(n + 1), np.arange(n)
+    lba = np.full(6 + 2 * n + 1, -math.inf)     # the end rows' bounds set per point, the discs' ≤ only
 
     def rows(z):
         out = shoot(z=z, p0=p0, R0=R0)
         end, J, last["P"], last["F"] = out["end"], out["J"], out["P"], out["F"]
         miss = target.position - end[:3]
         a = arrival @ end[3:]
-        K = np.column_stack([z[:n + 1], z[n + 1:2 * n + 2]])
-        disc = np.sum(K ** 2, axis=1) / kmax ** 2                  # ≤ 1 at the nodes
-        dK = np.diff(K, axis=0)
-        rate = np.sum(dK ** 2, axis=1) / (z[-1] * c) ** 2           # ≤ 1 on the intervals
-        Ad = np.zeros((n + 1, nz))
-        Ad[:, :n + 1] = np.diag(2 * K[:, 0] / kmax ** 2)
-        Ad[:, n + 1:2 * n + 2] = np.diag(2 * K[:, 1] / kmax ** 2)
-        Ar = np.zeros((n, nz))
-        w = 2 * dK / (z[-1] * c) ** 2
-        i = np.arange(n)
-        for col, comp in ((0, 0), (n + 1, 1)):
-            Ar[i, col + i] -= w[:, comp]
-            Ar[i, col + i + 1] += w[:, comp]
-        Ar[:, -1] = -2 * rate / z[-1]
+        k1, k2 = z[:n + 1], z[n + 1:2 * n + 2]
+        disc = (k1 * k1 + k2 * k2) / kmax ** 2                      # ≤ 1 at the nodes
+        d1, d2 = k1[1:] - k1[:-1], k2[1:] - k2[:-1]
+        den = (z[-1] * c) ** 2
+        rate = (d1 * d1 + d2 * d2) / den                            # ≤ 1 on the intervals
         done = (float(np.linalg.norm(miss)) <= TOL_MM and np.all(a >= a_lo - TOL_RAD) and np.all(a <= a_hi + TOL_RAD)
                 and disc.max() <= 1 + TOL_DISC and rate.max() <= 1 + TOL_DISC)
-        A = np.vstack([J[:3], arrival @ J[3:], Ad, Ar])
-        lba = np.concatenate([miss, a_lo - a, np.full(2 * n + 1, -math.inf)])
+        # rows: end position (3), arrival (3), the κ discs at the nodes, the κ' discs
+        A = np.zeros((6 + 2 * n + 1, nz))
+        A[:3] = J[:3]
+        A[3:6] = arrival @ J[3:]
+        Ad, Ar = A[6:7 + n], A[7 + n:]
+        Ad[node, node] = 2 * k1 / kmax ** 2
+        Ad[node, n + 1 + node] = 2 * k2 / kmax ** 2
+        w1, w2 = 2 * d1 / den, 2 * d2 / den
+        Ar[i, i], Ar[i, i + 1] = -w1, w1
+        Ar[i, n + 1 + i], Ar[i, n + 2 + i] = -w2, w2
+        Ar[:, -1] = -2 * rate / z[-1]
+        lba[:3], lba[3:6] = miss, a_lo - a
         uba = np.concatenate([miss, a_hi - a, 1.0 - disc, 1.0 - rate])
-        return A, lba, uba, done
+        return A, lba.copy(), uba, done
 
     scale = np.concatenate([np.full(2 * n + 2, kmax), [L0]])
 
     def curvature(z, lam):
         # Σ λ ∇² of the disc rows (κ scaled by κmax; the length's second derivatives left out)
         mu = np.maximum(lam[6:], 0.0)
+        w = 2.0 * mu[n + 1:] * kmax ** 2 / (z[-1] * c) ** 2
+        diag = 2.0 * mu[:n + 1]
+        diag[:-1] += w
+        diag[1:] += w
         H = np.zeros((nz, nz))
         for off in (0, n + 1):
-            i = np.arange(n + 1)
-            H[off + i, off + i] += 2.0 * mu[:n + 1]
-            w = 2.0 * mu[n + 1:] * kmax ** 2 / (z[-1] * c) ** 2
-            j = np.arange(n)
-            H[off + j, off + j] += w
-            H[off + j + 1, off + j + 1] += w
-            H[off + j, off + j + 1] -= w
-            H[off + j + 1, off + j] -= w
+            H[off + node, off + node] = diag
+            H[off + i, off + i + 1] = H[off + i + 1, off + i] = -w
         return H
 
     z = gauss_newton(rows, zref.copy(), zref, scale, lbx, ubx, curvature)
