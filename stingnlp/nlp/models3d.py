@@ -351,8 +351,11 @@ class SpatialModel:
 
     def resize(self, values: dict, n_new: int) -> dict:
         n_old = len(values["x"]) - 1
-        so, sn = np.linspace(0, 1, n_old + 1), np.linspace(0, 1, n_new + 1)
-        out = {k: np.interp(sn, so, values[k]) for k in self.states}
+        if n_new == n_old:      # (np.interp at its own nodes: the same values)
+            out = {k: np.array(values[k], float) for k in self.states}
+        else:
+            so, sn = np.linspace(0, 1, n_old + 1), np.linspace(0, 1, n_new + 1)
+            out = {k: np.interp(sn, so, values[k]) for k in self.states}
         out.update(self._rates(out, float(np.ravel(values["L"])[0]) / n_new))
         return out
 

@@ -225,12 +225,13 @@ def _meshes(planner, length: float) -> list[int]:
 
 
 # ---------------------------------------------------------------------- 3-D
-def _shooting3d(model, n: int) -> ca.Function:
+def _shooting3d(model, n: int) -> tuple[ca.Function, ca.Function]:
     """``(z, p0, R0) -> (end position, end tangent, their Jacobian in z, node positions,
     node frames)`` of the spatial model's κ profile z = (κ1 at the N + 1 nodes, κ2 at
     them, L) from the start position p0 and frame R0 (row-major), by the model's own
     Magnus step with the dense evaluator's quadrature (so that the nodes are where
-    :class:`~stingnlp.nlp.models3d.SpatialCurve` puts them)."""
+    :class:`~stingnlp.nlp.models3d.SpatialCurve` puts them); and the same without the
+    Jacobian (a sixth of the work at N = 24: the check whether a step has converged)."""
     from ..nlp.models3d import DENSE_GAUSS_POINTS as DENSE3D
     from ..nlp.models3d import step
 
@@ -245,14 +246,17 @@ def _shooting3d(model, n: int) -> ca.Function:
         P.append(ca.vertcat(*p))
         F.append(ca.vertcat(*R))
     end = ca.vertcat(P[-1], R[0], R[3], R[6])           # position and tangent (first column)
-    return ca.Function("project_shoot3d", [z, p0, R0], [end, ca.jacobian(end, z), ca.horzcat(*P), ca.horzcat(*F)],
-                       ["z", "p0", "R0"], ["end", "J", "P", "F"])
+    nodes = [ca.horzcat(*P), ca.horzcat(*F)]
+    return (ca.Function("project_shoot3d", [z, p0, R0], [end, ca.jacobian(end, z), *nodes],
+                        ["z", "p0", "R0"], ["end", "J", "P", "F"]),
+            ca.Function("project_end3d", [z, p0, R0], [end, *nodes], ["z", "p0", "R0"], ["end", "P", "F"]))
 
 
-def _shooting(planner, n: int) -> NumpyCall:
-    """The 3-D planner's :func:`_shooting3d` for N = ``n``, built once."""
+def _shooting(planner, n: int) -> tuple[NumpyCall, NumpyCall]:
+    """The 3-D planner's :func:`_shooting3d` for N = ``n`` (with and without the
+    Jacobian), built once."""
     if n not in planner._projectors:
-        planner._projectors[n] = NumpyCall(_shooting3d(planner.model, n))
+        planner._projectors[n] = tuple(NumpyCall(f) for f in _shooting3d(planner.model, n))
     return planner._projectors[n]
 
 
@@ -273,7 +277,7 @@ def project3d(planner, curve, s0: float, start, target, n: int, kappa0=None, ref
     L0 = float(curve.length) - s0
     if not L0 > 0:
         return None
-    shoot = _shooting(planner, n)
+    shoot, shoot_end = _shooting(planner, n)
     if ref is None:
         ref, _ = remaining_values(model, curve, s0, n, start)
     zref = np.concatenate([ref["k1"], ref["k2"], [L0]])
@@ -296,8 +300,9 @@ def project3d(planner, curve, s0: float, start, target, n: int, kappa0=None, ref
     lba = np.full(6 + 2 * n + 1, -math.inf)     # the end rows' bounds set per point, the discs' ≤ only
 
     def rows(z):
-        out = shoot(z=z, p0=p0, R0=R0)
-        end, J, last["P"], last["F"] = out["end"], out["J"], out["P"], out["F"]
+        # after a step, whether it has converged without the Jacobian first
+        out = shoot_end(z=z, p0=p0, R0=R0) if last else shoot(z=z, p0=p0, R0=R0)
+        end, last["P"], last["F"] = out["end"], out["P"], out["F"]
         miss = target.position - end[:3]
         a = arrival @ end[3:]
         k1, k2 = z[:n + 1], z[n + 1:2 * n + 2]
@@ -307,6 +312,9 @@ def project3d(planner, curve, s0: float, start, target, n: int, kappa0=None, ref
         rate = (d1 * d1 + d2 * d2) / den                            # ≤ 1 on the intervals
         done = (float(np.linalg.norm(miss)) <= TOL_MM and np.all(a >= a_lo - TOL_RAD) and np.all(a <= a_hi + TOL_RAD)
                 and disc.max() <= 1 + TOL_DISC and rate.max() <= 1 + TOL_DISC)
+        if done:
+            return None, None, None, True
+        J = out["J"] if "J" in out else shoot(z=z, p0=p0, R0=R0)["J"]
         # rows: end position (3), arrival (3), the κ discs at the nodes, the κ' discs
         A = np.zeros((6 + 2 * n + 1, nz))
         A[:3] = J[:3]
