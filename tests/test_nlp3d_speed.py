@@ -20,7 +20,7 @@ from stingnlp.geometry3d import Pose3D
 from stingnlp.nlp.models3d import FRAME
 from stingnlp.nlp.taylor import FieldTaylor
 from stingnlp.nlp.transcription import Transcription
-from stingnlp.nlp.warm import moved_duals, remaining_values
+from stingnlp.nlp.warm import moved_duals, remaining_kappa, remaining_values
 from stingnlp.planners.nlp3d import DEFAULT_OPTIONS, nlp_field_data, planner_for3d
 from stingnlp.probe import Probe
 from stingnlp.result import Status
@@ -153,6 +153,9 @@ def test_remaining_part_starts_in_the_tips_frame_with_the_same_curvature(planner
     after = frame0[:, 1] * values["k1"][0] + frame0[:, 2] * values["k2"][0]
     assert np.allclose(before, after, atol=1e-9)
     assert values["L"] == pytest.approx(curve.length - s0)
+    # the projection's reference, κ alone: the same numbers
+    alone = remaining_kappa(planner.model, curve, s0, 16, tip)
+    assert np.array_equal(alone["k1"], values["k1"]) and np.array_equal(alone["k2"], values["k2"])
 
 
 @pytest.mark.parametrize("project", [True, False])

@@ -405,6 +405,17 @@ class SpatialCurve:
     def _interval(self, s):
         return np.clip((s // self.h).astype(int), 0, self.n - 1)
 
+    def _located(self, s):
+        """``(s, interval, offset in it)``, s clipped to [0, L]."""
+        s = np.clip(np.atleast_1d(np.asarray(s, float)), 0.0, self.length)
+        i = self._interval(s)
+        return s, i, s - i * self.h
+
+    def kappa(self, s) -> tuple[np.ndarray, np.ndarray]:
+        """(κ1, κ2) at ``s`` (linear in each interval), as :meth:`__call__` gives them."""
+        _, i, sig = self._located(s)
+        return self.k[i, 0] + self.u[i, 0] * sig, self.k[i, 1] + self.u[i, 1] * sig
+
     def __call__(self, s):
         """:func:`step` on arrays: every sample's rotation from its interval's node by
         :func:`magnus_rotation` (the NLP's arithmetic).  Positions: on a dense grid
@@ -430,9 +441,7 @@ class SpatialCurve:
         rotations from them (nine arrays, row-major), positions and (κ1, κ2) (the
         arithmetic of :meth:`__call__`, on one array per matrix entry: numpy's
         products of stacked 3×3 matrices cost more than the rotations)."""
-        s = np.clip(np.atleast_1d(np.asarray(s, float)), 0.0, self.length)
-        i = self._interval(s)
-        sig = s - i * self.h
+        s, i, sig = self._located(s)
         k1, k2, u1, u2 = self.k[i, 0], self.k[i, 1], self.u[i, 0], self.u[i, 1]
         chained, lo, first = chain_points(s, i, sig)
         Rt = self.R.T[:, i]                     # entry 3c + r: column c (T, M1, M2), world axis r

@@ -94,6 +94,15 @@ def moved_duals(attempt, previous, current, s0: float, length: float, twist=(1.0
     return lam_x, lam_g
 
 
+def remaining_kappa(model, curve, s0: float, n: int, tip) -> dict:
+    """``{"k1", "k2"}`` of :func:`remaining_values` of the spatial ``curve`` with the
+    ``tip`` pose, alone (the same numbers: the curvature at the nodes turned to the tip's
+    start frame), without the states it does not need."""
+    k1, k2 = curve.kappa(s0 + np.linspace(0.0, curve.length - s0, n + 1))
+    twist = model.twist_to(curve.states(np.array([s0])), tip)
+    return _rotate({"k1": k1, "k2": k2}, model.normal_pairs, twist)
+
+
 def remaining_values(model, curve, s0: float, n: int, tip=None) -> tuple[dict, tuple]:
     """Block values of the previous solved ``curve`` from arc length ``s0`` to its end on
     an ``n``-interval mesh, and the twist (cos ψ, sin ψ) applied; with the ``tip`` pose

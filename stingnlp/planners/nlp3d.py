@@ -56,7 +56,7 @@ from ..nlp.models3d import SpatialModel
 from ..nlp.problem import Constraint, Parameter, Problem, Query, standard_problem
 from ..nlp.refine import record_attempt, solve_or_retry_on_2n, solve_refined
 from ..nlp.transcription import Attempt, Transcription
-from ..nlp.warm import moved_duals, remaining_values
+from ..nlp.warm import moved_duals, remaining_kappa, remaining_values
 from ..result import PlanResult, Status
 from ..validate import dense_step
 from ..weights import check_weights
@@ -391,18 +391,19 @@ class NLP3DPlanner:
         k_tip = None            # the previous curve's κ at the tip, in the tip's start frame
         s0 = float(p.s[i])
         if exact:
-            # the previous curve past the tip on this planner's N: κ at the tip, the
-            # projection's reference and IPOPT's guess
+            # the previous curve's κ past the tip on this planner's N: κ at the tip and
+            # the projection's reference (IPOPT's guess, all the states, only if needed)
             n = self._n_for(curve.length - s0)
-            values, twist = remaining_values(self.model, curve, s0, n, start)
-            k_tip = (float(values["k1"][0]), float(values["k2"][0]))
+            ref = remaining_kappa(self.model, curve, s0, n, start)
+            k_tip = (float(ref["k1"][0]), float(ref["k2"][0]))
         plain = not (self.options.extra_costs or self.options.extra_constraints)
         if self.options.replan_project and plain and exact:
             k0 = measured if measured is not None else (k_tip if PIN_KAPPA else None)
-            projected = projected_replan(self, previous, start, target, ds, k0, sw, remaining={n: values})
+            projected = projected_replan(self, previous, start, target, ds, k0, sw, remaining={n: ref})
             if projected is not None:
                 return projected
         if REPLAN_EXACT and exact:
+            values, twist = remaining_values(self.model, curve, s0, n, start)
             # the previous solved curve itself on the remaining part, its multipliers moved along s
             cmin = float(np.ravel(att.values["cmin"])[0])
 

@@ -266,10 +266,10 @@ def project3d(planner, curve, s0: float, start, target, n: int, kappa0=None, ref
     ``target`` (its arrival as the NLP bounds it: free, fixed or a cone), with the κ disc
     at the nodes and the κ' disc on every interval (linearised at each step: they hold
     at the end to second order in the last step), as solution values, or None.  ``ref``:
-    :func:`~stingnlp.nlp.warm.remaining_values` of the curve from ``s0`` on ``n``
-    intervals, if the caller has them."""
+    :func:`~stingnlp.nlp.warm.remaining_kappa` of the curve from ``s0`` on ``n``
+    intervals (κ1, κ2 at the nodes), if the caller has them."""
     from ..nlp.models3d import FRAME, transposed
-    from ..nlp.warm import remaining_values
+    from ..nlp.warm import remaining_kappa
     from .nlp3d import _arrival, arrival_settings
 
     model, probe = planner.model, planner.probe
@@ -279,7 +279,7 @@ def project3d(planner, curve, s0: float, start, target, n: int, kappa0=None, ref
         return None
     shoot, shoot_end = _shooting(planner, n)
     if ref is None:
-        ref, _ = remaining_values(model, curve, s0, n, start)
+        ref = remaining_kappa(model, curve, s0, n, start)
     zref = np.concatenate([ref["k1"], ref["k2"], [L0]])
     box = 1.3 * kmax            # the disc rows hold |κ|; the box only keeps the steps sane
     lbx = np.concatenate([np.full(2 * n + 2, -box), [(1.0 - LENGTH_CHANGE) * L0]])
@@ -366,7 +366,7 @@ def projected_replan(planner, previous: PlanResult, start, target, ds: float, ka
     :class:`~stingnlp.planners.nlp3d.NLP3DPlanner`, validated; None when there is no
     solved curve, the chain is :data:`PROJECT_CHAIN` long, the projection fails or its
     path is not valid.  ``kappa0``: κ(0) pinned (a number in 2-D, (κ1, κ2) in the tip's
-    start frame in 3-D) or None; ``remaining`` (3-D): N → the curve's values past the
+    start frame in 3-D) or None; ``remaining`` (3-D): N → the curve's κ past the
     tip on N intervals, where the caller has them."""
     curve, att = previous.info.get("curve"), previous.info.get("attempt")
     depth = int(previous.info.get("projected", 0)) + 1
