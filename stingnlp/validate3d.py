@@ -82,6 +82,19 @@ def _unit(v):
     return v / np.maximum(_norm(v, keepdims=True), 1e-300)
 
 
+def _dot3(a, b):
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def _cross3(a, b):
+    return [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+
+
+def _unit3(v):
+    n = max(math.sqrt(_dot3(v, v)), 1e-300)
+    return [x / n for x in v]
+
+
 def _angle(a, b):
     """Angles (rad) between rows of a and b, accurate for small angles."""
     return np.arctan2(_norm(cross(a, b)), _dot(a, b))
@@ -178,9 +191,11 @@ def _curvature_checks(out, s, P, T, K, start_dir, probe, check_rate, where):
                      detail="chord turning" + tag)
 
     # the ends: first chord against the start direction, last chord against the arrival
-    cs = _unit(_diff(Ps))
-    for tan, c, hj, side in ((start_dir, cs[0], hs[0], 0), (T[-1], cs[-1], hs[-1], -1)):
-        ang = float(_angle(tan, c))
+    # (on 3-vectors of Python floats: numpy's per-call cost is most of it)
+    ends = ((start_dir, Ps[1] - Ps[0], hs[0], 0), (T[-1], Ps[-1] - Ps[-2], hs[-1], -1))
+    for tan, chord, hj, side in ends:
+        tan, c, hj = [float(v) for v in tan], _unit3([float(v) for v in chord]), float(hj)
+        ang = math.atan2(math.sqrt(_dot3(*[_cross3(tan, c)] * 2)), _dot3(tan, c))
         k_end = 2.0 * ang / hj
         s_at = float(s[0] if side == 0 else s[-1])
         if k_end > kmax * (1 + KAPPA_RTOL) + 1e-12:
@@ -188,10 +203,11 @@ def _curvature_checks(out, s, P, T, K, start_dir, probe, check_rate, where):
         if check_rate and len(kg):
             # the end curvature is normal to the end tangent, towards (start) or away
             # from (arrival) the chord; compare normal-plane parts across the step
-            perp = c - np.dot(c, tan) * tan
-            kv = k_end * _unit(perp if side == 0 else -perp)
-            dk = kv - kg[side]
-            jump = float(np.linalg.norm(dk - np.dot(dk, c) * c))
+            ct = _dot3(c, tan)
+            perp = _unit3([(c[j] - ct * tan[j]) * (1 if side == 0 else -1) for j in range(3)])
+            dk = [k_end * perp[j] - float(kg[side][j]) for j in range(3)]
+            dc = _dot3(dk, c)
+            jump = math.sqrt(_dot3(*[[dk[j] - dc * c[j] for j in range(3)]] * 2))
             if jump > rmax * hj * (1 + KAPPA_RATE_RTOL) + KAPPA_RTOL * kmax:
                 out.append(Violation("kappa_rate", s_at, jump / hj, rmax, "curvature jump within the end step" + tag))
 

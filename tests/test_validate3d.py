@@ -152,6 +152,26 @@ def test_curvature_jump_in_first_step_fails_rate(free_volume):
     assert waived.ok and waived.waived == ("kappa_rate",)
 
 
+def test_curvature_jump_after_a_straight_first_step_fails_at_the_end_step(free_volume):
+    """Straight for the first 0.5 mm step, then an arc of radius r = 40: the first chord
+    leaves along the start direction (κ 0 at the start), the turn of the next chords
+    against it reads κ/2, so κ jumps by κ/2 within the end step h: κ' ≈ 1/(2 r h) =
+    0.025 ≫ 0.002, which the end-step check reports at s = 0."""
+    r, h = 40.0, 0.5
+    s = np.arange(0.0, 20.0 + 1e-9, h)
+    u = np.clip(s - h, 0.0, None) / r
+    P = np.c_[h + r * np.sin(u), r - r * np.cos(u), 0 * u]
+    P[0] = 0.0
+    T = np.c_[np.cos(u), np.sin(u), 0 * u]
+    K = np.c_[-np.sin(u), np.cos(u), 0 * u] / r
+    K[0] = 0.0
+    rep = validate3d(Path3D.from_frames(s, P, T, K), free_volume, Probe(rmin=35.0, kappa_rate_max=0.002),
+                     Pose3D(*P[0], 1, 0, 0), Target3D(*P[-1]))
+    end = [v for v in rep.violations if v.detail == "curvature jump within the end step"]
+    assert len(end) == 1 and end[0].s == 0.0 and end[0].kind == "kappa_rate"
+    assert end[0].value == pytest.approx(1 / r / (2 * h), rel=0.01)
+
+
 def test_start_target_and_arrival_direction(free_volume):
     s, P, T, K = _straight()
     p = Path3D.from_frames(s, P, T, K)
