@@ -242,11 +242,14 @@ def _collision(out, s, P, volume, probe, where):
     h = _diff(s)
     n = len(h)
     m = np.maximum(1, np.ceil(h / CLEARANCE_STEP).astype(int))
-    idx = np.repeat(np.arange(n), m)
-    first = np.repeat(np.cumsum(m) - m, m)              # each chord's first sub-point
-    frac = (np.arange(idx.size) - first) / np.repeat(m, m)
-    sd = np.append(s[idx] + frac * h[idx], s[-1])
-    pd = np.vstack([P[idx] + frac[:, None] * _diff(P)[idx], P[-1:]])
+    if m.max(initial=1) == 1:       # (a dense curve's test points: the samples themselves)
+        sd, pd = s, P
+    else:
+        idx = np.repeat(np.arange(n), m)
+        first = np.repeat(np.cumsum(m) - m, m)              # each chord's first sub-point
+        frac = (np.arange(idx.size) - first) / np.repeat(m, m)
+        sd = np.append(s[idx] + frac * h[idx], s[-1])
+        pd = np.vstack([P[idx] + frac[:, None] * _diff(P)[idx], P[-1:]])
     entry = sd < probe.diameter
     clear = volume.clearance(pd)
     hit = clear < 0

@@ -46,6 +46,7 @@ NLP cannot express smoothly).
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import Any
 
@@ -284,12 +285,9 @@ class SpatialModel:
 
     @staticmethod
     def start_frame(direction) -> np.ndarray:
-        """The start frame (3, 3), columns T, M1, M2 (M1 ⟂ T chosen as the planners do)."""
-        from ..planners.arcs3d import perpendicular
-
-        t = np.asarray(direction, float)
-        a = perpendicular(t)
-        return np.column_stack([t, a, cross(t, a)])
+        """The start frame (3, 3), columns T, M1, M2 (M1 ⟂ T chosen as the planners do);
+        read-only (a query asks for it several times: cached per direction)."""
+        return _start_frame(tuple(float(v) for v in np.ravel(np.asarray(direction, float))))
 
     def start_values(self, pose) -> np.ndarray:
         F = self.start_frame(pose.direction)
@@ -369,6 +367,17 @@ class SpatialModel:
 
 
 _DENSE_GAUSS = gauss(DENSE_GAUSS_POINTS)
+
+
+@functools.lru_cache(maxsize=256)
+def _start_frame(direction: tuple) -> np.ndarray:
+    from ..planners.arcs3d import perpendicular
+
+    t = np.array(direction)
+    a = perpendicular(t)
+    F = np.column_stack([t, a, cross(t, a)])
+    F.setflags(write=False)
+    return F
 
 
 def _world(Rt, v0, v1, v2):
