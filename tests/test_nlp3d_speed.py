@@ -156,6 +156,9 @@ def test_remaining_part_starts_in_the_tips_frame_with_the_same_curvature(planner
     # the projection's reference, κ alone: the same numbers
     alone = remaining_kappa(planner.model, curve, s0, 16, tip)
     assert np.array_equal(alone["k1"], values["k1"]) and np.array_equal(alone["k2"], values["k2"])
+    grid = s0 + np.linspace(0.0, curve.length - s0, 17)
+    full, frames = curve.states(grid), curve.frame_states(grid)
+    assert all(np.array_equal(frames[k], full[k]) for k in FRAME)
 
 
 @pytest.mark.parametrize("project", [True, False])

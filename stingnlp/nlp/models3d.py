@@ -386,6 +386,17 @@ def _world(Rt, v0, v1, v2):
     return np.stack([Rt[r] * v0 + Rt[3 + r] * v1 + Rt[6 + r] * v2 for r in range(3)], axis=-1)
 
 
+def _frames(Rt, E):
+    """(n, 3, 3) frames R E of the nodes' frames (``Rt``, as :func:`_world`) and the
+    samples' rotations ``E`` (nine arrays, row-major)."""
+    return np.stack([_world(Rt, E[c], E[3 + c], E[6 + c]) for c in range(3)], axis=-1)
+
+
+def _frame_states(F) -> dict:
+    """(n, 3, 3) frames → name (:data:`FRAME`) → samples."""
+    return dict(zip(FRAME, F.transpose(0, 2, 1).reshape(-1, 9).T))
+
+
 class SpatialCurve:
     """The solved curve, evaluated exactly as the NLP propagates it (finer quadrature).
 
@@ -434,8 +445,13 @@ class SpatialCurve:
         :data:`DENSE_GAUSS_POINTS`-point Gauss over [0, σ] for each sample (7 rotations a
         sample)."""
         Rt, E, pos, k = self._evaluate(s)
-        frames = np.stack([_world(Rt, E[c], E[3 + c], E[6 + c]) for c in range(3)], axis=-1)
-        return pos, frames, k
+        return pos, _frames(Rt, E), k
+
+    def frame_states(self, s) -> dict:
+        """Name → samples of the frame's states alone at ``s`` (:meth:`states`' values)."""
+        s, i, sig = self._located(s)
+        E = magnus_rotation(self.k[i, 0], self.k[i, 1], self.u[i, 0], self.u[i, 1], sig)
+        return _frame_states(_frames(self.R.T[:, i], E))
 
     def samples(self, s):
         """``(points, tangents, curvature vectors κ1 M1 + κ2 M2)`` at ``s``: what a path
@@ -473,7 +489,7 @@ class SpatialCurve:
         pts, F, k = self(s)
         out = {"s": np.atleast_1d(np.asarray(s, float)), "k1": k[:, 0], "k2": k[:, 1]}
         out.update(zip("xyz", pts.T))
-        out.update(zip(FRAME, F.transpose(0, 2, 1).reshape(-1, 9).T))
+        out.update(_frame_states(F))
         return out
 
 

@@ -99,7 +99,7 @@ def remaining_kappa(model, curve, s0: float, n: int, tip) -> dict:
     ``tip`` pose, alone (the same numbers: the curvature at the nodes turned to the tip's
     start frame), without the states it does not need."""
     k1, k2 = curve.kappa(s0 + np.linspace(0.0, curve.length - s0, n + 1))
-    twist = model.twist_to(curve.states(np.array([s0])), tip)
+    twist = model.twist_to(curve.frame_states(np.array([s0])), tip)
     return _rotate({"k1": k1, "k2": k2}, model.normal_pairs, twist)
 
 
