@@ -94,15 +94,16 @@ def chain_points(s, i, sig) -> tuple[bool, Any, Any]:
 def chained_displacement(sig, lo, first, t_at, t_mid, t_node):
     """Displacement of each sample from its interval's node: Simpson's rule for the unit
     tangent over [lo, σ] from each sample to the next, summed within each interval.
-    ``t_at``, ``t_mid``: tangent components (m,) or tangents (m, d) at the samples and
-    at the midpoints (lo + σ)/2; ``t_node``: at the samples' nodes (read where ``first``)."""
-    t_lo = np.concatenate([t_node[:1], t_at[:-1]])
-    t_lo[first] = t_node[first]
-    w = (sig - lo).reshape((-1,) + (1,) * (np.ndim(t_at) - 1)) / 6.0
-    step = w * (t_lo + 4.0 * t_mid + t_at)
-    run = np.cumsum(step, axis=0)
+    ``t_at``, ``t_mid``: tangent components (m,) or (d, m) (samples along the last
+    axis) at the samples and at the midpoints (lo + σ)/2; ``t_node``: at the samples'
+    nodes (read where ``first``; broadcast to ``t_at``'s shape)."""
+    t_node = np.broadcast_to(t_node, np.shape(t_at))
+    t_lo = np.concatenate([t_node[..., :1], t_at[..., :-1]], axis=-1)
+    t_lo[..., first] = t_node[..., first]
+    step = (sig - lo) / 6.0 * (t_lo + 4.0 * t_mid + t_at)
+    run = np.cumsum(step, axis=-1)
     starts = np.flatnonzero(first)
-    return run - (run[starts] - step[starts])[np.cumsum(first) - 1]
+    return run - (run[..., starts] - step[..., starts])[..., np.cumsum(first) - 1]
 
 
 class PlanarModel:

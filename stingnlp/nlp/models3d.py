@@ -367,6 +367,8 @@ class SpatialModel:
 
 
 _DENSE_GAUSS = gauss(DENSE_GAUSS_POINTS)
+#: T at a node in the node's own frame (components × samples, broadcast)
+_NODE_TANGENT = np.array([[1.0], [0.0], [0.0]])
 
 
 @functools.lru_cache(maxsize=256)
@@ -417,6 +419,9 @@ class SpatialCurve:
             self.R[0] = start[3:12]
         self.n = len(self.u)
         self.h = self.length / self.n
+        # the nodes' frames and (κ, κ') gathered per sample by np.take (a third of the
+        # time of fancy indexing on a dense curve): entry rows contiguous
+        self._Rt, self._ku = np.ascontiguousarray(self.R.T), np.ascontiguousarray(np.hstack([self.k[:self.n], self.u]).T)
 
     def kappa_rate(self, s) -> np.ndarray:
         """|κ'|(s) (1/mm²), piecewise constant."""
@@ -467,21 +472,20 @@ class SpatialCurve:
         arithmetic of :meth:`__call__`, on one array per matrix entry: numpy's
         products of stacked 3×3 matrices cost more than the rotations)."""
         s, i, sig = self._located(s)
-        k1, k2, u1, u2 = self.k[i, 0], self.k[i, 1], self.u[i, 0], self.u[i, 1]
+        k1, k2, u1, u2 = np.take(self._ku, i, axis=1)
         chained, lo, first = chain_points(s, i, sig)
-        Rt = self.R.T[:, i]                     # entry 3c + r: column c (T, M1, M2), world axis r
+        Rt = np.take(self._Rt, i, axis=1)       # entry 3c + r: column c (T, M1, M2), world axis r
         if chained:
             # the rotations at the samples and at the midpoints; T in the node's frame
             E = magnus_rotation(k1, k2, u1, u2, np.vstack([sig, 0.5 * (lo + sig)]))
-            local = chained_displacement(sig, lo, first, np.column_stack([E[0][0], E[3][0], E[6][0]]),
-                                         np.column_stack([E[0][1], E[3][1], E[6][1]]),
-                                         np.broadcast_to([1.0, 0.0, 0.0], (s.size, 3))).T
+            local = chained_displacement(sig, lo, first, np.array([E[0][0], E[3][0], E[6][0]]),
+                                         np.array([E[0][1], E[3][1], E[6][1]]), _NODE_TANGENT)
         else:
             tj, wj = _DENSE_GAUSS
             E = magnus_rotation(k1, k2, u1, u2, np.vstack([sig[None, :], sig[None, :] * tj[:, None]]))
             local = [sig * (wj @ E[c][1:]) for c in (0, 3, 6)]
         E = [e[0] for e in E]
-        pos = self.P[i] + _world(Rt, *local)
+        pos = np.take(self.P, i, axis=0) + _world(Rt, *local)
         return Rt, E, pos, np.column_stack([k1 + u1 * sig, k2 + u2 * sig])
 
     def states(self, s) -> dict:
