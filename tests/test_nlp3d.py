@@ -18,7 +18,8 @@ import pytest
 
 from stingnlp.errors import InputError
 from stingnlp.geometry3d import Pose3D, Target3D
-from stingnlp.nlp.models3d import FRAME, SpatialModel, defects, step, transposed
+from stingnlp.nlp.models3d import (FRAME, SpatialModel, _magnus, defects, magnus_rotation,
+                                   magnus_rotation_array, step, transposed)
 from stingnlp.planners import registry
 from stingnlp.planners.nlp import NLPOptions
 from stingnlp.planners.nlp3d import DEFAULT_OPTIONS, KAPPA_RESERVE, plan_nlp3d, planner_for3d, replan3d
@@ -49,6 +50,20 @@ def test_magnus_step_defects_against_a_fine_integration():
     assert d["magnus4"][0] < 1e-7 and d["magnus4"][1] < 1e-7        # position (mm), frame
     assert d["midpoint"][0] > 100 * d["magnus4"][0]                  # the simpler step is much worse
     assert d["rk4"][0] > 10 * d["magnus4"][0]
+
+
+def test_magnus_on_arrays_has_the_formulas_values():
+    """The dense evaluator's rotations (magnus_rotation_array) equal the formulas term by
+    term (what the NLP's symbols hold), bit for bit, zero curvature included."""
+    rng = np.random.default_rng(2)
+    k1, k2 = rng.uniform(-0.05, 0.05, (2, 20000))
+    u1, u2 = rng.uniform(-0.01, 0.01, (2, 20000))
+    k1[:100] = k2[:100] = u1[:100] = u2[:100] = 0.0
+    k2[100:200] = u1[100:200] = 0.0             # planar: one component only
+    sig = rng.uniform(0.0, 5.0, (2, 20000))
+    fast, terms = magnus_rotation_array(k1, k2, u1, u2, sig), _magnus(k1, k2, u1, u2, sig)
+    assert all(np.array_equal(a, b) for a, b in zip(fast, terms))
+    assert all(np.array_equal(a, b) for a, b in zip(magnus_rotation(k1, k2, u1, u2, sig), fast))
 
 
 def test_symbolic_propagation_matches_numeric_and_stays_orthonormal():

@@ -108,11 +108,19 @@ def _cross(a, b):
 
 def magnus_rotation(k1, k2, u1, u2, sig):
     """exp(Ω(σ)) as nine entries (row-major) of the body rotation over [0, σ] with
-    κ(τ) = (k1 + u1 τ, k2 + u2 τ) (works on numbers, numpy arrays and CasADi symbols)."""
+    κ(τ) = (k1 + u1 τ, k2 + u2 τ) (works on numbers, numpy arrays and CasADi symbols;
+    on arrays by :func:`magnus_rotation_array`, the same values)."""
+    if isinstance(sig, np.ndarray):
+        return magnus_rotation_array(k1, k2, u1, u2, sig)
+    return _magnus(k1, k2, u1, u2, sig)
+
+
+def _magnus(k1, k2, u1, u2, sig):
+    """:func:`magnus_rotation`'s formulas, term by term (what the NLP's symbols hold)."""
     w0 = [0.0 * k1, -k2, k1]
     wu = [0.0 * u1, -u2, u1]
     c = _cross(w0, wu)
-    # once, and on arrays as products: numpy's power is a fifth of a dense curve's rotations
+    # (on arrays as products: numpy's power was a fifth of a dense curve's rotations)
     s3 = (sig * sig * sig if isinstance(sig, np.ndarray) else sig ** 3) / 12.0
     om = [sig * (w0[j] + 0.5 * sig * wu[j]) + s3 * c[j] for j in range(3)]
     t2 = om[0] * om[0] + om[1] * om[1] + om[2] * om[2]
@@ -122,6 +130,27 @@ def magnus_rotation(k1, k2, u1, u2, sig):
     return [1 + b * (-y * y - z * z), a * -z + b * x * y, a * y + b * x * z,
             a * z + b * x * y, 1 + b * (-x * x - z * z), a * -x + b * y * z,
             a * -y + b * x * z, a * x + b * y * z, 1 + b * (-x * x - y * y)]
+
+
+def magnus_rotation_array(k1, k2, u1, u2, sig):
+    """:func:`magnus_rotation` on numpy arrays, with the same operations on the same
+    operands (the same values) less those on its exact zeros (Ω's first two terms have
+    no T component, the cross term only one) and its repeated products (b·x, a·z, ...):
+    a third of the arithmetic of a dense curve's rotations."""
+    c0 = -k2 * u1 - k1 * -u2                     # (w0 × wu)[0]; its other two are zero
+    s3 = sig * sig * sig / 12.0
+    x = s3 * c0
+    y = sig * (-k2 + 0.5 * sig * -u2)
+    z = sig * (k1 + 0.5 * sig * u1)
+    t2 = x * x + y * y + z * z
+    a, b = _sinc(t2), _cosc(t2)
+    xx, yy, zz = x * x, y * y, z * z
+    ax, ay, az = a * x, a * y, a * z
+    bx, by = b * x, b * y
+    bxy, bxz, byz = bx * y, bx * z, by * z
+    return [1 + b * (-yy - zz), -az + bxy, ay + bxz,
+            az + bxy, 1 + b * (-xx - zz), -ax + byz,
+            -ay + bxz, ax + byz, 1 + b * (-xx - yy)]
 
 
 def _apply(R, E):
