@@ -450,7 +450,8 @@ class SpatialCurve:
         self.h = self.length / self.n
         # the nodes' frames and (κ, κ') gathered per sample by np.take (a third of the
         # time of fancy indexing on a dense curve): entry rows contiguous
-        self._Rt, self._ku = np.ascontiguousarray(self.R.T), np.ascontiguousarray(np.hstack([self.k[:self.n], self.u]).T)
+        self._Rt = np.ascontiguousarray(self.R.T)
+        self._ku = np.ascontiguousarray(np.hstack([self.k[:self.n], self.u]).T)     # k1, k2, u1, u2
 
     def kappa_rate(self, s) -> np.ndarray:
         """|κ'|(s) (1/mm²), piecewise constant."""
