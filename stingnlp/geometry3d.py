@@ -32,6 +32,12 @@ def cross(a, b) -> np.ndarray:
     return out
 
 
+def cross3(a, b) -> list:
+    """The cross product of two 3-sequences (numbers or CasADi symbols) as a list, the
+    products and differences of :func:`cross` (no arrays: for single vectors and symbols)."""
+    return [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+
+
 def unit_vector(name: str, v) -> np.ndarray:
     """``v`` as a finite unit 3-vector, or :class:`InputError`.
 

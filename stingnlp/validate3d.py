@@ -33,7 +33,7 @@ import numpy as np
 from scipy import ndimage
 
 from .errors import InputError
-from .geometry3d import as_pose3d, as_target3d, cross
+from .geometry3d import as_pose3d, as_target3d, cross, cross3
 from .validate import KAPPA_CONSISTENCY, KAPPA_RATE_RTOL, KAPPA_RTOL, SPACING_RTOL, START_TOL, THETA_TOL
 from .validate import dense_step  # noqa: F401  (re-exported: the 3-D planners' dense spacing)
 from .validate import ValidationReport, Violation, _report_runs, stride_for
@@ -86,12 +86,12 @@ def _dot3(a, b):
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
 
-def _cross3(a, b):
-    return [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+def _norm3(v):
+    return math.sqrt(_dot3(v, v))
 
 
 def _unit3(v):
-    n = max(math.sqrt(_dot3(v, v)), 1e-300)
+    n = max(_norm3(v), 1e-300)
     return [x / n for x in v]
 
 
@@ -182,7 +182,7 @@ def _curvature_checks(out, s, P, T, K, start_dir, probe, check_rate, where):
         # 1 % at κ′max in the rate.  Two phases: one from the first sample, one ending at
         # the last, so that both ends are covered.  (With m dividing the steps, the
         # selection is the one phase: every m-th sample.)
-        phases = [geometric_curvature(P[r::m], s[r::m])[2:] for r in sorted({0, last})]
+        phases = [geometric_curvature(P[r::m], s[r::m])[2:] for r in (0, last)]
         sr, rate = (np.concatenate(a) for a in zip(*phases))
         order = np.argsort(sr, kind="stable")
         sr, rate = sr[order], rate[order]
@@ -195,7 +195,7 @@ def _curvature_checks(out, s, P, T, K, start_dir, probe, check_rate, where):
     ends = ((start_dir, Ps[1] - Ps[0], hs[0], 0), (T[-1], Ps[-1] - Ps[-2], hs[-1], -1))
     for tan, chord, hj, side in ends:
         tan, c, hj = [float(v) for v in tan], _unit3([float(v) for v in chord]), float(hj)
-        ang = math.atan2(math.sqrt(_dot3(*[_cross3(tan, c)] * 2)), _dot3(tan, c))
+        ang = math.atan2(_norm3(cross3(tan, c)), _dot3(tan, c))
         k_end = 2.0 * ang / hj
         s_at = float(s[0] if side == 0 else s[-1])
         if k_end > kmax * (1 + KAPPA_RTOL) + 1e-12:
@@ -207,7 +207,7 @@ def _curvature_checks(out, s, P, T, K, start_dir, probe, check_rate, where):
             perp = _unit3([(c[j] - ct * tan[j]) * (1 if side == 0 else -1) for j in range(3)])
             dk = [k_end * perp[j] - float(kg[side][j]) for j in range(3)]
             dc = _dot3(dk, c)
-            jump = math.sqrt(_dot3(*[[dk[j] - dc * c[j] for j in range(3)]] * 2))
+            jump = _norm3([dk[j] - dc * c[j] for j in range(3)])
             if jump > rmax * hj * (1 + KAPPA_RATE_RTOL) + KAPPA_RTOL * kmax:
                 out.append(Violation("kappa_rate", s_at, jump / hj, rmax, "curvature jump within the end step" + tag))
 

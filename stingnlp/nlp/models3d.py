@@ -54,7 +54,7 @@ import casadi as ca
 import numpy as np
 
 # CHAIN_STEP is re-exported: the 3-D curve's chaining step is the 2-D one's
-from ..geometry3d import cross
+from ..geometry3d import cross, cross3
 from .models import CHAIN_STEP, GAUSS_POINTS, chain_points, chained_displacement, gauss  # noqa: F401
 
 #: Taylor terms (in θ²) of sin θ/θ and (1 − cos θ)/θ²: error < 3e-10 for θ ≤ 0.5 rad.
@@ -102,10 +102,6 @@ def _cosc(t2):          # (1 − cos θ) / θ² = Σ (−1)^k θ^2k / (2k+2)!
     return _series(t2, lambda k: math.factorial(2 * k + 2))
 
 
-def _cross(a, b):
-    return [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
-
-
 def magnus_rotation(k1, k2, u1, u2, sig):
     """exp(Ω(σ)) as nine entries (row-major) of the body rotation over [0, σ] with
     κ(τ) = (k1 + u1 τ, k2 + u2 τ) (works on numbers, numpy arrays and CasADi symbols;
@@ -119,7 +115,7 @@ def _magnus(k1, k2, u1, u2, sig):
     """:func:`magnus_rotation`'s formulas, term by term (what the NLP's symbols hold)."""
     w0 = [0.0 * k1, -k2, k1]
     wu = [0.0 * u1, -u2, u1]
-    c = _cross(w0, wu)
+    c = cross3(w0, wu)
     # (on arrays as products: numpy's power was a fifth of a dense curve's rotations)
     s3 = (sig * sig * sig if isinstance(sig, np.ndarray) else sig ** 3) / 12.0
     om = [sig * (w0[j] + 0.5 * sig * wu[j]) + s3 * c[j] for j in range(3)]

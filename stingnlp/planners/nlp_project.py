@@ -297,7 +297,6 @@ def project3d(planner, curve, s0: float, start, target, n: int, kappa0=None, ref
 
     last = {}       # the last point's node positions and frames: the converged one's, returned
     node, i = np.arange(n + 1), np.arange(n)
-    lba = np.full(6 + 2 * n + 1, -math.inf)     # the end rows' bounds set per point, the discs' ≤ only
 
     def rows(z):
         # after a step, whether it has converged without the Jacobian first
@@ -326,9 +325,9 @@ def project3d(planner, curve, s0: float, start, target, n: int, kappa0=None, ref
         Ar[i, i], Ar[i, i + 1] = -w1, w1
         Ar[i, n + 1 + i], Ar[i, n + 2 + i] = -w2, w2
         Ar[:, -1] = -2 * rate / z[-1]
-        lba[:3], lba[3:6] = miss, a_lo - a
+        lba = np.concatenate([miss, a_lo - a, np.full(2 * n + 1, -math.inf)])
         uba = np.concatenate([miss, a_hi - a, 1.0 - disc, 1.0 - rate])
-        return A, lba.copy(), uba, done
+        return A, lba, uba, False
 
     scale = np.concatenate([np.full(2 * n + 2, kmax), [L0]])
 
