@@ -36,11 +36,14 @@ def test_bspline_interpolates_every_node_in_any_dimension(shape):
     assert evaluate(f1, origin + idx * spacing)[:, 0] == pytest.approx(values[tuple(idx.T)][:, 0], abs=NODE_TOL)
 
 
+@pytest.mark.parametrize("oblique", [False, True])
 @pytest.mark.parametrize("shape", [(7, 11), (6, 8, 5)])
-def test_spline_taylor_equals_casadi_s_spline_derivatives_in_and_around_the_grid(shape):
+def test_spline_taylor_equals_casadi_s_spline_derivatives_in_and_around_the_grid(shape, oblique):
     """SplineTaylor's values, gradients and Hessians against CasADi's B-spline and its
     AD, inside the grid and up to four nodes beyond it (where CasADi's derivative splines
-    end earlier than the value's), for d = 2 and 3 and two channels."""
+    end earlier than the value's), for d = 2 and 3 and two channels; on an axis-aligned
+    grid and on one rotated in world space (the chain rule by matrices, not elementwise);
+    at points all inside the grid too (no basis masked)."""
     import casadi as ca
 
     rng = np.random.default_rng(len(shape) + 10)
@@ -49,19 +52,26 @@ def test_spline_taylor_equals_casadi_s_spline_derivatives_in_and_around_the_grid
     origin = rng.uniform(-5, 5, d)
     spacing = rng.uniform(0.3, 2.0, d)
     f = fields.bspline_function("f", values, origin, spacing)
-    data = fields.SplineTaylor([fields.bspline_coefficients(values, origin, spacing)])
+    coef, M, b0 = fields.bspline_coefficients(values, origin, spacing)
+    rot = np.linalg.qr(rng.normal(size=(d, d)))[0] if oblique else np.eye(d)
+    data = fields.SplineTaylor([(coef, np.asarray(M) @ rot, b0)])       # x -> the grid's y = rot x
     x = ca.MX.sym("x", d)
-    F = f(x)
+    F = f(ca.DM(rot) @ x)
     ref = ca.Function("ref", [x], [ca.vertcat(F, ca.vec(ca.jacobian(F, x)),
                                               *(ca.vec(ca.hessian(F[k], x)[0]) for k in range(2)))])
     lo = origin - 4 * spacing
     hi = origin + (np.array(shape) + 3) * spacing
-    pts = rng.uniform(lo, hi, size=(2000, d))
-    a = np.asarray(ref.map(len(pts))(pts.T))
-    b = data(pts)
-    assert b.shape == ((1 + d + d * d) * 2, len(pts))
-    scale = np.abs(a).max(axis=1, keepdims=True) + 1e-12
-    assert np.all(np.abs(a - b) <= 1e-10 * scale)
+    inner = rng.uniform(origin + spacing, origin + (np.array(shape) - 2) * spacing, size=(50, d))
+    g = data._grids[0]
+    # up to half a node below or above the second derivative's range: some bases masked
+    edges = [(rng.uniform(g.lo[2] - a, g.hi[2] + b, size=(500, d)) - g.b) @ np.linalg.inv(g.MT)
+             for a, b in ((0.5, 0.0), (0.0, 0.5))]
+    for pts in (rng.uniform(lo, hi, size=(2000, d)) @ rot, inner @ rot, *edges):   # rot x: the grid's points
+        a = np.asarray(ref.map(len(pts))(pts.T))
+        b = data(pts)
+        assert b.shape == ((1 + d + d * d) * 2, len(pts))
+        scale = np.abs(a).max(axis=1, keepdims=True) + 1e-12
+        assert np.all(np.abs(a - b) <= 1e-10 * scale)
 
 
 def test_bspline_is_smooth_between_nodes():

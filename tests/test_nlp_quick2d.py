@@ -126,3 +126,23 @@ def test_derivatives_and_ipopt_settings_reach_the_solver(default_query, monkeypa
 def test_bad_solver_options_are_input_errors(kw):
     with pytest.raises(sn.InputError, match="expected"):
         NLPOptions(**kw)
+
+
+def test_relaxed_free_disc_matches_the_whole_grid_formula(default_query):
+    """The certificate's free pixels round an end point (the disc computed in its bounding
+    box only) equal the disc over the whole grid, at the map's corners and edges, half a
+    pixel off them and beyond them."""
+    from stingnlp.planners.nlp_quick import _relaxed_free
+
+    cs = default_query[0]
+    h, w = cs.shape
+    res = cs.resolution
+    ii, jj = np.ogrid[0:h, 0:w]
+    radius = cs.probe_diameter + 2 * res
+    for row, col in [(0, 0), (h - 1, w - 1), (0.5, w - 1.5), (h / 2, -1.7), (-2.2, w / 3), (h + 1.4, w + 0.6),
+                     (h / 2 + 0.3, w / 2 - 0.2)]:
+        x, y = cs.pixel_to_world(row, col)
+        r, c = cs.world_to_pixel(x, y)
+        ref = ~np.asarray(cs.obstacle, bool) | (np.hypot((ii - r) * res, (jj - c) * res) <= radius)
+        got = _relaxed_free(cs, [(float(x), float(y))])
+        assert np.array_equal(got, ref), (row, col)

@@ -98,7 +98,7 @@ class _DataCallback(ca.Callback):
         ca.Callback.__init__(self)
         self._data, self._shape_in, self._shape_out = data, (dim, m), (rows, m)
         self._key: bytes | None = None
-        self._out = np.zeros((rows, m))
+        self._out = np.zeros((m, rows))         # point by point: the buffer's column-major order
         self.construct("fields_taylor_data", {"enable_fd": False, "enable_forward": False,
                                               "enable_reverse": False})
 
@@ -132,7 +132,12 @@ class _DataCallback(ca.Callback):
         key = q.tobytes()
         if key != self._key:
             pts = q.reshape(self._shape_in[1], self._shape_in[0])
-            self._out = np.vstack([pts.T, np.asarray(self._data(pts), float)])
+            self._out[:, :pts.shape[1]] = pts
+            fill = getattr(self._data, "fill", None)
+            if fill is not None:
+                fill(pts, self._out)
+            else:
+                self._out[:, pts.shape[1]:] = np.asarray(self._data(pts), float).T
             self._key = key
-        np.frombuffer(res[0], dtype=np.float64)[:] = self._out.ravel(order="F")
+        np.frombuffer(res[0], dtype=np.float64)[:] = self._out.ravel()
         return 0

@@ -183,13 +183,14 @@ def class_bounds(cspace, path: Path, target, weights, *, components: bool = Fals
     if key not in cache:
         if len(cache) >= CACHE_SIZE:
             cache.pop(next(iter(cache)))
-        cache[key] = _cost_from(cspace, tx, ty, weights, _relaxed_free(cspace, [(tx, ty)]))
-    to_target = cache[key]
+        free_target = _relaxed_free(cspace, [(tx, ty)])
+        cache[key] = (_cost_from(cspace, tx, ty, weights, free_target), free_target)
+    to_target, free_target = cache[key]
     free_start = _relaxed_free(cspace, [(sx, sy)])
     from_start = _cost_from(cspace, sx, sy, weights, free_start)
     # in the other end's disc a field may be inf (margin): 0 is a lower bound there
     near_start = free_start & ~np.isfinite(to_target)
-    near_target = _relaxed_free(cspace, [(tx, ty)]) & ~np.isfinite(from_start)
+    near_target = free_target & ~np.isfinite(from_start)
     both = np.where(near_start, 0.0, to_target) + np.where(near_target, 0.0, from_start)
     gen = class_generators(cspace, weights)
     obst = np.asarray(cspace.obstacle, bool)
@@ -222,15 +223,17 @@ def class_bounds(cspace, path: Path, target, weights, *, components: bool = Fals
     # component's pixel nearest the path
     r0, c0 = (np.array(v, float)[:, None, None] for v in zip(*ndimage.minimum_position(dist, labels, ids)))
     ri, ci = np.rint(r0 + dr[None]).astype(np.intp), np.rint(c0 + dc[None]).astype(np.intp)
-    inside = (ri >= 0) & (ri < h) & (ci >= 0) & (ci < w)
-    flat = np.clip(ri, 0, h - 1) * w + np.clip(ci, 0, w - 1)      # flat pixel indices: one gather each
-    crosses = np.any(np.take(guard.ravel(), flat) & inside, axis=2)
+    # flat pixel indices, one gather each; samples off the map read one more entry (h·w),
+    # which is no guard, no component and no bound
+    flat = ri * w + ci
+    np.putmask(flat, (ri < 0) | (ri >= h) | (ci < 0) | (ci >= w), h * w)
+    crosses = np.any(np.take(np.append(guard.ravel(), False), flat), axis=2)
     # a path round the whole component crosses the ray past its last pixel there
-    own = (np.take(labels.ravel(), flat) == ids[:, None, None]) & inside
+    own = np.take(np.append(labels.ravel(), 0), flat) == ids[:, None, None]
     m = own.shape[2]
     last = np.where(own.any(axis=2), m - 1 - np.argmax(own[:, :, ::-1], axis=2), 0)
     beyond = np.arange(m)[None, None, :] > last[:, :, None]
-    best = np.min(np.where(inside & beyond, np.take(both.ravel(), flat), np.inf), axis=2)
+    best = np.min(np.where(beyond, np.take(np.append(both.ravel(), np.inf), flat), np.inf), axis=2)
     best = np.where(crosses, -np.inf, best)           # a ray across the path bounds nothing
     bounds = np.max(best, axis=1)
     return (bounds, (labels, ids)) if components else bounds
@@ -241,11 +244,15 @@ def _relaxed_free(cspace, points) -> np.ndarray:
     ``points`` (mm): an entry and a target may lie in the dilated margin."""
     res = cspace.resolution
     h, w = cspace.shape
-    ii, jj = np.ogrid[0:h, 0:w]
+    radius = cspace.probe_diameter + 2 * res
     free = ~np.asarray(cspace.obstacle, bool)
     for x, y in points:
         row, col = cspace.world_to_pixel(x, y)
-        free = free | (np.hypot((ii - row) * res, (jj - col) * res) <= cspace.probe_diameter + 2 * res)
+        # the disc's bounding box (a pixel wider), clipped to the map
+        r0, r1 = (int(np.clip(math.floor(row + k * radius / res) + k, 0, h - 1)) for k in (-1, 1))
+        c0, c1 = (int(np.clip(math.floor(col + k * radius / res) + k, 0, w - 1)) for k in (-1, 1))
+        ii, jj = np.ogrid[r0:r1 + 1, c0:c1 + 1]
+        free[r0:r1 + 1, c0:c1 + 1] |= np.hypot((ii - row) * res, (jj - col) * res) <= radius
     return free
 
 
