@@ -146,3 +146,19 @@ def test_relaxed_free_disc_matches_the_whole_grid_formula(default_query):
         ref = ~np.asarray(cs.obstacle, bool) | (np.hypot((ii - r) * res, (jj - c) * res) <= radius)
         got = _relaxed_free(cs, [(float(x), float(y))])
         assert np.array_equal(got, ref), (row, col)
+
+
+def test_nearest_pixels_are_each_components_least_first_in_raster_order():
+    """The certificate's ray origins: per component, the pixel of the least distance,
+    the first in raster order among equal distances (many ties: integer distances)."""
+    from stingnlp.planners.nlp_quick import _nearest_pixels
+
+    rng = np.random.default_rng(3)
+    labels = rng.integers(0, 7, (23, 31)).astype(np.int32)
+    dist = rng.integers(0, 4, labels.shape).astype(np.float32)
+    ids = np.array([5, 1, 3, 6])
+    rows, cols = _nearest_pixels(dist, labels, ids, 7)
+    for k, lab in enumerate(ids):
+        where = np.flatnonzero((labels == lab).ravel())
+        best = where[np.argmin(dist.ravel()[where])]          # argmin: the first of the least
+        assert (rows[k], cols[k]) == np.unravel_index(best, labels.shape)

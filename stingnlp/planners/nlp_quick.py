@@ -49,8 +49,6 @@ import math
 import cv2
 import numpy as np
 
-from scipy import ndimage
-
 from ..path import Path, path_costs
 from .arcs import solve_arc
 from .corridors import MIN_COMPONENT_PX, class_generators
@@ -202,7 +200,8 @@ def class_bounds(cspace, path: Path, target, weights, *, components: bool = Fals
     guard = guard.astype(bool)
     # obstacle and high-risk tissue apart, as the corridor search cuts them; tissue that
     # the path crosses is split by it (passing a piece on either side is one corridor)
-    n1, lab1 = cv2.connectedComponents(obst.astype(np.uint8), connectivity=8)
+    n1, lab1 = cspace.cache(("nlp_quick_obstacle_labels",),
+                            lambda: cv2.connectedComponents(obst.astype(np.uint8), connectivity=8))
     n2, lab2 = cv2.connectedComponents((gen & ~obst & ~guard).astype(np.uint8), connectivity=8)
     labels = np.where(lab2 > 0, lab2 + n1 - 1, lab1).astype(np.int32)
     n = n1 + n2 - 1
@@ -221,7 +220,7 @@ def class_bounds(cspace, path: Path, target, weights, *, components: bool = Fals
     dr, dc = np.sin(ang)[:, None] * t, np.cos(ang)[:, None] * t
     # every component at once: (component, direction, sample) along the rays from the
     # component's pixel nearest the path
-    r0, c0 = (np.array(v, float)[:, None, None] for v in zip(*ndimage.minimum_position(dist, labels, ids)))
+    r0, c0 = (np.asarray(v, float)[:, None, None] for v in _nearest_pixels(dist, labels, ids, n))
     ri, ci = np.rint(r0 + dr[None]).astype(np.intp), np.rint(c0 + dc[None]).astype(np.intp)
     # flat pixel indices, one gather each; samples off the map read one more entry (h·w),
     # which is no guard, no component and no bound
@@ -237,6 +236,23 @@ def class_bounds(cspace, path: Path, target, weights, *, components: bool = Fals
     best = np.where(crosses, -np.inf, best)           # a ray across the path bounds nothing
     bounds = np.max(best, axis=1)
     return (bounds, (labels, ids)) if components else bounds
+
+
+def _nearest_pixels(dist, labels, ids, n: int):
+    """(rows, cols) of each component ``ids`` (labels < ``n``)'s pixel of the least
+    ``dist``, the first in raster order among equals (one stable sort of the components'
+    pixels by (label, dist))."""
+    valid = np.zeros(n, bool)
+    valid[ids] = True
+    idx = np.flatnonzero(valid[labels.ravel()])
+    lab = labels.ravel()[idx]
+    # dist (pixels, < 2^11 on any map this holds in memory) and the label in one exact key
+    order = np.argsort(lab * 4096.0 + dist.ravel()[idx], kind="stable")
+    lab = lab[order]
+    first = np.flatnonzero(np.r_[True, lab[1:] != lab[:-1]])
+    at = np.zeros(n, np.intp)
+    at[lab[first]] = idx[order[first]]
+    return np.unravel_index(at[ids], labels.shape)
 
 
 def _relaxed_free(cspace, points) -> np.ndarray:
