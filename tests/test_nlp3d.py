@@ -308,6 +308,41 @@ def test_failed_warm_replan_tries_the_quick_arc_before_growing_trees(vol, solved
     assert all(k == calls[0] for k in calls)
 
 
+def test_a_replan_time_limit_skips_the_fallback_once_spent(vol, solved, monkeypatch):
+    # a controller's loop cannot wait seconds for fresh trees after a failed warm replan
+    from stingnlp.planners.nlp3d import NLP3DPlanner
+
+    optimise, calls = NLP3DPlanner._optimise, []
+
+    def warm_fails(self, start, target, guess, n, weights, ds, sw, lam=None, kappa0=None, reserve=0.0):
+        out = optimise(self, start, target, guess, n, weights, ds, sw, lam, kappa0, reserve)
+        calls.append(n)
+        if len(calls) > 2:                  # the fallback's solves
+            return out
+        return None, None, replace(out[2], status="Stubbed_Failure", success=False), {}
+
+    monkeypatch.setattr(NLP3DPlanner, "_optimise", warm_fails)
+    tip = _perturbed_tip(solved.path, at=0.7 * solved.path.length)
+    fast = replan3d(solved, vol, PROBE, tip, rng=0, options=IPOPT_ONLY, time_limit=1e-3)
+    assert fast.status is not Status.SOLVED and fast.path is None
+    assert fast.info["time_limited"] and "time limit of 0.001 s reached" in fast.message
+    assert fast.info["attempts"][0].startswith("Stubbed_Failure on N = ") and len(calls) == 2
+    assert not any(a.startswith(("quick arc", "smooth3d", "rgrrt3d")) for a in fast.info["attempts"])
+    # without the limit the same replan goes on to its fresh fallback (which solves)
+    calls.clear()
+    slow = replan3d(solved, vol, PROBE, tip, rng=0, options=IPOPT_ONLY)
+    assert slow.status is Status.SOLVED and not slow.info["time_limited"]
+    assert any(a.startswith("quick arc") for a in slow.info["attempts"]), slow.info["attempts"]
+    # a limit that is not reached changes nothing
+    calls.clear()
+    ample = replan3d(solved, vol, PROBE, tip, rng=0, options=IPOPT_ONLY, time_limit=600.0)
+    assert not ample.info["time_limited"]
+    np.testing.assert_array_equal(ample.path.points, slow.path.points)
+    for bad in (0.0, -1.0, float("nan"), "1"):
+        with pytest.raises(InputError, match="time_limit"):
+            replan3d(solved, vol, PROBE, tip, options=IPOPT_ONLY, time_limit=bad)
+
+
 def test_a_warm_replan_ipopt_fails_on_is_solved_again_on_twice_the_mesh(vol, solved, monkeypatch):
     # compare3d.py's r80_04_behind: from its replanning tip (κ(0) pinned at 0.99 κmax) IPOPT
     # reported N = 8 infeasible, from the previous curve and every fresh warm start, where

@@ -145,3 +145,24 @@ def test_a_tip_turned_into_avoid_is_classified_infeasible_with_evidence():
     assert "tip turned into avoid" in (tip_evidence(cs, probe, bad, target) or "")
     good = tip_pose(res.path, offset=-1.0, dtheta=0.05)
     assert tip_evidence(cs, probe, good, target) is None
+
+
+def test_a_replan_time_limit_skips_the_fallbacks_once_spent():
+    """From a tip turned into avoid the warm replan fails; with its time spent the replan
+    returns without the neighbouring corridors and fresh trees, and says so."""
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    from nlp import tip_pose
+
+    cs, probe, start, target = _case("axial-csf")
+    planner = NLPPlanner(cs, probe)
+    res = planner.plan(start, target, rng=0)
+    bad = tip_pose(res.path, offset=1.0, dtheta=0.05)
+    fast = planner.replan(res, bad, rng=0, time_limit=1e-3)
+    assert not fast.ok and fast.info["time_limited"]
+    assert "time limit of 0.001 s reached" in fast.message
+    assert not any(a.startswith(("corridors:", "no corridor", "rgrrt", "globally")) for a in fast.info["attempts"])
+    slow = planner.replan(res, bad, rng=0)
+    assert not slow.ok and not slow.info["time_limited"]
+    assert any(a.startswith(("corridors:", "no corridor")) for a in slow.info["attempts"]), slow.info["attempts"]
+    with pytest.raises(sn.InputError, match="time_limit"):
+        planner.replan(res, bad, time_limit=0)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import numbers
 import time
 from dataclasses import replace
 from typing import Any, Union
@@ -96,6 +97,51 @@ class Stopwatch:
                 sw.timings[name] = sw.timings.get(name, 0.0) + time.perf_counter() - self.t0
 
         return _Stage()
+
+
+class Deadline:
+    """A replan's wall-clock budget (``time_limit`` s from now; None: no limit).
+
+    The replans check it between their stages: the fallbacks after a failed warm
+    replan (the neighbouring corridors, then fresh warm starts, one at a time) start
+    only while time is left, and a tree planner gets at most the time left; a stage that
+    has started runs to its end (an IPOPT solve, a lattice search, whose budget is a
+    count of expansions)."""
+
+    def __init__(self, time_limit: float | None):
+        if time_limit is not None and not (isinstance(time_limit, numbers.Real) and math.isfinite(time_limit)
+                                           and time_limit > 0):
+            raise InputError(f"time_limit: expected a positive number of seconds or None, got {time_limit!r}")
+        self.limit = None if time_limit is None else float(time_limit)
+        self._end = math.inf if time_limit is None else time.perf_counter() + float(time_limit)
+        self.reached = False        # set once a stage was skipped or cut for time
+
+    def left(self) -> float:
+        """Seconds left (inf without a limit)."""
+        return self._end - time.perf_counter()
+
+    def over(self) -> bool:
+        """Whether the time is used up (noted in :attr:`reached`)."""
+        if self.left() <= 0:
+            self.reached = True
+        return self.reached
+
+    def budget(self, seconds: float) -> float:
+        """``seconds``, or the time left when less (a tree planner's ``time_limit``)."""
+        left = self.left()
+        if left < seconds:
+            self.reached = True
+        return max(min(float(seconds), left), 1e-3)
+
+    def note(self, result):
+        """``result`` with ``info["time_limited"]`` and, when a stage was skipped or cut
+        for time, its message saying so."""
+        info = dict(result.info, time_limited=self.reached)
+        if not self.reached:
+            return replace(result, info=info)
+        return replace(result, info=info,
+                       message=f"{result.message} (replan time limit of {self.limit:g} s reached: "
+                               f"fallbacks skipped or cut short)")
 
 
 #: A path has at least this many steps: a ``ds`` longer than L / MIN_STEPS is capped

@@ -51,7 +51,7 @@ from ..path import Path
 from ..result import PlanResult, Status
 from ..validate import validate
 from ..weights import NLP_WEIGHTS, check_weights
-from ._common import Stopwatch, as_rng, check_ds, check_inputs, finish, result, starts_with
+from ._common import Deadline, Stopwatch, as_rng, check_ds, check_inputs, finish, result, starts_with
 from .nlp_options import WARM_STARTS, NLPOptions  # noqa: F401  (re-exported: the public options)
 from .nlp_paths import _as_paths, _remainder, _with_corridors, exact_curve, same_homotopy
 from .nlp_project import projected_replan
@@ -205,7 +205,7 @@ class NLPPlanner:
             raise InputError(f"entry_curvature: expected |κ0| <= {self.probe.kappa_max:g}, got {k!r}")
 
     def replan(self, previous: PlanResult, new_start, *, rng=None, ds: float | None = None,
-               entry_curvature: float | None = None) -> PlanResult:
+               entry_curvature: float | None = None, time_limit: float | None = None) -> PlanResult:
         """Replan from a new tip pose during insertion, warm-started from ``previous``.
 
         First the previous optimum is projected onto the tip (``options.replan_project``,
@@ -218,9 +218,14 @@ class NLPPlanner:
         keep the entry rule (a perturbed tip may sit in the dilated margin), and κ(0) is
         free unless ``entry_curvature`` is given (e.g. the tip's measured curvature).
         First only ``options.replan_window`` mm are re-solved (the rest spliced on) where
-        a junction qualifies.  When the warm replan fails and ``options.replan_fresh``,
-        new warm-start trees are grown with seeds drawn from ``rng``."""
+        a junction qualifies.  When the warm replan fails, the previous query's other
+        corridors are tried from the tip, then (``options.replan_fresh``) the tip is planned
+        from as a fresh query, trees seeded from ``rng``.  ``time_limit`` (s), for a
+        controller's loop: those fallbacks start only while time is left
+        (:class:`~stingnlp.planners._common.Deadline`); ``info["time_limited"]`` says
+        whether one was skipped or cut short."""
         sw = Stopwatch()
+        deadline = Deadline(time_limit)
         if not isinstance(previous, PlanResult) or previous.path is None:
             raise InputError("previous: expected a result with a path to replan from, got none")
         start, target = check_inputs(self.cspace, self.probe, new_start, previous.target, entry=False)
@@ -252,32 +257,37 @@ class NLPPlanner:
         res = self._run(start, target, [guess_path], True, None, ds, weights, entry_curvature, sw=sw,
                         n_fixed=n, lam=lam)
         if res.ok:
-            return _with_corridors(res, previous)
+            return deadline.note(_with_corridors(res, previous))
         # the neighbouring corridors of the previous query, from the tip on
         others = [_remainder(q, start) for q in previous.info.get("corridors", ())]
-        if others:
-            near = self._run(start, target, others, True, None, ds, weights, entry_curvature, sw=sw)
+        if others and not deadline.over():
+            near = self._run(start, target, others, True, None, ds, weights, entry_curvature, sw=sw,
+                             deadline=deadline)
             near = replace(near, info=dict(near.info, attempts=res.info["attempts"] + near.info["attempts"]),
                            timings=dict(sw.timings))
             if near.ok:
-                return _with_corridors(near, previous)
+                return deadline.note(_with_corridors(near, previous))
             res = near
-        if not self.options.replan_fresh:
-            return _with_corridors(res, previous)
+        if not self.options.replan_fresh or deadline.over():
+            return deadline.note(_with_corridors(res, previous))
         # the previous solution led nowhere from this tip: start over from new trees
-        fresh = self._run(start, target, [], False, rng, ds, weights, entry_curvature, sw=sw)
+        fresh = self._run(start, target, [], False, rng, ds, weights, entry_curvature, sw=sw, deadline=deadline)
+        attempts = res.info["attempts"] + fresh.info["attempts"]
         if fresh.status is Status.NO_PATH and res.status is not Status.NO_PATH:
             fresh = res
-        info = dict(fresh.info, attempts=res.info["attempts"] + fresh.info["attempts"])
-        return _with_corridors(replace(fresh, info=info, timings=dict(sw.timings)), previous)
+        info = dict(fresh.info, attempts=attempts)
+        return deadline.note(_with_corridors(replace(fresh, info=info, timings=dict(sw.timings)), previous))
 
-    def _run(self, start, target, guesses, provided, rng, ds, weights, kappa0, sw, n_fixed=None, lam=None):
+    def _run(self, start, target, guesses, provided, rng, ds, weights, kappa0, sw, n_fixed=None, lam=None,
+             deadline=None):
         """Optimise from each guess in turn; keep the best valid solution (lowest J).
 
         A generated guess in the same homotopy class as a solution already found (no
         obstacle pixel between the two curves) is skipped: IPOPT would only find the
-        same local optimum again.
+        same local optimum again.  With a :class:`Deadline` (a replan's fallbacks), a
+        guess is made and solved only while time is left.
         """
+        deadline = deadline or Deadline(None)
         opts = self.options
         attempts = []
         solutions = []          # (path, report, attempt, initial)
@@ -289,7 +299,10 @@ class NLPPlanner:
         corridors = []          # the corridor warm starts, kept for replanning
         quick = _QuickRoute()   # filled by _candidates (the guess) and _certified (the open pixels)
         for g in self._candidates(guesses, provided, rng, start, target, weights, ds, sw, attempts, corridors,
-                                  quick):
+                                  quick, deadline):
+            if deadline.over():
+                attempts.append("time limit reached")
+                break
             if g is _END_GLOBAL:
                 if solutions:     # a valid optimum in some corridor: no random guesses
                     break
@@ -367,13 +380,16 @@ class NLPPlanner:
         attempts.append(f"{what}: certified, no cheaper corridor" if ok else f"{what}: not certified, corridor search")
         return ok
 
-    def _candidates(self, guesses, provided, rng, start, target, weights, ds, sw, attempts, corridors, quick):
+    def _candidates(self, guesses, provided, rng, start, target, weights, ds, sw, attempts, corridors, quick,
+                    deadline):
         yield from guesses
         if provided:
             return
-        from .bezier import plan_globally_smooth
+        from .bezier import BezierOptions, plan_globally_smooth
         from .corridors import corridor_warm_starts
-        from .rgrrt import plan_rgrrt
+        from .rgrrt import RGRRTOptions, plan_rgrrt
+
+        tree_time_limit = {plan_rgrrt: RGRRTOptions().time_limit, plan_globally_smooth: BezierOptions().time_limit}
 
         o = self.options
         quick_ok = o.warm_start == "corridors" and o.quick and not (o.extra_costs or o.extra_constraints) and weights[0] > 0
@@ -385,7 +401,7 @@ class NLPPlanner:
             if arc is not None:
                 quick.guess = arc
                 yield arc
-        if self.options.warm_start == "corridors":
+        if self.options.warm_start == "corridors" and not deadline.over():
             uncut = None
             try:
                 if quick_ok and quick.guess is None:
@@ -418,10 +434,14 @@ class NLPPlanner:
         # the guesses need not meet a target heading: the NLP imposes it
         free = Target(target.x, target.y, tolerance=target.tolerance)
         for k in range(self.options.n_guesses):
+            if deadline.over():
+                return
             seed = int(rng.integers(2**31))
+            plan_tree = order[k % len(order)]
+            budget = {} if deadline.limit is None else {"time_limit": deadline.budget(tree_time_limit[plan_tree])}
             try:
                 with sw("warm_start"):
-                    g = order[k % len(order)](self.cspace, self.probe, start, free, rng=seed, ds=ds)
+                    g = plan_tree(self.cspace, self.probe, start, free, rng=seed, ds=ds, **budget)
             except InputError as exc:  # a replanning tip that the tree planners reject as an entry
                 attempts.append(f"no warm start: {exc}")
                 return

@@ -60,7 +60,7 @@ from ..nlp.warm import moved_duals, remaining_kappa, remaining_values
 from ..result import PlanResult, Status
 from ..validate import dense_step
 from ..weights import check_weights
-from ._common import Stopwatch, as_rng, check_ds, result, starts_with
+from ._common import Deadline, Stopwatch, as_rng, check_ds, result, starts_with
 from .arcs3d import perpendicular
 from .nlp import _as_paths as _as_paths2d
 from .nlp import MARGIN_STEP_MM, MESH_BUCKET, NLP_WEIGHTS, NLPOptions
@@ -350,7 +350,7 @@ class NLP3DPlanner:
         return k1, k2
 
     def replan(self, previous: PlanResult, tip_pose, *, rng=None, ds: float | None = None,
-               tip_curvature=None) -> PlanResult:
+               tip_curvature=None, time_limit: float | None = None) -> PlanResult:
         """Replan from a new tip pose during insertion, warm-started from ``previous``.
 
         First the previous optimum is projected onto the tip (``options.replan_project``,
@@ -367,8 +367,13 @@ class NLP3DPlanner:
         dropped), pins κ(0) instead of the previous curve's.  The tip is inside the
         tissue, so it is not checked as an entry.  When the warm replan fails and
         ``options.replan_fresh``, the tip is planned from as a fresh query (κ(0) pinned
-        all the same): the quick arc first (:data:`QUICK_ARC`), then new trees."""
+        all the same): the quick arc first (:data:`QUICK_ARC`), then new trees.
+        ``time_limit`` (s), for a controller's loop: that fallback starts only while time
+        is left, its trees get at most the time left
+        (:class:`~stingnlp.planners._common.Deadline`); ``info["time_limited"]`` says
+        whether it was skipped or cut short."""
         sw = Stopwatch()
+        deadline = Deadline(time_limit)
         if not isinstance(previous, PlanResult) or previous.path is None:
             raise InputError("previous: expected a result with a path to replan from, got none")
         tip = as_pose3d(tip_pose)
@@ -401,7 +406,7 @@ class NLP3DPlanner:
             k0 = measured if measured is not None else (k_tip if PIN_KAPPA else None)
             projected = projected_replan(self, previous, start, target, ds, k0, sw, remaining={n: ref})
             if projected is not None:
-                return projected
+                return deadline.note(projected)
         if REPLAN_EXACT and exact:
             values, twist = remaining_values(self.model, curve, s0, n, start)
             # the previous solved curve itself on the remaining part, its multipliers moved along s
@@ -432,28 +437,34 @@ class NLP3DPlanner:
             kappa0 = measured
         weights = previous.info.get("weights", self.weights)
         res = self._run(start, target, [guess_path], True, None, ds, weights, sw, n_fixed=n, lam=lam, kappa0=kappa0)
-        if res.ok or not self.options.replan_fresh:
-            return res
+        if res.ok or not self.options.replan_fresh or deadline.over():
+            return deadline.note(res)
         # from the tip as a fresh query, κ(0) still the probe's (pinned as in the warm replan)
-        fresh = self._run(start, target, [], False, as_rng(rng), ds, weights, sw, kappa0=kappa0)
+        fresh = self._run(start, target, [], False, as_rng(rng), ds, weights, sw, kappa0=kappa0, deadline=deadline)
+        attempts = res.info["attempts"] + fresh.info["attempts"]
         if fresh.status is Status.NO_PATH and res.status is not Status.NO_PATH:
             fresh = res
-        info = dict(fresh.info, attempts=res.info["attempts"] + fresh.info["attempts"])
-        return replace(fresh, info=info, timings=dict(sw.timings))
+        info = dict(fresh.info, attempts=attempts)
+        return deadline.note(replace(fresh, info=info, timings=dict(sw.timings)))
 
     def _run(self, start, target, guesses, provided, rng, ds, weights, sw, n_fixed=None, lam=None, kappa0=None,
-             reserve=0.0):
+             reserve=0.0, deadline=None):
         """Solve from each warm start in turn (``guesses``, then the planner's own
         unless ``provided``) until ``options.n_solutions`` are valid; with a curvature
         ``reserve``, a warm start that gives no valid path within it is solved again at
-        the full κmax."""
+        the full κmax.  With a :class:`Deadline` (a replan's fallback), a warm start is
+        made and solved only while time is left."""
+        deadline = deadline or Deadline(None)
         attempts, solutions, fallbacks, failures, last = [], [], [], set(), None
         # κ(0) pinned (a replan): a fallback warm start must start with it too
         k0_world = None
         if kappa0 is not None:
             F0 = self.model.start_frame(start.direction)
             k0_world = kappa0[0] * F0[:, 1] + kappa0[1] * F0[:, 2]
-        for g in self._candidates(guesses, provided, rng, start, target, ds, sw, attempts):
+        for g in self._candidates(guesses, provided, rng, start, target, ds, sw, attempts, deadline):
+            if deadline.over():
+                attempts.append("time limit reached")
+                break
             gpath = g.path if isinstance(g, PlanResult) else g
             if isinstance(g, PlanResult) and g.ok and starts_with(g.path.curvature[0], k0_world, self.probe, g.path.ds):
                 fallbacks.append(g)         # validated (no waiver) only if no solve succeeds
@@ -516,7 +527,7 @@ class NLP3DPlanner:
             return np.zeros(tr.x.size), np.zeros(tr.g.size)
         return lam
 
-    def _candidates(self, guesses, provided, rng, start, target, ds, sw, attempts):
+    def _candidates(self, guesses, provided, rng, start, target, ds, sw, attempts, deadline):
         yield from guesses
         if provided:
             return
@@ -535,9 +546,12 @@ class NLP3DPlanner:
         found = False
         for k in range(self.options.n_guesses):
             left = WARM_OPTIONS["time_limit"] - (time.perf_counter() - t0)
+            if deadline.over():
+                return
             if left <= 0:
                 attempts.append("warm-start budget spent")
                 break
+            left = deadline.budget(left) if deadline.limit is not None else left
             seed = int(rng.integers(2**31))
             # the last guess keeps the target's direction, in case the free ones arrive far off it
             tgt = target if (k == self.options.n_guesses - 1 and k > 0 and target.direction is not None) else free
@@ -554,7 +568,7 @@ class NLP3DPlanner:
             if g.path is not None:
                 found = True
                 yield g
-        if not found:
+        if not found and not deadline.over():
             # smooth3d averages the arcs of an RG-RRT branch and can lose a branch that
             # threads a narrow gap; the branch itself (κ jumps at its joints, so never a
             # fallback answer) is still a warm start for the NLP, which makes κ continuous
@@ -563,7 +577,9 @@ class NLP3DPlanner:
             try:
                 with sw("warm_start"):
                     g = plan_rgrrt3d(self.volume, self.probe, start, free, rng=int(rng.integers(2**31)), ds=ds,
-                                     options=ARC_FALLBACK_OPTIONS)
+                                     options=ARC_FALLBACK_OPTIONS if deadline.limit is None else dict(
+                                         ARC_FALLBACK_OPTIONS,
+                                         time_limit=deadline.budget(ARC_FALLBACK_OPTIONS["time_limit"])))
             except InputError as exc:
                 attempts.append(f"no warm start: {exc}")
                 return
@@ -615,7 +631,7 @@ def plan_nlp3d(volume, probe, start, target, *, initial=None, rng=None, ds: floa
 
 
 def replan3d(previous: PlanResult, volume, probe, tip_pose, *, rng=None, ds=None,
-             options: NLPOptions | None = None, tip_curvature=None) -> PlanResult:
+             options: NLPOptions | None = None, tip_curvature=None, time_limit: float | None = None) -> PlanResult:
     """:meth:`NLP3DPlanner.replan` with the cached planner of ``volume`` and ``probe``."""
     return planner_for3d(volume, probe, options).replan(previous, tip_pose, rng=rng, ds=ds,
-                                                        tip_curvature=tip_curvature)
+                                                        tip_curvature=tip_curvature, time_limit=time_limit)
