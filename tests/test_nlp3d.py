@@ -343,6 +343,15 @@ def test_a_replan_time_limit_skips_the_fallback_once_spent(vol, solved, monkeypa
             replan3d(solved, vol, PROBE, tip, options=IPOPT_ONLY, time_limit=bad)
 
 
+def test_a_spent_replan_time_limit_stops_ipopt_without_a_retry(vol, solved):
+    tip = _perturbed_tip(solved.path, at=0.7 * solved.path.length)
+    r = replan3d(solved, vol, PROBE, tip, rng=0, options=IPOPT_ONLY, time_limit=1e-3)
+    # the warm replan's IPOPT asked after its first iteration, stopped, and not tried on 2N
+    assert r.info["attempts"] == ["User_Requested_Stop"], r.info["attempts"]
+    assert r.info["time_limited"] and not r.ok
+    assert r.info["last_attempt"].iterations <= 1
+
+
 def test_a_warm_replan_ipopt_fails_on_is_solved_again_on_twice_the_mesh(vol, solved, monkeypatch):
     # compare3d.py's r80_04_behind: from its replanning tip (κ(0) pinned at 0.99 κmax) IPOPT
     # reported N = 8 infeasible, from the previous curve and every fresh warm start, where

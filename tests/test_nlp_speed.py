@@ -160,9 +160,13 @@ def test_a_replan_time_limit_skips_the_fallbacks_once_spent():
     fast = planner.replan(res, bad, rng=0, time_limit=1e-3)
     assert not fast.ok and fast.info["time_limited"]
     assert "time limit of 0.001 s reached" in fast.message
+    # IPOPT stopped at the deadline too, and was not tried again on twice the mesh
+    assert "User_Requested_Stop" in fast.info["attempts"]
+    assert not any("again on" in a for a in fast.info["attempts"]), fast.info["attempts"]
     assert not any(a.startswith(("corridors:", "no corridor", "rgrrt", "globally")) for a in fast.info["attempts"])
     slow = planner.replan(res, bad, rng=0)
     assert not slow.ok and not slow.info["time_limited"]
+    assert "User_Requested_Stop" not in slow.info["attempts"]
     assert any(a.startswith(("corridors:", "no corridor")) for a in slow.info["attempts"]), slow.info["attempts"]
     with pytest.raises(sn.InputError, match="time_limit"):
         planner.replan(res, bad, time_limit=0)

@@ -123,6 +123,27 @@ def test_deterministic():
         np.testing.assert_array_equal(p.points, q.points)
 
 
+def test_a_spent_deadline_stops_the_searches():
+    """A time-limited replan's corridor search: with the time used up no search expands
+    a pose and no cut is searched; with time left the same warm starts as without."""
+    import time
+
+    from stingnlp.planners._common import Deadline
+    from stingnlp.planners.search import search_refined
+
+    cs, probe, start, target = two_corridors()
+    spent = Deadline(1e-6)
+    time.sleep(1e-3)
+    arcs, info = search_refined(cs, probe, start, target, deadline=spent)
+    assert arcs is None and info["stopped"] == "time limit reached" and info["expansions"] == 0
+    log: list = []
+    assert corridor_warm_starts(cs, probe, start, target, k=2, deadline=spent, log=log) == []
+    assert len(log) == 1            # the first search stopped; no cut was searched
+    ample = corridor_warm_starts(cs, probe, start, target, k=2, deadline=Deadline(600.0))
+    for p, q in zip(ample, corridor_warm_starts(cs, probe, start, target, k=2), strict=True):
+        np.testing.assert_array_equal(p.points, q.points)
+
+
 def test_solves_a_maze_that_rgrrt_cannot_warm_start():
     cs, probe, start, target = maze()
     # iteration-bound (not time-bound), so the RG-RRT outcome is deterministic

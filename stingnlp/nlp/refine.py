@@ -144,7 +144,8 @@ def solve_or_retry_on_2n(optimise: Callable[[dict, int, Any], tuple], guess_at: 
     up to ``n_max``), noted in ``attempts``.  ``guess`` is the first solve's warm start
     (default ``guess_at(n)``)."""
     out = optimise(guess_at(n) if guess is None else guess, n, lam)
-    if out[0] is None and RETRY_FAILED_ON_2N and 2 * n <= n_max:
+    stopped = out[2] is not None and out[2].status == "User_Requested_Stop"    # a replan's deadline
+    if out[0] is None and RETRY_FAILED_ON_2N and 2 * n <= n_max and not stopped:
         attempts.append(f"{out[2].status} on N = {n}, again on {2 * n}")
         out = optimise(guess_at(2 * n), 2 * n, None)
     return out

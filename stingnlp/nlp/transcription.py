@@ -169,6 +169,39 @@ def _taylor_nlp(ft: FieldTaylor, kin, w, P, J, g, terms):
     return {"x": wm, "p": Pm, "f": Jm, "g": gm}, derivs, costs
 
 
+class _StopCallback(ca.Callback):
+    """IPOPT's iteration callback: ``stop()`` after each iteration, True ends the solve
+    (CasADi: a nonzero result stops).  Its inputs (the iterate) are not read."""
+
+    def __init__(self, stop, nx: int, ng: int, npar: int):
+        ca.Callback.__init__(self)
+        self._ask = stop
+        self._sizes = {"f": 1, "x": nx, "lam_x": nx, "g": ng, "lam_g": ng, "lam_p": npar}
+        self.construct("stingnlp_stop", {"enable_fd": False})
+
+    def get_n_in(self):
+        return ca.nlpsol_n_out()
+
+    def get_n_out(self):
+        return 1
+
+    def get_name_in(self, i):
+        return ca.nlpsol_out(i)
+
+    def get_name_out(self, i):
+        return "stop"
+
+    def get_sparsity_in(self, i):
+        return ca.Sparsity.dense(self._sizes[ca.nlpsol_out(i)])
+
+    def has_eval_buffer(self):
+        return True
+
+    def eval_buffer(self, arg, res):
+        np.frombuffer(res[0], dtype=np.float64)[0] = 1.0 if self._ask() else 0.0
+        return 0
+
+
 class Transcription:
     """One NLP, its solvers and its layouts for a fixed mesh size N.
 
@@ -190,10 +223,13 @@ class Transcription:
     field_data : callable, optional
         With ``derivatives="taylor"``: a numpy evaluator of the same fields' values,
         gradients and Hessians (:class:`~stingnlp.nlp.taylor.FieldTaylor`'s ``data``).
+    stop : callable ``() -> bool``, optional
+        Asked after every IPOPT iteration (both solvers); True stops the solve
+        (``User_Requested_Stop``): a time-limited replan's deadline.
     """
 
     def __init__(self, problem: Problem, model, fields, n: int, *, max_iter: int, tol: float,
-                 derivatives: str = "mx", ipopt: dict | None = None, field_data=None):
+                 derivatives: str = "mx", ipopt: dict | None = None, field_data=None, stop=None):
         if derivatives not in DERIVATIVES:
             raise ValueError(f"derivatives: expected one of {DERIVATIVES}, got {derivatives!r}")
         self.problem, self.model, self.n = problem, model, n
@@ -273,6 +309,10 @@ class Transcription:
         self.term_names = tuple(t.name for t in problem.costs)
         g = ca.vertcat(*g_exprs)
         opts: dict[str, Any] = {"print_time": False}
+        if stop is not None:
+            # kept: the solvers call back into it
+            self._stop = _StopCallback(stop, self.x.size, g.numel(), self.p.size)
+            opts["iteration_callback"] = self._stop
         t0 = time.perf_counter()
         if taylor:
             nlp, derivs, cost = _taylor_nlp(ft, kin_in, w_in, P, J, g, ca.vertcat(*terms))

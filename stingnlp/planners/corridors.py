@@ -96,7 +96,7 @@ def path_cost(path: Path, cspace, weights=None) -> float:
 def corridor_warm_starts(cspace, probe, start, target, *, k: int = 3, weights=None, options=None,
                          ds: float = 0.5, tube: float = TUBE_MM, max_searches: int | None = None,
                          log: list | None = None, open_pixels: np.ndarray | None = None,
-                         uncut: Path | None = None) -> list[Path]:
+                         uncut: Path | None = None, deadline=None) -> list[Path]:
     """Warm starts in the ``k`` cheapest distinct homotopy classes found (module doc).
 
     Parameters
@@ -126,6 +126,9 @@ def corridor_warm_starts(cspace, probe, start, target, *, k: int = 3, weights=No
     uncut : Path, optional
         The first (uncut) search's path, from an earlier call with the same query
         (``max_searches=1``): not searched again, and kept first.
+    deadline : Deadline, optional
+        A time-limited replan's (:class:`~stingnlp.planners._common.Deadline`): no search
+        starts, and a search stops, once it is over.
 
     Returns
     -------
@@ -153,7 +156,7 @@ def corridor_warm_starts(cspace, probe, start, target, *, k: int = 3, weights=No
 
     def run(blocked, opts, field=None, cut=None):
         arcs, info = search_refined(cspace, probe, start, target, weights=weights, options=opts, blocked=blocked,
-                                 field=field)
+                                    field=field, deadline=deadline)
         searches.append(dict(info, cut=cut))
         if arcs is None:
             return None
@@ -173,7 +176,7 @@ def corridor_warm_starts(cspace, probe, start, target, *, k: int = 3, weights=No
         # one cut per generator component, nearest to the cheapest path first; a cut
         # whose cost-to-go (curvature ignored) is far above the best is not searched
         for n_cut, cut in enumerate(_cuts(cspace, best, generators, max_searches - 1, open_pixels)):
-            if len(kept) >= k:
+            if len(kept) >= k or (deadline is not None and deadline.over()):
                 break
             blocked = cut & ~keep_free
             field = cost_to_go(cspace, target, weights, blocked=blocked)

@@ -114,6 +114,8 @@ class NLPPlanner:
             raise InputError(f"options: expected extra terms with new names, got {exc}") from None
         self._solvers: dict[int, Transcription] = {}
         self._capped: dict[int, dict[int, Transcription]] = {}
+        # a time-limited replan's, asked by IPOPT after every iteration (Transcription's stop)
+        self._deadline = Deadline(None)
 
     # ------------------------------------------------------------------ internals
     def _n_for(self, length: float) -> int:
@@ -130,8 +132,12 @@ class NLPPlanner:
             cache[n] = Transcription(self.problem, self.model, self.cspace.fields_function, n,
                                      max_iter=self.options.max_iter if max_iter is None else max_iter,
                                      tol=self.options.tol, derivatives=self.options.derivatives,
-                                     ipopt=dict(self.options.ipopt), field_data=self._field_data())
+                                     ipopt=dict(self.options.ipopt), field_data=self._field_data(),
+                                     stop=self._deadline_over)
         return cache[n]
+
+    def _deadline_over(self) -> bool:
+        return self._deadline.limit is not None and self._deadline.over()
 
     def _field_data(self):
         """The fields' numpy Taylor data for the transcriptions (:data:`FIELD_DATA_NUMPY`)."""
@@ -223,9 +229,17 @@ class NLPPlanner:
         from as a fresh query, trees seeded from ``rng``.  ``time_limit`` (s), for a
         controller's loop: those fallbacks start only while time is left
         (:class:`~stingnlp.planners._common.Deadline`); ``info["time_limited"]`` says
-        whether one was skipped or cut short."""
-        sw = Stopwatch()
+        whether one was skipped or cut short.  With a limit, IPOPT's solves stop too once it
+        is spent (``User_Requested_Stop``, asked after every iteration)."""
         deadline = Deadline(time_limit)
+        self._deadline = deadline
+        try:
+            return self._replan(previous, new_start, rng, ds, entry_curvature, deadline)
+        finally:
+            self._deadline = Deadline(None)
+
+    def _replan(self, previous, new_start, rng, ds, entry_curvature, deadline) -> PlanResult:
+        sw = Stopwatch()
         if not isinstance(previous, PlanResult) or previous.path is None:
             raise InputError("previous: expected a result with a path to replan from, got none")
         start, target = check_inputs(self.cspace, self.probe, new_start, previous.target, entry=False)
@@ -402,13 +416,15 @@ class NLPPlanner:
                 quick.guess = arc
                 yield arc
         if self.options.warm_start == "corridors" and not deadline.over():
+            timed = deadline if deadline.limit is not None else None     # (the searches' own budget is a count)
             uncut = None
             try:
                 if quick_ok and quick.guess is None:
                     # no clear arc: the lattice search's cheapest path starts the quick route instead
                     with sw("warm_start"):
                         one = corridor_warm_starts(self.cspace, self.probe, start, target, k=1, weights=weights,
-                                                   options=self.options.search, ds=ds, max_searches=1)
+                                                   options=self.options.search, ds=ds, max_searches=1,
+                                                   deadline=timed)
                     if one:
                         uncut = one[0]
                         quick.guess = uncut
@@ -417,9 +433,9 @@ class NLPPlanner:
                 with sw("warm_start"):
                     # with a valid quick solution, only round the components its certificate left open
                     open_pixels = quick.open_pixels
-                    found = corridor_warm_starts(self.cspace, self.probe, start, target, k=self.options.corridors,
-                                                 weights=weights, options=self.options.search, ds=ds,
-                                                 open_pixels=open_pixels, uncut=uncut)
+                    found = [] if deadline.over() else corridor_warm_starts(
+                        self.cspace, self.probe, start, target, k=self.options.corridors, weights=weights,
+                        options=self.options.search, ds=ds, open_pixels=open_pixels, uncut=uncut, deadline=timed)
             except InputError as exc:  # a replanning tip rejected as an entry
                 attempts.append(f"no corridor warm start: {exc}")
                 found = []

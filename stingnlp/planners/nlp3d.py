@@ -257,6 +257,8 @@ class NLP3DPlanner:
         self.fields = nlp_fields(volume)
         self.kappa_reserve = KAPPA_RESERVE if o.kappa_reserve is None else float(o.kappa_reserve)
         self._solvers: dict[int, Transcription] = {}
+        # a time-limited replan's, asked by IPOPT after every iteration (Transcription's stop)
+        self._deadline = Deadline(None)
         self._projectors: dict[int, Any] = {}        # the replan's projection, per N (nlp_project)
 
     def _n_for(self, length: float) -> int:
@@ -266,12 +268,16 @@ class NLP3DPlanner:
         n = max(n, int(math.ceil(length * self.probe.kappa_max / 0.4)))
         return int(MESH_BUCKET * math.ceil(n / MESH_BUCKET))
 
+    def _deadline_over(self) -> bool:
+        return self._deadline.limit is not None and self._deadline.over()
+
     def transcription(self, n: int) -> Transcription:
         if n not in self._solvers:
             self._solvers[n] = Transcription(self.problem, self.model, self.fields, n,
                                              max_iter=self.options.max_iter, tol=self.options.tol,
                                              derivatives=DERIVATIVES, ipopt=IPOPT3D,
-                                             field_data=nlp_field_data(self.volume) if DERIVATIVES == "taylor" else None)
+                                             field_data=nlp_field_data(self.volume) if DERIVATIVES == "taylor" else None,
+                                             stop=self._deadline_over)
         return self._solvers[n]
 
     def _query(self, start, target, weights, length):
@@ -371,9 +377,17 @@ class NLP3DPlanner:
         ``time_limit`` (s), for a controller's loop: that fallback starts only while time
         is left, its trees get at most the time left
         (:class:`~stingnlp.planners._common.Deadline`); ``info["time_limited"]`` says
-        whether it was skipped or cut short."""
-        sw = Stopwatch()
+        whether it was skipped or cut short.  With a limit, IPOPT's solves stop too once it
+        is spent (``User_Requested_Stop``, asked after every iteration)."""
         deadline = Deadline(time_limit)
+        self._deadline = deadline
+        try:
+            return self._replan(previous, tip_pose, rng, ds, tip_curvature, deadline)
+        finally:
+            self._deadline = Deadline(None)
+
+    def _replan(self, previous, tip_pose, rng, ds, tip_curvature, deadline) -> PlanResult:
+        sw = Stopwatch()
         if not isinstance(previous, PlanResult) or previous.path is None:
             raise InputError("previous: expected a result with a path to replan from, got none")
         tip = as_pose3d(tip_pose)

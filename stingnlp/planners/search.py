@@ -92,6 +92,11 @@ def _odd_at_least_3(name, v):
     return v
 
 
+#: A time-limited search (a replan's fallback) looks at its deadline every this many
+#: expansions.
+DEADLINE_EVERY = 256
+
+
 @dataclass(frozen=True)
 class SearchOptions(PlannerOptions):
     """Settings of the lattice search (:func:`plan_search`)."""
@@ -252,7 +257,8 @@ class LatticeSearch:
         return kappa, length, float(np.mean(cost[i, j])) * length
 
     # ------------------------------------------------------------------ search
-    def search(self, start, target, *, weights=None, blocked=None, field=None, max_expansions=None):
+    def search(self, start, target, *, weights=None, blocked=None, field=None, max_expansions=None,
+               deadline=None):
         """Cheapest κ-feasible chain of arcs in the graph G (module doc).
 
         ``max_expansions`` (default ``options.max_expansions``) bounds the poses expanded;
@@ -314,6 +320,9 @@ class LatticeSearch:
                 continue                    # its class has a cheaper pose now
             if expansions >= budget:
                 stopped = f"budget of {budget} expansions spent"
+                break
+            if deadline is not None and expansions % DEADLINE_EVERY == 0 and deadline.over():
+                stopped = "time limit reached"
                 break
             expansions += 1
             x, y, th = poses[n]
@@ -383,10 +392,14 @@ def searcher_for(cspace, probe, options: SearchOptions | None = None) -> Lattice
     return cspace.cache(("lattice_search", probe, opts), lambda: LatticeSearch(cspace, probe, opts))
 
 
-def search_refined(cspace, probe, start, target, *, weights=None, options=None, blocked=None, field=None):
+def search_refined(cspace, probe, start, target, *, weights=None, options=None, blocked=None, field=None,
+                   deadline=None):
     """:meth:`LatticeSearch.search`, refined (cell / 2, headings × 2) up to
     ``options.refinements`` times while the graph is exhausted without a path; the
-    levels share one budget of ``options.max_expansions`` expansions.
+    levels share one budget of ``options.max_expansions`` expansions.  With a
+    ``deadline`` (:class:`~stingnlp.planners._common.Deadline`, a time-limited replan)
+    the search also stops when it is over (checked every :data:`DEADLINE_EVERY`
+    expansions).
 
     Returns ``(arcs, info)`` as :meth:`LatticeSearch.search`, with ``levels`` searched.
     """
@@ -399,11 +412,12 @@ def search_refined(cspace, probe, start, target, *, weights=None, options=None, 
         o = replace(opts, cell=cell / 2 ** level, headings=opts.headings * 2 ** level)
         arcs, info = searcher_for(cspace, probe, o).search(start, target, weights=weights, blocked=blocked,
                                                            field=field,
-                                                           max_expansions=opts.max_expansions - expansions)
+                                                           max_expansions=opts.max_expansions - expansions,
+                                                           deadline=deadline)
         expansions += info["expansions"]
         info = dict(info, levels=level + 1, expansions=expansions, cell=o.cell, headings=o.headings)
         if arcs is not None or not info["stopped"].startswith("every"):
-            if arcs is None:
+            if arcs is None and info["stopped"] != "time limit reached":
                 info["stopped"] = f"budget of {opts.max_expansions} expansions spent"
             break
     return arcs, info
