@@ -104,9 +104,10 @@ class Deadline:
 
     The replans check it between their stages: the fallbacks after a failed warm
     replan (the neighbouring corridors, then fresh warm starts, one at a time) start
-    only while time is left, and a tree planner gets at most the time left; a stage that
-    has started runs to its end (an IPOPT solve, a lattice search, whose budget is a
-    count of expansions)."""
+    only while time is left, and a tree planner gets at most the time left.  Within a
+    stage, IPOPT asks it after every iteration (:class:`~stingnlp.nlp.transcription.Transcription`'s
+    ``stop``) and the lattice search every few hundred expansions; the rest of a stage
+    (a projection, a validation, a solver's first build) runs to its end."""
 
     def __init__(self, time_limit: float | None):
         if time_limit is not None and not (isinstance(time_limit, numbers.Real) and math.isfinite(time_limit)
