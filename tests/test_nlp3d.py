@@ -274,11 +274,9 @@ def _perturbed_tip(path, at=20.0):
     return Pose3D(*(path.points[i] + 0.3 * side), *(t * math.cos(rot) + side * math.sin(rot)))
 
 
-def test_failed_warm_replan_tries_the_quick_arc_before_growing_trees(vol, solved, monkeypatch):
-    # benchmarks/compare3d.py: where the warm replan failed (r80_04_behind) the fallback grew
-    # trees for 4.7 s, while a fresh query from the same tip took 0.06 s from its quick arc
-    from dataclasses import replace
-
+def _warm_replan_fails(monkeypatch):
+    """NLP3DPlanner._optimise stubbed: its next two solves (a warm replan's, on its mesh
+    and on twice it) fail, the later ones are solved; returns the κ(0) of each solve."""
     from stingnlp.planners.nlp3d import NLP3DPlanner
 
     optimise, calls = NLP3DPlanner._optimise, []
@@ -291,6 +289,13 @@ def test_failed_warm_replan_tries_the_quick_arc_before_growing_trees(vol, solved
         return None, None, replace(out[2], status="Stubbed_Failure", success=False), {}
 
     monkeypatch.setattr(NLP3DPlanner, "_optimise", warm_fails)
+    return calls
+
+
+def test_failed_warm_replan_tries_the_quick_arc_before_growing_trees(vol, solved, monkeypatch):
+    # benchmarks/compare3d.py: where the warm replan failed (r80_04_behind) the fallback grew
+    # trees for 4.7 s, while a fresh query from the same tip took 0.06 s from its quick arc
+    calls = _warm_replan_fails(monkeypatch)
     tip = _perturbed_tip(solved.path, at=0.7 * solved.path.length)     # past the ventricle
     r = replan3d(solved, vol, PROBE, tip, rng=0, options=IPOPT_ONLY)
     assert r.status is Status.SOLVED, r.message
@@ -310,18 +315,7 @@ def test_failed_warm_replan_tries_the_quick_arc_before_growing_trees(vol, solved
 
 def test_a_replan_time_limit_skips_the_fallback_once_spent(vol, solved, monkeypatch):
     # a controller's loop cannot wait seconds for fresh trees after a failed warm replan
-    from stingnlp.planners.nlp3d import NLP3DPlanner
-
-    optimise, calls = NLP3DPlanner._optimise, []
-
-    def warm_fails(self, start, target, guess, n, weights, ds, sw, lam=None, kappa0=None, reserve=0.0):
-        out = optimise(self, start, target, guess, n, weights, ds, sw, lam, kappa0, reserve)
-        calls.append(n)
-        if len(calls) > 2:                  # the fallback's solves
-            return out
-        return None, None, replace(out[2], status="Stubbed_Failure", success=False), {}
-
-    monkeypatch.setattr(NLP3DPlanner, "_optimise", warm_fails)
+    calls = _warm_replan_fails(monkeypatch)
     tip = _perturbed_tip(solved.path, at=0.7 * solved.path.length)
     fast = replan3d(solved, vol, PROBE, tip, rng=0, options=IPOPT_ONLY, time_limit=1e-3)
     assert fast.status is not Status.SOLVED and fast.path is None

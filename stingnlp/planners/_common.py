@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 import numbers
 import time
+from contextlib import contextmanager
 from dataclasses import replace
 from typing import Any, Union
 
@@ -143,6 +144,26 @@ class Deadline:
         return replace(result, info=info,
                        message=f"{result.message} (replan time limit of {self.limit:g} s reached: "
                                f"fallbacks skipped or cut short)")
+
+
+class TimeLimited:
+    """A planner whose replans take a ``time_limit``: its IPOPT solves ask
+    :meth:`deadline_over` after every iteration (the transcriptions' ``stop``)."""
+
+    _deadline = Deadline(None)          # none outside a time-limited replan
+
+    def deadline_over(self) -> bool:
+        """Whether a time-limited replan's time is spent."""
+        return self._deadline.limit is not None and self._deadline.over()
+
+    @contextmanager
+    def time_limited(self, time_limit: float | None):
+        """The :class:`Deadline` of one replan, asked by the solves while it runs."""
+        self._deadline = deadline = Deadline(time_limit)
+        try:
+            yield deadline
+        finally:
+            del self._deadline
 
 
 #: A path has at least this many steps: a ``ds`` longer than L / MIN_STEPS is capped

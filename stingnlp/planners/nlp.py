@@ -51,7 +51,7 @@ from ..path import Path
 from ..result import PlanResult, Status
 from ..validate import validate
 from ..weights import NLP_WEIGHTS, check_weights
-from ._common import Deadline, Stopwatch, as_rng, check_ds, check_inputs, finish, result, starts_with
+from ._common import Deadline, Stopwatch, TimeLimited, as_rng, check_ds, check_inputs, finish, result, starts_with
 from .nlp_options import WARM_STARTS, NLPOptions  # noqa: F401  (re-exported: the public options)
 from .nlp_paths import _as_paths, _remainder, _with_corridors, exact_curve, same_homotopy
 from .nlp_project import projected_replan
@@ -82,7 +82,7 @@ class _QuickRoute:
     open_pixels: Any = None
 
 
-class NLPPlanner:
+class NLPPlanner(TimeLimited):
     """The NLP planner for one map and one probe, with its solvers cached by N.
 
     Parameters
@@ -114,8 +114,6 @@ class NLPPlanner:
             raise InputError(f"options: expected extra terms with new names, got {exc}") from None
         self._solvers: dict[int, Transcription] = {}
         self._capped: dict[int, dict[int, Transcription]] = {}
-        # a time-limited replan's, asked by IPOPT after every iteration (Transcription's stop)
-        self._deadline = Deadline(None)
 
     # ------------------------------------------------------------------ internals
     def _n_for(self, length: float) -> int:
@@ -133,11 +131,8 @@ class NLPPlanner:
                                      max_iter=self.options.max_iter if max_iter is None else max_iter,
                                      tol=self.options.tol, derivatives=self.options.derivatives,
                                      ipopt=dict(self.options.ipopt), field_data=self._field_data(),
-                                     stop=self._deadline_over)
+                                     stop=self.deadline_over)
         return cache[n]
-
-    def _deadline_over(self) -> bool:
-        return self._deadline.limit is not None and self._deadline.over()
 
     def _field_data(self):
         """The fields' numpy Taylor data for the transcriptions (:data:`FIELD_DATA_NUMPY`)."""
@@ -227,16 +222,12 @@ class NLPPlanner:
         a junction qualifies.  When the warm replan fails, the previous query's other
         corridors are tried from the tip, then (``options.replan_fresh``) the tip is planned
         from as a fresh query, trees seeded from ``rng``.  ``time_limit`` (s), for a
-        controller's loop: those fallbacks start only while time is left
+        controller's loop: those fallbacks start only while time is left, the trees get
+        at most the time left, and IPOPT and the lattice search stop once it is spent
         (:class:`~stingnlp.planners._common.Deadline`); ``info["time_limited"]`` says
-        whether one was skipped or cut short.  With a limit, IPOPT's solves stop too once it
-        is spent (``User_Requested_Stop``, asked after every iteration)."""
-        deadline = Deadline(time_limit)
-        self._deadline = deadline
-        try:
+        whether anything was skipped or cut short."""
+        with self.time_limited(time_limit) as deadline:
             return self._replan(previous, new_start, rng, ds, entry_curvature, deadline)
-        finally:
-            self._deadline = Deadline(None)
 
     def _replan(self, previous, new_start, rng, ds, entry_curvature, deadline) -> PlanResult:
         sw = Stopwatch()

@@ -60,7 +60,7 @@ from ..nlp.warm import moved_duals, remaining_kappa, remaining_values
 from ..result import PlanResult, Status
 from ..validate import dense_step
 from ..weights import check_weights
-from ._common import Deadline, Stopwatch, as_rng, check_ds, result, starts_with
+from ._common import Deadline, Stopwatch, TimeLimited, as_rng, check_ds, result, starts_with
 from .arcs3d import perpendicular
 from .nlp import _as_paths as _as_paths2d
 from .nlp import MARGIN_STEP_MM, MESH_BUCKET, NLP_WEIGHTS, NLPOptions
@@ -241,7 +241,7 @@ def nlp_field_data(volume) -> SplineTaylor | None:
     return volume.__dict__["_nlp3d_fields"]["data"] if FIELD_DATA_NUMPY else None
 
 
-class NLP3DPlanner:
+class NLP3DPlanner(TimeLimited):
     """The 3-D NLP planner for one volume and one probe, its solvers cached by N."""
 
     def __init__(self, volume, probe, *, weights=NLP_WEIGHTS, options: NLPOptions | None = None):
@@ -257,8 +257,6 @@ class NLP3DPlanner:
         self.fields = nlp_fields(volume)
         self.kappa_reserve = KAPPA_RESERVE if o.kappa_reserve is None else float(o.kappa_reserve)
         self._solvers: dict[int, Transcription] = {}
-        # a time-limited replan's, asked by IPOPT after every iteration (Transcription's stop)
-        self._deadline = Deadline(None)
         self._projectors: dict[int, Any] = {}        # the replan's projection, per N (nlp_project)
 
     def _n_for(self, length: float) -> int:
@@ -268,16 +266,13 @@ class NLP3DPlanner:
         n = max(n, int(math.ceil(length * self.probe.kappa_max / 0.4)))
         return int(MESH_BUCKET * math.ceil(n / MESH_BUCKET))
 
-    def _deadline_over(self) -> bool:
-        return self._deadline.limit is not None and self._deadline.over()
-
     def transcription(self, n: int) -> Transcription:
         if n not in self._solvers:
+            data = nlp_field_data(self.volume) if DERIVATIVES == "taylor" else None
             self._solvers[n] = Transcription(self.problem, self.model, self.fields, n,
                                              max_iter=self.options.max_iter, tol=self.options.tol,
-                                             derivatives=DERIVATIVES, ipopt=IPOPT3D,
-                                             field_data=nlp_field_data(self.volume) if DERIVATIVES == "taylor" else None,
-                                             stop=self._deadline_over)
+                                             derivatives=DERIVATIVES, ipopt=IPOPT3D, field_data=data,
+                                             stop=self.deadline_over)
         return self._solvers[n]
 
     def _query(self, start, target, weights, length):
@@ -374,17 +369,10 @@ class NLP3DPlanner:
         tissue, so it is not checked as an entry.  When the warm replan fails and
         ``options.replan_fresh``, the tip is planned from as a fresh query (κ(0) pinned
         all the same): the quick arc first (:data:`QUICK_ARC`), then new trees.
-        ``time_limit`` (s), for a controller's loop: that fallback starts only while time
-        is left, its trees get at most the time left
-        (:class:`~stingnlp.planners._common.Deadline`); ``info["time_limited"]`` says
-        whether it was skipped or cut short.  With a limit, IPOPT's solves stop too once it
-        is spent (``User_Requested_Stop``, asked after every iteration)."""
-        deadline = Deadline(time_limit)
-        self._deadline = deadline
-        try:
+        ``time_limit`` (s) bounds the replan as in 2-D
+        (:meth:`stingnlp.planners.nlp.NLPPlanner.replan`)."""
+        with self.time_limited(time_limit) as deadline:
             return self._replan(previous, tip_pose, rng, ds, tip_curvature, deadline)
-        finally:
-            self._deadline = Deadline(None)
 
     def _replan(self, previous, tip_pose, rng, ds, tip_curvature, deadline) -> PlanResult:
         sw = Stopwatch()
