@@ -170,3 +170,8 @@ def test_a_replan_time_limit_skips_the_fallbacks_once_spent():
     assert any(a.startswith(("corridors:", "no corridor")) for a in slow.info["attempts"]), slow.info["attempts"]
     with pytest.raises(sn.InputError, match="time_limit"):
         planner.replan(res, bad, time_limit=0)
+    # a feasible tip's replan (projected) within its limit: the same path, nothing cut
+    good = tip_pose(res.path, offset=-1.0, dtheta=0.05)
+    a, b = planner.replan(res, good, time_limit=600.0), planner.replan(res, good)
+    assert a.ok and a.info["projected"] and a.info["time_limited"] is False
+    np.testing.assert_array_equal(a.path.points, b.path.points)

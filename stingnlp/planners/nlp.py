@@ -227,7 +227,7 @@ class NLPPlanner(TimeLimited):
         (:class:`~stingnlp.planners._common.Deadline`); ``info["time_limited"]`` says
         whether anything was skipped or cut short."""
         with self.time_limited(time_limit) as deadline:
-            return self._replan(previous, new_start, rng, ds, entry_curvature, deadline)
+            return deadline.note(self._replan(previous, new_start, rng, ds, entry_curvature, deadline))
 
     def _replan(self, previous, new_start, rng, ds, entry_curvature, deadline) -> PlanResult:
         sw = Stopwatch()
@@ -262,7 +262,7 @@ class NLPPlanner(TimeLimited):
         res = self._run(start, target, [guess_path], True, None, ds, weights, entry_curvature, sw=sw,
                         n_fixed=n, lam=lam)
         if res.ok:
-            return deadline.note(_with_corridors(res, previous))
+            return _with_corridors(res, previous)
         # the neighbouring corridors of the previous query, from the tip on
         others = [_remainder(q, start) for q in previous.info.get("corridors", ())]
         if others and not deadline.over():
@@ -271,17 +271,17 @@ class NLPPlanner(TimeLimited):
             near = replace(near, info=dict(near.info, attempts=res.info["attempts"] + near.info["attempts"]),
                            timings=dict(sw.timings))
             if near.ok:
-                return deadline.note(_with_corridors(near, previous))
+                return _with_corridors(near, previous)
             res = near
         if not self.options.replan_fresh or deadline.over():
-            return deadline.note(_with_corridors(res, previous))
+            return _with_corridors(res, previous)
         # the previous solution led nowhere from this tip: start over from new trees
         fresh = self._run(start, target, [], False, rng, ds, weights, entry_curvature, sw=sw, deadline=deadline)
         attempts = res.info["attempts"] + fresh.info["attempts"]
         if fresh.status is Status.NO_PATH and res.status is not Status.NO_PATH:
             fresh = res
         info = dict(fresh.info, attempts=attempts)
-        return deadline.note(_with_corridors(replace(fresh, info=info, timings=dict(sw.timings)), previous))
+        return _with_corridors(replace(fresh, info=info, timings=dict(sw.timings)), previous)
 
     def _run(self, start, target, guesses, provided, rng, ds, weights, kappa0, sw, n_fixed=None, lam=None,
              deadline=None):
@@ -407,7 +407,6 @@ class NLPPlanner(TimeLimited):
                 quick.guess = arc
                 yield arc
         if self.options.warm_start == "corridors" and not deadline.over():
-            timed = deadline if deadline.limit is not None else None     # (the searches' own budget is a count)
             uncut = None
             try:
                 if quick_ok and quick.guess is None:
@@ -415,7 +414,7 @@ class NLPPlanner(TimeLimited):
                     with sw("warm_start"):
                         one = corridor_warm_starts(self.cspace, self.probe, start, target, k=1, weights=weights,
                                                    options=self.options.search, ds=ds, max_searches=1,
-                                                   deadline=timed)
+                                                   deadline=deadline)
                     if one:
                         uncut = one[0]
                         quick.guess = uncut
@@ -426,7 +425,7 @@ class NLPPlanner(TimeLimited):
                     open_pixels = quick.open_pixels
                     found = [] if deadline.over() else corridor_warm_starts(
                         self.cspace, self.probe, start, target, k=self.options.corridors, weights=weights,
-                        options=self.options.search, ds=ds, open_pixels=open_pixels, uncut=uncut, deadline=timed)
+                        options=self.options.search, ds=ds, open_pixels=open_pixels, uncut=uncut, deadline=deadline)
             except InputError as exc:  # a replanning tip rejected as an entry
                 attempts.append(f"no corridor warm start: {exc}")
                 found = []

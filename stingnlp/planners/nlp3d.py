@@ -372,7 +372,7 @@ class NLP3DPlanner(TimeLimited):
         ``time_limit`` (s) bounds the replan as in 2-D
         (:meth:`stingnlp.planners.nlp.NLPPlanner.replan`)."""
         with self.time_limited(time_limit) as deadline:
-            return self._replan(previous, tip_pose, rng, ds, tip_curvature, deadline)
+            return deadline.note(self._replan(previous, tip_pose, rng, ds, tip_curvature, deadline))
 
     def _replan(self, previous, tip_pose, rng, ds, tip_curvature, deadline) -> PlanResult:
         sw = Stopwatch()
@@ -408,7 +408,7 @@ class NLP3DPlanner(TimeLimited):
             k0 = measured if measured is not None else (k_tip if PIN_KAPPA else None)
             projected = projected_replan(self, previous, start, target, ds, k0, sw, remaining={n: ref})
             if projected is not None:
-                return deadline.note(projected)
+                return projected
         if REPLAN_EXACT and exact:
             values, twist = remaining_values(self.model, curve, s0, n, start)
             # the previous solved curve itself on the remaining part, its multipliers moved along s
@@ -440,14 +440,14 @@ class NLP3DPlanner(TimeLimited):
         weights = previous.info.get("weights", self.weights)
         res = self._run(start, target, [guess_path], True, None, ds, weights, sw, n_fixed=n, lam=lam, kappa0=kappa0)
         if res.ok or not self.options.replan_fresh or deadline.over():
-            return deadline.note(res)
+            return res
         # from the tip as a fresh query, κ(0) still the probe's (pinned as in the warm replan)
         fresh = self._run(start, target, [], False, as_rng(rng), ds, weights, sw, kappa0=kappa0, deadline=deadline)
         attempts = res.info["attempts"] + fresh.info["attempts"]
         if fresh.status is Status.NO_PATH and res.status is not Status.NO_PATH:
             fresh = res
         info = dict(fresh.info, attempts=attempts)
-        return deadline.note(replace(fresh, info=info, timings=dict(sw.timings)))
+        return replace(fresh, info=info, timings=dict(sw.timings))
 
     def _run(self, start, target, guesses, provided, rng, ds, weights, sw, n_fixed=None, lam=None, kappa0=None,
              reserve=0.0, deadline=None):
