@@ -129,7 +129,8 @@ class Deadline:
         return self.reached
 
     def budget(self, seconds: float) -> float:
-        """``seconds``, or the time left when less (a tree planner's ``time_limit``)."""
+        """``seconds``, or the time left when less (a tree planner's ``time_limit``;
+        ``seconds`` itself without a limit)."""
         left = self.left()
         if left < seconds:
             self.reached = True

@@ -444,10 +444,10 @@ class NLPPlanner(TimeLimited):
                 return
             seed = int(rng.integers(2**31))
             plan_tree = order[k % len(order)]
-            budget = {} if deadline.limit is None else {"time_limit": deadline.budget(tree_time_limit[plan_tree])}
             try:
-                with sw("warm_start"):
-                    g = plan_tree(self.cspace, self.probe, start, free, rng=seed, ds=ds, **budget)
+                with sw("warm_start"):     # the tree's own budget, or the time left when less
+                    g = plan_tree(self.cspace, self.probe, start, free, rng=seed, ds=ds,
+                                  time_limit=deadline.budget(tree_time_limit[plan_tree]))
             except InputError as exc:  # a replanning tip that the tree planners reject as an entry
                 attempts.append(f"no warm start: {exc}")
                 return

@@ -553,7 +553,7 @@ class NLP3DPlanner(TimeLimited):
             if left <= 0:
                 attempts.append("warm-start budget spent")
                 break
-            left = deadline.budget(left) if deadline.limit is not None else left
+            left = deadline.budget(left)        # (the whole of it without a limit)
             seed = int(rng.integers(2**31))
             # the last guess keeps the target's direction, in case the free ones arrive far off it
             tgt = target if (k == self.options.n_guesses - 1 and k > 0 and target.direction is not None) else free
@@ -579,9 +579,8 @@ class NLP3DPlanner(TimeLimited):
             try:
                 with sw("warm_start"):
                     g = plan_rgrrt3d(self.volume, self.probe, start, free, rng=int(rng.integers(2**31)), ds=ds,
-                                     options=ARC_FALLBACK_OPTIONS if deadline.limit is None else dict(
-                                         ARC_FALLBACK_OPTIONS,
-                                         time_limit=deadline.budget(ARC_FALLBACK_OPTIONS["time_limit"])))
+                                     options=dict(ARC_FALLBACK_OPTIONS,
+                                                  time_limit=deadline.budget(ARC_FALLBACK_OPTIONS["time_limit"])))
             except InputError as exc:
                 attempts.append(f"no warm start: {exc}")
                 return
