@@ -6,15 +6,17 @@ budget at once.  Also: the levels of the refined search share one budget, and th
 padded-grid collision test is the same test as the straightforward one.
 """
 
+import math
 import time
 
 import numpy as np
 import pytest
+from scipy import ndimage
 
 import stingnlp as sn
 from stingnlp.planners import corridors as corridors_mod
 from stingnlp.planners.corridors import corridor_warm_starts
-from stingnlp.planners.search import CHECK_MARGIN_PX, LatticeSearch, SearchOptions, plan_search, search_refined
+from stingnlp.planners.search import CHECK_MARGIN_PX, LatticeSearch, SearchOptions, plan_search, search_refined, solve_arc
 from test_search import two_corridors
 
 
@@ -133,3 +135,60 @@ def test_padded_collision_test_is_the_plain_one(seed):
     np.testing.assert_array_equal(ok, _free_reference(search, x, y, s))
     assert 0.1 < ok.mean() < 0.9                        # both outcomes are exercised
     assert i.min() >= 0 and i.max() < h and j.min() >= 0 and j.max() < w
+
+
+def _random_poses(cs, rng, n):
+    h, w = cs.shape
+    x = rng.uniform(0.0, w, n) * cs.resolution
+    y = rng.uniform(0.0, h, n) * cs.resolution
+    return x, y, rng.uniform(-math.pi, math.pi, n)
+
+
+def test_far_pose_shortcut_implies_the_collision_test():
+    """Where a pose's pixel is far enough from the bad pixels the search takes every
+    primitive from it as free without testing them: the test must agree, near the
+    obstacles and the map's edge too (a sufficient condition only)."""
+    cs = sn.ConfigurationSpace.from_image("maps/axial.png")
+    search = LatticeSearch(cs, sn.Probe(rmin=35.0))
+    P = search.prims
+    rng = np.random.default_rng(3)
+    far = free_all = 0
+    for x, y, th in zip(*_random_poses(cs, rng, 6000)):
+        s0 = search.probe.diameter + 1.0
+        X = x + math.cos(th) * P.dx - math.sin(th) * P.dy
+        Y = y + math.sin(th) * P.dx + math.cos(th) * P.dy
+        ok, i, j = search._free(X, Y, s0 + P.t[None, :], None)
+        free_all += bool(ok.all())
+        if search._clear_around(x, y, s0, None):
+            far += 1
+            assert ok.all(), (x, y, th)
+            I, J = search._pixels(X, Y)
+            np.testing.assert_array_equal(I, i)
+            np.testing.assert_array_equal(J, j)
+    assert 0.2 * free_all < far < free_all          # used often, and only a sufficient condition
+    assert not search._clear_around(40.0, 40.0, 0.5, None)         # never in the entry margin
+
+
+def test_shot_prepass_rejects_only_what_the_full_test_rejects(monkeypatch):
+    """The few points looked at before a goal arc's coarse pass: an arc they reject is
+    rejected by the full collision test too (short arcs from poses next to the
+    obstacles, some starting in the entry margin)."""
+    cs = sn.ConfigurationSpace.from_image("maps/axial.png")
+    search = LatticeSearch(cs, sn.Probe(rmin=15.0))
+    cost = np.ones(cs.shape)
+    rng = np.random.default_rng(4)
+    near = ndimage.binary_dilation(cs.obstacle, iterations=3) & ~cs.obstacle
+    rows, cols = np.nonzero(near)
+    rejected = 0
+    for k in rng.choice(rows.size, 3000):
+        pose = (float(cols[k] * cs.resolution), float(rows[k] * cs.resolution), float(rng.uniform(-math.pi, math.pi)))
+        d, a = rng.uniform(4.0, 25.0), pose[2] + rng.uniform(-0.8, 0.8)
+        target = sn.Target(pose[0] + d * math.cos(a), pose[1] + d * math.sin(a))
+        s0 = float(rng.uniform(0.0, 3.0))
+        kappa, _, length = solve_arc(pose, (target.x, target.y))
+        if search._shot_blocked(pose, s0, kappa, length, None):
+            rejected += 1
+            with monkeypatch.context() as m:
+                m.setattr(search, "_shot_blocked", lambda *a: False)
+                assert search._shot(pose, s0, target, cost, None) is None, (pose, s0, target)
+    assert rejected > 300

@@ -63,6 +63,7 @@ import heapq
 import math
 from dataclasses import dataclass, replace
 
+import cv2
 import numpy as np
 
 from ..errors import InputError
@@ -81,6 +82,12 @@ CHECK_MARGIN_PX = 0.15
 #: Span of the (shifted) cell row index in a class key, which is one integer per class:
 #: more than any map's rows of cells (a 0.5 mm cell on a 1 m map: 2000).
 KEY_SPAN = 1 << 24
+#: Margin (pixels) of the far-pose test (:meth:`LatticeSearch._clear_around`) past the
+#: primitive's length: √2/2 (pose to its pixel's centre) + (½ + CHECK_MARGIN_PX)·√2
+#: (a sample to the pixels checked round it) + 0.01 (the float32 distance transform).
+FAR_SLACK_PX = 0.5 * math.sqrt(2.0) + (0.5 + CHECK_MARGIN_PX) * math.sqrt(2.0) + 0.01
+#: Points of a goal arc looked at before its coarse pass (:meth:`LatticeSearch._shot_blocked`).
+SHOT_PREPASS = 6
 #: Largest field (pixels) copied to nested Python lists for the heuristic look-ups (8 MB).
 LIST_FIELD_MAX = 1_000_000
 
@@ -185,9 +192,34 @@ class LatticeSearch:
                 g = g | np.asarray(blocked, bool)
             return np.pad(g, 1, constant_values=True).ravel()
 
-        grids = (pad(cs.obstacle), pad(cs.avoid))
+        obst = pad(cs.obstacle)
+        # the pixels whose every checked pixel of every primitive from a pose in them is free
+        # (:meth:`_clear_around`): farther than FAR_PX from any bad pixel of the padded grid
+        h, w = cs.shape
+        dist = cv2.distanceTransform((~obst).reshape(h + 2, w + 2).astype(np.uint8), cv2.DIST_L2,
+                                     cv2.DIST_MASK_PRECISE)
+        far = (dist > self.prims.step / cs.resolution + FAR_SLACK_PX).ravel()
+        grids = (obst, pad(cs.avoid), far)
         self._grid_key = (blocked, grids)
         return grids
+
+    def _clear_around(self, x, y, s0, blocked) -> bool:
+        """Whether every primitive from the pose at (x, y), arc length ``s0``, passes
+        :meth:`_free` (a sufficient condition, one look-up): past the entry and the
+        length limit, and the pose's pixel farther than the primitive length + FAR_SLACK_PX
+        from every bad pixel.  Each sample lies within the step (mm) of the pose, the
+        pose within √2/2 px of its pixel's centre, and the pixels :meth:`_free` reads for
+        a sample within (½ + CHECK_MARGIN_PX)·√2 px of the sample: none is bad then."""
+        if s0 < self.probe.diameter:
+            return False
+        if self.probe.max_length is not None and s0 + self.prims.step > self.probe.max_length:
+            return False
+        res = self.cspace.resolution
+        i, j = round(y / res), round(x / res)
+        h, w = self.cspace.shape
+        if not (0 <= i < h and 0 <= j < w):
+            return False
+        return bool(self._grids(blocked)[2][(i + 1) * (w + 2) + j + 1])
 
     def _free(self, x, y, s, blocked):
         """Per point: free under the entry rule (and not in ``blocked``), conservatively.
@@ -214,7 +246,7 @@ class LatticeSearch:
         j0 = np.minimum(np.maximum(np.rint(fx - d) + 1, 0), w + 1).astype(np.intp)
         j1 = np.minimum(np.maximum(np.rint(fx + d) + 1, 0), w + 1).astype(np.intp)
         a, b, c, e = i0 + j0, i0 + j1, i1 + j0, i1 + j1
-        obst, avoid = self._grids(blocked)
+        obst, avoid = self._grids(blocked)[:2]
 
         def hit(grid):
             return grid[a] | grid[b] | grid[c] | grid[e]
@@ -229,6 +261,11 @@ class LatticeSearch:
         j = np.minimum(np.maximum(np.rint(fx), 0), w - 1).astype(np.intp)
         return ~bad, i, j
 
+    def _pixels(self, x, y):
+        """The nearest pixel's indices of points inside the map (:meth:`_free`'s ``i, j``)."""
+        res = self.cspace.resolution
+        return np.rint(y / res).astype(np.intp), np.rint(x / res).astype(np.intp)
+
     def _shot(self, pose, s0, target, cost, blocked):
         """The goal arc from ``pose`` through the target: (κ, length, cost) or None."""
         kappa, phi, length = solve_arc(pose, (target.x, target.y))
@@ -238,9 +275,11 @@ class LatticeSearch:
             return None
         if length > self.longest_arc:
             return None                     # it leaves the map (e.g. a target just behind the pose)
+        cs = self.cspace
+        if self._shot_blocked(pose, s0, kappa, length, blocked):
+            return None
         # a coarse pass rejects most shots cheaply: one sample per pixel, its own pixel only
         # (a necessary condition of the full test), past the entry margin
-        cs = self.cspace
         t = np.linspace(0.0, length, max(2, int(math.ceil(length / cs.resolution)) + 1))
         t = t[s0 + t >= self.probe.diameter]
         x, y = _arc_points(pose, kappa, t)
@@ -255,6 +294,33 @@ class LatticeSearch:
         if not ok.all():
             return None
         return kappa, length, float(np.mean(cost[i, j])) * length
+
+    def _shot_blocked(self, pose, s0, kappa, length, blocked) -> bool:
+        """A necessary condition of a goal arc's rejection, first: one of
+        :data:`SHOT_PREPASS` points along it (plain floats, past the entry by a quarter
+        pixel) in a bad pixel.  Each of them lies within ⅛ px of one of :meth:`_free`'s
+        quarter-pixel samples past the entry, whose checked square (± CHECK_MARGIN_PX)
+        holds its pixel: the full test rejects that arc too."""
+        res = self.cspace.resolution
+        t0 = max(0.0, self.probe.diameter + 0.25 * res - s0)
+        if t0 >= length:
+            return False
+        x0, y0, th0 = pose
+        h, w = self.cspace.shape
+        obst = self._grids(blocked)[0]
+        c0, s_0 = math.cos(th0), math.sin(th0)
+        for k in range(SHOT_PREPASS):
+            t = t0 + (length - t0) * (k + 0.5) / SHOT_PREPASS
+            if abs(kappa) < 1e-12:
+                x, y = x0 + t * c0, y0 + t * s_0
+            else:
+                th = th0 + kappa * t
+                x, y = x0 + (math.sin(th) - s_0) / kappa, y0 - (math.cos(th) - c0) / kappa
+            i = min(max(round(y / res) + 1, 0), h + 1)
+            j = min(max(round(x / res) + 1, 0), w + 1)
+            if obst[i * (w + 2) + j]:
+                return True
+        return False
 
     # ------------------------------------------------------------------ search
     def search(self, start, target, *, weights=None, blocked=None, field=None, max_expansions=None,
@@ -287,6 +353,7 @@ class LatticeSearch:
         tx, ty = target.x, target.y
         n_prims = len(P.kappas)
         dth, kappas = P.dth.tolist(), P.kappas.tolist()
+        all_good, n_samples = [True] * n_prims, P.t.size
 
         # Python floats are faster to index one by one (on maps of up to LIST_FIELD_MAX pixels)
         field_rows = field.tolist() if field.size <= LIST_FIELD_MAX else field
@@ -341,12 +408,16 @@ class LatticeSearch:
             c, sn_ = math.cos(th), math.sin(th)
             X = x + c * P.dx - sn_ * P.dy
             Y = y + sn_ * P.dx + c * P.dy
-            ok, I, J = self._free(X, Y, s0 + P.t[None, :], blocked)
-            good = ok.all(axis=1).tolist()
-            if not any(good):
-                continue
+            if self._clear_around(x, y, s0, blocked):
+                I, J = self._pixels(X, Y)
+                good = all_good
+            else:
+                ok, I, J = self._free(X, Y, s0 + P.t[None, :], blocked)
+                good = ok.all(axis=1).tolist()
+                if not any(good):
+                    continue
             # the children: few, so plain Python floats beat numpy calls per child
-            ecost = (cost[I, J].mean(axis=1) * P.step).tolist()
+            ecost = (np.add.reduce(cost[I, J], axis=1) / n_samples * P.step).tolist()
             xs, ys = X[:, -1].tolist(), Y[:, -1].tolist()
             entry = s0 + P.step < self.probe.diameter
             for q in range(n_prims):
