@@ -36,7 +36,7 @@ Budget and defaults: ``cell`` = step/1.5 = 2 mm and 64 headings first, refined t
 (1 mm / 128, 0.5 mm / 256) only while the graph is exhausted without a path, all within
 100 000 expansions; on the 41 benchmark cases every feasible one is solved (the first
 level is enough except on two narrow corridors and the two longest detours, ~190 mm
-round a ventricle, which take 43 000 and 54 000 expansions; about 80 µs of CPU each).
+round a ventricle, which take 43 000 and 54 000 expansions; about 35 µs of CPU each).
 The collision test is conservative (a square of ±0.15 px around each quarter-pixel
 sample), so a returned path always passes the validator; it reads four entries per
 sample of a bad-pixel grid padded by one pixel of "bad" (so no bounds test).  A goal arc
@@ -44,6 +44,17 @@ is first checked at one sample per pixel against that sample's own pixel (a nece
 condition), which rejects most of them cheaply.  Primitives are precomputed once per
 (probe, options) in the local frame and rotated per expansion, and the children of an
 expansion (cost, heuristic, class key) are computed all at once in numpy.
+
+Two shortcuts that change no decision (checked: the same arcs, expansions and costs on
+the 41 benchmark cases, and the same corridor paths bit for bit): an expansion from a
+pose whose pixel is farther than the primitive length + 1.8 px from every bad pixel (one
+distance transform per blocked mask) takes all its primitives as free without testing
+them (:meth:`LatticeSearch._clear_around`, a sufficient condition of the test), and a
+goal arc is first looked at in :data:`SHOT_PREPASS` points
+(:meth:`LatticeSearch._shot_blocked`, a necessary one).  On the two longest detours an
+expansion took about 60 µs before them; the corridor warm starts take a median 0.73×
+the time they took without them (13 cases that search, interleaved in one process, Dec
+2026; 0.58× on the slowest).
 
 Tried and not kept (Dec 2026): a heuristic of at least α × the shortest turn-then-line
 length to the target (obstacles ignored: the U-turn a pose heading away needs, which the
