@@ -46,7 +46,7 @@ import sys
 import time
 
 from .cli_args import PROG, _check_plot_format, _err, _joined, _numbers, _Parser, _pick, _seed, _UsageError, _warn
-from .cli_args import resolve_case
+from .cli_args import TIME_LIMIT_HELP, resolve_case
 from .cli_many import add_batch_parsers, cmd_batch, cmd_entries
 from .cli_summary import runs_table as _runs_table
 from .cli_summary import summary as _summary
@@ -126,6 +126,7 @@ def build_parser() -> argparse.ArgumentParser:
         epilog=QUERY_EPILOG + EXIT_EPILOG)
     pn = _add_query_arguments(pl, methods)
     pn.add_argument("--seed", type=_seed, default=0, help="random seed >= 0 (default 0)")
+    pn.add_argument("--time-limit", type=float, default=None, metavar="S", help=TIME_LIMIT_HELP)
     _add_output_arguments(pl, "the path")
 
     sl = sub.add_parser(
@@ -266,13 +267,15 @@ def _write_outputs(args, result, cs, probe, start, target, case_name, report, wa
                                                               valid=True, extra=extra))])
 
 
-def plan_validated(cs, probe, start, target, method, spec, seed, ds):
+def plan_validated(cs, probe, start, target, method, spec, seed, ds, time_limit=None):
     """Plan once and validate the path again, independently (never trust the planner).
 
     Returns ``(result, report, waived, why)``: ``report`` is ``None`` and ``why`` says why
     when there is no valid path; ``result`` has the validator's min clearance otherwise.
-    Raises :class:`InputError` for a query the planner calls bad input."""
-    result = registry.plan(cs, probe, start, target, method=method, rng=seed, ds=ds, waive=spec.waives)
+    ``time_limit`` (s, :data:`TIME_LIMIT_HELP`) is passed on when given.  Raises
+    :class:`InputError` for a query the planner calls bad input."""
+    limit = {} if time_limit is None else {"time_limit": time_limit}
+    result = registry.plan(cs, probe, start, target, method=method, rng=seed, ds=ds, waive=spec.waives, **limit)
     if result.status is Status.BAD_INPUT:
         raise InputError(result.message or "bad input")
     if not result.ok or result.path is None:
@@ -291,7 +294,8 @@ def plan_validated(cs, probe, start, target, method, spec, seed, ds):
 def _plan_checked(args, t0, cs, probe, start, target, case_name, method, spec):
     """Plan once and validate the path again, independently.  Returns
     ``(result, report, waived)``, or ``(None, exit_code, None)`` after saying why."""
-    result, report, waived, why = plan_validated(cs, probe, start, target, method, spec, args.seed, args.ds)
+    result, report, waived, why = plan_validated(cs, probe, start, target, method, spec, args.seed, args.ds,
+                                                 args.time_limit)
     if report is None:
         _summary(result, method, case_name, time.perf_counter() - t0)
         _err(f"{why}; nothing written to {args.out}")

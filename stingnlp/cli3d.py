@@ -30,7 +30,7 @@ import os
 import sys
 import time
 
-from .cli_args import PROG, _check_plot_format, _err, _joined, _numbers, _Parser, _pick, _seed, _UsageError, _warn
+from .cli_args import PROG, TIME_LIMIT_HELP, _check_plot_format, _err, _joined, _numbers, _Parser, _pick, _seed, _UsageError, _warn
 from .cli_args import resolve_case as _resolve_case
 from .errors import InputError
 from .outputs import check_outputs, write_outputs
@@ -46,7 +46,7 @@ DEFAULT_METHODS = ("nlp", "smooth3d", "rgrrt3d")
 #: Options of ``plan`` that take a value (used to find the positional MAP in argv).
 _VALUED = {"--start", "--target", "--target-direction", "--target-cone", "--target-heading", "--case",
            "--rmin", "--probe-diameter", "--kappa-rate-max", "--resolution", "--method", "--seed", "--ds",
-           "--out", "--csv", "--plot", "--slicer", "--runs", "--weights"}
+           "--out", "--csv", "--plot", "--slicer", "--runs", "--weights", "--time-limit"}
 
 
 def is_volume_file(path) -> bool:
@@ -147,6 +147,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help=f"3-D planner (default: the first available of {', '.join(DEFAULT_METHODS)})")
     pn.add_argument("--seed", type=_seed, default=0, help="random seed >= 0 (default 0)")
     pn.add_argument("--ds", type=float, default=0.5, metavar="MM", help="upper bound on the sample spacing (default 0.5)")
+    pn.add_argument("--time-limit", type=float, default=None, metavar="S", help=TIME_LIMIT_HELP)
     o = pl.add_argument_group("output")
     o.add_argument("--out", required=True, metavar="PATH.json", help="path file to write (stingnlp.path3d/1)")
     o.add_argument("--csv", metavar="PATH.csv", help="also write its s,x,y,z,tx,ty,tz,kx,ky,kz rows")
@@ -250,16 +251,17 @@ def _summary(result, method, case_name, costs, total, out=None):
     print("\n".join(lines), file=out or sys.stdout)
 
 
-def plan_validated3d(vol, probe, start, target, method, seed, ds):
+def plan_validated3d(vol, probe, start, target, method, seed, ds, time_limit=None):
     """Plan once with ``method`` and validate the path again, independently.
 
     Returns ``(result, report, waived, why)``: ``report`` is ``None`` and ``why`` says
-    why when there is no valid path.  Raises :class:`InputError` for a query the planner
-    calls bad input."""
+    why when there is no valid path.  ``time_limit`` (s) is passed on when given.
+    Raises :class:`InputError` for a query the planner calls bad input."""
     from .result import Status
     from .validate3d import validate3d
 
-    result = planner(method)(vol, probe, start, target, rng=seed, ds=ds)
+    limit = {} if time_limit is None else {"time_limit": time_limit}
+    result = planner(method)(vol, probe, start, target, rng=seed, ds=ds, **limit)
     if result.status is Status.BAD_INPUT:
         raise InputError(result.message or "bad input")
     if not result.ok or result.path is None:
@@ -278,7 +280,8 @@ def cmd_plan(args) -> int:
     """``stingnlp plan VOLUME …``; returns the exit status."""
     t0 = time.perf_counter()
     vol, probe, start, target, case_name, method = query(args)
-    result, report, waived, why = plan_validated3d(vol, probe, start, target, method, args.seed, args.ds)
+    result, report, waived, why = plan_validated3d(vol, probe, start, target, method, args.seed, args.ds,
+                                                   args.time_limit)
     if report is None:
         _summary(result, method, case_name, {}, time.perf_counter() - t0)
         _err(f"{why}; nothing written to {args.out}")

@@ -14,6 +14,10 @@ import sys
 from .errors import InputError
 
 PROG = "stingnlp"
+#: ``--time-limit`` of ``stingnlp plan`` (2-D and 3-D).
+TIME_LIMIT_HELP = ("seconds for the query: nlp makes and solves warm starts only while time is left and "
+                   "writes the best valid path found by then (exit 3 if none); the tree planners take it as "
+                   "their budget (default: no limit for nlp, the planner's own budget otherwise)")
 
 
 class _UsageError(Exception):

@@ -537,3 +537,21 @@ def test_readme_setup_is_what_ci_runs():
     assert install in ci and blocks[1] in ci
     ignored = (ROOT / ".gitignore").read_text().split()
     assert "path.json" in ignored and "path.png" in ignored
+
+
+def test_time_limit(head, tmp_path, capsys):
+    """``--time-limit``: spent before any solve, no path (exit 3, nothing written); not
+    positive, or for a planner without a time limit, bad input (exit 2)."""
+    from stingnlp.cli import main
+
+    out = tmp_path / "p.json"
+    query = ["plan", str(head), "--start", START, "--target", TARGET, "--out", str(out)]
+    for args, code, fragment in ((["--time-limit", "1e-9"], 3, "time limit of 1e-09 s reached"),
+                                 (["--time-limit", "0"], 2, "time_limit: expected a positive number"),
+                                 (["--time-limit", "nan"], 2, "time_limit: expected a positive number"),
+                                 (["--method", "cubic", "--time-limit", "1"], 2, "unknown 'time_limit'")):
+        rc = main(query + args)
+        cap = capsys.readouterr()
+        assert_one_error_line(subprocess.CompletedProcess([], rc, cap.out, cap.err), code, fragment)
+        assert not out.exists()
+    assert main(query + ["--time-limit", "600"]) == 0 and out.exists()

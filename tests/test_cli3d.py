@@ -266,6 +266,16 @@ def test_planner_without_path_is_exit_3(tmp_path, capsys):
     assert not (tmp_path / "p.json").exists() and not (tmp_path / "p.csv").exists()
 
 
+def test_time_limit_spent_before_any_solve_is_exit_3(tmp_path, capsys):
+    vol, out = write_volume(tmp_path, cube()), tmp_path / "p.json"
+    rc, _, err = run_main(capsys, "plan", vol, f"--start={START}", f"--target={TARGET}", "--method", "nlp",
+                          "--time-limit", "1e-9", "--out", out)
+    assert rc == 3 and "time limit of 1e-09 s reached" in err and not out.exists(), err
+    rc, _, err = run_main(capsys, "plan", vol, f"--start={START}", f"--target={TARGET}", "--method", "nlp",
+                          "--time-limit=-1", "--out", out)
+    assert_bad(rc, err, "time_limit")
+
+
 def test_invalid_planner_path_is_never_written(tmp_path, capsys):
     vol = write_volume(tmp_path, cube())
     rc, _, err = run_main(capsys, "plan", vol, f"--start={START}", f"--target={TARGET}", "--method", "bad3d",

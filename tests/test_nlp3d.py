@@ -337,6 +337,19 @@ def test_a_replan_time_limit_skips_the_fallback_once_spent(vol, solved, monkeypa
             replan3d(solved, vol, PROBE, tip, options=IPOPT_ONLY, time_limit=bad)
 
 
+def test_a_query_time_limit(vol, solved):
+    # spent at once: nothing solved, said so; not reached: the same path as without one
+    spent = plan_nlp3d(vol, PROBE, START, TARGET, rng=0, time_limit=1e-9)
+    assert spent.status is Status.NO_PATH and spent.path is None and spent.info["time_limited"]
+    assert "the time limit was reached first" in spent.message and "last_attempt" not in spent.info
+    ample = plan_nlp3d(vol, PROBE, START, TARGET, rng=0, time_limit=600.0)
+    assert ample.ok and not ample.info["time_limited"]
+    np.testing.assert_array_equal(ample.path.points, solved.path.points)
+    for bad in (0.0, float("nan")):
+        with pytest.raises(InputError, match="time_limit"):
+            plan_nlp3d(vol, PROBE, START, TARGET, time_limit=bad)
+
+
 def test_a_spent_replan_time_limit_stops_ipopt_without_a_retry(vol, solved):
     tip = _perturbed_tip(solved.path, at=0.7 * solved.path.length)
     r = replan3d(solved, vol, PROBE, tip, rng=0, options=IPOPT_ONLY, time_limit=1e-3)

@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 import math
 import sys
+import time
 from pathlib import Path as FsPath
 
 import numpy as np
@@ -175,3 +176,64 @@ def test_a_replan_time_limit_skips_the_fallbacks_once_spent():
     a, b = planner.replan(res, good, time_limit=600.0), planner.replan(res, good)
     assert a.ok and a.info["projected"] and a.info["time_limited"] is False
     np.testing.assert_array_equal(a.path.points, b.path.points)
+
+
+class _Clock:
+    """``time`` for the planners' deadlines with a clock that can jump ahead."""
+
+    def __init__(self):
+        self.ahead = 0.0
+
+    def perf_counter(self):
+        return time.perf_counter() + self.ahead
+
+
+def test_a_query_time_limit_returns_the_best_path_found_in_time(monkeypatch):
+    """The coronal default query: the quick arc's solution is not certified, so the
+    corridor search follows.  With the clock past the limit once the certificate is
+    done, the search is skipped and the valid quick solution comes back, marked
+    ``time_limited``; a limit that is not reached changes nothing."""
+    from stingnlp.planners import _common
+    from test_nlp_quick2d import DEFAULT
+
+    cs = sn.ConfigurationSpace.from_image(MAPS / "coronal.png")
+    s, t, rmin = DEFAULT
+    probe, start, target = sn.Probe(rmin=rmin), sn.Pose(*s), sn.Target(*t)
+    planner = NLPPlanner(cs, probe)
+    full = planner.plan(start, target, rng=0)
+    assert full.ok and not full.info["time_limited"]
+    assert any(a.startswith("corridors:") for a in full.info["attempts"])
+    ample = planner.plan(start, target, rng=0, time_limit=600.0)
+    assert not ample.info["time_limited"]
+    np.testing.assert_array_equal(ample.path.points, full.path.points)
+
+    clock = _Clock()
+    monkeypatch.setattr(_common, "time", clock)
+    certified = NLPPlanner._certified
+
+    def certify_then_jump(self, *a, **k):
+        out = certified(self, *a, **k)
+        clock.ahead += 1e4
+        return out
+
+    monkeypatch.setattr(NLPPlanner, "_certified", certify_then_jump)
+    cut = planner.plan(start, target, rng=0, time_limit=600.0)
+    assert cut.ok and cut.info["time_limited"], cut.message
+    assert "time limit of 600 s reached: warm starts skipped or cut short" in cut.message
+    assert not any(a.startswith("corridors:") for a in cut.info["attempts"]), cut.info["attempts"]
+    assert sn.validate(cut.path, cs, probe, start, target, ds=0.5).ok
+    assert cut.info["initial"].method == "arcs"               # the quick route's solution
+    assert cut.info["objective"] >= full.info["objective"] - 1e-9
+
+
+def test_a_spent_query_time_limit_solves_nothing():
+    cs, probe, start, target = _case("axial-csf")
+    r = NLPPlanner(cs, probe).plan(start, target, rng=0, time_limit=1e-9)
+    assert r.status is sn.Status.NO_PATH and r.path is None and r.info["time_limited"]
+    assert "the time limit was reached first" in r.message and "last_attempt" not in r.info     # nothing solved
+    via = sn.plan(cs, probe, start, target, method="nlp", time_limit=1e-9)
+    assert via.status is sn.Status.NO_PATH and via.info["time_limited"]
+    for bad in (0, -1.0, float("nan"), "1"):
+        with pytest.raises(sn.InputError, match="time_limit"):
+            NLPPlanner(cs, probe).plan(start, target, time_limit=bad)
+        assert sn.plan(cs, probe, start, target, method="nlp", time_limit=bad).status is sn.Status.BAD_INPUT

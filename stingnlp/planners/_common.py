@@ -100,23 +100,31 @@ class Stopwatch:
         return _Stage()
 
 
+#: What a :class:`Deadline`'s note says was cut, by what it limits.
+DEADLINE_CUTS = {"replan": "replan time limit of {:g} s reached: fallbacks skipped or cut short",
+                 "plan": "time limit of {:g} s reached: warm starts skipped or cut short"}
+
+
 class Deadline:
-    """A replan's wall-clock budget (``time_limit`` s from now; None: no limit).
+    """A query's or a replan's wall-clock budget (``time_limit`` s from now; None: no
+    limit); ``what`` (a key of :data:`DEADLINE_CUTS`) names it in the result's message.
 
-    The replans check it between their stages: the fallbacks after a failed warm
-    replan (the neighbouring corridors, then fresh warm starts, one at a time) start
-    only while time is left, and a tree planner gets at most the time left.  Within a
-    stage, IPOPT asks it after every iteration (:class:`~stingnlp.nlp.transcription.Transcription`'s
-    ``stop``) and the lattice search every few hundred expansions; the rest of a stage
-    (a projection, a validation, a solver's first build) runs to its end."""
+    The planners check it between their stages: each warm start of a query, and the
+    fallbacks after a failed warm replan (the neighbouring corridors, then fresh warm
+    starts, one at a time), start only while time is left, and a tree planner gets at
+    most the time left.  Within a stage, IPOPT asks it after every iteration
+    (:class:`~stingnlp.nlp.transcription.Transcription`'s ``stop``) and the lattice
+    search every few hundred expansions; the rest of a stage (a projection, a
+    certificate, a validation, a solver's first build) runs to its end."""
 
-    def __init__(self, time_limit: float | None):
+    def __init__(self, time_limit: float | None, what: str = "replan"):
         if time_limit is not None and not (isinstance(time_limit, numbers.Real) and math.isfinite(time_limit)
                                            and time_limit > 0):
             raise InputError(f"time_limit: expected a positive number of seconds or None, got {time_limit!r}")
         self.limit = None if time_limit is None else float(time_limit)
         self._end = math.inf if time_limit is None else time.perf_counter() + float(time_limit)
         self.reached = False        # set once a stage was skipped or cut for time
+        self._cut = DEADLINE_CUTS[what]
 
     def left(self) -> float:
         """Seconds left (inf without a limit)."""
@@ -142,25 +150,24 @@ class Deadline:
         info = dict(result.info, time_limited=self.reached)
         if not self.reached:
             return replace(result, info=info)
-        return replace(result, info=info,
-                       message=f"{result.message} (replan time limit of {self.limit:g} s reached: "
-                               f"fallbacks skipped or cut short)")
+        return replace(result, info=info, message=f"{result.message} ({self._cut.format(self.limit)})")
 
 
 class TimeLimited:
-    """A planner whose replans take a ``time_limit``: its IPOPT solves ask
+    """A planner whose queries and replans take a ``time_limit``: its IPOPT solves ask
     :meth:`deadline_over` after every iteration (the transcriptions' ``stop``)."""
 
-    _deadline = Deadline(None)          # none outside a time-limited replan
+    _deadline = Deadline(None)          # none outside a time-limited query or replan
 
     def deadline_over(self) -> bool:
-        """Whether a time-limited replan's time is spent."""
+        """Whether a time-limited query's or replan's time is spent."""
         return self._deadline.limit is not None and self._deadline.over()
 
     @contextmanager
-    def time_limited(self, time_limit: float | None):
-        """The :class:`Deadline` of one replan, asked by the solves while it runs."""
-        self._deadline = deadline = Deadline(time_limit)
+    def time_limited(self, time_limit: float | None, what: str = "replan"):
+        """The :class:`Deadline` of one query (``what="plan"``) or replan, asked by the
+        solves while it runs."""
+        self._deadline = deadline = Deadline(time_limit, what)
         try:
             yield deadline
         finally:

@@ -180,7 +180,7 @@ class NLPPlanner(TimeLimited):
 
     # ------------------------------------------------------------------ public
     def plan(self, start, target, *, initial=None, rng=None, ds: float = 0.5, weights=None,
-             entry_curvature: float | None = None) -> PlanResult:
+             entry_curvature: float | None = None, time_limit: float | None = None) -> PlanResult:
         """Plan from ``start`` to ``target``.
 
         Parameters
@@ -192,6 +192,15 @@ class NLPPlanner(TimeLimited):
             Overrides the planner's weights for this query.
         entry_curvature : float or None
             κ(0); ``None`` leaves it free within ±κmax.
+        time_limit : float or None
+            Seconds for the query (None: no limit).  Each warm start is made and solved
+            only while time is left, the trees get at most the time left, and IPOPT and
+            the lattice search stop once it is spent
+            (:class:`~stingnlp.planners._common.Deadline`); the best valid solution found
+            by then is returned.  ``info["time_limited"]`` says whether anything was
+            skipped or cut short (the message too).  A stage under way (the quick
+            route's certificate, a validation, a solver's first build for a new mesh)
+            runs to its end, so the query can overrun by one stage.
         """
         sw = Stopwatch()
         start, target = check_inputs(self.cspace, self.probe, start, target)
@@ -199,7 +208,9 @@ class NLPPlanner(TimeLimited):
         check_ds(ds)
         self._check_kappa0(entry_curvature)
         guesses = _as_paths(initial)
-        return self._run(start, target, guesses, bool(guesses), as_rng(rng), ds, weights, entry_curvature, sw=sw)
+        with self.time_limited(time_limit, "plan") as deadline:
+            return deadline.note(self._run(start, target, guesses, bool(guesses), as_rng(rng), ds, weights,
+                                           entry_curvature, sw=sw, deadline=deadline))
 
     def _check_kappa0(self, k):
         if k is not None and not (isinstance(k, numbers.Real) and math.isfinite(k) and abs(k) <= self.probe.kappa_max):
@@ -367,7 +378,8 @@ class NLPPlanner(TimeLimited):
         if failures == {"failed"}:
             return result(Status.SOLVER_FAILURE, None, None, "nlp", start, target, sw, base_info,
                           f"IPOPT failed from every warm start ({'; '.join(attempts)}) and no valid fallback exists")
-        what = "no warm start was found" if not failures else "IPOPT found the problem locally infeasible"
+        what = ("IPOPT found the problem locally infeasible" if failures else
+                "the time limit was reached first" if deadline.reached else "no warm start was found")
         return result(Status.NO_PATH, None, None, "nlp", start, target, sw, base_info,
                       f"no valid path: {what} ({'; '.join(attempts) or 'no attempts'})")
 
@@ -478,7 +490,7 @@ def planner_for(cspace, probe, options: NLPOptions | None = None) -> NLPPlanner:
 
 def plan_nlp(cspace, probe, start, target, *, initial=None, rng=None, ds: float = 0.5,
              weights=NLP_WEIGHTS, entry_curvature: float | None = None,
-             options: NLPOptions | None = None) -> PlanResult:
+             options: NLPOptions | None = None, time_limit: float | None = None) -> PlanResult:
     """Plan a risk-optimised, curvature- and curvature-rate-bounded path (see module doc).
 
     The solvers are cached per (cspace, probe, options), so repeated calls on one map
@@ -486,7 +498,8 @@ def plan_nlp(cspace, probe, start, target, *, initial=None, rng=None, ds: float 
     warm start as ``fallback`` when IPOPT found nothing valid, or NO_PATH.
     ``result.info`` holds the solve's :class:`~stingnlp.nlp.Attempt` (``"attempt"``),
     J and its named terms (``"objective"``, ``"terms"``) and the dense evaluator of the
-    solved curve (``"curve"``: s ↦ (x, y, θ, κ)).  On a 3-D ``Volume`` it plans with
+    solved curve (``"curve"``: s ↦ (x, y, θ, κ)).  ``time_limit`` (s) bounds the query
+    (:meth:`NLPPlanner.plan`).  On a 3-D ``Volume`` it plans with
     :func:`stingnlp.planners.nlp3d.plan_nlp3d` (the same problem, the spatial model).
     """
     if len(getattr(cspace, "shape", ())) == 3:      # a Volume: the same NLP with the spatial model
@@ -495,7 +508,8 @@ def plan_nlp(cspace, probe, start, target, *, initial=None, rng=None, ds: float 
         if entry_curvature is not None:
             raise InputError(f"entry_curvature: expected None for a 3-D volume, got {entry_curvature!r}")
         return plan_nlp3d(cspace, probe, start, target, initial=initial, rng=rng, ds=ds, weights=weights,
-                          options=options)
+                          options=options, time_limit=time_limit)
     check_inputs(cspace, probe, start, target)
     return planner_for(cspace, probe, options).plan(start, target, initial=initial, rng=rng, ds=ds,
-                                                    weights=weights, entry_curvature=entry_curvature)
+                                                    weights=weights, entry_curvature=entry_curvature,
+                                                    time_limit=time_limit)

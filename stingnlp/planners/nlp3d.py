@@ -321,16 +321,20 @@ class NLP3DPlanner(TimeLimited):
             retry_finer=False)
 
     # ------------------------------------------------------------------ public
-    def plan(self, start, target, *, initial=None, rng=None, ds: float = 0.5, weights=None) -> PlanResult:
+    def plan(self, start, target, *, initial=None, rng=None, ds: float = 0.5, weights=None,
+             time_limit: float | None = None) -> PlanResult:
         """Plan from ``start`` (Pose3D) to ``target`` (Target3D); ``initial``: warm starts
-        (PlanResult or Path3D, or a list), else smooth3d paths from seeds drawn from ``rng``."""
+        (PlanResult or Path3D, or a list), else smooth3d paths from seeds drawn from ``rng``.
+        ``time_limit`` (s) bounds the query as in the 2-D
+        :meth:`~stingnlp.planners.nlp.NLPPlanner.plan`."""
         sw = Stopwatch()
         ds = check_ds(ds)
         start, target = check_inputs3d(self.volume, self.probe, start, target)
         weights = self.weights if weights is None else check_weights(weights)
         guesses = _as_paths(initial)
-        return self._run(start, target, guesses, bool(guesses), as_rng(rng), ds, weights, sw,
-                         reserve=self.kappa_reserve)
+        with self.time_limited(time_limit, "plan") as deadline:
+            return deadline.note(self._run(start, target, guesses, bool(guesses), as_rng(rng), ds, weights, sw,
+                                           reserve=self.kappa_reserve, deadline=deadline))
 
     def _tip_kappa(self, tip_curvature, direction):
         """The tip's measured curvature vector (world, 1/mm) as (κ1, κ2) in the start
@@ -507,7 +511,8 @@ class NLP3DPlanner(TimeLimited):
         if failures == {"failed"}:
             return result(Status.SOLVER_FAILURE, None, None, METHOD, start, target, sw, base,
                           f"IPOPT failed from every warm start ({'; '.join(attempts)}) and no valid fallback exists")
-        what = "no warm start was found" if not failures else "IPOPT found the problem locally infeasible"
+        what = ("IPOPT found the problem locally infeasible" if failures else
+                "the time limit was reached first" if deadline.reached else "no warm start was found")
         return result(Status.NO_PATH, None, None, METHOD, start, target, sw, base,
                       f"no valid path: {what} ({'; '.join(attempts) or 'no attempts'})")
 
@@ -613,12 +618,13 @@ def planner_for3d(volume, probe, options: NLPOptions | None = None) -> NLP3DPlan
 
 
 def plan_nlp3d(volume, probe, start, target, *, initial=None, rng=None, ds: float = 0.5,
-               weights=NLP_WEIGHTS, options: NLPOptions | None = None) -> PlanResult:
+               weights=NLP_WEIGHTS, options: NLPOptions | None = None, time_limit: float | None = None) -> PlanResult:
     """Plan a risk-optimised, κ- and κ'-bounded 3-D path (see the module docstring).
 
     Returns SOLVED with a Path3D valid under validate3d (no waiver), SOLVER_FAILURE with
     the valid warm start as ``fallback``, or NO_PATH.  ``result.info``: ``attempt``
-    (for :meth:`NLP3DPlanner.replan`), ``objective``, ``terms``, ``curve``.
+    (for :meth:`NLP3DPlanner.replan`), ``objective``, ``terms``, ``curve``;
+    ``time_limit`` (s) bounds the query (:meth:`NLP3DPlanner.plan`).
     """
     from ..probe import Probe
 
@@ -628,7 +634,7 @@ def plan_nlp3d(volume, probe, start, target, *, initial=None, rng=None, ds: floa
         raise InputError(f"options: expected NLPOptions, got {type(options).__name__}")
     check_inputs3d(volume, probe, start, target)
     return planner_for3d(volume, probe, options).plan(start, target, initial=initial, rng=rng, ds=ds,
-                                                      weights=weights)
+                                                      weights=weights, time_limit=time_limit)
 
 
 def replan3d(previous: PlanResult, volume, probe, tip_pose, *, rng=None, ds=None,
