@@ -148,17 +148,47 @@ def test_relaxed_free_disc_matches_the_whole_grid_formula(default_query):
         assert np.array_equal(got, ref), (row, col)
 
 
-def test_nearest_pixels_are_each_components_least_first_in_raster_order():
-    """The certificate's ray origins: per component, the pixel of the least distance,
-    the first in raster order among equal distances (many ties: integer distances)."""
+def test_nearest_pixels_are_each_components_least_off_the_guard_first_in_raster_order():
+    """The certificate's ray origins: per component, the pixel of the least distance off
+    the path's guard band (distance 0 only where the component has no other pixel), the
+    first in raster order among equal distances (many ties: integer distances)."""
     from stingnlp.planners.nlp_quick import _nearest_pixels
 
     rng = np.random.default_rng(3)
     labels = rng.integers(0, 7, (23, 31)).astype(np.int32)
     dist = rng.integers(0, 4, labels.shape).astype(np.float32)
-    ids = np.array([5, 1, 3, 6])
-    rows, cols = _nearest_pixels(dist, labels, ids, 7)
+    labels[0, 0], dist[0, 0] = 7, 0.0                          # a component all under the band
+    ids = np.array([5, 1, 3, 6, 7])
+    rows, cols = _nearest_pixels(dist, labels, ids, 8)
     for k, lab in enumerate(ids):
         where = np.flatnonzero((labels == lab).ravel())
-        best = where[np.argmin(dist.ravel()[where])]          # argmin: the first of the least
+        d = dist.ravel()[where]
+        off = where[d >= 1.0]
+        best = off[np.argmin(dist.ravel()[off])] if off.size else where[np.argmin(d)]   # the first of the least
         assert (rows[k], cols[k]) == np.unravel_index(best, labels.shape)
+    assert dist[rows[-1], cols[-1]] == 0.0 and dist[rows[:-1], cols[:-1]].min() >= 1.0
+
+
+def test_an_obstacle_next_to_the_path_still_gets_a_bound():
+    """A path passing within a pixel of an obstacle island (under its guard band): the
+    island's rays start off the band, and the class round its other side is bounded
+    (the long way round is dearer than the path), not −inf; the ray origin on the band
+    (the old rule) bounded nothing."""
+    from stingnlp.path import Path as SnPath
+    from stingnlp.planners import nlp_quick
+
+    img = np.full((80, 160), 51, np.uint8)
+    img[5:75, 5:155] = 0                                       # accessible tissue
+    img[30:70, 70:90] = 255                                    # an island below the path
+    cs = sn.ConfigurationSpace.from_array(img, probe_diameter=2.0)
+    top = 10 + int(np.flatnonzero(np.asarray(cs.obstacle, bool)[10:, 80])[0])   # the island's dilated top row
+    y = cs.pixel_to_world(top - 0.6, 0)[1]
+    x = np.linspace(20.0, 140.0, 241)
+    path = SnPath.from_samples(x - x[0], x, np.full_like(x, y), np.zeros_like(x), np.zeros_like(x), ds=0.5)
+    target = sn.Target(140.0, float(y))
+    weights = NLPPlanner(cs, sn.Probe(rmin=35.0)).weights
+    bounds, (labels, ids) = nlp_quick.class_bounds(cs, path, target, weights, components=True)
+    island = labels[top + 5, 80]
+    b = bounds[list(ids).index(island)]
+    assert np.isfinite(b) and b > weights[0] * 120.0, b
+

@@ -70,6 +70,9 @@ RAY_DIRECTIONS = 24
 #: Half width (pixels) of the band round the solution's polyline that a ray may not
 #: enter (it would cross the path) and that splits the tissue the path crosses.
 PATH_GUARD_PX = 1
+#: Distance (pixels) from the band above that a ray's origin keeps where its component
+#: has such a pixel (:func:`_nearest_pixels`).
+ORIGIN_OFF_GUARD_PX = 1.0
 
 
 def arc_guess(cspace, probe, start, target, ds: float) -> Path | None:
@@ -240,14 +243,21 @@ def class_bounds(cspace, path: Path, target, weights, *, components: bool = Fals
 
 def _nearest_pixels(dist, labels, ids, n: int):
     """(rows, cols) of each component ``ids`` (labels < ``n``)'s pixel of the least
-    ``dist``, the first in raster order among equals (one stable sort of the components'
-    pixels by (label, dist))."""
+    ``dist`` off the guard (``dist`` ≥ :data:`ORIGIN_OFF_GUARD_PX`; on it only when the
+    component has no other pixel), the first in raster order among equals (one stable
+    sort of the components' pixels by (label, on the guard, dist)).
+
+    Any pixel of a component that the solution does not cross serves as the rays'
+    origin (module doc); one under the guard band (an obstacle within a pixel of the
+    path) would have every ray start on the band, "cross the path" and bound nothing."""
     valid = np.zeros(n, bool)
     valid[ids] = True
     idx = np.flatnonzero(valid[labels.ravel()])
     lab = labels.ravel()[idx]
-    # dist (pixels, < 2^11 on any map this holds in memory) and the label in one exact key
-    order = np.argsort(lab * 4096.0 + dist.ravel()[idx], kind="stable")
+    d = dist.ravel()[idx]
+    # dist (pixels, < 2^11 on any map this holds in memory), 2^11 more on the guard, and
+    # the label in one exact key
+    order = np.argsort(lab * 4096.0 + np.where(d < ORIGIN_OFF_GUARD_PX, d + 2048.0, d), kind="stable")
     lab = lab[order]
     first = np.flatnonzero(np.r_[True, lab[1:] != lab[:-1]])
     at = np.zeros(n, np.intp)
