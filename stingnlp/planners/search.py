@@ -51,7 +51,7 @@ pose whose pixel is farther than the primitive length + 1.8 px from every bad pi
 distance transform per blocked mask) takes all its primitives as free without testing
 them (:meth:`LatticeSearch._clear_around`, a sufficient condition of the test), and a
 goal arc is first looked at in :data:`SHOT_PREPASS` points
-(:meth:`LatticeSearch._shot_blocked`, a necessary one).  On the two longest detours an
+(:meth:`LatticeSearch._shot_blocked`, a necessary condition of passing it).  On the two longest detours an
 expansion took about 60 µs before them; the corridor warm starts take a median 0.73×
 the time they took without them (13 cases that search, interleaved in one process, Dec
 2026; 0.58× on the slowest).
@@ -205,7 +205,7 @@ class LatticeSearch:
 
         obst = pad(cs.obstacle)
         # the pixels whose every checked pixel of every primitive from a pose in them is free
-        # (:meth:`_clear_around`): farther than FAR_PX from any bad pixel of the padded grid
+        # (:meth:`_clear_around`): farther than the step + FAR_SLACK_PX from any bad pixel
         h, w = cs.shape
         dist = cv2.distanceTransform((~obst).reshape(h + 2, w + 2).astype(np.uint8), cv2.DIST_L2,
                                      cv2.DIST_MASK_PRECISE)
@@ -307,11 +307,11 @@ class LatticeSearch:
         return kappa, length, float(np.mean(cost[i, j])) * length
 
     def _shot_blocked(self, pose, s0, kappa, length, blocked) -> bool:
-        """A necessary condition of a goal arc's rejection, first: one of
-        :data:`SHOT_PREPASS` points along it (plain floats, past the entry by a quarter
-        pixel) in a bad pixel.  Each of them lies within ⅛ px of one of :meth:`_free`'s
-        quarter-pixel samples past the entry, whose checked square (± CHECK_MARGIN_PX)
-        holds its pixel: the full test rejects that arc too."""
+        """Whether the goal arc fails a necessary condition of the full test, looked at
+        first: one of :data:`SHOT_PREPASS` points along it (plain floats, past the entry
+        by a quarter pixel) in a bad pixel.  Each of them lies within ⅛ px of one of
+        :meth:`_free`'s quarter-pixel samples past the entry, whose checked square
+        (± CHECK_MARGIN_PX) holds its pixel: the full test rejects that arc too."""
         res = self.cspace.resolution
         t0 = max(0.0, self.probe.diameter + 0.25 * res - s0)
         if t0 >= length:
