@@ -85,6 +85,52 @@ def test_the_short_risky_corridor_is_not_certified_and_its_bound_holds():
     assert bounds.size >= 1 and np.min(bounds) <= path_cost(best.path, cs, w)
 
 
+def test_the_straight_line_bound_settles_first_and_decides_as_the_fast_marching(straight, monkeypatch):
+    """The certificate bounds the start's side by the straight line first: where that
+    settles every class (the straight case) the start's fast marching is not run; where
+    it does not (the two corridors), it is, and the outcome is the full bounds' (same
+    decision, same open pixels)."""
+    from stingnlp.planners import nlp_quick
+
+    calls = []
+    cost_from = nlp_quick._cost_from
+    monkeypatch.setattr(nlp_quick, "_cost_from", lambda cs, x, y, *a: calls.append((x, y)) or cost_from(cs, x, y, *a))
+    corridors = two_corridors()
+    short = next(p for p in corridor_warm_starts(*corridors, k=3) if p.y.min() < 40.0)   # the dearer one
+    for (cs, probe, start, target), initial, certified_expected in (
+            (straight, arc_guess(*straight, 0.5), True), (corridors, short, False)):
+        res = plan_nlp(cs, probe, start, target, initial=initial)
+        assert res.ok
+        w, d = res.info["weights"], math.hypot(target.x - start.x, target.y - start.y)
+        calls.clear()
+        ok, open_px = nlp_quick.certify(cs, res.path, res.info["objective"], target, w, d)
+        assert ok is certified_expected
+        from_start = [c for c in calls if c == (float(res.path.x[0]), float(res.path.y[0]))]
+        assert len(from_start) == (0 if ok else 1), calls
+        # the decision of the fast-marching bounds alone
+        full = nlp_quick.class_bounds(cs, res.path, target, w)
+        good = (1.0 - nlp_quick.BOUND_SLACK) * full / d - w[1] >= res.info["objective"]
+        assert bool(np.all(good)) is ok
+        if not ok:
+            _, (labels, ids) = nlp_quick.class_bounds(cs, res.path, target, w, components=True)
+            np.testing.assert_array_equal(open_px, np.isin(labels, ids[~good]))
+
+
+def test_the_straight_line_bound_is_below_the_fast_marching(straight):
+    """The certificate's first bound of the start's side is a lower bound: below the
+    fast-marching cost from the start everywhere it reaches (less its ≤ 3 % error)."""
+    from stingnlp.planners import nlp_quick
+
+    cs, probe, start, target = straight
+    w = NLPPlanner(cs, probe).weights
+    line = nlp_quick._line_from(cs, start.x, start.y, w)
+    fmm = nlp_quick._cost_from(cs, start.x, start.y, w, nlp_quick._relaxed_free(cs, [(start.x, start.y)]))
+    reached = np.isfinite(fmm)
+    assert reached.mean() > 0.4                                          # the brain
+    assert np.all(line[reached] <= 1.03 * fmm[reached] + 1e-9)
+    assert np.max(line[reached] / np.maximum(fmm[reached], 1e-9)) > 0.6    # and not a trivial one
+
+
 def risky_straight_line():
     """The straight line runs through a long 'dangerous' band (risk 0.8) over a block;
     the detour under the block is ~2× longer but risk-free (cost per mm 0.83 vs 0.25),

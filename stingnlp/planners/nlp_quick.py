@@ -17,14 +17,19 @@ NLP solve itself.  Most queries do not need it:
    (:func:`~stingnlp.planners.corridors.class_generators`, the components that the
    corridor search cuts: not touching the border, ≥ ``MIN_COMPONENT_PX`` pixels), so Q
    crosses every ray from a pixel p of c to the map border that P does not cross.  If
-   Q crosses such a ray at r, its cost ∫(α + γ·risk) ds is at least
-   α·|start − r| + T(r), T the cached cost-to-go field to the target (curvature
-   ignored, so a lower bound of the κ-feasible paths too).  The best ray over the
-   directions tried bounds the class around c from below; J of Q is at least that
-   bound / D − β (the clearance reward is at most β; the regulariser is ≥ 0).  When
-   every component's bound, less :data:`BOUND_SLACK` for the field's discretisation
-   and the smoothed risk, is at least J*, no other class can beat the solution and the
-   corridor search is skipped.  Otherwise the planner runs it, the quick solution kept
+   Q crosses such a ray at r, its cost ∫(α + γ·risk) ds is at least S(r) + T(r), S
+   and T the cost-to-go fields from the start and to the target (fast marching,
+   curvature ignored, so lower bounds of the κ-feasible paths too; T cached per
+   target).  The best ray over the directions tried bounds the class around c from
+   below; J of Q is at least that bound / D − β (the clearance reward is at most β; the
+   regulariser is ≥ 0).  When every component's bound, less :data:`BOUND_SLACK` for the
+   field's discretisation and the smoothed risk, is at least J*, no other class can beat
+   the solution and the corridor search is skipped.  S is first replaced by the straight
+   line, α·|start − r| at the least cost per mm (:func:`_line_from`, a weaker lower
+   bound), and the start's fast marching runs only when that does not settle every
+   component (on the 45 certificates of the benchmark cases: 16 settled by the line, the
+   same decisions and open pixels as with S on all 45).  When the solution is not
+   certified, the planner runs the corridor search, the quick solution kept
    among the candidates, so the best corridor still wins; its cuts go only round the
    components whose bound fell short (:func:`certify`'s open pixels): a class round
    only settled components cannot beat J* either.
@@ -152,7 +157,7 @@ def _as_path(cspace, probe, rows, ds) -> Path:
     return path.with_costs(path_costs(path, cspace, probe))
 
 
-def class_bounds(cspace, path: Path, target, weights, *, components: bool = False):
+def class_bounds(cspace, path: Path, target, weights, *, components: bool = False, settled=None):
     """Lower bounds of ∫(α + γ·risk) ds over the paths that go round a whole generator
     component on the other side than ``path`` (module doc).
 
@@ -166,6 +171,12 @@ def class_bounds(cspace, path: Path, target, weights, *, components: bool = Fals
 
     components : bool
         Also return the components' labels.
+    settled : callable, optional
+        ``bounds -> bool array``: which bounds settle their component (the certificate's
+        test).  Given, the start's side is first bounded by the straight line,
+        α·(|start − r| − one pixel) with α the least cost per mm; when that settles every
+        component, those (weaker, still lower) bounds are returned and the start's fast
+        marching is skipped.
 
     Returns
     -------
@@ -188,11 +199,8 @@ def class_bounds(cspace, path: Path, target, weights, *, components: bool = Fals
         cache[key] = (_cost_from(cspace, tx, ty, weights, free_target), free_target)
     to_target, free_target = cache[key]
     free_start = _relaxed_free(cspace, [(sx, sy)])
-    from_start = _cost_from(cspace, sx, sy, weights, free_start)
     # in the other end's disc a field may be inf (margin): 0 is a lower bound there
-    near_start = free_start & ~np.isfinite(to_target)
-    near_target = free_target & ~np.isfinite(from_start)
-    both = np.where(near_start, 0.0, to_target) + np.where(near_target, 0.0, from_start)
+    to_target_bound = np.where(free_start & ~np.isfinite(to_target), 0.0, to_target)
     gen = class_generators(cspace, weights)
     obst = np.asarray(cspace.obstacle, bool)
     h, w = cspace.shape
@@ -235,9 +243,19 @@ def class_bounds(cspace, path: Path, target, weights, *, components: bool = Fals
     m = own.shape[2]
     last = np.where(own.any(axis=2), m - 1 - np.argmax(own[:, :, ::-1], axis=2), 0)
     beyond = np.arange(m)[None, None, :] > last[:, :, None]
-    best = np.min(np.where(beyond, np.take(np.append(both.ravel(), np.inf), flat), np.inf), axis=2)
-    best = np.where(crosses, -np.inf, best)           # a ray across the path bounds nothing
-    bounds = np.max(best, axis=1)
+
+    def ray_bounds(both):
+        best = np.min(np.where(beyond, np.take(np.append(both.ravel(), np.inf), flat), np.inf), axis=2)
+        best = np.where(crosses, -np.inf, best)           # a ray across the path bounds nothing
+        return np.max(best, axis=1)
+
+    if settled is not None:
+        bounds = ray_bounds(to_target_bound + _line_from(cspace, sx, sy, weights))
+        if np.all(settled(bounds)):
+            return (bounds, (labels, ids)) if components else bounds
+    from_start = _cost_from(cspace, sx, sy, weights, free_start)
+    near_target = free_target & ~np.isfinite(from_start)
+    bounds = ray_bounds(to_target_bound + np.where(near_target, 0.0, from_start))
     return (bounds, (labels, ids)) if components else bounds
 
 
@@ -280,6 +298,18 @@ def _relaxed_free(cspace, points) -> np.ndarray:
         ii, jj = np.ogrid[r0:r1 + 1, c0:c1 + 1]
         free[r0:r1 + 1, c0:c1 + 1] |= np.hypot((ii - row) * res, (jj - col) * res) <= radius
     return free
+
+
+def _line_from(cspace, x: float, y: float, weights) -> np.ndarray:
+    """A lower bound of the cost (weighted mm) of any path from (x, y) (mm) to every
+    pixel: the straight line at the least cost per mm, a pixel short (as the fast
+    marching's source, :func:`_cost_from`)."""
+    alpha = float(np.min(cost_per_mm(cspace, weights)))
+    row, col = cspace.world_to_pixel(x, y)
+    h, w = cspace.shape
+    ii, jj = np.ogrid[0:h, 0:w]
+    res = cspace.resolution
+    return alpha * np.maximum(np.hypot((ii - row) * res, (jj - col) * res) - res, 0.0)
 
 
 def _cost_from(cspace, x: float, y: float, weights, free: np.ndarray) -> np.ndarray:
@@ -338,10 +368,14 @@ def certify(cspace, path: Path, objective: float, target, weights, distance: flo
         round none of them cannot give a lower J
         (:func:`~stingnlp.planners.corridors.corridor_warm_starts`, ``open_pixels``).
     """
-    bounds, comp = class_bounds(cspace, path, target, weights, components=True)
+    beta = float(weights[1])
+
+    def settled(bounds):
+        return (1.0 - BOUND_SLACK) * bounds / distance - beta >= objective
+
+    bounds, comp = class_bounds(cspace, path, target, weights, components=True, settled=settled)
     if bounds.size == 0:
         return True, None
-    beta = float(weights[1])
-    good = (1.0 - BOUND_SLACK) * bounds / distance - beta >= objective
+    good = settled(bounds)
     labels, ids = comp
     return bool(np.all(good)), np.isin(labels, ids[~good])
