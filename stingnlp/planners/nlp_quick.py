@@ -300,16 +300,22 @@ def _relaxed_free(cspace, points) -> np.ndarray:
     return free
 
 
-def _line_from(cspace, x: float, y: float, weights) -> np.ndarray:
-    """A lower bound of the cost (weighted mm) of any path from (x, y) (mm) to every
-    pixel: the straight line at the least cost per mm, a pixel short (as the fast
-    marching's source, :func:`_cost_from`)."""
-    alpha = float(np.min(cost_per_mm(cspace, weights)))
+def _past_source(cspace, x: float, y: float) -> np.ndarray:
+    """Per pixel, the distance (mm) from (x, y) less a pixel: past the fast marching's
+    source, a disc one pixel round the point (negative inside it)."""
     row, col = cspace.world_to_pixel(x, y)
     h, w = cspace.shape
     ii, jj = np.ogrid[0:h, 0:w]
     res = cspace.resolution
-    return alpha * np.maximum(np.hypot((ii - row) * res, (jj - col) * res) - res, 0.0)
+    return np.hypot((ii - row) * res, (jj - col) * res) - res
+
+
+def _line_from(cspace, x: float, y: float, weights) -> np.ndarray:
+    """A lower bound of the cost (weighted mm) of any path from (x, y) (mm) to every
+    pixel: the straight line at the least cost per mm, from the fast marching's source
+    (:func:`_cost_from`)."""
+    alpha = float(np.min(cost_per_mm(cspace, weights)))
+    return alpha * np.maximum(_past_source(cspace, x, y), 0.0)
 
 
 def _cost_from(cspace, x: float, y: float, weights, free: np.ndarray) -> np.ndarray:
@@ -319,15 +325,11 @@ def _cost_from(cspace, x: float, y: float, weights, free: np.ndarray) -> np.ndar
     import skfmm  # type: ignore[import-untyped]
 
     cost = cost_per_mm(cspace, weights)
-    res = cspace.resolution
-    h, w = cspace.shape
-    row, col = cspace.world_to_pixel(x, y)
-    ii, jj = np.ogrid[0:h, 0:w]
     # zero level set a pixel round the point, so that it passes between pixel centres
     # wherever the point is; the field is 0 inside and short by at most α·res·(1+γ/α)
-    phi = np.hypot((ii - row) * res, (jj - col) * res) - res
+    phi = _past_source(cspace, x, y)
     try:
-        out = skfmm.travel_time(np.ma.MaskedArray(phi, ~free), 1.0 / cost, dx=res, order=2)
+        out = skfmm.travel_time(np.ma.MaskedArray(phi, ~free), 1.0 / cost, dx=cspace.resolution, order=2)
     except ValueError:
         return np.zeros(cspace.shape)            # no bound from this side
     out = np.maximum(np.ma.filled(out.astype(float), np.inf), 0.0)
