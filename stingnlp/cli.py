@@ -46,7 +46,7 @@ import sys
 import time
 
 from .cli_args import PROG, _check_plot_format, _err, _joined, _numbers, _Parser, _pick, _seed, _UsageError, _warn
-from .cli_args import TIME_LIMIT_HELP, resolve_case
+from .cli_args import add_time_limit, resolve_case, time_limit_kw
 from .cli_many import add_batch_parsers, cmd_batch, cmd_entries
 from .cli_summary import runs_table as _runs_table
 from .cli_summary import summary as _summary
@@ -126,7 +126,7 @@ def build_parser() -> argparse.ArgumentParser:
         epilog=QUERY_EPILOG + EXIT_EPILOG)
     pn = _add_query_arguments(pl, methods)
     pn.add_argument("--seed", type=_seed, default=0, help="random seed >= 0 (default 0)")
-    pn.add_argument("--time-limit", type=float, default=None, metavar="S", help=TIME_LIMIT_HELP)
+    add_time_limit(pn)
     _add_output_arguments(pl, "the path")
 
     sl = sub.add_parser(
@@ -272,10 +272,10 @@ def plan_validated(cs, probe, start, target, method, spec, seed, ds, time_limit=
 
     Returns ``(result, report, waived, why)``: ``report`` is ``None`` and ``why`` says why
     when there is no valid path; ``result`` has the validator's min clearance otherwise.
-    ``time_limit`` (s, :data:`TIME_LIMIT_HELP`) is passed on when given.  Raises
+    ``time_limit`` (s, ``--time-limit``) is passed on when given.  Raises
     :class:`InputError` for a query the planner calls bad input."""
-    limit = {} if time_limit is None else {"time_limit": time_limit}
-    result = registry.plan(cs, probe, start, target, method=method, rng=seed, ds=ds, waive=spec.waives, **limit)
+    result = registry.plan(cs, probe, start, target, method=method, rng=seed, ds=ds, waive=spec.waives,
+                           **time_limit_kw(time_limit))
     if result.status is Status.BAD_INPUT:
         raise InputError(result.message or "bad input")
     if not result.ok or result.path is None:

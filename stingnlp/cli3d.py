@@ -30,7 +30,8 @@ import os
 import sys
 import time
 
-from .cli_args import PROG, TIME_LIMIT_HELP, _check_plot_format, _err, _joined, _numbers, _Parser, _pick, _seed, _UsageError, _warn
+from .cli_args import PROG, _check_plot_format, _err, _joined, _numbers, _Parser, _pick, _seed, _UsageError, _warn
+from .cli_args import add_time_limit, time_limit_kw
 from .cli_args import resolve_case as _resolve_case
 from .errors import InputError
 from .outputs import check_outputs, write_outputs
@@ -147,7 +148,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help=f"3-D planner (default: the first available of {', '.join(DEFAULT_METHODS)})")
     pn.add_argument("--seed", type=_seed, default=0, help="random seed >= 0 (default 0)")
     pn.add_argument("--ds", type=float, default=0.5, metavar="MM", help="upper bound on the sample spacing (default 0.5)")
-    pn.add_argument("--time-limit", type=float, default=None, metavar="S", help=TIME_LIMIT_HELP)
+    add_time_limit(pn)
     o = pl.add_argument_group("output")
     o.add_argument("--out", required=True, metavar="PATH.json", help="path file to write (stingnlp.path3d/1)")
     o.add_argument("--csv", metavar="PATH.csv", help="also write its s,x,y,z,tx,ty,tz,kx,ky,kz rows")
@@ -260,8 +261,7 @@ def plan_validated3d(vol, probe, start, target, method, seed, ds, time_limit=Non
     from .result import Status
     from .validate3d import validate3d
 
-    limit = {} if time_limit is None else {"time_limit": time_limit}
-    result = planner(method)(vol, probe, start, target, rng=seed, ds=ds, **limit)
+    result = planner(method)(vol, probe, start, target, rng=seed, ds=ds, **time_limit_kw(time_limit))
     if result.status is Status.BAD_INPUT:
         raise InputError(result.message or "bad input")
     if not result.ok or result.path is None:

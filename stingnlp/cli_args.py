@@ -20,6 +20,17 @@ TIME_LIMIT_HELP = ("seconds for the query: nlp makes and solves warm starts only
                    "their budget (default: no limit for nlp, the planner's own budget otherwise)")
 
 
+def add_time_limit(group) -> None:
+    """``--time-limit S`` of ``stingnlp plan`` (2-D and 3-D): :data:`TIME_LIMIT_HELP`."""
+    group.add_argument("--time-limit", type=float, default=None, metavar="S", help=TIME_LIMIT_HELP)
+
+
+def time_limit_kw(time_limit) -> dict:
+    """The planner keyword of a ``--time-limit`` (none when it was not given: the
+    planner's own budget)."""
+    return {} if time_limit is None else {"time_limit": time_limit}
+
+
 class _UsageError(Exception):
     """An argparse error, turned into one line on stderr and exit 2."""
 
