@@ -102,6 +102,38 @@ def test_chained_dense_positions_equal_each_samples_own_quadrature(solved):
     assert np.allclose(np.column_stack(curve(dense[order])), got[order], rtol=0.0, atol=1e-10)
 
 
+def test_solved_curve_is_the_one_its_controls_steer_not_its_nodes(make_skull_map):
+    # IPOPT meets the continuity defects only to its tolerance: the nodes of a solution
+    # sit up to ~5e-7 mm off the curve the controls steer.  Read as they are, each node
+    # restarts the curve there, and the validator's chord-turning κ' (0.1 mm chords) sees
+    # the jump as a rate over the bound.  The curve re-chains the nodes from the first.
+    from stingnlp.nlp.models import PlanarCurve, rechained_nodes
+    from stingnlp.planners._common import finish
+    from stingnlp.planners.nlp_paths import exact_curve
+
+    cs = make_skull_map()
+    probe = sn.Probe(rmin=50.0)
+    n, h = 12, 3.0
+    # bang-bang κ': the rate at its bound on every interval (|κ| ≤ 0.9 κmax)
+    u = probe.kappa_rate_max * np.array([1, 1, 1, -1, -1, -1, -1, -1, -1, 1, 1, 1], float)
+    start = sn.Pose(30.0, 75.0, 0.0)
+    x, y, th, k = rechained_nodes((start.x, start.y, start.theta, 0.0), u, h)
+    clean = {"L": n * h, "x": x, "y": y, "theta": th, "kappa": k, "u": u}
+    jolt = 5e-7 * np.where(np.arange(n + 1) % 2, 1.0, -1.0)
+    jolt[0] = 0.0
+    noisy = dict(clean, x=x + jolt * -np.sin(th), y=y + jolt * np.cos(th), theta=th + 1e-8 * jolt / 5e-7)
+    a, b = PlanarCurve(clean), PlanarCurve(noisy)
+    s = np.linspace(0.0, n * h, 2001)
+    assert np.allclose(np.column_stack(a(s)), np.column_stack(b(s)), rtol=0.0, atol=1e-12)
+    # continuous across the nodes: each interval ends where the next begins
+    ends = np.column_stack(b._eval(np.arange(n), np.full(n, h)))
+    assert np.allclose(ends, np.column_stack([b.x, b.y, b.theta, b.kappa])[1:], rtol=0.0, atol=1e-12)
+    target = sn.Target(float(b.x[-1]), float(b.y[-1]))
+    _, report = finish(exact_curve(b), cs, probe, start, target, ds=0.5, method="nlp")
+    assert report.ok, str(report)
+    assert report.measured["max_kappa_rate"] <= probe.kappa_rate_max * 1.001
+
+
 def test_target_heading_impossible_within_rmin_is_no_path(maps):
     cs = maps["coronal"]
     t0 = time.perf_counter()
@@ -168,12 +200,23 @@ def test_a_margin_that_does_not_fit_the_passage_is_refined_instead(maps):
     assert sn.validate(res.path, cs, probe, start, target).ok
 
 
-def test_a_warm_start_ipopt_fails_on_is_solved_again_on_twice_the_mesh(maps):
-    # from the default warm start with these weights IPOPT reports N = 16 infeasible;
-    # N = 32 solves (the nlp_planner notebook's weights table had a NO_PATH before)
+def test_a_warm_start_ipopt_fails_on_is_solved_again_on_twice_the_mesh(maps, monkeypatch):
+    # IPOPT's failure on N = 16 stubbed (it reports local infeasibility, which is no
+    # proof): the warm start is solved once more on N = 32
+    import dataclasses
+
+    from stingnlp.nlp.transcription import Transcription
+
+    solve = Transcription.solve
+
+    def fails_on_16(self, *a, **kw):
+        att = solve(self, *a, **kw)
+        return dataclasses.replace(att, status="Infeasible_Problem_Detected", success=False) if self.n == 16 else att
+
     cs, probe = maps["coronal"], sn.Probe(rmin=35.0)
     start, target = sn.Pose(12.0, 52.0, 0.412486), sn.Target(48.0, 94.0)
     initial = plan_nlp(cs, probe, start, target, rng=0).info["initial"]
+    monkeypatch.setattr(Transcription, "solve", fails_on_16)
     res = NLPPlanner(cs, probe).plan(start, target, initial=initial, weights=(0.9, 0.05, 0.05))
     assert res.status is sn.Status.SOLVED, res.message
     assert res.info["attempts"][0].endswith("again on 32") and res.info["n_intervals"] == 32

@@ -106,6 +106,23 @@ def chained_displacement(sig, lo, first, t_at, t_mid, t_node):
     return run - (run[..., starts] - step[..., starts])[..., np.cumsum(first) - 1]
 
 
+def rechained_nodes(first, u, h: float):
+    """The nodes ``(x, y, θ, κ)`` (N + 1 each) that the controls ``u`` (N, 1/mm²) steer
+    from the ``first`` node over intervals of ``h`` mm: κ and θ exactly, the positions
+    by :data:`DENSE_GAUSS_POINTS`-point quadrature of each interval (exact to rounding
+    for the quadratic θ), summed."""
+    x0, y0, th0, k0 = first
+    u = np.asarray(u, float)
+    kappa = k0 + np.concatenate([[0.0], np.cumsum(u * h)])
+    theta = th0 + np.concatenate([[0.0], np.cumsum(kappa[:-1] * h + 0.5 * u * h * h)])
+    tau, w = _DENSE_GAUSS
+    q = h * tau[None, :]
+    th = theta[:-1, None] + kappa[:-1, None] * q + 0.5 * u[:, None] * q ** 2
+    x = x0 + np.concatenate([[0.0], np.cumsum(h * (np.cos(th) @ w))])
+    y = y0 + np.concatenate([[0.0], np.cumsum(h * (np.sin(th) @ w))])
+    return x, y, theta, kappa
+
+
 class PlanarModel:
     """The planar probe: state (x, y, θ, κ), control κ' (see the module docstring).
 
@@ -243,19 +260,28 @@ class PlanarCurve:
     Evaluate at any arc length (mm) with ``curve(s) -> (x, y, θ, κ)``; positions by
     Gauss–Legendre quadrature from the interval's start node.
 
+    The curve is the one the controls u steer from the first node: the nodes after it
+    are re-chained (:func:`rechained_nodes`) rather than read from the solution, whose
+    continuity defects IPOPT meets only to its tolerance.  Read as they are, the nodes
+    left the positions 1e-7–5e-7 mm off across each node, which the validator's
+    chord-turning κ' (chords 0.1 mm) saw as up to 3.8 % over the bound (5 of the 36
+    benchmark cases' first solves, each re-solved on 2N or 4N).
+
     Parameters
     ----------
     values : dict
-        ``L`` and the node values ``x, y, theta, kappa`` (N + 1) and ``u`` (N).
+        ``L`` and the node values ``x, y, theta, kappa`` (N + 1) and ``u`` (N); of the
+        nodes only the first is used.
     """
 
     def __init__(self, values: dict):
         self.length = float(np.ravel(values["L"])[0])
-        self.x, self.y, self.theta, self.kappa, self.u = (np.asarray(values[k], float).copy()
-                                                         for k in ("x", "y", "theta", "kappa", "u"))
+        self.u = np.asarray(values["u"], float).copy()
         self.n = len(self.u)
         self.h = self.length / self.n
         self._tau, self._w = _DENSE_GAUSS
+        first = [float(np.ravel(values[k])[0]) for k in ("x", "y", "theta", "kappa")]
+        self.x, self.y, self.theta, self.kappa = rechained_nodes(first, self.u, self.h)
 
     def kappa_rate(self, s) -> np.ndarray:
         """κ'(s) (1/mm²), piecewise constant."""
@@ -297,6 +323,5 @@ class PlanarCurve:
         i = np.repeat(np.arange(self.n), per_interval)
         sig = np.tile(np.arange(per_interval) / per_interval * self.h, self.n)
         x, y, th, k = self._eval(i, sig)
-        # the end node itself (not re-integrated), as the NLP's last node
         return (np.append(i * self.h + sig, self.length), np.append(x, self.x[-1]), np.append(y, self.y[-1]),
                 np.append(th, self.theta[-1]), np.append(k, self.kappa[-1]))

@@ -40,9 +40,7 @@ SEAT_EPIGRAPHS = True
 RETRY_FINER = True
 #: A warm start on which IPOPT fails (e.g. reports local infeasibility) is solved once
 #: more on twice the mesh before the next warm start (:func:`solve_or_retry_on_2n`).
-#: 2-D: on the coronal default case with weights (0.9, 0.05, 0.05), from the default
-#: warm start, IPOPT reported N = 16 infeasible where N = 32 solves (it was the
-#: notebook's only NO_PATH).  3-D: ``compare3d.py``'s replan of r80_04_behind (κ(0)
+#: 3-D: ``compare3d.py``'s replan of r80_04_behind (κ(0)
 #: pinned at 0.99 κmax, 47 mm left): IPOPT reported N = 8 infeasible from the previous
 #: curve, from the quick arc and from RG-RRT's tree (6.0 s, no path), where N = 16
 #: solves from the previous curve in 0.07 s.
