@@ -169,6 +169,27 @@ def test_nearest_pixels_are_each_components_least_off_the_guard_first_in_raster_
     assert dist[rows[-1], cols[-1]] == 0.0 and dist[rows[:-1], cols[:-1]].min() >= 1.0
 
 
+def test_rays_stop_where_every_sample_is_off_the_map():
+    """The certificate's rays are cut at the corner farthest from any origin: the samples
+    of the full-length rays (a map diagonal) past the cut are all off the map, and the
+    ones before it are the same pixels."""
+    import math
+
+    from stingnlp.planners.nlp_quick import RAY_DIRECTIONS, _rays_from, _ray_steps
+
+    h, w = 37, 53
+    full = _ray_steps(int(math.ceil(math.hypot(h, w))) + 1)
+    for rows, cols in (([0], [0]), ([h - 1], [w // 2]), ([18, 20], [26, 30]), ([5, 36], [52, 1])):
+        ri, ci = _rays_from(np.array(rows), np.array(cols), h, w)
+        m = ri.shape[2]
+        assert ri.shape == (len(rows), RAY_DIRECTIONS, m) and m <= full[0].shape[1]
+        fr = np.rint(np.asarray(rows, float)[:, None, None] + full[0]).astype(int)
+        fc = np.rint(np.asarray(cols, float)[:, None, None] + full[1]).astype(int)
+        assert np.array_equal(ri, fr[:, :, :m]) and np.array_equal(ci, fc[:, :, :m])
+        past = (fr[:, :, m:] >= 0) & (fr[:, :, m:] < h) & (fc[:, :, m:] >= 0) & (fc[:, :, m:] < w)
+        assert not past.any(), (rows, cols)
+
+
 def test_an_obstacle_next_to_the_path_still_gets_a_bound():
     """A path passing within a pixel of an obstacle island (under its guard band): the
     island's rays start off the band, and the class round its other side is bounded

@@ -49,6 +49,7 @@ much: the query 0.98x (median), the GIL held by one or the other throughout.
 
 from __future__ import annotations
 
+import functools
 import math
 
 import cv2
@@ -225,28 +226,26 @@ def class_bounds(cspace, path: Path, target, weights, *, components: bool = Fals
     if ids.size == 0:
         return (np.zeros(0), None) if components else np.zeros(0)
     dist = cv2.distanceTransform((~guard).astype(np.uint8), cv2.DIST_L2, 3)
-    # one sample per pixel along each ray, out past the border
-    t = np.arange(int(math.ceil(math.hypot(h, w))) + 1, dtype=float)
-    ang = np.linspace(0.0, 2 * math.pi, RAY_DIRECTIONS, endpoint=False)
-    dr, dc = np.sin(ang)[:, None] * t, np.cos(ang)[:, None] * t
     # every component at once: (component, direction, sample) along the rays from the
-    # component's pixel nearest the path
-    r0, c0 = (np.asarray(v, float)[:, None, None] for v in _nearest_pixels(dist, labels, ids, n))
-    ri, ci = np.rint(r0 + dr[None]).astype(np.intp), np.rint(c0 + dc[None]).astype(np.intp)
+    # component's pixel nearest the path, a sample per pixel out to the farthest corner
+    # (past it every sample is off the map)
+    ri, ci = _rays_from(*_nearest_pixels(dist, labels, ids, n), h, w)
     # flat pixel indices, one gather each; samples off the map read one more entry (h·w),
-    # which is no guard, no component and no bound
+    # which is no guard, no component and no bound (negative indices, seen unsigned, are
+    # past the map too)
     flat = ri * w + ci
-    np.putmask(flat, (ri < 0) | (ri >= h) | (ci < 0) | (ci >= w), h * w)
+    np.putmask(flat, (ri.view(np.uintp) >= h) | (ci.view(np.uintp) >= w), h * w)
     crosses = np.any(np.take(np.append(guard.ravel(), False), flat), axis=2)
-    # a path round the whole component crosses the ray past its last pixel there
+    # a path round the whole component crosses the ray past its last pixel there: the
+    # samples before it read the no-bound entry
     own = np.take(np.append(labels.ravel(), 0), flat) == ids[:, None, None]
     m = own.shape[2]
     last = np.where(own.any(axis=2), m - 1 - np.argmax(own[:, :, ::-1], axis=2), 0)
-    beyond = np.arange(m)[None, None, :] > last[:, :, None]
+    np.putmask(flat, np.arange(m)[None, None, :] <= last[:, :, None], h * w)
 
     def ray_bounds(both):
-        best = np.min(np.where(beyond, np.take(np.append(both.ravel(), np.inf), flat), np.inf), axis=2)
-        best = np.where(crosses, -np.inf, best)           # a ray across the path bounds nothing
+        best = np.min(np.take(np.append(both.ravel(), np.inf), flat), axis=2)
+        best[crosses] = -np.inf                           # a ray across the path bounds nothing
         return np.max(best, axis=1)
 
     if settled is not None:
@@ -257,6 +256,29 @@ def class_bounds(cspace, path: Path, target, weights, *, components: bool = Fals
     near_target = free_target & ~np.isfinite(from_start)
     bounds = ray_bounds(to_target_bound + np.where(near_target, 0.0, from_start))
     return (bounds, (labels, ids)) if components else bounds
+
+
+def _rays_from(rows, cols, h: int, w: int) -> tuple[np.ndarray, np.ndarray]:
+    """The (row, column) pixels (origins, directions, samples) of the
+    :data:`RAY_DIRECTIONS` rays from each origin pixel (``rows``, ``cols``), a sample
+    a pixel apart, out to the map corner farthest from any origin (past it every
+    sample is off an h × w map)."""
+    r0, c0 = (np.asarray(v, float)[:, None, None] for v in (rows, cols))
+    reach = float(np.max(np.hypot(np.maximum(r0, h - 1 - r0), np.maximum(c0, w - 1 - c0)), initial=0.0))
+    dr, dc = _ray_steps(int(math.ceil(reach)) + 2)
+    return np.rint(r0 + dr).astype(np.intp), np.rint(c0 + dc).astype(np.intp)
+
+
+@functools.lru_cache(maxsize=8)
+def _ray_steps(m: int) -> tuple[np.ndarray, np.ndarray]:
+    """Row and column offsets (pixels) of the first ``m`` samples, one a pixel apart,
+    along each of the :data:`RAY_DIRECTIONS` rays: (directions, m) each."""
+    t = np.arange(m, dtype=float)
+    ang = np.linspace(0.0, 2 * math.pi, RAY_DIRECTIONS, endpoint=False)
+    dr = np.sin(ang)[:, None] * t
+    dc = np.cos(ang)[:, None] * t
+    dr.flags.writeable = dc.flags.writeable = False
+    return dr, dc
 
 
 def _nearest_pixels(dist, labels, ids, n: int):
