@@ -64,6 +64,28 @@ def test_open_pixels_restrict_the_cuts_searched(default_query):
     np.testing.assert_array_equal(a[0].points, b[0].points)   # the cheapest corridor is the same
 
 
+def test_a_cut_the_cheapest_path_keeps_off_is_not_searched(default_query, monkeypatch):
+    """The default query's open island lies in the start's disc, which cuts leave free:
+    its cut does not reach the cheapest path, so it is not searched (the search would
+    find that path again); searching it anyway gives the same corridors."""
+    import stingnlp.planners.corridors as corridors
+
+    cs, probe, start, target = default_query
+    pl, res, d = _quick_solution(cs, probe, start, target)
+    _, open_px = certify(cs, res.path, res.info["objective"], target, pl.weights, d)
+    log, log_all = [], []
+    got = corridor_warm_starts(cs, probe, start, target, k=3, log=log, open_pixels=open_px)
+    assert any(e.get("skipped") for e in log)
+    assert sum("expansions" in e for e in log) == 1               # the uncut search alone
+    band = corridors.path_band
+    monkeypatch.setattr(corridors, "path_band", lambda cs_, p, half=0: np.ones(cs_.shape, bool) if half else band(cs_, p, half))
+    every = corridor_warm_starts(cs, probe, start, target, k=3, log=log_all, open_pixels=open_px)
+    assert sum("expansions" in e for e in log_all) > 1 and not any(e.get("skipped") for e in log_all)
+    assert len(got) == len(every)
+    for a, b in zip(got, every):
+        np.testing.assert_array_equal(a.points, b.points)
+
+
 def test_restricted_search_finds_the_full_searchs_optimum(default_query):
     cs, probe, start, target = default_query
     res = NLPPlanner(cs, probe).plan(start, target, rng=0)

@@ -9,7 +9,11 @@ through P to the border is blocked, so that the search must pass that component 
 other side.  The cost-to-go field with the cut blocked (≈ 20 ms on the bundled maps)
 tells first whether that class is among the cheap ones (within :data:`CLASS_SLACK` of
 the best, curvature ignored); only then does the curvature-aware search run on it, which
-also tells whether the class is κ-feasible.  A path is kept when it is in a new class
+also tells whether the class is κ-feasible.  A cut that the cheapest path keeps a pixel
+off (one round a component in the start's disc below, which cuts leave free) is not
+searched: nothing forces that path to the other side, and the search would find it again
+(on the five benchmark cases whose quick solution is not certified, four open cuts were
+of this kind: 30–65 ms a query each).  A path is kept when it is in a new class
 (no generator pixel between it and every kept path, :func:`same_corridor`).  It stops at
 ``k`` classes or after ``max_searches`` searches.  The kept paths are ordered by their
 cost ∫ (α + γ·risk) ds.  Everything is deterministic for a fixed map and query.
@@ -75,6 +79,15 @@ def _between(cspace, a: Path, b: Path) -> np.ndarray:
     pts = np.round(np.column_stack([col, row]) * 16).astype(np.int32)
     cv2.fillPoly(mask, [pts], 1, lineType=cv2.LINE_8, shift=4)
     return cv2.erode(mask, np.ones((3, 3), np.uint8)).astype(bool)
+
+
+def path_band(cspace, path: Path, half_px: int = 0) -> np.ndarray:
+    """The pixels of ``path``'s polyline drawn 1 + 2·``half_px`` pixels wide (8-connected)."""
+    band = np.zeros(cspace.shape, np.uint8)
+    row, col = cspace.world_to_pixel(path.x, path.y)
+    pts = np.round(np.column_stack([col, row]) * 16).astype(np.int32)
+    cv2.polylines(band, [pts], False, 1, thickness=1 + 2 * int(half_px), lineType=cv2.LINE_8, shift=4)
+    return band.astype(bool)
 
 
 def _disc(cspace, x, y, radius) -> np.ndarray:
@@ -173,12 +186,18 @@ def corridor_warm_starts(cspace, probe, start, target, *, k: int = 3, weights=No
         kept.append(uncut)
     if best is not None and max_searches > 1:
         base = _start_cost(cost_to_go(cspace, target, weights), cspace, start)
+        near_best = path_band(cspace, best, 1)
         # one cut per generator component, nearest to the cheapest path first; a cut
-        # whose cost-to-go (curvature ignored) is far above the best is not searched
+        # whose cost-to-go (curvature ignored) is far above the best is not searched,
+        # nor one that the cheapest path keeps a pixel off (its part outside the start's
+        # and the target's discs; the search would find that path again)
         for n_cut, cut in enumerate(_cuts(cspace, best, generators, max_searches - 1, open_pixels)):
             if len(kept) >= k or (deadline is not None and deadline.over()):
                 break
             blocked = cut & ~keep_free
+            if not np.any(blocked & near_best):
+                searches.append({"cut": n_cut, "skipped": "the cheapest path keeps off the cut"})
+                continue
             field = cost_to_go(cspace, target, weights, blocked=blocked)
             if not _start_cost(field, cspace, start) <= base * (1.0 + CLASS_SLACK):
                 continue
@@ -232,11 +251,8 @@ def _cuts(cspace, path: Path, generators: np.ndarray, limit: int, open_pixels=No
         return
     area = np.bincount(labels.ravel(), minlength=n)
     border = np.unique(np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]]))
-    mask = np.ones(cspace.shape, np.uint8)
     row, col = cspace.world_to_pixel(path.x, path.y)
-    pts = np.round(np.column_stack([col, row]) * 16).astype(np.int32)
-    cv2.polylines(mask, [pts], False, 0, thickness=1, lineType=cv2.LINE_8, shift=4)
-    dist = cv2.distanceTransform(mask, cv2.DIST_L2, 3)
+    dist = cv2.distanceTransform((~path_band(cspace, path)).astype(np.uint8), cv2.DIST_L2, 3)
     ids = np.arange(1, n)
     ids = ids[~np.isin(ids, border) & (area[ids] >= MIN_COMPONENT_PX)]
     if ids.size == 0:

@@ -57,7 +57,7 @@ import numpy as np
 
 from ..path import Path, path_costs
 from .arcs import solve_arc
-from .corridors import MIN_COMPONENT_PX, class_generators
+from .corridors import MIN_COMPONENT_PX, class_generators, path_band
 from .cost_to_go import cost_per_mm
 from .rgrrt import arc_edge
 
@@ -205,11 +205,7 @@ def class_bounds(cspace, path: Path, target, weights, *, components: bool = Fals
     gen = class_generators(cspace, weights)
     obst = np.asarray(cspace.obstacle, bool)
     h, w = cspace.shape
-    guard = np.zeros(cspace.shape, np.uint8)
-    row, col = cspace.world_to_pixel(path.x, path.y)
-    pts = np.round(np.column_stack([col, row]) * 16).astype(np.int32)
-    cv2.polylines(guard, [pts], False, 1, thickness=1 + 2 * PATH_GUARD_PX, lineType=cv2.LINE_8, shift=4)
-    guard = guard.astype(bool)
+    guard = path_band(cspace, path, PATH_GUARD_PX)
     # obstacle and high-risk tissue apart, as the corridor search cuts them; tissue that
     # the path crosses is split by it (passing a piece on either side is one corridor)
     n1, lab1 = cspace.cache(("nlp_quick_obstacle_labels",),
