@@ -131,6 +131,30 @@ def test_the_straight_line_bound_is_below_the_fast_marching(straight):
     assert np.max(line[reached] / np.maximum(fmm[reached], 1e-9)) > 0.6    # and not a trivial one
 
 
+def test_the_banded_fast_marching_is_the_whole_field_capped_at_the_band():
+    """The certificate's fast marchings stop at the bound it needs: within the band the
+    field is the whole map's, past it (where still connected) the band itself, and a
+    pocket the marching cannot reach stays inf, as in the whole field (capping it too
+    would turn 'no path' into a finite cost)."""
+    from stingnlp.planners import nlp_quick
+
+    img = np.zeros((80, 160), np.uint8)
+    img[20:60, 100:140] = 255
+    img[28:52, 108:132] = 0                                  # a free pocket inside a ring
+    cs = sn.ConfigurationSpace.from_array(img, probe_diameter=2.0)
+    w = NLPPlanner(cs, sn.Probe(rmin=35.0)).weights
+    free = nlp_quick._relaxed_free(cs, [(10.0, 40.0)])
+    whole = nlp_quick._cost_from(cs, 10.0, 40.0, w, free)
+    band = 0.5 * float(np.max(whole[np.isfinite(whole)]))
+    banded = nlp_quick._cost_from(cs, 10.0, 40.0, w, free, band)
+    pocket = free & ~np.isfinite(whole)
+    assert pocket.sum() > 100                                # the ring's inside is unreachable
+    np.testing.assert_array_equal(np.isfinite(banded), np.isfinite(whole))
+    reached = np.isfinite(whole)
+    np.testing.assert_allclose(banded[reached], np.minimum(whole[reached], band), rtol=0, atol=1e-12)
+    assert np.sum(banded[reached] == band) > 0.2 * reached.sum()    # the band cut the marching
+
+
 def risky_straight_line():
     """The straight line runs through a long 'dangerous' band (risk 0.8) over a block;
     the detour under the block is ~2× longer but risk-free (cost per mm 0.83 vs 0.25),

@@ -28,7 +28,10 @@ NLP solve itself.  Most queries do not need it:
    line, α·|start − r| at the least cost per mm (:func:`_line_from`, a weaker lower
    bound), and the start's fast marching runs only when that does not settle every
    component (on the 45 certificates of the benchmark cases: 16 settled by the line, the
-   same decisions and open pixels as with S on all 45).  When the solution is not
+   same decisions and open pixels as with S on all 45).  Both fast marchings stop at
+   the bound that settles (a narrow band; T is marched again when a later query to the
+   same target needs more): the same decisions and open pixels on the 39 feasible
+   benchmark cases (also for J* ×0.9 and ×1.1), each marching 0.3–0.7x its time.  When the solution is not
    certified, the planner runs the corridor search, the quick solution kept
    among the candidates, so the best corridor still wins; its cuts go only round the
    components whose bound fell short (:func:`certify`'s open pixels): a class round
@@ -158,7 +161,7 @@ def _as_path(cspace, probe, rows, ds) -> Path:
     return path.with_costs(path_costs(path, cspace, probe))
 
 
-def class_bounds(cspace, path: Path, target, weights, *, components: bool = False, settled=None):
+def class_bounds(cspace, path: Path, target, weights, *, components: bool = False, need: float | None = None):
     """Lower bounds of ∫(α + γ·risk) ds over the paths that go round a whole generator
     component on the other side than ``path`` (module doc).
 
@@ -172,12 +175,16 @@ def class_bounds(cspace, path: Path, target, weights, *, components: bool = Fals
 
     components : bool
         Also return the components' labels.
-    settled : callable, optional
-        ``bounds -> bool array``: which bounds settle their component (the certificate's
-        test).  Given, the start's side is first bounded by the straight line,
+    need : float, optional
+        The bound that settles a component (the certificate's test: bound ≥ need).
+        Given, the start's side is first bounded by the straight line,
         α·(|start − r| − one pixel) with α the least cost per mm; when that settles every
         component, those (weaker, still lower) bounds are returned and the start's fast
-        marching is skipped.
+        marching is skipped.  And both fast marchings stop at ``need`` (a narrow band:
+        0.3–0.7x the time on the benchmark cases; :func:`_cost_from`), their fields capped
+        there: a sum with a capped term is ≥ need exactly where the uncapped sum is, so
+        each component is settled or not as with the whole fields, and its bound is
+        exact where it is below need.
 
     Returns
     -------
@@ -191,14 +198,15 @@ def class_bounds(cspace, path: Path, target, weights, *, components: bool = Fals
     tx, ty = float(target.x), float(target.y)
     # a lower bound of the cheapest path from the start through each pixel to the target;
     # the target's side is cached per (target, weights), as the corridor search's field
+    band = _band(need)
     key = (tx, ty, tuple(float(v) for v in weights))
     cache = cspace.cache(_CACHE_KEY, dict)
-    if key not in cache:
-        if len(cache) >= CACHE_SIZE:
+    if key not in cache or not _covers(cache[key][2], band):
+        if key not in cache and len(cache) >= CACHE_SIZE:
             cache.pop(next(iter(cache)))
         free_target = _relaxed_free(cspace, [(tx, ty)])
-        cache[key] = (_cost_from(cspace, tx, ty, weights, free_target), free_target)
-    to_target, free_target = cache[key]
+        cache[key] = (_cost_from(cspace, tx, ty, weights, free_target, band), free_target, band)
+    to_target, free_target, _ = cache[key]
     free_start = _relaxed_free(cspace, [(sx, sy)])
     # in the other end's disc a field may be inf (margin): 0 is a lower bound there
     to_target_bound = np.where(free_start & ~np.isfinite(to_target), 0.0, to_target)
@@ -244,14 +252,26 @@ def class_bounds(cspace, path: Path, target, weights, *, components: bool = Fals
         best[crosses] = -np.inf                           # a ray across the path bounds nothing
         return np.max(best, axis=1)
 
-    if settled is not None:
+    if need is not None:
         bounds = ray_bounds(to_target_bound + _line_from(cspace, sx, sy, weights))
-        if np.all(settled(bounds)):
+        if np.all(bounds >= need):
             return (bounds, (labels, ids)) if components else bounds
-    from_start = _cost_from(cspace, sx, sy, weights, free_start)
+    from_start = _cost_from(cspace, sx, sy, weights, free_start, band)
     near_target = free_target & ~np.isfinite(from_start)
     bounds = ray_bounds(to_target_bound + np.where(near_target, 0.0, from_start))
     return (bounds, (labels, ids)) if components else bounds
+
+
+def _band(need: float | None) -> float:
+    """The fast marchings' narrow band for ``need`` (0: the whole map): at least need."""
+    if need is None or not math.isfinite(need):
+        return 0.0
+    return max(float(need), 1e-9)
+
+
+def _covers(band: float, wanted: float) -> bool:
+    """Whether a field marched to ``band`` serves a query that wants ``wanted``."""
+    return band == 0.0 or (wanted != 0.0 and band >= wanted)
 
 
 def _rays_from(rows, cols, h: int, w: int) -> tuple[np.ndarray, np.ndarray]:
@@ -336,10 +356,14 @@ def _line_from(cspace, x: float, y: float, weights) -> np.ndarray:
     return alpha * np.maximum(_past_source(cspace, x, y), 0.0)
 
 
-def _cost_from(cspace, x: float, y: float, weights, free: np.ndarray) -> np.ndarray:
+def _cost_from(cspace, x: float, y: float, weights, free: np.ndarray, band: float = 0.0) -> np.ndarray:
     """A lower bound of the cost (weighted mm) of the cheapest path from (x, y) (mm)
     through ``free`` to every pixel, by fast marching (``inf`` where not connected;
-    0 everywhere when the point is not in ``free``)."""
+    0 everywhere when the point is not in ``free``).  With a ``band`` (not 0) the
+    marching stops there and the field is capped at it: ``band`` where the whole
+    map's would be more, on the pixels the whole marching reaches (the 4-connected
+    components of ``free`` that hold its source pixels); a pocket it cannot reach
+    stays inf."""
     import skfmm  # type: ignore[import-untyped]
 
     cost = cost_per_mm(cspace, weights)
@@ -347,10 +371,15 @@ def _cost_from(cspace, x: float, y: float, weights, free: np.ndarray) -> np.ndar
     # wherever the point is; the field is 0 inside and short by at most α·res·(1+γ/α)
     phi = _past_source(cspace, x, y)
     try:
-        out = skfmm.travel_time(np.ma.MaskedArray(phi, ~free), 1.0 / cost, dx=cspace.resolution, order=2)
+        out = skfmm.travel_time(np.ma.MaskedArray(phi, ~free), 1.0 / cost, dx=cspace.resolution, order=2,
+                                narrow=band)
     except ValueError:
         return np.zeros(cspace.shape)            # no bound from this side
     out = np.maximum(np.ma.filled(out.astype(float), np.inf), 0.0)
+    if band:
+        _, comp = cv2.connectedComponents(free.astype(np.uint8), connectivity=4)
+        src = comp[(phi < 0) & free]
+        out[np.isin(comp, src[src > 0]) & ~np.isfinite(out)] = band
     out[~free] = np.inf
     return out
 
@@ -388,14 +417,11 @@ def certify(cspace, path: Path, objective: float, target, weights, distance: flo
         round none of them cannot give a lower J
         (:func:`~stingnlp.planners.corridors.corridor_warm_starts`, ``open_pixels``).
     """
-    beta = float(weights[1])
-
-    def settled(bounds):
-        return (1.0 - BOUND_SLACK) * bounds / distance - beta >= objective
-
-    bounds, comp = class_bounds(cspace, path, target, weights, components=True, settled=settled)
+    # (1 − slack)·bound / D − β ≥ J
+    need = (float(objective) + float(weights[1])) * distance / (1.0 - BOUND_SLACK)
+    bounds, comp = class_bounds(cspace, path, target, weights, components=True, need=need)
     if bounds.size == 0:
         return True, None
-    good = settled(bounds)
+    good = bounds >= need
     labels, ids = comp
     return bool(np.all(good)), np.isin(labels, ids[~good])
