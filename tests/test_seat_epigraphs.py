@@ -18,8 +18,10 @@ from stingnlp.planners.nlp import NLPOptions, NLPPlanner
 
 ROOT = Path(__file__).resolve().parents[1]
 #: How far below its smallest row a converged c_min may sit (mm): IPOPT stops with the
-#: row's slack of the order of its tolerance (1e-6; measured 1.1e-6 on the 4 mm mesh)
-SOLVED_SLACK = 1e-5
+#: row's slack times its multiplier of the order of its tolerance (1e-6); measured 1.1e-6
+#: and 2.0e-5 on the 4 mm mesh, from arc warm starts 1e-9 mm apart (Hermite-resampled
+#: and exact)
+SOLVED_SLACK = 5e-5
 CASE = next(c for c in json.loads((ROOT / "tests" / "data" / "nlp_regression.json").read_text())["cases"]
             if c["name"] == "coronal-curved-r50")
 

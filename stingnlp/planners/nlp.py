@@ -47,7 +47,7 @@ from ..nlp.models import PlanarModel
 from ..nlp.problem import Query, standard_problem
 from ..nlp.refine import record_attempt, solve_or_retry_on_2n, solve_refined
 from ..nlp.transcription import Attempt, Transcription
-from ..path import Path
+from ..path import Path, path_costs
 from ..result import PlanResult, Status
 from ..validate import validate
 from ..weights import NLP_WEIGHTS, check_weights
@@ -171,11 +171,13 @@ class NLPPlanner(TimeLimited):
             lambda g: self.model.pinned(target, kappa0, g), check, sw, margin_step=MARGIN_STEP_MM, lam=lam)
 
     def _score(self, path, start, target, weights) -> float:
-        """J of a (warm-start) path: its mesh guess, c_min its smallest clearance."""
+        """J of a (warm-start) path: its mesh guess, c_min its smallest clearance (from
+        its costs, computed here for a path without them, as the quick route's arc)."""
         tr = self.transcription(self._n_for(path.length))
         guess = self.model.guess(path, tr.n)
         cap = self.options.clearance_cap
-        guess["cmin"] = float(np.clip(path.costs["min_clearance"], -cap, cap))
+        clear = (path.costs or path_costs(path, self.cspace, self.probe))["min_clearance"]
+        guess["cmin"] = float(np.clip(clear, -cap, cap))
         return tr.terms(tr.pack(guess), tr.params(self._query(start, target, weights, path.length)))[0]
 
     # ------------------------------------------------------------------ public

@@ -58,7 +58,8 @@ import math
 import cv2
 import numpy as np
 
-from ..path import Path, path_costs
+from ..path import Path
+from ._common import Curve, output_ds
 from .arcs import solve_arc
 from .corridors import MIN_COMPONENT_PX, class_generators, path_band
 from .cost_to_go import cost_per_mm
@@ -105,26 +106,28 @@ def arc_guess(cspace, probe, start, target, ds: float) -> Path | None:
     Returns
     -------
     Path or None
-        Method ``"arcs"``, with its costs; κ jumps between the arcs (κ' not held).
+        Method ``"arcs"``, the arcs sampled exactly, without costs (it is a warm start);
+        κ jumps between the arcs (κ' not held).
     """
     pose0 = (start.x, start.y, start.theta)
     step = min(ds, 0.25 * cspace.resolution)
     one = _chain(cspace, probe, target, [pose0], step)
     if one is not None:
-        return _as_path(cspace, probe, one, ds)
+        return _as_path(one[1], ds)
     cost = cost_per_mm(cspace, None)
     best, best_cost = None, math.inf
     for k1 in np.linspace(-probe.kappa_max, probe.kappa_max, FIRST_KAPPAS):
         for l1 in FIRST_LENGTHS_MM:
             first = arc_edge(pose0, float(k1), float(l1))
-            rows = _chain(cspace, probe, target, [pose0, first], step)
-            if rows is None:
+            chain = _chain(cspace, probe, target, [pose0, first], step)
+            if chain is None:
                 continue
+            rows = chain[0]
             i, j = _pixels(cspace, rows[:, 1], rows[:, 2])
             c = float(np.sum(cost[i, j][:-1] * np.diff(rows[:, 0])))
             if c < best_cost:
-                best, best_cost = rows, c
-    return None if best is None else _as_path(cspace, probe, best, ds)
+                best, best_cost = chain[1], c
+    return None if best is None else _as_path(best, ds)
 
 
 def _pixels(cspace, x, y):
@@ -133,8 +136,9 @@ def _pixels(cspace, x, y):
 
 
 def _chain(cspace, probe, target, legs, step):
-    """Rows (s, x, y, θ, κ) of the arcs ``legs[1:]`` (Edges) from ``legs[0]`` and then
-    the arc through the target, or None when that is not feasible or not clear."""
+    """The rows (s, x, y, θ, κ) ``step`` apart and the Edges of the arcs ``legs[1:]``
+    from ``legs[0]`` and then the arc through the target, or None when that is not
+    feasible or not clear."""
     pose = legs[-1].end if len(legs) > 1 else legs[0]
     kappa, phi, length = solve_arc(pose, (target.x, target.y))
     if not (math.isfinite(length) and length > 1e-9) or abs(kappa) > probe.kappa_max * (1 - 1e-9):
@@ -153,12 +157,15 @@ def _chain(cspace, probe, target, legs, step):
         return None
     if np.any(np.asarray(cspace.obstacle, bool)[i, j] & (out[:, 0] > probe.diameter)):
         return None
-    return out
+    return out, edges
 
 
-def _as_path(cspace, probe, rows, ds) -> Path:
-    path = Path.from_samples(rows[:, 0], rows[:, 1], rows[:, 2], rows[:, 3], rows[:, 4], ds=ds, method="arcs")
-    return path.with_costs(path_costs(path, cspace, probe))
+def _as_path(edges, ds) -> Path:
+    """The chain of ``edges`` at the output spacing (:func:`~._common.output_ds`)."""
+    curve = Curve.chain(edges)
+    n = max(1, int(math.ceil(curve.length / output_ds(ds, curve.length) - 1e-9)))
+    rows = curve(np.linspace(0.0, curve.length, n + 1))
+    return Path(rows[:, 0], rows[:, 1:], "arcs")
 
 
 def class_bounds(cspace, path: Path, target, weights, *, components: bool = False, need: float | None = None):
