@@ -67,6 +67,33 @@ def test_the_arc_guess_goes_round_an_obstacle_on_the_line():
     assert arc_guess(wall, probe, sn.Pose(10, 30, 0.0), sn.Target(90, 30), 0.5) is None
 
 
+def test_the_batched_two_arc_costs_are_those_of_each_chain_on_its_own():
+    """All first arcs of the two-arc guess are costed at once; each chain's cost (inf
+    when not clear or not feasible) is the one its own samples give."""
+    from stingnlp.planners import nlp_quick
+    from stingnlp.planners.cost_to_go import cost_per_mm
+    from stingnlp.planners.rgrrt import arc_edge
+
+    cs, probe, start, target = two_corridors()
+    pose0, step = (start.x, start.y, start.theta), 0.25 * cs.resolution
+    k1, l1, cost = nlp_quick._two_arc_costs(cs, probe, target, pose0, step)
+    per_mm = cost_per_mm(cs, None)
+    expected = []
+    for a, b in zip(k1, l1):
+        chain = nlp_quick._chain(cs, probe, target, [pose0, arc_edge(pose0, float(a), float(b))], step)
+        if chain is None:
+            expected.append(np.inf)
+            continue
+        rows = chain[0]
+        i, j = nlp_quick._pixels(cs, rows[:, 1], rows[:, 2])
+        expected.append(float(np.sum(per_mm[i, j][:-1] * np.diff(rows[:, 0]))))
+    expected = np.array(expected)
+    assert 0 < np.isfinite(expected).sum() < expected.size         # some chains clear, some not
+    np.testing.assert_array_equal(np.isfinite(cost), np.isfinite(expected))
+    ok = np.isfinite(expected)
+    np.testing.assert_allclose(cost[ok], expected[ok], rtol=1e-12)
+
+
 def test_the_short_risky_corridor_is_not_certified_and_its_bound_holds():
     """The two-corridor map: solved in the short risky corridor, the certificate must
     not skip the search (the longer corridor is cheaper), and the bound of the class

@@ -60,7 +60,7 @@ import numpy as np
 
 from ..path import Path
 from ._common import Curve, output_ds
-from .arcs import solve_arc
+from .arcs import STRAIGHT_HALF_ANGLE, solve_arc, to_local
 from .corridors import MIN_COMPONENT_PX, class_generators, path_band
 from .cost_to_go import cost_per_mm
 from .rgrrt import arc_edge
@@ -114,20 +114,75 @@ def arc_guess(cspace, probe, start, target, ds: float) -> Path | None:
     one = _chain(cspace, probe, target, [pose0], step)
     if one is not None:
         return _as_path(one[1], ds)
-    cost = cost_per_mm(cspace, None)
-    best, best_cost = None, math.inf
-    for k1 in np.linspace(-probe.kappa_max, probe.kappa_max, FIRST_KAPPAS):
-        for l1 in FIRST_LENGTHS_MM:
-            first = arc_edge(pose0, float(k1), float(l1))
-            chain = _chain(cspace, probe, target, [pose0, first], step)
-            if chain is None:
-                continue
-            rows = chain[0]
-            i, j = _pixels(cspace, rows[:, 1], rows[:, 2])
-            c = float(np.sum(cost[i, j][:-1] * np.diff(rows[:, 0])))
-            if c < best_cost:
-                best, best_cost = chain[1], c
-    return None if best is None else _as_path(best, ds)
+    k1, l1, cost = _two_arc_costs(cspace, probe, target, pose0, step)
+    for b in np.argsort(cost, kind="stable"):
+        if not np.isfinite(cost[b]):
+            break
+        # the chain rebuilt as edges (and checked again: the batch's rounding may differ)
+        chain = _chain(cspace, probe, target, [pose0, arc_edge(pose0, float(k1[b]), float(l1[b]))], step)
+        if chain is not None:
+            return _as_path(chain[1], ds)
+    return None
+
+
+def _two_arc_costs(cspace, probe, target, pose0, step):
+    """Every two-arc chain of :func:`arc_guess` at once: the first arcs' curvatures and
+    lengths, and each chain's ∫(α + γ·risk) ds (default weights) on its samples
+    ``step`` apart (inf where the second arc is not feasible or the chain not clear)."""
+    kmax = probe.kappa_max
+    k1, l1 = (a.ravel() for a in np.meshgrid(np.linspace(-kmax, kmax, FIRST_KAPPAS),
+                                             np.asarray(FIRST_LENGTHS_MM, float), indexing="ij"))
+    x0, y0, th0 = pose0
+    ends = np.column_stack(_arc_points(x0, y0, th0, k1, l1) + (th0 + k1 * l1,))
+    # the arc from each end through the target (solve_arc on arrays)
+    px, py = to_local(ends, (target.x, target.y))
+    d2 = px * px + py * py
+    half = np.arctan2(py, px)
+    k2 = 2.0 * py / d2
+    with np.errstate(invalid="ignore", divide="ignore"):
+        l2 = np.sqrt(d2) * np.where(np.abs(half) > STRAIGHT_HALF_ANGLE, half / np.sin(half), 1.0)
+    ok = np.isfinite(l2) & (l2 > 1e-9) & (np.abs(k2) <= kmax * (1 - 1e-9))
+    cost = np.full(k1.size, np.inf)
+    c = np.flatnonzero(ok)
+    if c.size == 0:
+        return k1, l1, cost
+    # samples: the first arc's without its end, then the second arc's with both ends
+    n1 = np.maximum(1, np.ceil(l1[c] / step - 1e-9)).astype(int)
+    n2 = np.maximum(1, np.ceil(l2[c] / step - 1e-9)).astype(int)
+    sizes = n1 + n2 + 1
+    chain = np.repeat(np.arange(c.size), sizes)
+    j = np.arange(chain.size) - np.repeat(np.cumsum(sizes) - sizes, sizes)
+    second = j >= n1[chain]
+    jj = np.where(second, j - n1[chain], j)
+    local = np.where(second, jj * (l2[c] / n2)[chain], jj * (l1[c] / n1)[chain])
+    e = ends[c][chain]
+    kx = np.where(second, k2[c][chain], k1[c][chain])
+    bx = np.where(second, e[:, 0], x0)
+    by = np.where(second, e[:, 1], y0)
+    bt = np.where(second, e[:, 2], th0)
+    x, y = _arc_points(bx, by, bt, kx, local)
+    s_glob = local + np.where(second, l1[c][chain], 0.0)
+    i, jc = _pixels(cspace, x, y)
+    h, w = cspace.shape
+    inside = (i >= 0) & (i < h) & (jc >= 0) & (jc < w)
+    i, jc = np.where(inside, i, 0), np.where(inside, jc, 0)
+    bad = ~inside | (np.asarray(cspace.obstacle, bool)[i, jc] & (s_glob > probe.diameter))
+    per_mm = cost_per_mm(cspace, None)[i, jc]
+    ds_next = np.append(np.diff(s_glob), 0.0)
+    ds_next[np.cumsum(sizes) - 1] = 0.0                          # each chain's last sample
+    total = np.bincount(chain, weights=per_mm * ds_next, minlength=c.size)
+    blocked = np.bincount(chain, weights=bad, minlength=c.size) > 0
+    cost[c] = np.where(blocked, np.inf, total)
+    return k1, l1, cost
+
+
+def _arc_points(x0, y0, th0, kappa, s):
+    """(x, y) at arc length ``s`` along arcs of curvature ``kappa`` from (x0, y0, θ0)
+    (arrays broadcast; :func:`~.arcs.arc_sampler`'s formula)."""
+    half = 0.5 * kappa * s
+    chord = s * np.sinc(half / math.pi)
+    mid = th0 + half
+    return x0 + chord * np.cos(mid), y0 + chord * np.sin(mid)
 
 
 def _pixels(cspace, x, y):
