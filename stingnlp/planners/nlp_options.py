@@ -45,9 +45,11 @@ class NLPOptions:
     regulariser: float = 1e-3
     #: how many refinements (margin × 2 and N × 2) after a dense-check failure
     refinements: int = 2
-    #: IPOPT iteration limit and tolerance
+    #: IPOPT iteration limit and tolerance (1e-5: on the 39 feasible benchmark cases
+    #: 0.91x the iterations of 1e-6, J within 1.2e-4 relative (median 4e-6), the same
+    #: meshes and refinements, every path valid)
     max_iter: int = 400
-    tol: float = 1e-6
+    tol: float = 1e-5
     #: further IPOPT settings of the solvers (name → value, over the transcription's
     #: defaults; kept as a sorted tuple of pairs so that the options stay hashable)
     ipopt: object = ()
