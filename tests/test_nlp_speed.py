@@ -182,6 +182,33 @@ def test_the_banded_fast_marching_is_the_whole_field_capped_at_the_band():
     assert np.sum(banded[reached] == band) > 0.2 * reached.sum()    # the band cut the marching
 
 
+def test_the_ends_fields_are_reused_and_marched_again_for_a_wider_band(monkeypatch):
+    """The certificate's fast marchings are kept per end (start or target) and weights:
+    the same query again marches nothing, one that needs a wider band marches again,
+    and the decisions are those of fresh fields."""
+    from stingnlp.planners import nlp_quick
+
+    cs, probe, start, target = two_corridors()
+    short = next(p for p in corridor_warm_starts(cs, probe, start, target, k=3) if p.y.min() < 40.0)
+    res = plan_nlp(cs, probe, start, target, initial=short)
+    w, d = res.info["weights"], math.hypot(target.x - start.x, target.y - start.y)
+    calls = []
+    cost_from = nlp_quick._cost_from
+    monkeypatch.setattr(nlp_quick, "_cost_from", lambda cs, x, y, *a: calls.append((x, y)) or cost_from(cs, x, y, *a))
+    J = res.info["objective"]
+    first = nlp_quick.certify(cs, res.path, J, target, w, d)
+    assert not first[0] and len(calls) == 2                        # the line did not settle: both ends marched
+    again = nlp_quick.certify(cs, res.path, J, target, w, d)
+    assert len(calls) == 2 and again[0] == first[0]
+    np.testing.assert_array_equal(again[1], first[1])
+    wider = nlp_quick.certify(cs, res.path, 1.5 * J, target, w, d)
+    assert len(calls) == 4                                         # a wider band: both marched again
+    cs.cache(nlp_quick._CACHE_KEY, dict).clear()
+    fresh = nlp_quick.certify(cs, res.path, 1.5 * J, target, w, d)
+    assert fresh[0] == wider[0]
+    np.testing.assert_array_equal(fresh[1], wider[1])
+
+
 def risky_straight_line():
     """The straight line runs through a long 'dangerous' band (risk 0.8) over a block;
     the detour under the block is ~2× longer but risk-free (cost per mm 0.83 vs 0.25),

@@ -19,8 +19,9 @@ NLP solve itself.  Most queries do not need it:
    crosses every ray from a pixel p of c to the map border that P does not cross.  If
    Q crosses such a ray at r, its cost ∫(α + γ·risk) ds is at least S(r) + T(r), S
    and T the cost-to-go fields from the start and to the target (fast marching,
-   curvature ignored, so lower bounds of the κ-feasible paths too; T cached per
-   target).  The best ray over the directions tried bounds the class around c from
+   curvature ignored, so lower bounds of the κ-feasible paths too; each cached per
+   end and weights, :class:`_End`: T serves every query to its target, S a query
+   again from its start).  The best ray over the directions tried bounds the class around c from
    below; J of Q is at least that bound / D − β (the clearance reward is at most β; the
    regulariser is ≥ 0).  When every component's bound, less :data:`BOUND_SLACK` for the
    field's discretisation and the smoothed risk, is at least J*, no other class can beat
@@ -29,10 +30,10 @@ NLP solve itself.  Most queries do not need it:
    bound), and the start's fast marching runs only when that does not settle every
    component (on the 45 certificates of the benchmark cases: 16 settled by the line, the
    same decisions and open pixels as with S on all 45).  Both fast marchings stop at
-   the bound that settles (a narrow band; T is marched again when a later query to the
-   same target needs more): the same decisions and open pixels on the 39 feasible
-   benchmark cases (also for J* ×0.9 and ×1.1), each marching 0.3–0.7x its time.  When the solution is not
-   certified, the planner runs the corridor search, the quick solution kept
+   the bound that settles (a narrow band, marched again when a later query from the
+   same end needs more): the same decisions and open pixels on the 39 feasible
+   benchmark cases (also for J* ×0.9 and ×1.1), each marching 0.3–0.7x its time.
+   When the solution is not certified, the planner runs the corridor search, the quick solution kept
    among the candidates, so the best corridor still wins; its cuts go only round the
    components whose bound fell short (:func:`certify`'s open pixels): a class round
    only settled components cannot beat J* either.
@@ -72,8 +73,10 @@ BOUND_SLACK = 0.15
 #: First arcs of the two-arc guesses: curvatures (odd: includes 0) and lengths (mm).
 FIRST_KAPPAS = 9
 FIRST_LENGTHS_MM = (5.0, 10.0, 20.0, 30.0, 45.0)
-#: Cache (on the map) of the target-side fields, and how many are kept.
-_CACHE_KEY = ("nlp_quick_to_target",)
+#: Cache (on the map) of the ends' relaxed free masks and fast-marching fields (per
+#: point and weights: a target's serves every query to it, a start's a query again from
+#: it), and how many ends are kept.
+_CACHE_KEY = ("nlp_quick_end_fields",)
 CACHE_SIZE = 16
 #: Ray directions tried from each generator component.
 RAY_DIRECTIONS = 24
@@ -256,20 +259,12 @@ def class_bounds(cspace, path: Path, target, weights, *, components: bool = Fals
     (labels, ids) : (ndarray, ndarray), with ``components``
         The label image and the label of each bound's component (None when there are none).
     """
-    sx, sy = float(path.x[0]), float(path.y[0])
-    tx, ty = float(target.x), float(target.y)
-    # a lower bound of the cheapest path from the start through each pixel to the target;
-    # the target's side is cached per (target, weights), as the corridor search's field
+    # a lower bound of the cheapest path from the start through each pixel to the target
     band = _band(need)
-    key = (tx, ty, tuple(float(v) for v in weights))
-    cache = cspace.cache(_CACHE_KEY, dict)
-    if key not in cache or not _covers(cache[key][2], band):
-        if key not in cache and len(cache) >= CACHE_SIZE:
-            cache.pop(next(iter(cache)))
-        free_target = _relaxed_free(cspace, [(tx, ty)])
-        cache[key] = (_cost_from(cspace, tx, ty, weights, free_target, band), free_target, band)
-    to_target, free_target, _ = cache[key]
-    free_start = _relaxed_free(cspace, [(sx, sy)])
+    start_end = _End.of(cspace, float(path.x[0]), float(path.y[0]), weights)
+    target_end = _End.of(cspace, float(target.x), float(target.y), weights)
+    to_target, free_target = target_end.field(band), target_end.free
+    free_start = start_end.free
     # in the other end's disc a field may be inf (margin): 0 is a lower bound there
     to_target_bound = np.where(free_start & ~np.isfinite(to_target), 0.0, to_target)
     gen = class_generators(cspace, weights)
@@ -315,13 +310,40 @@ def class_bounds(cspace, path: Path, target, weights, *, components: bool = Fals
         return np.max(best, axis=1)
 
     if need is not None:
-        bounds = ray_bounds(to_target_bound + _line_from(cspace, sx, sy, weights))
+        bounds = ray_bounds(to_target_bound + _line_from(cspace, start_end.x, start_end.y, weights))
         if np.all(bounds >= need):
             return (bounds, (labels, ids)) if components else bounds
-    from_start = _cost_from(cspace, sx, sy, weights, free_start, band)
+    from_start = start_end.field(band)
     near_target = free_target & ~np.isfinite(from_start)
     bounds = ray_bounds(to_target_bound + np.where(near_target, 0.0, from_start))
     return (bounds, (labels, ids)) if components else bounds
+
+
+class _End:
+    """One end of the queries (a start or a target) on a map: its relaxed free mask
+    and its fast-marching field, marched to the widest band asked for so far (cached
+    on the map per point and weights, :data:`CACHE_SIZE` ends)."""
+
+    def __init__(self, cspace, x: float, y: float, weights):
+        self.cspace, self.x, self.y, self.weights = cspace, x, y, weights
+        self.free = _relaxed_free(cspace, [(x, y)])
+        self._field, self._band = None, None
+
+    @classmethod
+    def of(cls, cspace, x: float, y: float, weights) -> "_End":
+        cache = cspace.cache(_CACHE_KEY, dict)
+        key = (x, y, tuple(float(v) for v in weights))
+        if key not in cache:
+            if len(cache) >= CACHE_SIZE:
+                cache.pop(next(iter(cache)))
+            cache[key] = cls(cspace, x, y, weights)
+        return cache[key]
+
+    def field(self, band: float) -> np.ndarray:
+        """:func:`_cost_from` this end, over at least ``band`` (0: the whole map)."""
+        if self._field is None or not _covers(self._band, band):
+            self._field, self._band = _cost_from(self.cspace, self.x, self.y, self.weights, self.free, band), band
+        return self._field
 
 
 def _band(need: float | None) -> float:
