@@ -263,7 +263,7 @@ def class_bounds(cspace, path: Path, target, weights, *, components: bool = Fals
     band = _band(need)
     start_end = _End.of(cspace, float(path.x[0]), float(path.y[0]), weights)
     target_end = _End.of(cspace, float(target.x), float(target.y), weights)
-    to_target, free_target = target_end.field(band), target_end.free
+    to_target, free_target = target_end.field(cspace, band), target_end.free
     free_start = start_end.free
     # in the other end's disc a field may be inf (margin): 0 is a lower bound there
     to_target_bound = np.where(free_start & ~np.isfinite(to_target), 0.0, to_target)
@@ -313,7 +313,7 @@ def class_bounds(cspace, path: Path, target, weights, *, components: bool = Fals
         bounds = ray_bounds(to_target_bound + _line_from(cspace, start_end.x, start_end.y, weights))
         if np.all(bounds >= need):
             return (bounds, (labels, ids)) if components else bounds
-    from_start = start_end.field(band)
+    from_start = start_end.field(cspace, band)
     near_target = free_target & ~np.isfinite(from_start)
     bounds = ray_bounds(to_target_bound + np.where(near_target, 0.0, from_start))
     return (bounds, (labels, ids)) if components else bounds
@@ -325,7 +325,7 @@ class _End:
     on the map per point and weights, :data:`CACHE_SIZE` ends)."""
 
     def __init__(self, cspace, x: float, y: float, weights):
-        self.cspace, self.x, self.y, self.weights = cspace, x, y, weights
+        self.x, self.y, self.weights = x, y, weights
         self.free = _relaxed_free(cspace, [(x, y)])
         self._field, self._band = None, None
 
@@ -339,10 +339,10 @@ class _End:
             cache[key] = cls(cspace, x, y, weights)
         return cache[key]
 
-    def field(self, band: float) -> np.ndarray:
-        """:func:`_cost_from` this end, over at least ``band`` (0: the whole map)."""
+    def field(self, cspace, band: float) -> np.ndarray:
+        """:func:`_cost_from` this end on its map, over at least ``band`` (0: the whole map)."""
         if self._field is None or not _covers(self._band, band):
-            self._field, self._band = _cost_from(self.cspace, self.x, self.y, self.weights, self.free, band), band
+            self._field, self._band = _cost_from(cspace, self.x, self.y, self.weights, self.free, band), band
         return self._field
 
 
