@@ -91,17 +91,23 @@ def solve_arc(pose, point):
     return kappa, phi, length
 
 
+def arc_points(x0, y0, th0, kappa, s):
+    """(x, y) at arc length ``s`` along arcs of curvature ``kappa`` from (x0, y0, θ0)
+    (arrays broadcast; exact, stable as κ → 0)."""
+    half = 0.5 * kappa * s
+    chord = s * np.sinc(half / math.pi)        # 2 sin(κs/2)/κ
+    mid = th0 + half
+    return x0 + chord * np.cos(mid), y0 + chord * np.sin(mid)
+
+
 def arc_sampler(pose, kappa: float):
     """``sampler(s) -> (m, 5)`` rows ``(s, x, y, θ, κ)`` along an arc of curvature κ
-    from ``pose`` (exact; stable as κ → 0)."""
+    from ``pose`` (:func:`arc_points`)."""
     x0, y0, th0 = (float(v) for v in pose)
 
     def sampler(s):
         s = np.asarray(s, float)
-        half = 0.5 * kappa * s
-        chord = s * np.sinc(half / math.pi)        # 2 sin(κs/2)/κ
-        mid = th0 + half
-        return np.column_stack([s, x0 + chord * np.cos(mid), y0 + chord * np.sin(mid),
-                                th0 + kappa * s, np.full_like(s, kappa)])
+        x, y = arc_points(x0, y0, th0, kappa, s)
+        return np.column_stack([s, x, y, th0 + kappa * s, np.full_like(s, kappa)])
 
     return sampler

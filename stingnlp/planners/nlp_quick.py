@@ -61,7 +61,7 @@ import numpy as np
 
 from ..path import Path
 from ._common import Curve, output_ds
-from .arcs import STRAIGHT_HALF_ANGLE, solve_arc, to_local
+from .arcs import STRAIGHT_HALF_ANGLE, arc_points, solve_arc, to_local
 from .corridors import MIN_COMPONENT_PX, class_generators, path_band
 from .cost_to_go import cost_per_mm
 from .rgrrt import arc_edge
@@ -136,7 +136,7 @@ def _two_arc_costs(cspace, probe, target, pose0, step):
     k1, l1 = (a.ravel() for a in np.meshgrid(np.linspace(-kmax, kmax, FIRST_KAPPAS),
                                              np.asarray(FIRST_LENGTHS_MM, float), indexing="ij"))
     x0, y0, th0 = pose0
-    ends = np.column_stack(_arc_points(x0, y0, th0, k1, l1) + (th0 + k1 * l1,))
+    ends = np.column_stack(arc_points(x0, y0, th0, k1, l1) + (th0 + k1 * l1,))
     # the arc from each end through the target (solve_arc on arrays)
     px, py = to_local(ends, (target.x, target.y))
     d2 = px * px + py * py
@@ -163,7 +163,7 @@ def _two_arc_costs(cspace, probe, target, pose0, step):
     bx = np.where(second, e[:, 0], x0)
     by = np.where(second, e[:, 1], y0)
     bt = np.where(second, e[:, 2], th0)
-    x, y = _arc_points(bx, by, bt, kx, local)
+    x, y = arc_points(bx, by, bt, kx, local)
     s_glob = local + np.where(second, l1[c][chain], 0.0)
     i, jc = _pixels(cspace, x, y)
     h, w = cspace.shape
@@ -177,15 +177,6 @@ def _two_arc_costs(cspace, probe, target, pose0, step):
     blocked = np.bincount(chain, weights=bad, minlength=c.size) > 0
     cost[c] = np.where(blocked, np.inf, total)
     return k1, l1, cost
-
-
-def _arc_points(x0, y0, th0, kappa, s):
-    """(x, y) at arc length ``s`` along arcs of curvature ``kappa`` from (x0, y0, θ0)
-    (arrays broadcast; :func:`~.arcs.arc_sampler`'s formula)."""
-    half = 0.5 * kappa * s
-    chord = s * np.sinc(half / math.pi)
-    mid = th0 + half
-    return x0 + chord * np.cos(mid), y0 + chord * np.sin(mid)
 
 
 def _pixels(cspace, x, y):
