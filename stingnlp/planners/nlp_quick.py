@@ -281,7 +281,8 @@ def class_bounds(cspace, path: Path, target, weights, *, components: bool = Fals
     # every component at once: (component, direction, sample) along the rays from the
     # component's pixel nearest the path, a sample per pixel out to the farthest corner
     # (past it every sample is off the map)
-    ri, ci = _rays_from(*_nearest_pixels(dist, labels, ids, n), h, w)
+    rows, cols = _nearest_pixels(dist, labels, ids, n)
+    ri, ci = _rays_from(rows, cols, h, w)
     # flat pixel indices, one gather each; samples off the map read one more entry (h·w),
     # which is no guard, no component and no bound (negative indices, seen unsigned, are
     # past the map too)
@@ -318,7 +319,8 @@ class _End:
     def __init__(self, cspace, x: float, y: float, weights):
         self.x, self.y, self.weights = x, y, weights
         self.free = _relaxed_free(cspace, [(x, y)])
-        self._field, self._band = None, None
+        self._field: np.ndarray | None = None
+        self._band = 0.0
 
     @classmethod
     def of(cls, cspace, x: float, y: float, weights) -> "_End":
@@ -332,9 +334,11 @@ class _End:
 
     def field(self, cspace, band: float) -> np.ndarray:
         """:func:`_cost_from` this end on its map, over at least ``band`` (0: the whole map)."""
-        if self._field is None or not _covers(self._band, band):
-            self._field, self._band = _cost_from(cspace, self.x, self.y, self.weights, self.free, band), band
-        return self._field
+        out = self._field
+        if out is None or not _covers(self._band, band):
+            out = self._field = _cost_from(cspace, self.x, self.y, self.weights, self.free, band)
+            self._band = band
+        return out
 
 
 def _band(need: float | None) -> float:
@@ -372,7 +376,7 @@ def _ray_steps(m: int) -> tuple[np.ndarray, np.ndarray]:
     return dr, dc
 
 
-def _nearest_pixels(dist, labels, ids, n: int):
+def _nearest_pixels(dist, labels, ids, n: int) -> tuple[np.ndarray, np.ndarray]:
     """(rows, cols) of each component ``ids`` (labels < ``n``)'s pixel of the least
     ``dist`` off the guard (``dist`` ≥ :data:`ORIGIN_OFF_GUARD_PX`; on it only when the
     component has no other pixel), the first in raster order among equals (one stable
@@ -393,7 +397,8 @@ def _nearest_pixels(dist, labels, ids, n: int):
     first = np.flatnonzero(np.r_[True, lab[1:] != lab[:-1]])
     at = np.zeros(n, np.intp)
     at[lab[first]] = idx[order[first]]
-    return np.unravel_index(at[ids], labels.shape)
+    rows, cols = np.unravel_index(at[ids], labels.shape)
+    return rows, cols
 
 
 def _relaxed_free(cspace, points) -> np.ndarray:
