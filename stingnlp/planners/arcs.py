@@ -91,6 +91,18 @@ def solve_arc(pose, point):
     return kappa, phi, length
 
 
+def solve_arcs(poses, point):
+    """:func:`solve_arc` from many poses (n, 3) at once: the curvatures and lengths
+    (n,) of the arcs through ``point`` (a length is inf or nan where no arc reaches it)."""
+    px, py = to_local(poses, point)
+    d2 = px * px + py * py
+    half = np.arctan2(py, px)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        kappa = 2.0 * py / d2
+        length = np.sqrt(d2) * np.where(np.abs(half) > STRAIGHT_HALF_ANGLE, half / np.sin(half), 1.0)
+    return kappa, length
+
+
 def arc_points(x0, y0, th0, kappa, s):
     """(x, y) at arc length ``s`` along arcs of curvature ``kappa`` from (x0, y0, θ0)
     (arrays broadcast; exact, stable as κ → 0)."""

@@ -61,7 +61,7 @@ import numpy as np
 
 from ..path import Path
 from ._common import Curve, output_ds
-from .arcs import STRAIGHT_HALF_ANGLE, arc_points, solve_arc, to_local
+from .arcs import arc_points, solve_arc, solve_arcs
 from .corridors import MIN_COMPONENT_PX, class_generators, path_band
 from .cost_to_go import cost_per_mm
 from .rgrrt import arc_edge
@@ -137,13 +137,7 @@ def _two_arc_costs(cspace, probe, target, pose0, step):
                                              np.asarray(FIRST_LENGTHS_MM, float), indexing="ij"))
     x0, y0, th0 = pose0
     ends = np.column_stack(arc_points(x0, y0, th0, k1, l1) + (th0 + k1 * l1,))
-    # the arc from each end through the target (solve_arc on arrays)
-    px, py = to_local(ends, (target.x, target.y))
-    d2 = px * px + py * py
-    half = np.arctan2(py, px)
-    k2 = 2.0 * py / d2
-    with np.errstate(invalid="ignore", divide="ignore"):
-        l2 = np.sqrt(d2) * np.where(np.abs(half) > STRAIGHT_HALF_ANGLE, half / np.sin(half), 1.0)
+    k2, l2 = solve_arcs(ends, (target.x, target.y))     # the arc from each end through the target
     ok = np.isfinite(l2) & (l2 > 1e-9) & (np.abs(k2) <= kmax * (1 - 1e-9))
     cost = np.full(k1.size, np.inf)
     c = np.flatnonzero(ok)
@@ -165,12 +159,8 @@ def _two_arc_costs(cspace, probe, target, pose0, step):
     bt = np.where(second, e[:, 2], th0)
     x, y = arc_points(bx, by, bt, kx, local)
     s_glob = local + np.where(second, l1[c][chain], 0.0)
-    i, jc = _pixels(cspace, x, y)
-    h, w = cspace.shape
-    inside = (i >= 0) & (i < h) & (jc >= 0) & (jc < w)
-    i, jc = np.where(inside, i, 0), np.where(inside, jc, 0)
-    bad = ~inside | (np.asarray(cspace.obstacle, bool)[i, jc] & (s_glob > probe.diameter))
-    per_mm = cost_per_mm(cspace, None)[i, jc]
+    bad, pixels = _blocked(cspace, probe, x, y, s_glob)
+    per_mm = cost_per_mm(cspace, None)[pixels]
     ds_next = np.append(np.diff(s_glob), 0.0)
     ds_next[np.cumsum(sizes) - 1] = 0.0                          # each chain's last sample
     total = np.bincount(chain, weights=per_mm * ds_next, minlength=c.size)
@@ -200,13 +190,20 @@ def _chain(cspace, probe, target, legs, step):
         rows.append(r[:-1] if e is not edges[-1] else r)
         s0 += e.length
     out = np.vstack(rows)
-    i, j = _pixels(cspace, out[:, 1], out[:, 2])
-    h, w = cspace.shape
-    if not ((i >= 0) & (i < h) & (j >= 0) & (j < w)).all():
-        return None
-    if np.any(np.asarray(cspace.obstacle, bool)[i, j] & (out[:, 0] > probe.diameter)):
+    if _blocked(cspace, probe, out[:, 1], out[:, 2], out[:, 0])[0].any():
         return None
     return out, edges
+
+
+def _blocked(cspace, probe, x, y, s):
+    """Per sample at (x, y), arc length s: whether it is off the map or in the
+    configuration space's obstacle past the entry (the first probe diameter, as the
+    validator's entry rule); and the samples' (row, column) pixels (0, 0 off the map)."""
+    i, j = _pixels(cspace, x, y)
+    h, w = cspace.shape
+    inside = (i >= 0) & (i < h) & (j >= 0) & (j < w)
+    i, j = np.where(inside, i, 0), np.where(inside, j, 0)
+    return ~inside | (np.asarray(cspace.obstacle, bool)[i, j] & (s > probe.diameter)), (i, j)
 
 
 def _as_path(edges, ds) -> Path:
