@@ -41,6 +41,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from .codegen import compiled
 from .fastcall import NumpyCall
 from .layout import Block, Layout
 from .problem import Points, Problem, Query
@@ -141,10 +142,12 @@ def _vec(e, size):
     return e * ca.DM.ones(size) if e.numel() == 1 else e
 
 
-def _taylor_nlp(ft: FieldTaylor, kin, w, P, J, g, terms):
+def _taylor_nlp(ft: FieldTaylor, kin, w, P, J, g, terms, codegen: str = "cached"):
     """The MX NLP and its ``grad_f`` / ``jac_g`` / ``hess_lag`` from the SX expressions
     ``J``, ``g`` (and the named ``terms``) of ``w``, ``P`` and the field data
-    ``ft.sym`` (:mod:`stingnlp.nlp.taylor`): exact at the data of the iterate."""
+    ``ft.sym`` (:mod:`stingnlp.nlp.taylor`): exact at the data of the iterate.  The SX
+    functions the solvers call run compiled where ``codegen`` has them
+    (:mod:`stingnlp.nlp.codegen`)."""
     D = ca.vec(ft.sym)
     lam_f, lam_g = ca.SX.sym("lam_f"), ca.SX.sym("lam_g", g.numel())
     fg = ca.Function("nlp_fg_sx", [w, P, D], [J, g])
@@ -152,6 +155,7 @@ def _taylor_nlp(ft: FieldTaylor, kin, w, P, J, g, terms):
     jac = ca.Function("jac_g_sx", [w, P, D], [g, ca.jacobian(g, w)])
     hess = ca.Function("nlp_hess_sx", [w, P, lam_f, lam_g, D],
                        [ca.triu(ca.hessian(lam_f * J + ca.dot(lam_g, g), w)[0])])
+    kin, fg, grad, jac, hess = compiled([kin, fg, grad, jac, hess], codegen)
     cost = ca.Function("costs_sx", [w, P, D], [J, terms])
     wm, Pm = ca.MX.sym("w", w.numel()), ca.MX.sym("P", P.numel())
     lfm, lgm = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", g.numel())
@@ -226,10 +230,14 @@ class Transcription:
     stop : callable ``() -> bool``, optional
         Asked after every IPOPT iteration (both solvers); True stops the solve
         (``User_Requested_Stop``): a time-limited replan's deadline.
+    codegen : str
+        With ``derivatives="taylor"``: whether the solvers' SX functions run compiled
+        (:data:`stingnlp.nlp.codegen.MODES`; the same results bit for bit).
     """
 
     def __init__(self, problem: Problem, model, fields, n: int, *, max_iter: int, tol: float,
-                 derivatives: str = "mx", ipopt: dict | None = None, field_data=None, stop=None):
+                 derivatives: str = "mx", ipopt: dict | None = None, field_data=None, stop=None,
+                 codegen: str = "cached"):
         if derivatives not in DERIVATIVES:
             raise ValueError(f"derivatives: expected one of {DERIVATIVES}, got {derivatives!r}")
         self.problem, self.model, self.n = problem, model, n
@@ -308,14 +316,16 @@ class Transcription:
             J = J + t
         self.term_names = tuple(t.name for t in problem.costs)
         g = ca.vertcat(*g_exprs)
-        opts: dict[str, Any] = {"print_time": False}
+        # (no multipliers of the parameters: nothing reads them, and compiled functions
+        # (:mod:`~stingnlp.nlp.codegen`) have no derivatives to make them from)
+        opts: dict[str, Any] = {"print_time": False, "calc_lam_p": False}
         if stop is not None:
             # kept: the solvers call back into it
             self._stop = _StopCallback(stop, self.x.size, g.numel(), self.p.size)
             opts["iteration_callback"] = self._stop
         t0 = time.perf_counter()
         if taylor:
-            nlp, derivs, cost = _taylor_nlp(ft, kin_in, w_in, P, J, g, ca.vertcat(*terms))
+            nlp, derivs, cost = _taylor_nlp(ft, kin_in, w_in, P, J, g, ca.vertcat(*terms), codegen)
             opts.update(derivs)
         else:
             cost = ca.Function("costs", [w_in, P], [J, ca.vertcat(*terms)])

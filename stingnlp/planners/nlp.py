@@ -131,7 +131,7 @@ class NLPPlanner(TimeLimited):
                                      max_iter=self.options.max_iter if max_iter is None else max_iter,
                                      tol=self.options.tol, derivatives=self.options.derivatives,
                                      ipopt=dict(self.options.ipopt), field_data=self._field_data(),
-                                     stop=self.deadline_over)
+                                     stop=self.deadline_over, codegen=self.options.codegen)
         return cache[n]
 
     def _field_data(self):

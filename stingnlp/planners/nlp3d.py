@@ -272,7 +272,7 @@ class NLP3DPlanner(TimeLimited):
             self._solvers[n] = Transcription(self.problem, self.model, self.fields, n,
                                              max_iter=self.options.max_iter, tol=self.options.tol,
                                              derivatives=DERIVATIVES, ipopt=IPOPT3D, field_data=data,
-                                             stop=self.deadline_over)
+                                             stop=self.deadline_over, codegen=self.options.codegen)
         return self._solvers[n]
 
     def _query(self, start, target, weights, length):

@@ -57,6 +57,11 @@ class NLPOptions:
     #: "taylor" (exact, the fields' Taylor data in one SX graph) took 0.86-0.88x the IPOPT time
     #: of "mx" on the benchmark cases, with the same iterates (J equal to 1e-14)
     derivatives: str = "taylor"
+    #: whether the solvers' SX functions run as compiled C (:mod:`stingnlp.nlp.codegen`,
+    #: with ``derivatives="taylor"``; the same results bit for bit): "cached" (the
+    #: default) uses what the per-installation cache holds, "compile" compiles what it
+    #: lacks first (seconds per mesh, once per installation), "off" never
+    codegen: str = "cached"
     #: which planner makes the warm starts when none is given: "corridors" (the
     #: default: the lattice search's ``corridors`` cheapest distinct homotopy classes,
     #: deterministic; every one is solved and the best valid optimum by J kept; only
@@ -138,6 +143,10 @@ class NLPOptions:
         if self.derivatives not in DERIVATIVES:
             raise InputError(f"derivatives: expected one of {', '.join(map(repr, DERIVATIVES))}, "
                              f"got {self.derivatives!r}")
+        from ..nlp.codegen import MODES
+
+        if self.codegen not in MODES:
+            raise InputError(f"codegen: expected one of {', '.join(map(repr, MODES))}, got {self.codegen!r}")
         ip = dict(self.ipopt) if isinstance(self.ipopt, (dict, tuple, list)) else None
         if ip is None or not all(isinstance(k, str) for k in ip):
             raise InputError(f"ipopt: expected a dict of IPOPT settings, got {self.ipopt!r}")
