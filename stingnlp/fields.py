@@ -20,6 +20,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from types import SimpleNamespace
+from typing import Any
 
 import cv2
 import numpy as np
@@ -308,6 +309,50 @@ class SplineTaylor:
         out = np.empty((x.shape[0], (1 + self.dim + self.dim ** 2) * self.nf))
         self.fill(x, out)
         return out.T
+
+    def filler(self, m: int, codegen: str = "cached", vm: bool = False):
+        """:meth:`fill` at ``m`` points, by the compiled SX kernel of
+        :mod:`stingnlp.nlp.spline_kernel` where ``codegen`` has it (numpy only looks the
+        coefficients up and reads the result through the kernel's buffers; the same data
+        to rounding, 1e-13 of the fields' range), else :meth:`fill` itself (also for
+        fields on several grids: the kernel takes one).  ``vm``: the kernel in CasADi's
+        virtual machine where it is not compiled (the same numbers as compiled)."""
+        if len(self._grids) != 1:
+            return self.fill
+        from .nlp.spline_kernel import kernel
+
+        g, d, nf = self._grids[0], self.dim, self.nf
+        f = kernel(d, nf, m, codegen)
+        if f.class_name() != "External" and not vm:   # in the virtual machine numpy is as fast
+            return self.fill                 # (2-D) or faster (3-D: 0.12 against 0.29 ms)
+        buffers: Any = f.buffer()           # (CasADi's stubs know no numpy buffers)
+        buf, run = buffers
+        # the buffers the kernel reads and writes in place: u point by point, each point's
+        # 4^d × nf coefficients, the grid size, M column-major; the data point by point
+        u, C = np.zeros((m, d)), np.zeros((m, 4 ** d, nf))
+        n, M = g.top + 2.0, np.asfortranarray(g.M)
+        data = np.zeros((m, (1 + d + d * d) * nf))
+        held: tuple[Any, ...] = (u.reshape(-1), C.reshape(-1), n, M.reshape(-1, order="F"), data.reshape(-1))
+        if not all(np.shares_memory(a, b) for a, b in zip(held, (u, C, n, M, data))):
+            raise RuntimeError("SplineTaylor.filler: a kernel buffer is not a view of its array")
+        for k, a in enumerate(held[:4]):
+            buf.set_arg(k, memoryview(a))
+        buf.set_res(0, memoryview(held[4]))
+        rows = data.shape[1]
+
+        def fill(x, out):
+            if g.diag is not None:
+                np.multiply(x, g.diag, out=u)
+            else:
+                np.matmul(x, g.MT, out=u)
+            np.add(u, g.b, out=u)
+            i0 = np.minimum(np.maximum(np.floor(u), 0.0), g.top)
+            np.take(g.flat, (i0.astype(np.int64) @ g.strides)[:, None] + g.off, axis=0, out=C)
+            run()
+            out[:, out.shape[1] - rows:] = data
+
+        fill.held = held, buf, run          # type: ignore[attr-defined]  # the buffers live as long as it
+        return fill
 
     def fill(self, x, out) -> None:
         """:meth:`__call__`'s data at points ``x`` (m, d) written into ``out[:, -rows:]``

@@ -78,6 +78,21 @@ def test_the_mode_is_checked():
 
 
 @needs_cc
+def test_the_compiled_spline_kernel_is_the_virtual_machine_s_bit_for_bit(cache, coronal):
+    cs = coronal[0]
+    data, m = cs.fields_data, 21
+    pts = np.random.default_rng(1).uniform(-10, 160, size=(m, 2))        # in and around the map
+    vm, fast, ref = (np.full((m, 2 + 14), np.nan) for _ in range(3))
+    data.filler(m, "off", vm=True)(pts, vm)
+    data.filler(m, "compile")(pts, fast)
+    data.fill(pts, ref)                                                 # numpy's
+    assert np.array_equal(vm, fast, equal_nan=True)
+    assert np.allclose(fast[:, 2:], ref[:, 2:], rtol=0, atol=1e-12 * np.abs(ref[:, 2:]).max())
+    # uncompiled, the filler is numpy's own
+    assert data.filler(m, "off") == data.fill
+
+
+@needs_cc
 def test_a_planner_with_compiled_functions_plans_what_the_uncompiled_one_does(cache, coronal, monkeypatch):
     cs, probe, start, target = coronal
     # a coarse mesh (N = 8) compiles in a few seconds
@@ -88,10 +103,11 @@ def test_a_planner_with_compiled_functions_plans_what_the_uncompiled_one_does(ca
     assert sorted(p.name.split("-")[0] for p in codegen.cache_dir().glob("*.so")) >= [
         "grad_f_sx", "jac_g_sx", "kinematics", "nlp_fg_sx", "nlp_hess_sx"]
     assert sn.validate(built.path, cs, probe, start, target, ds=0.5).ok
-    # the same solve bit for bit
+    # the same solve to rounding (the compiled spline kernel sums in another order than numpy)
     assert built.info["attempts"] == plain.info["attempts"]
-    assert np.array_equal(built.path.points, plain.path.points)
-    assert built.info["objective"] == plain.info["objective"]
+    assert built.info["attempt"].iterations == plain.info["attempt"].iterations
+    assert built.info["objective"] == pytest.approx(plain.info["objective"], rel=1e-9)
+    assert np.allclose(built.path.points, plain.path.points, rtol=0, atol=1e-6)
     # a new process finds everything compiled: the same plan bit for bit, nothing compiled
     monkeypatch.setattr(codegen, "_compile", lambda *a: pytest.fail("compiled again"))
     again = sn.NLPPlanner(cs, probe, options=sn.NLPOptions(**mesh)).plan(start, target, rng=0)

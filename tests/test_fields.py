@@ -43,7 +43,8 @@ def test_spline_taylor_equals_casadi_s_spline_derivatives_in_and_around_the_grid
     AD, inside the grid and up to four nodes beyond it (where CasADi's derivative splines
     end earlier than the value's), for d = 2 and 3 and two channels; on an axis-aligned
     grid and on one rotated in world space (the chain rule by matrices, not elementwise);
-    at points all inside the grid too (no basis masked)."""
+    at points all inside the grid too (no basis masked); and the NLPs' SX kernel of the
+    same arithmetic (:mod:`stingnlp.nlp.spline_kernel`)."""
     import casadi as ca
 
     rng = np.random.default_rng(len(shape) + 10)
@@ -72,6 +73,12 @@ def test_spline_taylor_equals_casadi_s_spline_derivatives_in_and_around_the_grid
         assert b.shape == ((1 + d + d * d) * 2, len(pts))
         scale = np.abs(a).max(axis=1, keepdims=True) + 1e-12
         assert np.all(np.abs(a - b) <= 1e-10 * scale)
+        # the NLPs' kernel of the same arithmetic in SX (numpy only looks up), as its
+        # compiled twin runs it (:mod:`stingnlp.nlp.codegen`; tests/test_codegen.py)
+        out = np.full((len(pts), d + b.shape[0]), np.nan)
+        data.filler(len(pts), "off", vm=True)(pts, out)
+        assert np.all(np.isnan(out[:, :d]))
+        assert np.all(np.abs(a - out[:, d:].T) <= 1e-10 * scale)
 
 
 def test_bspline_is_smooth_between_nodes():

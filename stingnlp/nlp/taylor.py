@@ -42,14 +42,14 @@ class FieldTaylor:
         The data symbol, (dim + nf (1 + dim + dim²)) × m: per point q0, F0, vec(G), vec(H_k).
     """
 
-    def __init__(self, fields: ca.Function, dim: int, m: int, data=None):
+    def __init__(self, fields: ca.Function, dim: int, m: int, data=None, codegen: str = "cached"):
         self.dim, self.m = dim, m
         self.nf = nf = fields.numel_out(0)
         self.rows = dim + nf * (1 + dim + dim * dim)
         self.sym = ca.SX.sym("fields_taylor", self.rows, m)
         self._callback = None
         if data is not None:
-            self._callback = _DataCallback(data, dim, m, self.rows)
+            self._callback = _DataCallback(_filler(data, m, codegen), dim, m, self.rows)
             return
         x = ca.MX.sym("x", dim)
         F = fields(x)
@@ -87,16 +87,29 @@ class FieldTaylor:
         return ca.vertcat(*parts)
 
 
+def _filler(data, m: int, codegen: str):
+    """``fill(points (m, dim), out (m, rows))`` writing ``data``'s values into the rows
+    after the positions: its ``filler(m, codegen)`` or ``fill`` where it has them."""
+    if hasattr(data, "filler"):
+        return data.filler(m, codegen)
+    if hasattr(data, "fill"):
+        return data.fill
+
+    def fill(pts, out):
+        out[:, pts.shape[1]:] = np.asarray(data(pts), float).T
+    return fill
+
+
 class _DataCallback(ca.Callback):
     """``q0 (dim × m) -> data (rows × m)``, q0 itself in the first ``dim`` rows, by a numpy
-    evaluator ``data(points (m, dim))``, the last point's result kept (see the module
+    ``fill(points (m, dim), out)`` (:func:`_filler`), the last point's result kept (see the module
     docstring).  Its Jacobian is zero: the data are constants of the Taylor model, and at
     q = q0 the model's derivatives are already exact (``nlpsol``'s own gradient of the
     Lagrangian, e.g. for the parameters' multipliers, differentiates through here)."""
 
-    def __init__(self, data, dim: int, m: int, rows: int):
+    def __init__(self, fill, dim: int, m: int, rows: int):
         ca.Callback.__init__(self)
-        self._data, self._shape_in, self._shape_out = data, (dim, m), (rows, m)
+        self._fill, self._shape_in, self._shape_out = fill, (dim, m), (rows, m)
         self._key: bytes | None = None
         self._out = np.zeros((m, rows))         # point by point: the buffer's column-major order
         self.construct("fields_taylor_data", {"enable_fd": False, "enable_forward": False,
@@ -133,11 +146,7 @@ class _DataCallback(ca.Callback):
         if key != self._key:
             pts = q.reshape(self._shape_in[1], self._shape_in[0])
             self._out[:, :pts.shape[1]] = pts
-            fill = getattr(self._data, "fill", None)
-            if fill is not None:
-                fill(pts, self._out)
-            else:
-                self._out[:, pts.shape[1]:] = np.asarray(self._data(pts), float).T
+            self._fill(pts, self._out)
             self._key = key
         np.frombuffer(res[0], dtype=np.float64)[:] = self._out.ravel()
         return 0

@@ -231,8 +231,9 @@ class Transcription:
         Asked after every IPOPT iteration (both solvers); True stops the solve
         (``User_Requested_Stop``): a time-limited replan's deadline.
     codegen : str
-        With ``derivatives="taylor"``: whether the solvers' SX functions run compiled
-        (:data:`stingnlp.nlp.codegen.MODES`; the same results bit for bit).
+        With ``derivatives="taylor"``: whether the solvers' SX functions and the fields'
+        Taylor kernel run compiled (:data:`stingnlp.nlp.codegen.MODES`; the SX functions
+        give the same numbers bit for bit, the kernel numpy's to rounding).
     """
 
     def __init__(self, problem: Problem, model, fields, n: int, *, max_iter: int, tol: float,
@@ -279,7 +280,7 @@ class Transcription:
         f: Any
         if taylor:
             # kept: the solvers call back into its numpy evaluator
-            ft = self._taylor = FieldTaylor(fields, pos.size1(), m, field_data)
+            ft = self._taylor = FieldTaylor(fields, pos.size1(), m, field_data, codegen)
             f = ft.model(pos)
         else:
             f = fields.map(m)(pos)
