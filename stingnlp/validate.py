@@ -282,24 +282,36 @@ def _curvature_checks(out, s, x, y, th, k, theta0, probe, check_rate, where):
             float(np.max(ak)), float(np.max(srate, initial=0.0)))
 
 
-def _collision(out, s, x, y, cspace, probe, where=""):
-    """Collision on the chords densified to a quarter pixel; returns (free mask run
-    arc lengths, clearance, entry mask) of the densified points."""
+def _collision(out, s, x, y, cspace, probe, where="", measure=True):
+    """Collision on the chords densified to a quarter pixel; returns the clearance (mm)
+    and the entry mask of the densified points (``measure=False``: the clearance only
+    where a point collides, NaN elsewhere, for the violations' values)."""
     h = np.diff(s)
     n = len(h)
     step = 0.25 * cspace.resolution
-    m = np.maximum(1, np.ceil(h / step).astype(int))
-    idx = np.repeat(np.arange(n), m)
-    first = np.cumsum(m) - m                      # position of each step's first point
-    frac = (np.arange(len(idx)) - first[idx]) / m[idx]
-    sd = np.append(s[idx] + frac * h[idx], s[-1])
-    xd = np.append(x[idx] + frac * np.diff(x)[idx], x[-1])
-    yd = np.append(y[idx] + frac * np.diff(y)[idx], y[-1])
+    if np.all(h <= step):           # (a dense curve: already finer than the quarter pixel)
+        sd, xd, yd = s, x, y
+    else:
+        m = np.maximum(1, np.ceil(h / step).astype(int))
+        idx = np.repeat(np.arange(n), m)
+        first = np.cumsum(m) - m                      # position of each step's first point
+        frac = (np.arange(len(idx)) - first[idx]) / m[idx]
+        sd = np.append(s[idx] + frac * h[idx], s[-1])
+        xd = np.append(x[idx] + frac * np.diff(x)[idx], x[-1])
+        yd = np.append(y[idx] + frac * np.diff(y)[idx], y[-1])
     entry = sd < probe.diameter
-    free = np.where(entry, cspace.is_free(xd, yd, dilated=False), cspace.is_free(xd, yd))
-    clear = cspace.clearance_at(xd, yd)
+    free = cspace.is_free(xd, yd)
+    if entry.any():                 # within the entry length only raw 'avoid' collides
+        free[entry] = cspace.is_free(xd[entry], yd[entry], dilated=False)
+    bad = ~free
+    if measure:
+        clear = cspace.clearance_at(xd, yd)
+    else:
+        clear = np.full(len(sd), np.nan)
+        if bad.any():
+            clear[bad] = cspace.clearance_at(xd[bad], yd[bad])
     tag = f"; {where}" if where else ""
-    _report_runs(out, "collision", sd, -clear, 0.0, ~free,
+    _report_runs(out, "collision", sd, -clear, 0.0, bad,
                  detail="inside the dilated obstacle (raw 'avoid' within the entry length)" + tag)
     return clear, entry
 
@@ -403,7 +415,7 @@ def validate(path: "Path", cspace: "ConfigurationSpace", probe: Probe, start: Po
         g = _curvature_checks(out, ds_, dx, dy, dt, dk, start.theta, probe, check_kappa_rate, "dense curve")
         kg_max, rate_max = max(kg_max, g[0]), max(rate_max, g[1])
         ks_max, rs_max = max(ks_max, g[2]), max(rs_max, g[3])
-        _collision(out, ds_, dx, dy, cspace, probe, "dense curve")
+        _collision(out, ds_, dx, dy, cspace, probe, "dense curve", measure=False)
 
     held = ~entry if (~entry).any() else np.ones_like(entry)
     measured = {

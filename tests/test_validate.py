@@ -80,6 +80,25 @@ def test_path_through_an_obstacle_fails_on_collision(box):
     assert rep.violations[0].s == pytest.approx(60.0, abs=2.0)
 
 
+def test_a_dense_curve_in_the_obstacle_fails_on_collision_where_the_path_is_clear(box):
+    """The planner's dense curve bulges 12 mm into the block between the path's samples
+    (which pass beside it): a collision of the dense curve, at the bulge, valued by its
+    clearance (not the path's)."""
+    start = (30.0, 36.0, 0.0)
+    p = line(start, 50.0)                                   # y = 36: clear of the dilated block
+    s = np.linspace(0.0, 50.0, 5001)
+    y = 36.0 + 12.0 * np.exp(-((s - 35.0) / 3.0) ** 2)      # up to y = 48, inside the block
+    dense = (s, start[0] + s, y, np.zeros_like(s), np.zeros_like(s))
+    assert sn.validate(p, box, PROBE, start, end(p), check_kappa_rate=False).ok
+    rep = sn.validate(p, box, PROBE, start, end(p), dense=dense, check_kappa_rate=False)
+    hits = [v for v in rep.violations if v.kind == "collision"]
+    assert hits and all("dense curve" in v.detail for v in hits)
+    assert all(30.0 <= v.s <= 40.0 for v in hits)
+    assert all(np.isfinite(v.value) and v.value > 0 for v in hits)     # -clearance, inside
+    assert rep.measured["min_clearance"] == pytest.approx(
+        sn.validate(p, box, PROBE, start, end(p), check_kappa_rate=False).measured["min_clearance"])
+
+
 def test_two_arcs_joined_fail_on_kappa_rate_only(box):
     start = (5.0, 20.0, 0.0)
     s, x, y, th, k = integrate(lambda s: np.where(s < 20.0, 1 / 40.0, -1 / 40.0), 40.0, start)
