@@ -250,8 +250,13 @@ def _curvature_checks(out, s, x, y, th, k, theta0, probe, check_rate, where):
         _report_runs(out, "kappa_rate", sr, np.abs(rate), lim_r, np.abs(rate) > lim_r, detail="chord turning" + tag)
     if len(kg):
         dk = np.abs(kg - k[idx])
-        allow = KAPPA_CONSISTENCY * kmax + _window_range(k, idx, m) + 4.0 * POSITION_NOISE / span ** 2
-        _report_runs(out, "kappa_consistency", sk, dk, allow, dk > allow, detail="stored κ against the chords" + tag)
+        noise_k = 4.0 * POSITION_NOISE / span ** 2
+        # the stored κ's range over the chords (≥ 0) only where the allowance without it
+        # is exceeded (rounding is monotone: below it, below the whole allowance too)
+        if np.any(dk > KAPPA_CONSISTENCY * kmax + noise_k):
+            allow = KAPPA_CONSISTENCY * kmax + _window_range(k, idx, m) + noise_k
+            _report_runs(out, "kappa_consistency", sk, dk, allow, dk > allow,
+                         detail="stored κ against the chords" + tag)
     # the end chords, against the start heading and the last sample's heading
     j = min(m, len(s) - 1)
     hc0, hc1 = s[j] - s[0], s[-1] - s[-1 - j]
