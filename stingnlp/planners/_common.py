@@ -74,10 +74,16 @@ RngLike = Union[np.random.Generator, int, None]
 
 def as_rng(rng: Any) -> np.random.Generator:
     """``rng : numpy.random.Generator | int | None`` (a seed must be >= 0)."""
-    if isinstance(rng, np.random.Generator):
+    check_rng(rng)
+    return rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
+
+
+def check_rng(rng: Any) -> Any:
+    """``rng`` itself when :func:`as_rng` takes it, else :class:`InputError` (for a caller
+    that makes the generator only if it needs one: ``default_rng`` costs 40 µs)."""
+    if isinstance(rng, np.random.Generator) or rng is None or (
+            isinstance(rng, (int, np.integer)) and not isinstance(rng, bool) and rng >= 0):
         return rng
-    if rng is None or (isinstance(rng, (int, np.integer)) and not isinstance(rng, bool) and rng >= 0):
-        return np.random.default_rng(rng)
     raise InputError(f"rng: expected a numpy Generator, an int seed or None, got {rng!r}")
 
 

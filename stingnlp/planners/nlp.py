@@ -51,7 +51,8 @@ from ..path import Path, path_costs
 from ..result import PlanResult, Status
 from ..validate import validate
 from ..weights import NLP_WEIGHTS, check_weights
-from ._common import Deadline, Stopwatch, TimeLimited, as_rng, check_ds, check_inputs, finish, result, starts_with
+from ._common import (Deadline, Stopwatch, TimeLimited, as_rng, check_ds, check_inputs, check_rng, finish, result,
+                      starts_with)
 from .nlp_options import WARM_STARTS, NLPOptions  # noqa: F401  (re-exported: the public options)
 from .nlp_paths import _as_paths, _remainder, _with_corridors, exact_curve, same_homotopy
 from .nlp_project import projected_replan
@@ -249,7 +250,7 @@ class NLPPlanner(TimeLimited):
         start, target = check_inputs(self.cspace, self.probe, new_start, previous.target, entry=False)
         ds = previous.path.ds if ds is None else check_ds(ds)
         self._check_kappa0(entry_curvature)
-        rng = as_rng(rng)
+        check_rng(rng)                      # (the generator only for fresh trees)
         weights = previous.info.get("weights", self.weights)
         plain = not (self.options.extra_costs or self.options.extra_constraints)
         if self.options.replan_project and plain:
@@ -289,7 +290,8 @@ class NLPPlanner(TimeLimited):
         if not self.options.replan_fresh or deadline.over():
             return _with_corridors(res, previous)
         # the previous solution led nowhere from this tip: start over from new trees
-        fresh = self._run(start, target, [], False, rng, ds, weights, entry_curvature, sw=sw, deadline=deadline)
+        fresh = self._run(start, target, [], False, as_rng(rng), ds, weights, entry_curvature, sw=sw,
+                          deadline=deadline)
         attempts = res.info["attempts"] + fresh.info["attempts"]
         if fresh.status is Status.NO_PATH and res.status is not Status.NO_PATH:
             fresh = res
