@@ -14,7 +14,10 @@
 * nlp's per-query time: the configuration space, interpolants and the solvers are built
   before (``planner_for`` + one warm-up query per map and probe, excluded); a query
   that meets a mesh size not built yet pays its ``timings['build']``, which is moved to
-  the set-up column.  OMPL's time excludes its set-up too (``solve()`` only).
+  the set-up column.  Its solvers run compiled (``NLPOptions(codegen="compile")``,
+  :mod:`stingnlp.nlp.codegen`): the first run on an installation compiles each mesh's
+  functions once (seconds, in those build columns), later runs load them.  OMPL's time
+  excludes its set-up too (``solve()`` only).
 * Lengths are reported as a ratio to the Dubins lower bound of the case (shortest
   |κ| ≤ 1/rmin path ignoring obstacles, minimised over the arrival heading).
 
@@ -199,12 +202,12 @@ class Env:
         return self.cspaces[key]
 
     def nlp_planner(self, case, cspace, probe, seed):
-        from stingnlp.planners.nlp import planner_for
+        from stingnlp.planners.nlp import NLPOptions, planner_for
 
         key = (case["map"], probe)
         if key not in self.nlp:
             t0 = time.perf_counter()
-            pl = planner_for(cspace, probe)
+            pl = planner_for(cspace, probe, options=NLPOptions(codegen="compile"))
             warm = pl.plan(sn.Pose(*case["start"]), sn.Target(*case["target"]), rng=10_000 + seed, ds=DS)
             self.nlp[key] = pl
             self.nlp_setup[(case["map"], case["rmin"])] = {

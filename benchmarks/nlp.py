@@ -14,7 +14,9 @@ replan's.
     python benchmarks/nlp.py --transcription   # mesh spacing × quadrature order
 
 It prints and never asserts.  "Cold" starts from the map file: configuration space,
-warm start, solver build (B-spline fields and IPOPT), IPOPT solve and validation.
+warm start, solver build (B-spline fields and IPOPT), IPOPT solve and validation.  The
+solvers run compiled (``NLPOptions(codegen="compile")``, as in ``compare.py``): a first run
+on an installation compiles each mesh's functions in its cold plans' build.
 """
 
 from __future__ import annotations
@@ -83,9 +85,9 @@ def measure(case, repeat):
     t_cspace = time.perf_counter() - t0
     probe = sn.Probe(rmin=case["rmin"])
     target = sn.Target(*case["target"], heading=case["target_heading"])
-    planner = NLPPlanner(cs, probe)
+    planner = NLPPlanner(cs, probe, options=NLPOptions(codegen="compile"))
     # IPOPT's replan of the whole remainder from the same tips (not timed), for J of the projected ones
-    reoptimised = NLPPlanner(cs, probe, options=NLPOptions(replan_project=False, replan_window=0.0))
+    reoptimised = NLPPlanner(cs, probe, options=NLPOptions(replan_project=False, replan_window=0.0, codegen="compile"))
     t0 = time.perf_counter()
     cold = planner.plan(case["start"], target, rng=repeat)
     t_cold = time.perf_counter() - t0 + t_cspace
