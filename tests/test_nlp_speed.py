@@ -184,8 +184,9 @@ def test_the_banded_fast_marching_is_the_whole_field_capped_at_the_band():
 
 def test_the_ends_fields_are_reused_and_marched_again_for_a_wider_band(monkeypatch):
     """The certificate's fast marchings are kept per end (start or target) and weights:
-    the same query again marches nothing, one that needs a wider band marches again,
-    and the decisions are those of fresh fields."""
+    the same query again marches nothing (nor bounds the start by the straight line
+    first: its field is at hand), one that needs a wider band marches again, and the
+    decisions are those of fresh fields."""
     from stingnlp.planners import nlp_quick
 
     cs, probe, start, target = two_corridors()
@@ -195,11 +196,16 @@ def test_the_ends_fields_are_reused_and_marched_again_for_a_wider_band(monkeypat
     calls = []
     cost_from = nlp_quick._cost_from
     monkeypatch.setattr(nlp_quick, "_cost_from", lambda cs, x, y, *a: calls.append((x, y)) or cost_from(cs, x, y, *a))
+    lines = []
+    line_from = nlp_quick._line_from
+    monkeypatch.setattr(nlp_quick, "_line_from", lambda cs, x, y, *a: lines.append((x, y)) or line_from(cs, x, y, *a))
     J = res.info["objective"]
     first = nlp_quick.certify(cs, res.path, J, target, w, d)
     assert not first[0] and len(calls) == 2                        # the line did not settle: both ends marched
+    assert len(lines) == 1
     again = nlp_quick.certify(cs, res.path, J, target, w, d)
     assert len(calls) == 2 and again[0] == first[0]
+    assert len(lines) == 1                                         # a marched start: no line bound first
     np.testing.assert_array_equal(again[1], first[1])
     wider = nlp_quick.certify(cs, res.path, 1.5 * J, target, w, d)
     assert len(calls) == 4                                         # a wider band: both marched again

@@ -298,8 +298,9 @@ def class_bounds(cspace, path: Path, target, weights, *, components: bool = Fals
         best[crosses] = -np.inf                           # a ray across the path bounds nothing
         return np.max(best, axis=1)
 
-    if need is not None:
-        bounds = ray_bounds(to_target_bound + _line_from(cspace, start_end.x, start_end.y, weights))
+    if need is not None and not start_end.marched(band):
+        # (a start marched already gives the tighter bounds at no cost: no line first)
+        bounds = ray_bounds(to_target_bound + start_end.line(cspace))
         if np.all(bounds >= need):
             return (bounds, (labels, ids)) if components else bounds
     from_start = start_end.field(cspace, band)
@@ -317,6 +318,7 @@ class _End:
         self.x, self.y, self.weights = x, y, weights
         self.free = _relaxed_free(cspace, [(x, y)])
         self._field: np.ndarray | None = None
+        self._line: np.ndarray | None = None
         self._band = 0.0
 
     @classmethod
@@ -329,10 +331,20 @@ class _End:
             cache[key] = cls(cspace, x, y, weights)
         return cache[key]
 
+    def marched(self, band: float) -> bool:
+        """Whether :meth:`field` over ``band`` is at hand (marched before)."""
+        return self._field is not None and _covers(self._band, band)
+
+    def line(self, cspace) -> np.ndarray:
+        """:func:`_line_from` this end (cached)."""
+        if self._line is None:
+            self._line = _line_from(cspace, self.x, self.y, self.weights)
+        return self._line
+
     def field(self, cspace, band: float) -> np.ndarray:
         """:func:`_cost_from` this end on its map, over at least ``band`` (0: the whole map)."""
-        out = self._field
-        if out is None or not _covers(self._band, band):
+        out = self._field if self.marched(band) else None
+        if out is None:
             out = self._field = _cost_from(cspace, self.x, self.y, self.weights, self.free, band)
             self._band = band
         return out
@@ -376,8 +388,9 @@ def _ray_steps(m: int) -> tuple[np.ndarray, np.ndarray]:
 def _nearest_pixels(dist, labels, ids, n: int) -> tuple[np.ndarray, np.ndarray]:
     """(rows, cols) of each component ``ids`` (labels < ``n``)'s pixel of the least
     ``dist`` off the guard (``dist`` ≥ :data:`ORIGIN_OFF_GUARD_PX`; on it only when the
-    component has no other pixel), the first in raster order among equals (one stable
-    sort of the components' pixels by (label, on the guard, dist)).
+    component has no other pixel), the first in raster order among equals (what a
+    stable sort of the components' pixels by (label, on the guard, dist) puts first,
+    found in one pass instead).
 
     Any pixel of a component that the solution does not cross serves as the rays'
     origin (module doc); one under the guard band (an obstacle within a pixel of the
@@ -387,13 +400,16 @@ def _nearest_pixels(dist, labels, ids, n: int) -> tuple[np.ndarray, np.ndarray]:
     idx = np.flatnonzero(valid[labels.ravel()])
     lab = labels.ravel()[idx]
     d = dist.ravel()[idx]
-    # dist (pixels, < 2^11 on any map this holds in memory), 2^11 more on the guard, and
-    # the label in one exact key
-    order = np.argsort(lab * 4096.0 + np.where(d < ORIGIN_OFF_GUARD_PX, d + 2048.0, d), kind="stable")
-    lab = lab[order]
-    first = np.flatnonzero(np.r_[True, lab[1:] != lab[:-1]])
+    # dist (pixels, < 2^11 on any map this holds in memory), 2^11 more on the guard
+    key = np.where(d < ORIGIN_OFF_GUARD_PX, d + 2048.0, d)
+    # each component's least key (one pass), then the first of its pixels (raster order,
+    # as idx is) at it: what a stable sort by (label, key) puts first
+    least = np.full(n, np.inf)
+    np.minimum.at(least, lab, key)
+    at_least = np.flatnonzero(key == least[lab])
+    labs, first = np.unique(lab[at_least], return_index=True)
     at = np.zeros(n, np.intp)
-    at[lab[first]] = idx[order[first]]
+    at[labs] = idx[at_least[first]]
     rows, cols = np.unravel_index(at[ids], labels.shape)
     return rows, cols
 
