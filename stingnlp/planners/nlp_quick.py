@@ -401,7 +401,8 @@ def _nearest_pixels(dist, labels, ids, n: int) -> tuple[np.ndarray, np.ndarray]:
     lab = labels.ravel()[idx]
     d = dist.ravel()[idx]
     # dist (pixels, < 2^11 on any map this holds in memory), 2^11 more on the guard
-    key = np.where(d < ORIGIN_OFF_GUARD_PX, d + 2048.0, d)
+    # (in dist's own precision, then as float64: ufunc.at's fast loop wants one dtype)
+    key = np.where(d < ORIGIN_OFF_GUARD_PX, d + 2048.0, d).astype(np.float64)
     # each component's least key (one pass), then the first of its pixels (raster order,
     # as idx is) at it: what a stable sort by (label, key) puts first
     least = np.full(n, np.inf)
