@@ -15,8 +15,8 @@
   before (``planner_for`` + one warm-up query per map and probe, excluded); a query
   that meets a mesh size not built yet pays its ``timings['build']``, which is moved to
   the set-up column.  Its solvers run compiled (``NLPOptions(codegen="compile")``,
-  :mod:`stingnlp.nlp.codegen`): the first run on an installation compiles each mesh's
-  functions once (seconds, in those build columns), later runs load them.  OMPL's time
+  :mod:`stingnlp.nlp.codegen`; ``--codegen``): the first run on an installation compiles
+  each mesh's functions once (seconds, in those build columns), later runs load them.  OMPL's time
   excludes its set-up too (``solve()`` only).
 * Lengths are reported as a ratio to the Dubins lower bound of the case (shortest
   |κ| ≤ 1/rmin path ignoring obstacles, minimised over the arrival heading).
@@ -181,7 +181,8 @@ def sn_methods(skip_notes):
 class Env:
     """Configuration spaces and NLP planners per map / probe, with their set-up times."""
 
-    def __init__(self):
+    def __init__(self, codegen: str = "compile"):
+        self.codegen = codegen  # the NLP planners' NLPOptions.codegen
         self.cspaces = {}
         self.setup = {}         # map -> {stage: seconds}
         self.nlp = {}           # (map, probe) -> NLPPlanner
@@ -207,7 +208,7 @@ class Env:
         key = (case["map"], probe)
         if key not in self.nlp:
             t0 = time.perf_counter()
-            pl = planner_for(cspace, probe, options=NLPOptions(codegen="compile"))
+            pl = planner_for(cspace, probe, options=NLPOptions(codegen=self.codegen))
             warm = pl.plan(sn.Pose(*case["start"]), sn.Target(*case["target"]), rng=10_000 + seed, ds=DS)
             self.nlp[key] = pl
             self.nlp_setup[(case["map"], case["rmin"])] = {
@@ -545,6 +546,8 @@ def main(argv=None) -> int:
     ap.add_argument("--scaling-factors", default="1,2,4,7")
     ap.add_argument("--bit-budget", type=float, default=None,
                     help="BIT* time budget in s (default: nlp's median per-query time of this run)")
+    ap.add_argument("--codegen", default="compile", choices=("compile", "cached", "off"),
+                    help="the NLP planners' NLPOptions.codegen (default: compile what the cache lacks)")
     args = ap.parse_args(argv)
 
     out_dir = FsPath(args.out)
@@ -575,7 +578,7 @@ def main(argv=None) -> int:
     if om is not None:
         om.seed(12345)
 
-    env = Env()
+    env = Env(args.codegen)
     records = []
     profiler = None if (args.quick or args.no_profile) else cProfile.Profile()
     profiled = 0

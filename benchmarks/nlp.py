@@ -79,15 +79,15 @@ def tip_evidence(cs, probe, tip, target):
     return None
 
 
-def measure(case, repeat):
+def measure(case, repeat, codegen="compile"):
     t0 = time.perf_counter()
     cs = sn.ConfigurationSpace.from_image(ROOT / "maps" / f"{case['map']}.png")
     t_cspace = time.perf_counter() - t0
     probe = sn.Probe(rmin=case["rmin"])
     target = sn.Target(*case["target"], heading=case["target_heading"])
-    planner = NLPPlanner(cs, probe, options=NLPOptions(codegen="compile"))
+    planner = NLPPlanner(cs, probe, options=NLPOptions(codegen=codegen))
     # IPOPT's replan of the whole remainder from the same tips (not timed), for J of the projected ones
-    reoptimised = NLPPlanner(cs, probe, options=NLPOptions(replan_project=False, replan_window=0.0, codegen="compile"))
+    reoptimised = NLPPlanner(cs, probe, options=NLPOptions(replan_project=False, replan_window=0.0, codegen=codegen))
     t0 = time.perf_counter()
     cold = planner.plan(case["start"], target, rng=repeat)
     t_cold = time.perf_counter() - t0 + t_cspace
@@ -183,6 +183,8 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=3, help="cold runs per case (medians are printed)")
     ap.add_argument("--cases", default="", help="comma-separated case names (default: all)")
+    ap.add_argument("--codegen", default="compile", choices=("compile", "cached", "off"),
+                    help="the planners' NLPOptions.codegen (default: compile what the cache lacks)")
     ap.add_argument("--transcription", action="store_true",
                     help="instead: mesh spacing and quadrature order against time and accuracy")
     args = ap.parse_args(argv)
@@ -198,7 +200,7 @@ def main(argv=None):
     for case in CASES:
         if args.cases and case["name"] not in args.cases.split(","):
             continue
-        runs = [measure(case, r) for r in range(args.repeats)]
+        runs = [measure(case, r, args.codegen) for r in range(args.repeats)]
         all_runs.append(runs)
         med = {k: statistics.median(r[k] for r in runs) for k in ("cold", "second", "risk", "risk_gs")}
         rt = [r["replan"] for r in runs if math.isfinite(r["replan"])]

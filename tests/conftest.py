@@ -12,6 +12,17 @@ import stingnlp as sn
 MAPS = Path(__file__).resolve().parents[1] / "maps"
 
 
+@pytest.fixture(autouse=True, scope="session")
+def _own_compile_cache(tmp_path_factory):
+    """The suite's compiled NLP functions (stingnlp.nlp.codegen) live in a folder of its
+    own, never in the user's cache: the tests run as a process that has compiled
+    nothing, whatever the machine's cache holds (subprocesses inherit it)."""
+    mp = pytest.MonkeyPatch()
+    mp.setenv("STINGNLP_CACHE_DIR", str(tmp_path_factory.mktemp("stingnlp-cache")))
+    yield
+    mp.undo()
+
+
 def skull_map(size: int = 150, *, skull: float = 70.0, blob=None, wall=None) -> np.ndarray:
     """A synthetic gray-value risk map (size × size, 1 mm/px).
 

@@ -108,7 +108,8 @@ def _quick(tmp_path, *extra):
     import compare
 
     out = tmp_path / "results"
-    assert compare.main(["--quick", "--out", str(out), *extra]) == 0
+    # (no compiling in the tests: the planners as a user's first process runs them)
+    assert compare.main(["--quick", "--out", str(out), "--codegen", "off", *extra]) == 0
     doc = json.loads((out / "results.json").read_text())
     assert (out / "results.md").read_text().startswith("# stingnlp benchmark")
     return doc
