@@ -321,38 +321,10 @@ class SplineTaylor:
             return self.fill
         from .nlp.spline_kernel import kernel
 
-        g, d, nf = self._grids[0], self.dim, self.nf
-        f = kernel(d, nf, m, codegen)
+        f = kernel(self.dim, self.nf, m, codegen)
         if f.class_name() != "External" and not vm:   # in the virtual machine numpy is as fast
             return self.fill                 # (2-D) or faster (3-D: 0.12 against 0.29 ms)
-        buffers: Any = f.buffer()           # (CasADi's stubs know no numpy buffers)
-        buf, run = buffers
-        # the buffers the kernel reads and writes in place: u point by point, each point's
-        # 4^d × nf coefficients, the grid size, M column-major; the data point by point
-        u, C = np.zeros((m, d)), np.zeros((m, 4 ** d, nf))
-        n, M = g.top + 2.0, np.asfortranarray(g.M)
-        data = np.zeros((m, (1 + d + d * d) * nf))
-        held: tuple[Any, ...] = (u.reshape(-1), C.reshape(-1), n, M.reshape(-1, order="F"), data.reshape(-1))
-        if not all(np.shares_memory(a, b) for a, b in zip(held, (u, C, n, M, data))):
-            raise RuntimeError("SplineTaylor.filler: a kernel buffer is not a view of its array")
-        for k, a in enumerate(held[:4]):
-            buf.set_arg(k, memoryview(a))
-        buf.set_res(0, memoryview(held[4]))
-        rows = data.shape[1]
-
-        def fill(x, out):
-            if g.diag is not None:
-                np.multiply(x, g.diag, out=u)
-            else:
-                np.matmul(x, g.MT, out=u)
-            np.add(u, g.b, out=u)
-            i0 = np.minimum(np.maximum(np.floor(u), 0.0), g.top)
-            np.take(g.flat, (i0.astype(np.int64) @ g.strides)[:, None] + g.off, axis=0, out=C)
-            run()
-            out[:, out.shape[1] - rows:] = data
-
-        fill.held = held, buf, run          # type: ignore[attr-defined]  # the buffers live as long as it
-        return fill
+        return _KernelFill(self._grids[0], f, m, self.dim, self.nf)
 
     def fill(self, x, out) -> None:
         """:meth:`__call__`'s data at points ``x`` (m, d) written into ``out[:, -rows:]``
@@ -366,3 +338,39 @@ class SplineTaylor:
         out[:, k0:k0 + nf] = val
         out[:, k0 + nf:k0 + (1 + d) * nf] = grad.reshape(m, d * nf)
         out[:, k0 + (1 + d) * nf:] = hess.reshape(m, d * d * nf)
+
+
+class _KernelFill:
+    """:meth:`SplineTaylor.fill` by the SX kernel ``f`` of one grid ``g`` at ``m``
+    points: numpy writes the node coordinates and each point's 4^d × nf coefficients
+    into the buffers the kernel reads in place, and copies its result out."""
+
+    def __init__(self, g, f, m: int, d: int, nf: int):
+        self.g = g
+        buffers: Any = f.buffer()           # (CasADi's stubs know no numpy buffers)
+        self._buf, self._run = buffers
+        # u point by point, the coefficients point by point, the grid size, M
+        # column-major, the data point by point: the kernel's arguments and result
+        self._u, self._C = np.zeros((m, d)), np.zeros((m, 4 ** d, nf))
+        self._n, self._M = g.top + 2.0, np.asfortranarray(g.M)
+        self._data = np.zeros((m, (1 + d + d * d) * nf))
+        flat: tuple[Any, ...] = (self._u.reshape(-1), self._C.reshape(-1), self._n,
+                                 self._M.reshape(-1, order="F"), self._data.reshape(-1))
+        if not all(np.shares_memory(a, b) for a, b in zip(flat, (self._u, self._C, self._n, self._M, self._data))):
+            raise RuntimeError("SplineTaylor.filler: a kernel buffer is not a view of its array")
+        for k, a in enumerate(flat[:4]):
+            self._buf.set_arg(k, memoryview(a))
+        self._buf.set_res(0, memoryview(flat[4]))
+        self._flat = flat                   # (the buffers point into these)
+
+    def __call__(self, x, out) -> None:
+        g, u = self.g, self._u
+        if g.diag is not None:
+            np.multiply(x, g.diag, out=u)
+        else:
+            np.matmul(x, g.MT, out=u)
+        np.add(u, g.b, out=u)
+        i0 = np.minimum(np.maximum(np.floor(u), 0.0), g.top)
+        np.take(g.flat, (i0.astype(np.int64) @ g.strides)[:, None] + g.off, axis=0, out=self._C)
+        self._run()
+        out[:, out.shape[1] - self._data.shape[1]:] = self._data
