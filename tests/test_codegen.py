@@ -70,6 +70,17 @@ def test_a_failed_compilation_warns_and_runs_uncompiled(cache, monkeypatch):
     assert not list(cache.rglob("*.so")) and not list(cache.rglob("*.tmp"))
 
 
+def test_a_cache_folder_that_cannot_be_written_warns_and_runs_uncompiled(tmp_path, monkeypatch):
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    monkeypatch.setenv("STINGNLP_CACHE_DIR", str(blocker / "cache"))      # under a file: no mkdir
+    f = small_function()
+    if codegen.compiler() is None:
+        pytest.skip("no C compiler")
+    with pytest.warns(RuntimeWarning, match="could not compile"):
+        assert codegen.compiled([f], "compile")[0] is f
+
+
 def test_the_mode_is_checked():
     with pytest.raises(InputError, match="codegen"):
         sn.NLPOptions(codegen="fast")

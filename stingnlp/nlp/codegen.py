@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import platform
 import shutil
 import subprocess
 import tempfile
@@ -48,11 +49,12 @@ COMPILE_TIMEOUT = 600.0
 
 def cache_dir() -> Path:
     """Where the compiled functions live: ``$STINGNLP_CACHE_DIR``, else
-    ``$XDG_CACHE_HOME/stingnlp`` (``~/.cache/stingnlp``), in a folder per CasADi version."""
+    ``$XDG_CACHE_HOME/stingnlp`` (``~/.cache/stingnlp``), in a folder per CasADi version
+    and machine architecture (a home folder shared by two kinds of machine)."""
     root = os.environ.get("STINGNLP_CACHE_DIR")
     if not root:
         root = os.path.join(os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache"), "stingnlp")
-    return Path(root) / f"casadi-{ca.__version__}"
+    return Path(root) / f"casadi-{ca.__version__}-{platform.machine() or 'unknown'}"
 
 
 def compiler() -> str | None:
@@ -125,7 +127,11 @@ def compiled(functions: list[ca.Function], mode: str = "cached") -> list[ca.Func
                 warnings.warn("stingnlp: codegen='compile' found no C compiler (gcc, cc, clang or $CC): "
                               "the NLP's functions run uncompiled", RuntimeWarning, stacklevel=2)
             else:
-                _compile([functions[k] for k in missing], [paths[k] for k in missing], cc)
+                try:
+                    _compile([functions[k] for k in missing], [paths[k] for k in missing], cc)
+                except OSError as e:        # e.g. a cache folder that cannot be written
+                    warnings.warn(f"stingnlp: could not compile the NLP's functions into {where} ({e}): "
+                                  "they run uncompiled", RuntimeWarning, stacklevel=2)
     out = []
     for f, p in zip(functions, paths):
         g = f
