@@ -119,6 +119,12 @@ def test_a_planner_with_compiled_functions_plans_what_the_uncompiled_one_does(ca
     assert built.info["attempt"].iterations == plain.info["attempt"].iterations
     assert built.info["objective"] == pytest.approx(plain.info["objective"], rel=1e-9)
     assert np.allclose(built.path.points, plain.path.points, rtol=0, atol=1e-6)
+    # the compiled functions have no derivatives: nothing is built through them (no
+    # gradient of the Lagrangian for the parameters' multipliers, which nothing reads;
+    # building it by finite differences took 12 s at N = 96)
+    planner = sn.NLPPlanner(cs, probe, options=sn.NLPOptions(**mesh))
+    with pytest.raises(RuntimeError):
+        planner.transcription(built.info["attempt"].n).solver.get_function("nlp_grad")
     # a new process finds everything compiled: the same plan bit for bit, nothing compiled
     monkeypatch.setattr(codegen, "_compile", lambda *a: pytest.fail("compiled again"))
     again = sn.NLPPlanner(cs, probe, options=sn.NLPOptions(**mesh)).plan(start, target, rng=0)

@@ -137,9 +137,7 @@ def compiled(functions: list[ca.Function], mode: str = "cached") -> list[ca.Func
         g = f
         if p.exists():
             try:
-                # (finite differences only so that CasADi can build the derivative
-                # functions it makes at a solver's set-up; no solve evaluates them)
-                g = ca.external(f.name(), str(p), {"enable_fd": True})
+                g = ca.external(f.name(), str(p))
             except RuntimeError as e:       # a damaged file: uncompiled, and say so
                 warnings.warn(f"stingnlp: could not load {p} ({e}); running uncompiled", RuntimeWarning,
                               stacklevel=2)

@@ -104,8 +104,8 @@ class _DataCallback(ca.Callback):
     """``q0 (dim × m) -> data (rows × m)``, q0 itself in the first ``dim`` rows, by a numpy
     ``fill(points (m, dim), out)`` (:func:`_filler`), the last point's result kept (see the module
     docstring).  Its Jacobian is zero: the data are constants of the Taylor model, and at
-    q = q0 the model's derivatives are already exact (``nlpsol``'s own gradient of the
-    Lagrangian, e.g. for the parameters' multipliers, differentiates through here)."""
+    q = q0 the model's derivatives are already exact (what CasADi differentiating through
+    the graph would find here)."""
 
     def __init__(self, fill, dim: int, m: int, rows: int):
         ca.Callback.__init__(self)

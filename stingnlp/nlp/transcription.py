@@ -317,9 +317,10 @@ class Transcription:
             J = J + t
         self.term_names = tuple(t.name for t in problem.costs)
         g = ca.vertcat(*g_exprs)
-        # (no multipliers of the parameters: nothing reads them, and compiled functions
-        # (:mod:`~stingnlp.nlp.codegen`) have no derivatives to make them from)
-        opts: dict[str, Any] = {"print_time": False, "calc_lam_p": False}
+        # (no multipliers of the parameters, nor the Lagrangian's gradient they come from:
+        # nothing reads them, and compiled functions (:mod:`~stingnlp.nlp.codegen`) have
+        # no derivatives to build it through)
+        opts: dict[str, Any] = {"print_time": False, "calc_lam_p": False, "no_nlp_grad": True}
         if stop is not None:
             # kept: the solvers call back into it
             self._stop = _StopCallback(stop, self.x.size, g.numel(), self.p.size)
