@@ -6,10 +6,12 @@ for bit and runs 4-10x faster: on a 2-D straight case (N = 16) the kinematics, f
 ∇f, the constraint Jacobian and the Hessian of the Lagrangian take 7, 11, 13, 27 and
 57 µs in the machine and 2.0, 2.6, 2.2, 3.8 and 4.9 µs compiled (``gcc -O1``), about
 2.6 ms of a solve's 12 ms; the fields' Taylor data (:mod:`stingnlp.nlp.spline_kernel`)
-compiled take 25 µs at 33 points against numpy's 0.1 ms.  Compiling them takes seconds (the Hessian 4 s), so it is paid
-once per installation, not per process: the shared objects live in :func:`cache_dir`,
-named by a hash of the functions, and a later process that builds the same
-transcription loads them (``casadi.external``) instead of compiling.
+compiled take 25 µs at 33 points against numpy's 0.1 ms.  Compiling them takes seconds
+(5 s for a 16-interval mesh, 28 s for 96), so it is paid once per installation, not per
+process: the shared objects live in :func:`cache_dir`, named by a hash of the functions,
+and a later process that builds the same transcription loads them (``casadi.external``)
+instead of compiling.  The solvers build no derivative through them (nothing asks for
+the parameters' multipliers), so loading costs no more than building uncompiled.
 
 Modes (:data:`MODES`, ``NLPOptions.codegen``):
 
