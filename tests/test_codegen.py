@@ -49,6 +49,11 @@ def test_a_compiled_function_gives_the_same_numbers_and_is_loaded_from_the_cache
     for mode in ("cached", "compile"):
         assert codegen.compiled([f], mode)[0].class_name() == "External"
     assert codegen.compiled([f], "off")[0] is f
+    # one the cache cannot hold (no file of its name and sizes) is not even hashed
+    other = ca.Function("other_fn", [ca.SX.sym("x", 2)], [ca.SX.sym("x", 2) * 0 + 1])
+    with monkeypatch.context() as mp:
+        mp.setattr(codegen, "key", lambda g: pytest.fail(f"{g.name()} hashed"))
+        assert codegen.compiled([other], "cached")[0] is other
     # another function is another file
     h = ca.Function("small_fn", [ca.SX.sym("x", 3), ca.SX.sym("p", 2)], [ca.SX(1), ca.SX(2)])
     assert codegen.key(h) != codegen.key(f)

@@ -24,7 +24,8 @@ Modes (:data:`MODES`, ``NLPOptions.codegen``):
 
 The key of a function is a SHA-256 of the CasADi version, the compiler flags and the
 function's serialisation, so a change of the problem, the mesh, the model or CasADi
-compiles anew.
+compiles anew; its file name starts with the function's name and sizes, so that a
+function the cache cannot hold is not hashed.
 """
 
 from __future__ import annotations
@@ -77,8 +78,14 @@ def key(f: ca.Function) -> str:
     return h.hexdigest()[:32]
 
 
+def _stem(f: ca.Function) -> str:
+    """The start of ``f``'s file name: its name and sizes, cheap to tell (a function with
+    none of its stem in the cache is not hashed at all)."""
+    return f"{f.name()}-{f.n_instructions()}x{f.nnz_in()}x{f.nnz_out()}"
+
+
 def _path(f: ca.Function, where: Path) -> Path:
-    return where / f"{f.name()}-{key(f)}.so"
+    return where / f"{_stem(f)}-{key(f)}.so"
 
 
 def _compile(functions: list[ca.Function], paths: list[Path], cc: str) -> None:
@@ -120,9 +127,14 @@ def compiled(functions: list[ca.Function], mode: str = "cached") -> list[ca.Func
     where = cache_dir()
     if mode == "off" or (mode == "cached" and not where.is_dir()):
         return list(functions)
-    paths = [_path(f, where) for f in functions]
-    if mode == "compile":
-        missing = [k for k, p in enumerate(paths) if not p.exists()]
+    paths: list[Path | None]
+    if mode == "cached":            # hash only what may be there (3-D: 0.5 s a mesh)
+        stems = {p.name.rsplit("-", 1)[0] for p in where.glob("*.so")}
+        paths = [_path(f, where) if _stem(f) in stems else None for f in functions]
+    else:
+        full = [_path(f, where) for f in functions]
+        paths = list(full)
+        missing = [k for k, p in enumerate(full) if not p.exists()]
         if missing:
             cc = compiler()
             if cc is None:
@@ -130,14 +142,14 @@ def compiled(functions: list[ca.Function], mode: str = "cached") -> list[ca.Func
                               "the NLP's functions run uncompiled", RuntimeWarning, stacklevel=2)
             else:
                 try:
-                    _compile([functions[k] for k in missing], [paths[k] for k in missing], cc)
+                    _compile([functions[k] for k in missing], [full[k] for k in missing], cc)
                 except OSError as e:        # e.g. a cache folder that cannot be written
                     warnings.warn(f"stingnlp: could not compile the NLP's functions into {where} ({e}): "
                                   "they run uncompiled", RuntimeWarning, stacklevel=2)
     out = []
     for f, p in zip(functions, paths):
         g = f
-        if p.exists():
+        if p is not None and p.exists():
             try:
                 g = ca.external(f.name(), str(p))
             except RuntimeError as e:       # a damaged file: uncompiled, and say so
