@@ -214,6 +214,19 @@ def smoothed_on_grid(image: np.ndarray, centres: Sequence[np.ndarray], step: int
     return ndimage.gaussian_filter(grid, math.sqrt(var) / step, mode="nearest")
 
 
+def cubic_bases(t):
+    """The four uniform cubic B-spline bases on a cell at offset ``t`` in [0, 1] (numpy
+    arrays or CasADi SX alike) and their first and second derivatives: three lists of
+    four, one per derivative order (:class:`SplineTaylor`, and its SX kernel
+    :mod:`stingnlp.nlp.spline_kernel`)."""
+    s = 1.0 - t
+    t2 = t * t
+    t3 = t2 * t
+    return ([s * s * s / 6.0, 0.5 * t3 - t2 + 2.0 / 3.0, -0.5 * t3 + 0.5 * t2 + 0.5 * t + 1.0 / 6.0, t3 / 6.0],
+            [-0.5 * s * s, 1.5 * t2 - 2.0 * t, -1.5 * t2 + t + 0.5, 0.5 * t2],
+            [s, 3.0 * t - 2.0, 1.0 - 3.0 * t, t])
+
+
 class SplineTaylor:
     """Values, gradients and Hessians of d-D cubic B-spline fields at many points, in numpy.
 
@@ -268,23 +281,10 @@ class SplineTaylor:
         m, d = x.shape
         u = x @ g.MT + g.b
         i0 = np.minimum(np.maximum(np.floor(u), 0.0), g.top)
-        t = u - i0
-        s = 1.0 - t
-        t2 = t * t
-        t3 = t2 * t
         B = np.empty((3, 4, m, d))           # derivative order, basis, point, axis
-        B[0, 0] = s * s * s / 6.0
-        B[0, 1] = 0.5 * t3 - t2 + 2.0 / 3.0
-        B[0, 2] = -0.5 * t3 + 0.5 * t2 + 0.5 * t + 1.0 / 6.0
-        B[0, 3] = t3 / 6.0
-        B[1, 0] = -0.5 * s * s
-        B[1, 1] = 1.5 * t2 - 2.0 * t
-        B[1, 2] = -1.5 * t2 + t + 0.5
-        B[1, 3] = 0.5 * t2
-        B[2, 0] = s
-        B[2, 1] = 3.0 * t - 2.0
-        B[2, 2] = 1.0 - 3.0 * t
-        B[2, 3] = t
+        for k, order in enumerate(cubic_bases(u - i0)):
+            for j, v in enumerate(order):
+                B[k, j] = v
         # CasADi's convention beyond the grid; inside the second derivative's range
         # (the narrowest) every basis counts
         if not ((u >= g.lo[2]).all() and (u <= g.hi[2]).all()):

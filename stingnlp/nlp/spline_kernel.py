@@ -19,20 +19,15 @@ import functools
 
 import casadi as ca
 
+from ..fields import cubic_bases
+
 
 def _bases(u, n):
     """The four cubic bases at node coordinate ``u`` of an axis of ``n`` nodes and their
     first and second derivatives, each order zero where CasADi's derivative spline ends."""
     i0 = ca.fmin(ca.fmax(ca.floor(u), 0.0), n - 2.0)
-    t = u - i0
-    s = 1.0 - t
-    t2 = t * t
-    t3 = t2 * t
-    orders = ([s * s * s / 6.0, 0.5 * t3 - t2 + 2.0 / 3.0, -0.5 * t3 + 0.5 * t2 + 0.5 * t + 1.0 / 6.0, t3 / 6.0],
-              [-0.5 * s * s, 1.5 * t2 - 2.0 * t, -1.5 * t2 + t + 0.5, 0.5 * t2],
-              [s, 3.0 * t - 2.0, 1.0 - 3.0 * t, t])
     out = []
-    for k, b in enumerate(orders):
+    for k, b in enumerate(cubic_bases(u - i0)):
         keep = (u >= -3.0 + k) * (u <= n + 2.0 - k)
         out.append([keep * v for v in b])
     return out
