@@ -261,7 +261,10 @@ class ConfigurationSpace(MapCache):
     def _lookup(self, grid, x, y, outside):
         x = np.asarray(x, float)
         y = np.asarray(y, float)
-        ok = self.inside(x, y) & np.isfinite(x) & np.isfinite(y)
+        ok = self.inside(x, y)                  # (False for NaN: every comparison is)
+        if ok.all():
+            r, c = self._nearest(x, y)
+            return grid[r, c]
         r, c = self._nearest(np.where(ok, x, 0.0), np.where(ok, y, 0.0))
         return np.where(ok, grid[r, c], outside)
 

@@ -31,7 +31,10 @@ def _finite(name: str, value: Any) -> float:
 
 def wrap_angle(a: Any) -> Any:
     """Wrap angles to [-π, π)."""
-    return (np.asarray(a) + np.pi) % (2.0 * np.pi) - np.pi
+    a = np.asarray(a) + np.pi
+    if a.size > 64 and a.min() >= 0.0 and a.max() < 2.0 * np.pi:
+        return a - np.pi        # (the remainder below leaves these as they are; it is slow)
+    return a % (2.0 * np.pi) - np.pi
 
 
 @dataclass(frozen=True)

@@ -198,18 +198,19 @@ def geometric_curvature(path: "Path", stride: int = 1) -> tuple:
 
 
 def _geometric(s, x, y, m):
-    """(s_k, κ_k, s_r, rate, span_k, gap_r, index_k) on chords of m samples."""
+    """(s_k, κ_k, s_r, rate, span_k, gap_r, index_k) on chords of m samples (index_k:
+    the slice of the samples s_k are)."""
     n = len(s) - 1
     if n < 2 * m:
         z = np.zeros(0)
-        return z, z, z, z, z, z, np.zeros(0, int)
-    i = np.arange(m, n - m + 1)
-    a = np.arctan2(y[i] - y[i - m], x[i] - x[i - m])
-    b = np.arctan2(y[i + m] - y[i], x[i + m] - x[i])
-    span = 0.5 * (s[i + m] - s[i - m])
-    kappa = wrap_angle(b - a) / span
+        return z, z, z, z, z, z, slice(0, 0)
+    # the heading of every chord (k, k+m) once: sample i's are chord i−m's and chord i's
+    i = slice(m, n - m + 1)
+    chord = np.arctan2(y[m:] - y[:-m], x[m:] - x[:-m])
+    span = 0.5 * (s[2 * m:] - s[:-2 * m])
+    kappa = wrap_angle(chord[m:] - chord[:-m]) / span
     sk = s[i]
-    if len(i) > m:
+    if len(sk) > m:
         gap = sk[m:] - sk[:-m]
         rate = (kappa[m:] - kappa[:-m]) / gap
         sr = 0.5 * (sk[m:] + sk[:-m])
@@ -327,7 +328,10 @@ def _as_dense(dense):
     if len(arrs) != 5 or len({len(a) for a in arrs}) != 1 or len(arrs[0]) < 2:
         raise ValueError("dense: expected five equal-length arrays (s, x, y, theta, kappa) of at least 2 samples")
     s = arrs[0] - arrs[0][0]
-    keep = np.concatenate([[True], np.diff(s) > 0])     # duplicate junction samples
+    step = np.diff(s) > 0
+    if step.all():
+        return [s] + arrs[1:]
+    keep = np.concatenate([[True], step])               # duplicate junction samples
     return [s[keep]] + [a[keep] for a in arrs[1:]]
 
 

@@ -91,19 +91,32 @@ def chain_points(s, i, sig) -> tuple[bool, Any, Any]:
     return True, lo, first
 
 
-def chained_displacement(sig, lo, first, t_at, t_mid, t_node):
+def tangents_before(first, t_at, t_node):
+    """The tangent at each sample's ``lo`` (:func:`chain_points`): the sample before's
+    (``t_at``, (m,) or (d, m)), or at an interval's ``first`` sample its node's
+    (``t_node``, read there; broadcast to ``t_at``'s shape)."""
+    t_node = np.broadcast_to(t_node, np.shape(t_at))
+    starts = np.flatnonzero(first)
+    t_lo = np.empty(np.shape(t_at))
+    t_lo[..., 1:] = t_at[..., :-1]
+    t_lo[..., starts] = t_node[..., starts]
+    return t_lo
+
+
+def chained_displacement(sig, lo, first, t_at, t_mid, t_node=None, *, t_lo=None):
     """Displacement of each sample from its interval's node: Simpson's rule for the unit
     tangent over [lo, σ] from each sample to the next, summed within each interval.
     ``t_at``, ``t_mid``: tangent components (m,) or (d, m) (samples along the last
     axis) at the samples and at the midpoints (lo + σ)/2; ``t_node``: at the samples'
-    nodes (read where ``first``; broadcast to ``t_at``'s shape)."""
-    t_node = np.broadcast_to(t_node, np.shape(t_at))
-    t_lo = np.concatenate([t_node[..., :1], t_at[..., :-1]], axis=-1)
-    t_lo[..., first] = t_node[..., first]
+    nodes (:func:`tangents_before`), or ``t_lo`` that function's result."""
+    if t_lo is None:
+        t_lo = tangents_before(first, t_at, t_node)
+    starts = np.flatnonzero(first)
     step = (sig - lo) / 6.0 * (t_lo + 4.0 * t_mid + t_at)
     run = np.cumsum(step, axis=-1)
-    starts = np.flatnonzero(first)
-    return run - (run[..., starts] - step[..., starts])[..., np.cumsum(first) - 1]
+    # less each interval's sum before its first sample (one value an interval, repeated)
+    before = run[..., starts] - step[..., starts]
+    return run - np.repeat(before, np.diff(np.append(starts, np.size(sig))), axis=-1)
 
 
 def rechained_nodes(first, u, h: float):
@@ -282,6 +295,7 @@ class PlanarCurve:
         self._tau, self._w = _DENSE_GAUSS
         first = [float(np.ravel(values[k])[0]) for k in ("x", "y", "theta", "kappa")]
         self.x, self.y, self.theta, self.kappa = rechained_nodes(first, self.u, self.h)
+        self._tangents = np.array([np.cos(self.theta), np.sin(self.theta)])
 
     def kappa_rate(self, s) -> np.ndarray:
         """κ'(s) (1/mm²), piecewise constant."""
@@ -290,25 +304,42 @@ class PlanarCurve:
     def _interval(self, s):
         return np.clip((s // self.h).astype(int), 0, self.n - 1)
 
+    def _sorted_intervals(self, s):
+        """:meth:`_interval` of sorted ``s`` by where the nodes fall among them (a node's
+        own arc length starts its interval)."""
+        starts = np.searchsorted(s, self.h * np.arange(1, self.n), side="left")
+        return np.repeat(np.arange(self.n), np.diff(np.concatenate([[0], starts, [s.size]])))
+
     def __call__(self, s):
         """``(x, y, θ, κ)`` at arc lengths ``s`` (mm, clipped to [0, L]).  On a dense
         grid (sorted, steps ≤ :data:`CHAIN_STEP`) the positions are the node's plus the
-        chained Simpson integrals of the tangent (:func:`chained_displacement`: two
-        angles a sample); otherwise the interval's Gauss quadrature over [0, σ] for
-        each sample (:data:`DENSE_GAUSS_POINTS` angles a sample)."""
+        chained Simpson integrals of the tangent (:func:`chained_displacement`); the
+        tangent at each midpoint is the bisector of those at the step's ends, turned by
+        the quadratic θ's offset from their mean, u·(σ − lo)²/8 (one angle a sample).
+        Otherwise the interval's Gauss quadrature over [0, σ] for each sample
+        (:data:`DENSE_GAUSS_POINTS` angles a sample)."""
         s = np.clip(np.atleast_1d(np.asarray(s, float)), 0.0, self.length)
-        i = self._interval(s)
+        ordered = s.size > 1 and bool(np.all(s[1:] >= s[:-1]))
+        i = self._sorted_intervals(s) if ordered else self._interval(s)
         sig = s - i * self.h
         chained, lo, first = chain_points(s, i, sig)
         if not chained:
             return self._eval(i, sig)
         k0, u = self.kappa[i], self.u[i]
         th = self.theta[i] + k0 * sig + 0.5 * u * sig ** 2
-        mid = 0.5 * (lo + sig)
-        thm = self.theta[i] + k0 * mid + 0.5 * u * mid ** 2
-        dx = chained_displacement(sig, lo, first, np.cos(th), np.cos(thm), np.cos(self.theta)[i])
-        dy = chained_displacement(sig, lo, first, np.sin(th), np.sin(thm), np.sin(self.theta)[i])
-        return self.x[i] + dx, self.y[i] + dy, th, k0 + u * sig
+        t_at = np.empty((2, s.size))
+        np.cos(th, out=t_at[0]), np.sin(th, out=t_at[1])
+        t_lo = tangents_before(first, t_at, self._tangents[:, i])
+        # the midpoint's angle is the ends' mean less δ = u·(σ − lo)²/8 (θ quadratic);
+        # the bisector has the mean angle (the ends turn far less than π apart)
+        b = t_lo + t_at
+        b /= np.sqrt(b[0] * b[0] + b[1] * b[1])
+        delta = 0.125 * u * (sig - lo) ** 2
+        d2 = delta * delta          # (the series to rounding for |δ| < 4e-3: |u| < 13 /mm²)
+        c, sn = 1.0 - d2 * (0.5 - d2 / 24.0), delta * (1.0 - d2 / 6.0)
+        t_mid = np.array([c * b[0] + sn * b[1], c * b[1] - sn * b[0]])
+        d = chained_displacement(sig, lo, first, t_at, t_mid, t_lo=t_lo)
+        return self.x[i] + d[0], self.y[i] + d[1], th, k0 + u * sig
 
     def _eval(self, i, sig):
         q = sig[:, None] * self._tau[None, :]

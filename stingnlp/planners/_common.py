@@ -188,24 +188,30 @@ MIN_STEPS = 10
 
 class Curve:
     """A planner's curve given exactly: ``curve(s) -> (m, 5)`` rows ``(s, x, y, θ, κ)``
-    for increasing arc lengths ``s`` in [0, ``length``] (mm).
+    for increasing arc lengths ``s`` in [0, ``length``] (mm); optionally also
+    ``columns(s) -> (s, x, y, θ, κ)``, the same values as five arrays.
 
     Planners with an analytic curve (chains of arcs or spirals) hand one to
     :func:`finish`: the path is then evaluated on it exactly at s_k = k·ds, and the
     curve is validated densely at :func:`stingnlp.validate.dense_step`.
     """
 
-    def __init__(self, length: float, evaluate):
+    def __init__(self, length: float, evaluate, columns=None):
         self.length = float(length)
         self._evaluate = evaluate
+        self._columns = columns
 
     def __call__(self, s) -> np.ndarray:
         return np.asarray(self._evaluate(np.asarray(s, float)), float)
 
     def samples(self, step: float):
-        """``(s, x, y, θ, κ)`` at a uniform spacing ≤ ``step``."""
+        """``(s, x, y, θ, κ)`` at a uniform spacing ≤ ``step`` (by ``columns(s)`` when
+        the curve was given it: the five arrays without the rows between)."""
         n = max(1, int(math.ceil(self.length / step - 1e-9)))
-        r = self(np.linspace(0.0, self.length, n + 1))
+        s = np.linspace(0.0, self.length, n + 1)
+        if self._columns is not None:
+            return tuple(np.asarray(c, float) for c in self._columns(s))
+        r = self(s)
         return r[:, 0], r[:, 1], r[:, 2], r[:, 3], r[:, 4]
 
     @classmethod

@@ -69,8 +69,8 @@ def exact_curve(curve) -> Curve:
     interval left θ off by up to h²κ'/8 = 6e-5 rad between them and the path's positions
     off the curve by 2e-8 mm, which the validator's chord-turning κ' on a resampling at
     0.1 mm saw as 1.2 % over the bound)."""
-    def rows(s):
+    def columns(s):
         s = np.clip(s, 0.0, curve.length)
-        return np.column_stack([s, *curve(s)])
+        return (s, *curve(s))
 
-    return Curve(curve.length, rows)
+    return Curve(curve.length, lambda s: np.column_stack(columns(s)), columns)
