@@ -94,16 +94,22 @@ class Stopwatch:
         self.timings: dict[str, float] = {}
 
     def __call__(self, name):
-        sw = self
+        return _Stage(self.timings, name)
 
-        class _Stage:
-            def __enter__(self):
-                self.t0 = time.perf_counter()
 
-            def __exit__(self, *exc):
-                sw.timings[name] = sw.timings.get(name, 0.0) + time.perf_counter() - self.t0
+class _Stage:
+    """One timed stage of a :class:`Stopwatch` (a context manager)."""
 
-        return _Stage()
+    __slots__ = ("timings", "name", "t0")
+
+    def __init__(self, timings: dict, name: str):
+        self.timings, self.name = timings, name
+
+    def __enter__(self):
+        self.t0 = time.perf_counter()
+
+    def __exit__(self, *exc):
+        self.timings[self.name] = self.timings.get(self.name, 0.0) + time.perf_counter() - self.t0
 
 
 #: What a :class:`Deadline`'s note says was cut, by what it limits.

@@ -437,9 +437,11 @@ def _past_source(cspace, x: float, y: float) -> np.ndarray:
     source, a disc one pixel round the point (negative inside it)."""
     row, col = cspace.world_to_pixel(x, y)
     h, w = cspace.shape
-    ii, jj = np.ogrid[0:h, 0:w]
     res = cspace.resolution
-    return np.hypot((ii - row) * res, (jj - col) * res) - res
+    # (the squares per row and per column, summed: hypot over the grid costs 4x)
+    di = np.square((np.arange(h) - row) * res)
+    dj = np.square((np.arange(w) - col) * res)
+    return np.sqrt(di[:, None] + dj[None, :]) - res
 
 
 def _line_from(cspace, x: float, y: float, weights) -> np.ndarray:
@@ -471,9 +473,11 @@ def _cost_from(cspace, x: float, y: float, weights, free: np.ndarray, band: floa
         return np.zeros(cspace.shape)            # no bound from this side
     out = np.maximum(np.ma.filled(out.astype(float), np.inf), 0.0)
     if band:
-        _, comp = cv2.connectedComponents(free.astype(np.uint8), connectivity=4)
-        src = comp[(phi < 0) & free]
-        out[np.isin(comp, src[src > 0]) & ~np.isfinite(out)] = band
+        count, comp = cv2.connectedComponents(free.astype(np.uint8), connectivity=4)
+        reached = np.zeros(count, bool)             # the components that hold a source pixel
+        reached[comp[(phi < 0) & free]] = True
+        reached[0] = False
+        out[reached[comp] & ~np.isfinite(out)] = band
     out[~free] = np.inf
     return out
 
