@@ -97,7 +97,8 @@ def test_the_batched_two_arc_costs_are_those_of_each_chain_on_its_own():
 def test_the_short_risky_corridor_is_not_certified_and_its_bound_holds():
     """The two-corridor map: solved in the short risky corridor, the certificate must
     not skip the search (the longer corridor is cheaper), and the bound of the class
-    round the block is below the cheaper path's cost (a lower bound)."""
+    round the block is below the cheaper path's cost (a lower bound), also with the
+    fast marchings kept within the ends' ellipse for a band (the same classes settled)."""
     cs, probe, start, target = two_corridors()
     found = corridor_warm_starts(cs, probe, start, target, k=3)
     short = next(p for p in found if p.y.min() < 40.0)
@@ -110,6 +111,11 @@ def test_the_short_risky_corridor_is_not_certified_and_its_bound_holds():
     assert not certified(cs, risky.path, risky.info["objective"], target, w, d)
     bounds = class_bounds(cs, risky.path, target, w)
     assert bounds.size >= 1 and np.min(bounds) <= path_cost(best.path, cs, w)
+    # marched only within the ends' ellipse for a band above that cost: still below it
+    need = 1.2 * path_cost(best.path, cs, w)
+    within = class_bounds(cs, risky.path, target, w, need=need)
+    assert np.min(within) <= path_cost(best.path, cs, w)
+    np.testing.assert_array_equal(within >= need, bounds >= need)
 
 
 def test_the_straight_line_bound_settles_first_and_decides_as_the_fast_marching(straight, monkeypatch):
@@ -202,10 +208,10 @@ def test_the_ends_fields_are_reused_and_marched_again_for_a_wider_band(monkeypat
     J = res.info["objective"]
     first = nlp_quick.certify(cs, res.path, J, target, w, d)
     assert not first[0] and len(calls) == 2                        # the line did not settle: both ends marched
-    assert len(lines) == 1
+    assert len(lines) == 2                                         # (each end's: their ellipse)
     again = nlp_quick.certify(cs, res.path, J, target, w, d)
     assert len(calls) == 2 and again[0] == first[0]
-    assert len(lines) == 1                                         # a marched start: no line bound first
+    assert len(lines) == 2                                         # kept per end
     np.testing.assert_array_equal(again[1], first[1])
     wider = nlp_quick.certify(cs, res.path, 1.5 * J, target, w, d)
     assert len(calls) == 4                                         # a wider band: both marched again
@@ -367,3 +373,47 @@ def test_a_spent_query_time_limit_solves_nothing():
         with pytest.raises(sn.InputError, match="time_limit"):
             NLPPlanner(cs, probe).plan(start, target, time_limit=bad)
         assert sn.plan(cs, probe, start, target, method="nlp", time_limit=bad).status is sn.Status.BAD_INPUT
+
+
+def test_an_ends_first_marching_keeps_to_the_ellipse_and_later_starts_share_the_whole_band(monkeypatch):
+    """The first certificate to a target marches both ends only within their ellipse (a
+    lower bound all the same: the same decision and open pixels as fields over the whole
+    band); a query to the target from a second start marches the target over the whole
+    band, and a third start reuses it (its own start marched, the target not)."""
+    from stingnlp.planners import nlp_quick
+
+    cs, probe, start, target = two_corridors()
+    short = next(p for p in corridor_warm_starts(cs, probe, start, target, k=3) if p.y.min() < 40.0)
+    res = plan_nlp(cs, probe, start, target, initial=short)
+    w, d = res.info["weights"], math.hypot(target.x - start.x, target.y - start.y)
+    J = res.info["objective"]
+    calls = []
+    cost_from = nlp_quick._cost_from
+    monkeypatch.setattr(nlp_quick, "_cost_from", lambda cs, x, y, w, free, band=0.0, within=None: calls.append(
+        ((x, y), within is not None)) or cost_from(cs, x, y, w, free, band, within))
+    cs.cache(nlp_quick._CACHE_KEY, dict).clear()
+    first = nlp_quick.certify(cs, res.path, J, target, w, d)
+    assert not first[0]
+    assert sorted(calls) == sorted([((target.x, target.y), True), ((float(res.path.x[0]), float(res.path.y[0])), True)])
+    # the same, with each end marched over the whole band (no ellipse)
+    field = nlp_quick._End.field
+    monkeypatch.setattr(nlp_quick._End, "field", lambda self, cs, band, other=None: field(self, cs, band))
+    cs.cache(nlp_quick._CACHE_KEY, dict).clear()
+    whole = nlp_quick.certify(cs, res.path, J, target, w, d)
+    monkeypatch.undo()
+    assert whole[0] == first[0]
+    np.testing.assert_array_equal(whole[1], first[1])
+    # later starts to the same target (the path's own start moved along its first pixels)
+    monkeypatch.setattr(nlp_quick, "_cost_from", lambda cs, x, y, w, free, band=0.0, within=None: calls.append(
+        ((x, y), within is not None)) or cost_from(cs, x, y, w, free, band, within))
+    cs.cache(nlp_quick._CACHE_KEY, dict).clear()
+    nlp_quick.certify(cs, res.path, J, target, w, d)
+    marched_target = []
+    for shift in (1.0, 2.0):
+        moved = sn.Path(res.path.s, np.column_stack([res.path.x + shift, res.path.y, res.path.theta,
+                                                      res.path.kappa]), "nlp")
+        calls.clear()
+        nlp_quick.certify(cs, moved, J, target, w, d)
+        marched_target.append([c for c in calls if c[0] == (target.x, target.y)])
+    assert marched_target[0] == [((target.x, target.y), False)]      # the second start: the whole band
+    assert marched_target[1] == []                                    # the third: reused

@@ -21,7 +21,9 @@ NLP solve itself.  Most queries do not need it:
    and T the cost-to-go fields from the start and to the target (fast marching,
    curvature ignored, so lower bounds of the κ-feasible paths too; each cached per
    end and weights, :class:`_End`: T serves every query to its target, S a query
-   again from its start).  The best ray over the directions tried bounds the class around c from
+   again from its start; the first marching of an end keeps to the ellipse where the
+   two ends' straight-line bounds sum to less than the bound that settles, past which
+   no path costs less, :meth:`_End.field`).  The best ray over the directions tried bounds the class around c from
    below; J of Q is at least that bound / D − β (the clearance reward is at most β; the
    regulariser is ≥ 0).  When every component's bound, less :data:`BOUND_SLACK` for the
    field's discretisation and the smoothed risk, is at least J*, no other class can beat
@@ -78,6 +80,8 @@ FIRST_LENGTHS_MM = (5.0, 10.0, 20.0, 30.0, 45.0)
 #: it), and how many ends are kept.
 _CACHE_KEY = ("nlp_quick_end_fields",)
 CACHE_SIZE = 16
+#: Fields kept per end (the whole map's, or within the ellipse with another end).
+FIELDS_PER_END = 8
 #: Ray directions tried from each generator component.
 RAY_DIRECTIONS = 24
 #: Half width (pixels) of the band round the solution's polyline that a ray may not
@@ -251,7 +255,7 @@ def class_bounds(cspace, path: Path, target, weights, *, components: bool = Fals
     band = _band(need)
     start_end = _End.of(cspace, float(path.x[0]), float(path.y[0]), weights)
     target_end = _End.of(cspace, float(target.x), float(target.y), weights)
-    to_target, free_target = target_end.field(cspace, band), target_end.free
+    to_target, free_target = target_end.field(cspace, band, start_end), target_end.free
     free_start = start_end.free
     # in the other end's disc a field may be inf (margin): 0 is a lower bound there
     to_target_bound = np.where(free_start & ~np.isfinite(to_target), 0.0, to_target)
@@ -298,28 +302,30 @@ def class_bounds(cspace, path: Path, target, weights, *, components: bool = Fals
         best[crosses] = -np.inf                           # a ray across the path bounds nothing
         return np.max(best, axis=1)
 
-    if need is not None and not start_end.marched(band):
+    if need is not None and not start_end.marched(band, target_end):
         # (a start marched already gives the tighter bounds at no cost: no line first)
         bounds = ray_bounds(to_target_bound + start_end.line(cspace))
         if np.all(bounds >= need):
             return (bounds, (labels, ids)) if components else bounds
-    from_start = start_end.field(cspace, band)
+    from_start = start_end.field(cspace, band, target_end)
     near_target = free_target & ~np.isfinite(from_start)
     bounds = ray_bounds(to_target_bound + np.where(near_target, 0.0, from_start))
     return (bounds, (labels, ids)) if components else bounds
 
 
 class _End:
-    """One end of the queries (a start or a target) on a map: its relaxed free mask
-    and its fast-marching field, marched to the widest band asked for so far (cached
-    on the map per point and weights, :data:`CACHE_SIZE` ends)."""
+    """One end of the queries (a start or a target) on a map: its relaxed free mask,
+    its straight-line bound and its fast-marching fields, each marched to the widest
+    band asked for so far: over the whole map, or within the ellipse of a band round
+    this end and another (cached on the map per point and weights, :data:`CACHE_SIZE`
+    ends, :data:`FIELDS_PER_END` fields each)."""
 
     def __init__(self, cspace, x: float, y: float, weights):
         self.x, self.y, self.weights = x, y, weights
+        self.key = (x, y, tuple(float(v) for v in weights))
         self.free = _relaxed_free(cspace, [(x, y)])
-        self._field: np.ndarray | None = None
+        self._fields: dict = {}         # other end's key (None: the whole map) -> (field, band)
         self._line: np.ndarray | None = None
-        self._band = 0.0
 
     @classmethod
     def of(cls, cspace, x: float, y: float, weights) -> "_End":
@@ -331,9 +337,16 @@ class _End:
             cache[key] = cls(cspace, x, y, weights)
         return cache[key]
 
-    def marched(self, band: float) -> bool:
-        """Whether :meth:`field` over ``band`` is at hand (marched before)."""
-        return self._field is not None and _covers(self._band, band)
+    def _at_hand(self, band: float, other: "_End | None") -> np.ndarray | None:
+        for key in {None, None if other is None else other.key}:
+            got = self._fields.get(key)
+            if got is not None and _covers(got[1], band):
+                return got[0]
+        return None
+
+    def marched(self, band: float, other: "_End | None" = None) -> bool:
+        """Whether :meth:`field` over ``band`` (with ``other``) is at hand (marched before)."""
+        return self._at_hand(band, other) is not None
 
     def line(self, cspace) -> np.ndarray:
         """:func:`_line_from` this end (cached)."""
@@ -341,12 +354,28 @@ class _End:
             self._line = _line_from(cspace, self.x, self.y, self.weights)
         return self._line
 
-    def field(self, cspace, band: float) -> np.ndarray:
-        """:func:`_cost_from` this end on its map, over at least ``band`` (0: the whole map)."""
-        out = self._field if self.marched(band) else None
+    def field(self, cspace, band: float, other: "_End | None" = None) -> np.ndarray:
+        """:func:`_cost_from` this end on its map, over at least ``band`` (0: the whole map).
+
+        With a band and the query's ``other`` end, the marching stays within the
+        ellipse where the two ends' straight-line bounds sum to less than the band:
+        a path through a pixel past it, or one that leaves the ellipse on its way to
+        this end, costs at least the band (each part of it at least its line bound), so
+        the field is still a lower bound of every path that costs less, and it is
+        capped at the band past the ellipse as past the band (the first certificate of
+        a benchmark case: 0.5x the time).  Once this end has served another end so, its
+        field is marched over the whole band instead, which serves every other end (a
+        target's later queries from other starts)."""
+        out = self._at_hand(band, other)
         if out is None:
-            out = self._field = _cost_from(cspace, self.x, self.y, self.weights, self.free, band)
-            self._band = band
+            restrict = other is not None and band and all(k in (None, other.key) for k in self._fields)
+            within = self.line(cspace) + other.line(cspace) < band if restrict else None
+            out = _cost_from(cspace, self.x, self.y, self.weights, self.free, band, within)
+            key = None if within is None else other.key
+            self._fields.pop(key, None)
+            if len(self._fields) >= FIELDS_PER_END:
+                self._fields.pop(next(iter(self._fields)))
+            self._fields[key] = (out, band)
         return out
 
 
@@ -452,14 +481,16 @@ def _line_from(cspace, x: float, y: float, weights) -> np.ndarray:
     return alpha * np.maximum(_past_source(cspace, x, y), 0.0)
 
 
-def _cost_from(cspace, x: float, y: float, weights, free: np.ndarray, band: float = 0.0) -> np.ndarray:
+def _cost_from(cspace, x: float, y: float, weights, free: np.ndarray, band: float = 0.0,
+               within: np.ndarray | None = None) -> np.ndarray:
     """A lower bound of the cost (weighted mm) of the cheapest path from (x, y) (mm)
     through ``free`` to every pixel, by fast marching (``inf`` where not connected;
     0 everywhere when the point is not in ``free``).  With a ``band`` (not 0) the
     marching stops there and the field is capped at it: ``band`` where the whole
     map's would be more, on the pixels the whole marching reaches (the 4-connected
     components of ``free`` that hold its source pixels); a pocket it cannot reach
-    stays inf."""
+    stays inf.  ``within`` (with a band): the pixels to march on (the others are
+    capped as past the band; :meth:`_End.field`)."""
     import skfmm  # type: ignore[import-untyped]
 
     cost = cost_per_mm(cspace, weights)
@@ -467,7 +498,8 @@ def _cost_from(cspace, x: float, y: float, weights, free: np.ndarray, band: floa
     # wherever the point is; the field is 0 inside and short by at most α·res·(1+γ/α)
     phi = _past_source(cspace, x, y)
     try:
-        out = skfmm.travel_time(np.ma.MaskedArray(phi, ~free), 1.0 / cost, dx=cspace.resolution, order=2,
+        marched = free if within is None or not band else free & within
+        out = skfmm.travel_time(np.ma.MaskedArray(phi, ~marched), 1.0 / cost, dx=cspace.resolution, order=2,
                                 narrow=band)
     except ValueError:
         return np.zeros(cspace.shape)            # no bound from this side
