@@ -368,10 +368,11 @@ class _End:
         target's later queries from other starts)."""
         out = self._at_hand(band, other)
         if out is None:
-            restrict = other is not None and band and all(k in (None, other.key) for k in self._fields)
-            within = self.line(cspace) + other.line(cspace) < band if restrict else None
+            key = None
+            within = None
+            if other is not None and band and all(k in (None, other.key) for k in self._fields):
+                key, within = other.key, self.line(cspace) + other.line(cspace) < band
             out = _cost_from(cspace, self.x, self.y, self.weights, self.free, band, within)
-            key = None if within is None else other.key
             self._fields.pop(key, None)
             if len(self._fields) >= FIELDS_PER_END:
                 self._fields.pop(next(iter(self._fields)))
@@ -506,6 +507,7 @@ def _cost_from(cspace, x: float, y: float, weights, free: np.ndarray, band: floa
     out = np.maximum(np.ma.filled(out.astype(float), np.inf), 0.0)
     if band:
         count, comp = cv2.connectedComponents(free.astype(np.uint8), connectivity=4)
+        comp = np.asarray(comp, np.intp)
         reached = np.zeros(count, bool)             # the components that hold a source pixel
         reached[comp[(phi < 0) & free]] = True
         reached[0] = False
