@@ -362,8 +362,8 @@ class _End:
         a path through a pixel past it, or one that leaves the ellipse on its way to
         this end, costs at least the band (each part of it at least its line bound), so
         the field is still a lower bound of every path that costs less, and it is
-        capped at the band past the ellipse as past the band (the first certificate of
-        a benchmark case: 0.5x the time).  Once this end has served another end so, its
+        capped at the band past the ellipse as past the band (the first certificates of
+        four straight benchmark cases: 0.55x the time).  Once this end has served another end so, its
         field is marched over the whole band instead, which serves every other end (a
         target's later queries from other starts)."""
         out = self._at_hand(band, other)
