@@ -103,14 +103,12 @@ def tangents_before(first, t_at, t_node):
     return t_lo
 
 
-def chained_displacement(sig, lo, first, t_at, t_mid, t_node=None, *, t_lo=None):
+def chained_displacement(sig, lo, first, t_at, t_mid, t_lo):
     """Displacement of each sample from its interval's node: Simpson's rule for the unit
     tangent over [lo, σ] from each sample to the next, summed within each interval.
-    ``t_at``, ``t_mid``: tangent components (m,) or (d, m) (samples along the last
-    axis) at the samples and at the midpoints (lo + σ)/2; ``t_node``: at the samples'
-    nodes (:func:`tangents_before`), or ``t_lo`` that function's result."""
-    if t_lo is None:
-        t_lo = tangents_before(first, t_at, t_node)
+    ``t_at``, ``t_mid``, ``t_lo``: tangent components (m,) or (d, m) (samples along the
+    last axis) at the samples, at the midpoints (lo + σ)/2 and at lo
+    (:func:`tangents_before`)."""
     starts = np.flatnonzero(first)
     step = (sig - lo) / 6.0 * (t_lo + 4.0 * t_mid + t_at)
     run = np.cumsum(step, axis=-1)
@@ -338,7 +336,7 @@ class PlanarCurve:
         d2 = delta * delta          # (the series to rounding for |δ| < 4e-3: |u| < 13 /mm²)
         c, sn = 1.0 - d2 * (0.5 - d2 / 24.0), delta * (1.0 - d2 / 6.0)
         t_mid = np.array([c * b[0] + sn * b[1], c * b[1] - sn * b[0]])
-        d = chained_displacement(sig, lo, first, t_at, t_mid, t_lo=t_lo)
+        d = chained_displacement(sig, lo, first, t_at, t_mid, t_lo)
         return self.x[i] + d[0], self.y[i] + d[1], th, k0 + u * sig
 
     def _eval(self, i, sig):

@@ -55,7 +55,7 @@ import numpy as np
 
 # CHAIN_STEP is re-exported: the 3-D curve's chaining step is the 2-D one's
 from ..geometry3d import cross, cross3
-from .models import CHAIN_STEP, GAUSS_POINTS, chain_points, chained_displacement, gauss  # noqa: F401
+from .models import CHAIN_STEP, GAUSS_POINTS, chain_points, chained_displacement, gauss, tangents_before  # noqa: F401
 
 #: Taylor terms (in θ²) of sin θ/θ and (1 − cos θ)/θ²: error < 3e-10 for θ ≤ 0.5 rad.
 TAYLOR_TERMS = 5
@@ -504,8 +504,9 @@ class SpatialCurve:
         if chained:
             # the rotations at the samples and at the midpoints; T in the node's frame
             E = magnus_rotation(k1, k2, u1, u2, np.vstack([sig, 0.5 * (lo + sig)]))
-            local = chained_displacement(sig, lo, first, np.array([E[0][0], E[3][0], E[6][0]]),
-                                         np.array([E[0][1], E[3][1], E[6][1]]), _NODE_TANGENT)
+            t_at = np.array([E[0][0], E[3][0], E[6][0]])
+            local = chained_displacement(sig, lo, first, t_at, np.array([E[0][1], E[3][1], E[6][1]]),
+                                         tangents_before(first, t_at, _NODE_TANGENT))
         else:
             tj, wj = _DENSE_GAUSS
             E = magnus_rotation(k1, k2, u1, u2, np.vstack([sig[None, :], sig[None, :] * tj[:, None]]))
