@@ -93,8 +93,12 @@ def test_chained_dense_positions_equal_each_samples_own_quadrature(solved):
 
     curve = solved["coronal-around-ventricle"][-1].info["curve"]
     coarse = np.linspace(0.0, curve.length, 7)
-    dense = np.union1d(np.linspace(0.0, curve.length, int(curve.length / 0.014) + 1), coarse)
+    nodes = np.arange(curve.n + 1) * curve.h                       # (where the intervals meet)
+    dense = np.union1d(np.linspace(0.0, curve.length, int(curve.length / 0.014) + 1), np.union1d(coarse, nodes))
     assert np.diff(dense).max() <= CHAIN_STEP                      # chained
+    at_nodes = np.column_stack(curve(dense))[np.searchsorted(dense, nodes[1:-1])]
+    assert np.allclose(at_nodes, np.column_stack([curve.x, curve.y, curve.theta, curve.kappa])[1:-1],
+                       rtol=0.0, atol=1e-10)
     got = np.column_stack(curve(dense))
     at = np.searchsorted(dense, coarse)
     assert np.allclose(np.column_stack(curve(coarse)), got[at], rtol=0.0, atol=1e-10)
