@@ -279,8 +279,7 @@ class SplineTaylor:
 
     def _one(self, g, x):
         m, d = x.shape
-        u = x @ g.MT + g.b
-        i0 = np.minimum(np.maximum(np.floor(u), 0.0), g.top)
+        u, i0, C = _cells(g, x)
         B = np.empty((3, 4, m, d))           # derivative order, basis, point, axis
         for k, order in enumerate(cubic_bases(u - i0)):
             for j, v in enumerate(order):
@@ -294,7 +293,6 @@ class SplineTaylor:
         W = B[A[:, 0], :, :, 0]
         for ax in range(1, d):
             W = (W[:, :, None, :] * B[A[:, ax], :, :, ax][:, None, :, :]).reshape(len(A), -1, m)
-        C = np.take(g.flat, (i0.astype(np.int64) @ g.strides)[:, None] + g.off, axis=0)   # (m, 4^d, channels)
         R = W.transpose(2, 0, 1) @ C                                           # (m, A, channels)
         H = R[:, 1 + d:, :].reshape(m, d, d, -1).transpose(0, 3, 1, 2)         # (m, channels, d, d)
         if g.diag is not None:
@@ -340,6 +338,17 @@ class SplineTaylor:
         out[:, k0 + (1 + d) * nf:] = hess.reshape(m, d * d * nf)
 
 
+def _cells(g, x, u=None, C=None):
+    """Points ``x`` (m, d) on grid ``g``: their node coordinates u = M x + b, their cells'
+    first nodes and the cells' 4^d coefficients (m, 4^d, channels); into ``u`` and ``C``
+    where given."""
+    u = np.matmul(x, g.MT, out=u)
+    np.add(u, g.b, out=u)
+    i0 = np.minimum(np.maximum(np.floor(u), 0.0), g.top)
+    C = np.take(g.flat, (i0.astype(np.int64) @ g.strides)[:, None] + g.off, axis=0, out=C)
+    return u, i0, C
+
+
 class _KernelFill:
     """:meth:`SplineTaylor.fill` by the SX kernel ``f`` of one grid ``g`` at ``m``
     points: numpy writes the node coordinates and each point's 4^d × nf coefficients
@@ -364,13 +373,6 @@ class _KernelFill:
         self._flat = flat                   # (the buffers point into these)
 
     def __call__(self, x, out) -> None:
-        g, u = self.g, self._u
-        if g.diag is not None:
-            np.multiply(x, g.diag, out=u)
-        else:
-            np.matmul(x, g.MT, out=u)
-        np.add(u, g.b, out=u)
-        i0 = np.minimum(np.maximum(np.floor(u), 0.0), g.top)
-        np.take(g.flat, (i0.astype(np.int64) @ g.strides)[:, None] + g.off, axis=0, out=self._C)
+        _cells(self.g, x, self._u, self._C)
         self._run()
         out[:, out.shape[1] - self._data.shape[1]:] = self._data
