@@ -48,6 +48,7 @@ sys.path.insert(0, str(HERE))
 import numpy as np  # noqa: E402
 
 import stingnlp as sn  # noqa: E402
+from stingnlp.nlp.codegen import MODES as CODEGEN_MODES  # noqa: E402
 from stingnlp.path import Path, path_costs  # noqa: E402
 from stingnlp.planners import registry  # noqa: E402
 
@@ -546,7 +547,7 @@ def main(argv=None) -> int:
     ap.add_argument("--scaling-factors", default="1,2,4,7")
     ap.add_argument("--bit-budget", type=float, default=None,
                     help="BIT* time budget in s (default: nlp's median per-query time of this run)")
-    ap.add_argument("--codegen", default="compile", choices=("compile", "cached", "off"),
+    ap.add_argument("--codegen", default="compile", choices=CODEGEN_MODES,
                     help="the NLP planners' NLPOptions.codegen (default: compile what the cache lacks)")
     args = ap.parse_args(argv)
 

@@ -32,6 +32,7 @@ from pathlib import Path as FsPath
 import numpy as np
 
 import stingnlp as sn
+from stingnlp.nlp.codegen import MODES as CODEGEN_MODES
 from stingnlp.planners.nlp import NLPOptions, NLPPlanner
 
 ROOT = FsPath(__file__).resolve().parents[1]
@@ -183,7 +184,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=3, help="cold runs per case (medians are printed)")
     ap.add_argument("--cases", default="", help="comma-separated case names (default: all)")
-    ap.add_argument("--codegen", default="compile", choices=("compile", "cached", "off"),
+    ap.add_argument("--codegen", default="compile", choices=CODEGEN_MODES,
                     help="the planners' NLPOptions.codegen (default: compile what the cache lacks)")
     ap.add_argument("--transcription", action="store_true",
                     help="instead: mesh spacing and quadrature order against time and accuracy")
