@@ -31,6 +31,10 @@ Each map contributes
   (an independent planner; seeded, :data:`HELD_OUT_RRT_TIME` s) finds a path
   (``"feasibility_check": "ompl-rrt"``).  ``python benchmarks/cases.py --append-held-out``
   adds them to the frozen file without touching the other cases.
+
+``python benchmarks/cases.py --fresh SEED --out FILE`` draws a new set of the generated and
+held-out kinds (:func:`fresh`: another seed, the entry rays turned between the frozen
+ones) for a one-off check that numbers measured on the frozen set carry over.
 """
 
 from __future__ import annotations
@@ -117,8 +121,9 @@ def _entry_ok(cspace, probe_d, x, y, th):
 MAX_RAY_SIN = {"coronal": 0.5}
 
 
-def surface_entries(cspace, n_rays=N_RAYS, sigma=3.0, max_sin=1.0):
-    """Entry poses on the brain surface along rays from the brain's centroid.
+def surface_entries(cspace, n_rays=N_RAYS, sigma=3.0, max_sin=1.0, phase=0.0):
+    """Entry poses on the brain surface along rays from the brain's centroid (every
+    360/``n_rays`` degrees from ``phase`` rad).
 
     Returns a list of (x, y, θ, ray angle) with θ the inward normal of the smoothed
     brain mask at the first non-avoid pixel met walking inwards.
@@ -130,7 +135,7 @@ def surface_entries(cspace, n_rays=N_RAYS, sigma=3.0, max_sin=1.0):
     h, w = cspace.shape
     res = cspace.resolution
     out = []
-    for a in np.linspace(0.0, 2 * math.pi, n_rays, endpoint=False):
+    for a in phase + np.linspace(0.0, 2 * math.pi, n_rays, endpoint=False):
         di, dj = math.sin(a), math.cos(a)
         if di > max_sin + 1e-12:
             continue
@@ -233,9 +238,11 @@ def _record(map_name, name, origin, start, target, rmin, feasible, note, cspace,
 EXCLUDED: list[dict] = []
 
 
-def generate(maps=MAPS) -> list[dict]:
+def generate(maps=MAPS, seed=SEED, phase=0.0, sidecar=True, prefix="", origin="generated") -> list[dict]:
     """All cases of all maps (deterministic); sidecar cases that fail
-    ``cspace.check_query`` are left out and listed in :data:`EXCLUDED`."""
+    ``cspace.check_query`` are left out and listed in :data:`EXCLUDED`.  ``seed``,
+    ``phase`` (of the entry rays), ``prefix`` (of the generated names) and ``origin``
+    make another set (:func:`fresh`); ``sidecar=False`` leaves the sidecars' cases out."""
     import stingnlp as sn
 
     cases = []
@@ -245,9 +252,9 @@ def generate(maps=MAPS) -> list[dict]:
         meta = cspace.meta
         # -- the sidecar's cases
         side = []
-        if meta.get("default_case"):
+        if sidecar and meta.get("default_case"):
             side.append(dict(meta["default_case"], name="default"))
-        side += [c for c in meta.get("cases", []) if c.get("name") != "default"]
+        side += [c for c in meta.get("cases", []) if sidecar and c.get("name") != "default"]
         seen = set()
         for c in side:
             key = (tuple(c["start"]), tuple(c["target"]), float(c.get("rmin", 35.0)))
@@ -263,8 +270,8 @@ def generate(maps=MAPS) -> list[dict]:
                                  c.get("rmin", 35.0), c.get("feasible", True), c.get("note", ""), cspace,
                                  c.get("kappa_rate_max", KAPPA_RATE_MAX), c.get("probe_diameter", PROBE_DIAMETER)))
         # -- generated cases
-        rng = np.random.default_rng(SEED + mi)
-        entries = surface_entries(cspace, max_sin=MAX_RAY_SIN.get(name, 1.0))
+        rng = np.random.default_rng(seed + mi)
+        entries = surface_entries(cspace, max_sin=MAX_RAY_SIN.get(name, 1.0), phase=phase)
         if not entries:
             continue
         # visit the entries in a spread-out order (bit-reversal-like stride) until
@@ -306,7 +313,7 @@ def generate(maps=MAPS) -> list[dict]:
             for rmin, want_curve, chosen in found:
                 k += 1
                 kind = "curved" if want_curve else "straight"
-                cases.append(_record(name, f"gen{k:02d}_{kind}_r{int(rmin)}", "generated", start, chosen, rmin,
+                cases.append(_record(name, f"{prefix}gen{k:02d}_{kind}_r{int(rmin)}", origin, start, chosen, rmin,
                                      True, f"ray {math.degrees(ray):.0f} deg; straight line "
                                      f"{'blocked' if want_curve else 'free'}", cspace, dubins_check=True))
         # -- one infeasible case from the first entry
@@ -314,7 +321,7 @@ def generate(maps=MAPS) -> list[dict]:
             x, y, th, _ = entries[pick[0] if pick else 0]
             tgt = infeasible_target(cspace, (x, y, th))
             if tgt is not None:
-                cases.append(_record(name, "infeasible_pocket", "generated", (x, y, th), tgt, 35.0, False,
+                cases.append(_record(name, f"{prefix}infeasible_pocket", origin, (x, y, th), tgt, 35.0, False,
                                      "target in a free pocket not connected to the entry", cspace))
     return cases
 
@@ -347,22 +354,23 @@ def _rrt_solves(cspace, start, target, rmin, seed):
     return out["exact"]
 
 
-def held_out(maps=MAPS) -> list[dict]:
-    """The held-out cases (module doc); deterministic up to OMPL RRT's time limit."""
+def held_out(maps=MAPS, seed=HELD_OUT_SEED, phase=0.0, prefix="", origin="held-out") -> list[dict]:
+    """The held-out cases (module doc); deterministic up to OMPL RRT's time limit.
+    ``seed``, ``phase``, ``prefix`` and ``origin`` as in :func:`generate`."""
     import stingnlp as sn
     from stingnlp.planners.cost_to_go import cost_to_go
 
     try:
         import ompl_planners as om
 
-        om.seed(HELD_OUT_SEED)
+        om.seed(seed)
     except Exception:  # noqa: BLE001
         pass
     cases = []
     for mi, name in enumerate(maps):
         cspace = sn.ConfigurationSpace.from_image(map_path(name), probe_diameter=PROBE_DIAMETER)
-        rng = np.random.default_rng(HELD_OUT_SEED + mi)
-        entries = surface_entries(cspace, max_sin=MAX_RAY_SIN.get(name, 1.0))
+        rng = np.random.default_rng(seed + mi)
+        entries = surface_entries(cspace, max_sin=MAX_RAY_SIN.get(name, 1.0), phase=phase)
         order_e = sorted(range(len(entries)), key=lambda e: (_spread_rank(e, len(entries)), e))
         targets = _targets(cspace)
         holes = _holes(cspace)
@@ -396,7 +404,7 @@ def held_out(maps=MAPS) -> list[dict]:
                     if not _rrt_solves(cspace, start, tgt, rmin, int(t)):
                         continue
                     count[kind] += 1
-                    rec = _record(name, f"held{count[kind]:02d}_{kind}_r{int(rmin)}", "held-out", start, tgt, rmin,
+                    rec = _record(name, f"{prefix}held{count[kind]:02d}_{kind}_r{int(rmin)}", origin, start, tgt, rmin,
                                   True, f"ray {math.degrees(ray):.0f} deg; {kind}: free path "
                                   f"{geo[gi[t], gj[t]]:.0f} mm vs straight {d[t]:.0f} mm", cspace)
                     rec["feasibility_check"] = "ompl-rrt"
@@ -404,6 +412,18 @@ def held_out(maps=MAPS) -> list[dict]:
                     cases.append(rec)
                     break
     return cases
+
+
+def fresh(seed: int, maps=MAPS) -> list[dict]:
+    """A new set of cases for a check that the frozen set was not overfitted: the
+    generated and held-out kinds (no sidecar cases) drawn with ``seed``, their entry
+    rays turned by a ``seed``-drawn phase (a fraction of the ray spacing, so that no entry
+    is a frozen case's), names prefixed ``f<seed>_``, origin ``"fresh"``.  Run it once,
+    benchmark it, and do not tune on it."""
+    phase = float(np.random.default_rng(seed).uniform(0.25, 0.75)) * 2 * math.pi / N_RAYS
+    tag = f"f{seed}_"
+    return (generate(maps, seed=seed, phase=phase, sidecar=False, prefix=tag, origin="fresh")
+            + held_out(maps, seed=seed + 1, phase=phase, prefix=tag, origin="fresh"))
 
 
 def load(file=CASES_FILE) -> list[dict]:
@@ -421,8 +441,14 @@ def main(argv=None):
     ap.add_argument("--out", default=str(CASES_FILE))
     ap.add_argument("--append-held-out", action="store_true",
                     help="keep the frozen non-held-out cases of --out as they are; (re)generate the held-out ones")
+    ap.add_argument("--fresh", type=int, metavar="SEED",
+                    help="write a new set drawn with SEED (fresh) to --out, which must not be the frozen file")
     args = ap.parse_args(argv)
-    if args.append_held_out:
+    if args.fresh is not None:
+        if FsPath(args.out).resolve() == CASES_FILE.resolve():
+            ap.error("--fresh needs --out: the frozen cases.json stays as it is")
+        cases = fresh(args.fresh)
+    elif args.append_held_out:
         old = json.loads(FsPath(args.out).read_text())
         EXCLUDED[:] = old.get("excluded", [])
         cases = [c for c in old["cases"] if c.get("origin") != "held-out"] + held_out()
@@ -430,7 +456,7 @@ def main(argv=None):
         cases = generate() + held_out()
     doc = {
         "format": "stingnlp.bench-cases/1",
-        "generator": "benchmarks/cases.py",
+        "generator": "benchmarks/cases.py" + (f" --fresh {args.fresh}" if args.fresh is not None else ""),
         "maps": {m: f"maps/{m}.png" for m in MAPS},
         "excluded": EXCLUDED,
         "cases": cases,

@@ -104,6 +104,21 @@ def test_frozen_cases_hold_every_sidecar_case():
             assert frozen[key]["feasible"] == c.get("feasible", True)
 
 
+def test_fresh_cases_enter_between_the_frozen_rays():
+    # a --fresh set's entries lie on rays turned by its phase, so none is a frozen case's
+    cspace = sn.ConfigurationSpace.from_image(bench_cases.map_path("axial"), probe_diameter=2.0)
+    step = 2 * math.pi / bench_cases.N_RAYS
+    base = bench_cases.surface_entries(cspace)
+    turned = bench_cases.surface_entries(cspace, phase=0.5 * step)
+    assert len(turned) >= 10
+    k = (np.array([e[3] for e in turned]) - 0.5 * step) / step
+    assert np.allclose(k, np.rint(k), atol=1e-9)
+    frozen = {(round(e[0], 6), round(e[1], 6)) for e in base}
+    assert not frozen & {(round(e[0], 6), round(e[1], 6)) for e in turned}
+    with pytest.raises(SystemExit):          # never over the frozen file
+        bench_cases.main(["--fresh", "1", "--out", str(bench_cases.CASES_FILE)])
+
+
 def _quick(tmp_path, *extra):
     import compare
 
