@@ -3,7 +3,8 @@ query and replans from a perturbed tip (5 mm along the path, 1 mm to either side
 ±0.05 rad: four per run) on the same map, as ratios to the second (fresh, everything
 built) query and to the cold plan, each replan checked by the validator, and the NLP's risk
 against the best of five globally smooth runs.  "Everything built" includes the replan
-window's solver (one untimed replan by IPOPT first).  A replan that fails counts against
+window's solver (one untimed replan by IPOPT first).  The four replans run back to back;
+the checks below run after them, untimed.  A replan that fails counts against
 the planner unless its tip is shown infeasible (:func:`tip_evidence`).  A replan that was
 projected (:mod:`stingnlp.planners.nlp_project`: not re-optimised) is compared with
 IPOPT's replan of the whole remainder from the same tip (J ratio; not timed).  The second query's
@@ -12,6 +13,7 @@ replan's.
 
     python benchmarks/nlp.py [--repeats 3] [--cases coronal-default,axial-r80]
     python benchmarks/nlp.py --transcription   # mesh spacing × quadrature order
+    python benchmarks/nlp.py --cases-file FILE  # the feasible cases of a benchmarks/cases.py file
 
 It prints and never asserts.  "Cold" starts from the map file: configuration space,
 warm start, solver build (B-spline fields and IPOPT), IPOPT solve and validation.  The
@@ -42,6 +44,17 @@ STAGES = ("cspace", "warm_start", "build", "solve", "validate")
 SECOND_STAGES = ("warm_start", "certificate", "solve", "validate")
 #: Stages of a replan.
 REPLAN_STAGES = ("build", "solve", "validate")
+
+
+def bench_cases(file) -> list[dict]:
+    """The feasible cases of a ``benchmarks/cases.py`` file (e.g. a ``--fresh`` set) in
+    this module's form (name, map, start, target, rmin, target_heading; the default probe)."""
+    out = []
+    for c in json.loads(FsPath(file).read_text())["cases"]:
+        if c["feasible"]:
+            out.append({"name": c["id"].replace("/", "-"), "map": c["map"], "start": c["start"],
+                        "target": c["target"], "rmin": c["rmin"], "target_heading": None})
+    return out
 
 
 def tip_pose(path, s=5.0, offset=1.0, dtheta=0.05):
@@ -102,24 +115,28 @@ def measure(case, repeat, codegen="compile"):
     planner.options = projecting
     replans = []
     evidence = []
-    for offset in (1.0, -1.0):          # 1 mm to either side, turned by ±0.05 rad
-        for dtheta in (0.05, -0.05):
-            tip = tip_pose(cold.path, offset=offset, dtheta=dtheta)
-            t0 = time.perf_counter()
-            again = planner.replan(cold, tip)
-            dt = time.perf_counter() - t0
-            # valid: the independent validator, κ' bound on, from the tip (not an entry)
-            ok = again.ok and sn.validate(again.path, cs, probe, again.start, target, ds=0.5).ok
-            why = None if ok else tip_evidence(cs, probe, again.start, target)
-            j_ratio = math.nan
-            if ok and again.info.get("projected"):
-                other = reoptimised.replan(cold, tip)
-                if other.ok:
-                    j_ratio = again.info["objective"] / other.info["objective"]
-            replans.append((ok, dt, why is not None, "window" in again.info,
-                            {k: float(v) for k, v in again.timings.items()}, bool(again.info.get("projected")), j_ratio))
-            if why:
-                evidence.append(f"{case['name']} tip {offset:+g} mm {dtheta:+g} rad: {why}")
+    tips = [(offset, dtheta, tip_pose(cold.path, offset=offset, dtheta=dtheta))
+            for offset in (1.0, -1.0) for dtheta in (0.05, -0.05)]   # 1 mm to either side, ±0.05 rad
+    # the four replans back to back, as a controller's loop calls them; the benchmark's own
+    # checks (the validator, the evidence search, IPOPT's replan for J) after them, untimed
+    timed = []
+    for *_, tip in tips:
+        t0 = time.perf_counter()
+        again = planner.replan(cold, tip)
+        timed.append((again, time.perf_counter() - t0))
+    for (offset, dtheta, tip), (again, dt) in zip(tips, timed):
+        # valid: the independent validator, κ' bound on, from the tip (not an entry)
+        ok = again.ok and sn.validate(again.path, cs, probe, again.start, target, ds=0.5).ok
+        why = None if ok else tip_evidence(cs, probe, again.start, target)
+        j_ratio = math.nan
+        if ok and again.info.get("projected"):
+            other = reoptimised.replan(cold, tip)
+            if other.ok:
+                j_ratio = again.info["objective"] / other.info["objective"]
+        replans.append((ok, dt, why is not None, "window" in again.info,
+                        {k: float(v) for k, v in again.timings.items()}, bool(again.info.get("projected")), j_ratio))
+        if why:
+            evidence.append(f"{case['name']} tip {offset:+g} mm {dtheta:+g} rad: {why}")
     t_replan = statistics.median(t for ok, t, *_ in replans if ok) if any(r[0] for r in replans) else math.nan
     best_gs = min((r.costs["risk"] for r in (sn.plan_globally_smooth(cs, probe, case["start"], target, rng=k)
                                               for k in range(5)) if r.ok), default=math.nan)
@@ -184,6 +201,8 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=3, help="cold runs per case (medians are printed)")
     ap.add_argument("--cases", default="", help="comma-separated case names (default: all)")
+    ap.add_argument("--cases-file", default=None,
+                    help="instead of the regression cases: the feasible cases of this benchmarks/cases.py file")
     ap.add_argument("--codegen", default="compile", choices=CODEGEN_MODES,
                     help="the planners' NLPOptions.codegen (default: compile what the cache lacks)")
     ap.add_argument("--transcription", action="store_true",
@@ -198,7 +217,7 @@ def main(argv=None):
           + " | 2nd query s | 2nd/cold | replans valid | replan s | replan/cold | replan/2nd | risk | "
           "best-of-5 GS risk | risk ratio |")
     print("|" + "---|" * (13 + len(STAGES) - 1))
-    for case in CASES:
+    for case in (bench_cases(args.cases_file) if args.cases_file else CASES):
         if args.cases and case["name"] not in args.cases.split(","):
             continue
         runs = [measure(case, r, args.codegen) for r in range(args.repeats)]
