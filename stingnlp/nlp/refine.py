@@ -45,6 +45,14 @@ RETRY_FINER = True
 #: curve, from the quick arc and from RG-RRT's tree (6.0 s, no path), where N = 16
 #: solves from the previous curve in 0.07 s.
 RETRY_FAILED_ON_2N = True
+#: Where the loop ends without a valid path after a collision (a grown margin that does
+#: not fit, or collisions that persist), the first collided solution is solved once more
+#: on 2N at the first margin (with ``retry_finer``): the collision was the mesh's, not
+#: the margin's.  On the fresh cases' axial held01_detour_r35 (201 mm, 0.88 mm to spare),
+#: the replan from the tip moved 1 mm to the −θ side: N = 56 collided, the margin grew
+#: to 0.6 and 1.2 mm and collided or did not fit, where N = 112 at 0.3 mm is valid.
+#: It runs only where the loop gives no valid path, so every path it gave before is unchanged.
+RETRY_FIRST_COLLISION = True
 
 
 def solve_refined(planner: Any, guess: dict, n: int, query: Callable[[dict], Any],
@@ -52,7 +60,30 @@ def solve_refined(planner: Any, guess: dict, n: int, query: Callable[[dict], Any
                   check: Callable[[Any, Any, Any], tuple], sw: Any, *, margin_step: float,
                   lam: Any = None, transcription: Callable[[int], Any] | None = None,
                   retry_finer: bool = RETRY_FINER) -> tuple:
-    """Run the refinement loop (module doc) for one warm start.
+    """Run the refinement loop (module doc) for one warm start; with ``retry_finer``,
+    where it ends without a valid path after a collision, once more from the first
+    collided solution on 2N at the first margin (:data:`RETRY_FIRST_COLLISION`).
+
+    Parameters and returns as :func:`_refine`.
+    """
+    out, first = _refine(planner, guess, n, query, settings, pinned, check, sw, margin_step=margin_step,
+                         lam=lam, transcription=transcription, retry_finer=retry_finer)
+    valid = out[0] is not None and out[1].ok and not out[3]
+    if valid or first is None or not (retry_finer and RETRY_FIRST_COLLISION) or 2 * first[1] > planner.options.n_max:
+        return out
+    values, n0 = first
+    again, _ = _refine(planner, dict(values, **planner.model.resize(values, 2 * n0)), 2 * n0, query, settings,
+                       pinned, check, sw, margin_step=margin_step, transcription=transcription,
+                       retry_finer=retry_finer)
+    return again if again[0] is not None and again[1].ok and not again[3] else out
+
+
+def _refine(planner: Any, guess: dict, n: int, query: Callable[[dict], Any],
+            settings: Callable[[float, dict], dict], pinned: Callable[[dict], Any],
+            check: Callable[[Any, Any, Any], tuple], sw: Any, *, margin_step: float,
+            lam: Any = None, transcription: Callable[[int], Any] | None = None,
+            retry_finer: bool = RETRY_FINER) -> tuple:
+    """The refinement loop (module doc) for one warm start.
 
     Parameters
     ----------
@@ -83,8 +114,9 @@ def solve_refined(planner: Any, guess: dict, n: int, query: Callable[[dict], Any
 
     Returns
     -------
-    (path, report, attempt, broken)
-        ``path`` and ``report`` are None when IPOPT failed (``attempt`` says why).
+    (path, report, attempt, broken), first
+        ``path`` and ``report`` are None when IPOPT failed (``attempt`` says why);
+        ``first``: the first solution that collided and its N (None when none did).
     """
     opts = planner.options
     transcription = planner.transcription if transcription is None else transcription
@@ -92,6 +124,7 @@ def solve_refined(planner: Any, guess: dict, n: int, query: Callable[[dict], Any
     backoff: dict[str, float] = {}
     last = None
     grown = None            # (the solution, its margin) before the margin grew
+    first = None            # (the first collided solution, its N)
     for k in range(opts.refinements + 1):
         with sw("build"):
             tr = transcription(n)
@@ -104,7 +137,7 @@ def solve_refined(planner: Any, guess: dict, n: int, query: Callable[[dict], Any
             att = tr.solve(tr.pack(guess), p, tr.bounds(st, pinned(guess)), st, lam)
         if not att.success:
             if grown is None or not retry_finer or k == opts.refinements or n >= opts.n_max:
-                return None, None, att, {}
+                return (None, None, att, {}), first
             # the grown margin does not fit: refine the collided solution at its own margin
             values, margin_extra = grown
             grown = None
@@ -115,12 +148,14 @@ def solve_refined(planner: Any, guess: dict, n: int, query: Callable[[dict], Any
             path, report, broken = check(att, tr, q)
         last = (path, report, att, broken)
         if report.ok and not broken:
-            return last
+            return last, first
         for name, v in broken.items():          # broken between the field points: tighten twice as much
             backoff[name] = backoff.get(name, 0.0) + 2.0 * v
         kinds = report.kinds()
         grown = None
         if "collision" in kinds:
+            if first is None:
+                first = (att.values, n)
             grown = (att.values, margin_extra)
             margin_extra = 2 * margin_extra + margin_step
         values = att.values
@@ -131,7 +166,7 @@ def solve_refined(planner: Any, guess: dict, n: int, query: Callable[[dict], Any
         else:
             lam = att.duals
         guess = values
-    return last
+    return last, first
 
 
 def solve_or_retry_on_2n(optimise: Callable[[dict, int, Any], tuple], guess_at: Callable[[int], dict], n: int,
