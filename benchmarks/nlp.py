@@ -217,9 +217,9 @@ def main(argv=None):
           + " | 2nd query s | 2nd/cold | replans valid | replan s | replan/cold | replan/2nd | risk | "
           "best-of-5 GS risk | risk ratio |")
     print("|" + "---|" * (13 + len(STAGES) - 1))
-    for case in (bench_cases(args.cases_file) if args.cases_file else CASES):
-        if args.cases and case["name"] not in args.cases.split(","):
-            continue
+    selected = [c for c in (bench_cases(args.cases_file) if args.cases_file else CASES)
+                if not args.cases or c["name"] in args.cases.split(",")]
+    for case in selected:
         runs = [measure(case, r, args.codegen) for r in range(args.repeats)]
         all_runs.append(runs)
         med = {k: statistics.median(r[k] for r in runs) for k in ("cold", "second", "risk", "risk_gs")}
@@ -247,14 +247,14 @@ def main(argv=None):
     jr = [j for rr in all_runs for r in rr for j in r["j_ratios"]]
     print("\n| case | 2nd query s | " + " | ".join(f"{k} s" for k in SECOND_STAGES) + " | iterations | route |")
     print("|" + "---|" * (4 + len(SECOND_STAGES)))
-    for case, runs in zip([c for c in CASES if not args.cases or c["name"] in args.cases.split(",")], all_runs):
+    for case, runs in zip(selected, all_runs):
         st = {k: statistics.median(r["second_stages"].get(k, 0.0) for r in runs) for k in SECOND_STAGES}
         print(f"| {case['name']} | {statistics.median(r['second'] for r in runs):.3f} | "
               + " | ".join(f"{st[k]:.3f}" for k in SECOND_STAGES)
               + f" | {runs[0]['second_iterations']} | {runs[0]['second_route']} |")
     print("\n| case | replans valid | replan s | " + " | ".join(f"{k} s" for k in REPLAN_STAGES) + " |")
     print("|" + "---|" * (3 + len(REPLAN_STAGES)))
-    for case, runs in zip([c for c in CASES if not args.cases or c["name"] in args.cases.split(",")], all_runs):
+    for case, runs in zip(selected, all_runs):
         st = {k: statistics.median([x.get(k, 0.0) for r in runs for x in r["replan_stages"]] or [math.nan])
               for k in REPLAN_STAGES}
         print(f"| {case['name']} | {sum(r['replans_ok'] for r in runs)}/{4 * len(runs)} | "
@@ -263,18 +263,18 @@ def main(argv=None):
     print("\nfailed replans classified infeasible (with evidence):")
     for line in sorted({e for rr in all_runs for r in rr for e in r["evidence"]}):
         print(f"- {line}")
-    print(f"\nmedian over cases: replan / fresh built query (2nd) {statistics.median(ratios):.2f} (aim <= 0.2), "
-          f"replan {1e3 * statistics.median(replan_s):.1f} ms (aim <= 10 ms; over every valid replan "
-          f"{1e3 * statistics.median(every):.1f} ms), "
+    print(f"\nmedian over cases: replan / fresh built query (2nd) {_median_or_nan(ratios):.2f} (aim <= 0.2), "
+          f"replan {1e3 * _median_or_nan(replan_s):.1f} ms (aim <= 10 ms; over every valid replan "
+          f"{1e3 * _median_or_nan(every):.1f} ms), "
           f"replans of feasible tips valid {n_ok}/{n_all - n_inf} ({n_inf} of {n_all} tips infeasible with evidence; "
           f"{sum(r['replans_window'] for rr in all_runs for r in rr)} solved on the window, "
           f"{sum(r['replans_projected'] for rr in all_runs for r in rr)} projected), "
           f"J of a projected replan / IPOPT's from the same tip: median {_median_or_nan(jr):.4f}, "
           f"max {max(jr, default=math.nan):.4f} ({len(jr)} tips), "
           f"median 2nd query {statistics.median(r[2]['second'] for r in rows):.3f} s, "
-          f"replan/cold {statistics.median(cold_ratios):.2f} (cold includes the build), "
+          f"replan/cold {_median_or_nan(cold_ratios):.2f} (cold includes the build), "
           f"second/cold {statistics.median(second):.2f}, "
-          f"risk / best-of-5 globally smooth {statistics.median(risk):.2f} (aim <= 0.7) "
+          f"risk / best-of-5 globally smooth {_median_or_nan(risk):.2f} (aim <= 0.7) "
           f"over {len(risk)} cases with a valid globally smooth path; "
           f"all valid: {all(r[1] for r in rows)}")
 
