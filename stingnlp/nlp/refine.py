@@ -14,7 +14,9 @@ and the NLP only holds its constraints at mesh and field points.  So after each 
 until the path is valid or ``options.refinements`` re-solves are spent.  With
 ``retry_finer`` (the 2-D front end), a re-solve with a grown margin that IPOPT fails
 (the margin does not fit a narrow passage) is replaced by the collided solution refined
-on 2N at the margin it was solved with.  :func:`solve_or_retry_on_2n` wraps a front
+on 2N at the margin it was solved with, and where the loop still ends without a valid
+path after a collision, the first collided solution is solved once more on 2N at the
+first margin (:data:`RETRY_FIRST_COLLISION`).  :func:`solve_or_retry_on_2n` wraps a front
 end's whole loop: a warm start on which IPOPT fails is solved once more on 2N.  The front
 end supplies what differs between models: how to turn a solution into a validated path.
 """
