@@ -50,7 +50,11 @@ def bench_cases(file) -> list[dict]:
     """The feasible cases of a ``benchmarks/cases.py`` file (e.g. a ``--fresh`` set) in
     this module's form (name, map, start, target, rmin, target_heading; the default probe)."""
     out = []
+    default = sn.Probe(rmin=35.0)
     for c in json.loads(FsPath(file).read_text())["cases"]:
+        if (c["probe_diameter"], c["kappa_rate_max"]) != (default.diameter, default.kappa_rate_max):
+            raise SystemExit(f"{c['id']}: nlp.py plans with the default probe (diameter {default.diameter} mm, "
+                             f"kappa_rate_max {default.kappa_rate_max}), this case has another")
         if c["feasible"]:
             out.append({"name": c["id"].replace("/", "-"), "map": c["map"], "start": c["start"],
                         "target": c["target"], "rmin": c["rmin"], "target_heading": None})
