@@ -70,14 +70,19 @@ def solve_refined(planner: Any, guess: dict, n: int, query: Callable[[dict], Any
     """
     out, first = _refine(planner, guess, n, query, settings, pinned, check, sw, margin_step=margin_step,
                          lam=lam, transcription=transcription, retry_finer=retry_finer)
-    valid = out[0] is not None and out[1].ok and not out[3]
-    if valid or first is None or not (retry_finer and RETRY_FIRST_COLLISION) or 2 * first[1] > planner.options.n_max:
+    if _valid(out) or first is None or not (retry_finer and RETRY_FIRST_COLLISION) \
+            or 2 * first[1] > planner.options.n_max:
         return out
     values, n0 = first
     again, _ = _refine(planner, dict(values, **planner.model.resize(values, 2 * n0)), 2 * n0, query, settings,
                        pinned, check, sw, margin_step=margin_step, transcription=transcription,
                        retry_finer=retry_finer)
-    return again if again[0] is not None and again[1].ok and not again[3] else out
+    return again if _valid(again) else out
+
+
+def _valid(out) -> bool:
+    """Whether a loop's ``(path, report, attempt, broken)`` is a valid path."""
+    return out[0] is not None and out[1].ok and not out[3]
 
 
 def _refine(planner: Any, guess: dict, n: int, query: Callable[[dict], Any],
